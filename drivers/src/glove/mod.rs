@@ -1,0 +1,10 @@
+//! The AVI-HT glove: 12 six-axis IMUs behind a USB full-speed HID interface.
+
+pub mod protocol;
+pub mod reassembler;
+
+pub use protocol::{
+    DeviceConfig, DeviceInfo, DeviceSample, FeatureError, GloveSide, RawSensor, ReportError, ReportPart,
+    decode_report, encode_sample,
+};
+pub use reassembler::{GloveSample, Reassembler, StreamStats};
