@@ -1,1 +1,8 @@
+//! AVI-HT: vision + IMU hand tracking.
+//!
+//! Layout: `hand` (model and kinematics), `glove` (sensor sites on the hand), `camera`
+//! (camera model and rig), `sim` (the simulated capture rig), `features` (IMU window),
+//! `crop` (perspective crops), `recording` (MCAP channels), `dataset` (training shards),
+//! `render` (pictures for people).
 
+pub mod hand;
