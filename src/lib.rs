@@ -6,3 +6,8 @@
 //! `render` (pictures for people).
 
 pub mod hand;
+pub mod camera;
+pub mod glove;
+pub mod rng;
+pub mod sim;
+pub mod viz;

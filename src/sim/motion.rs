@@ -1,0 +1,392 @@
+//! Continuous-time hand, object and head motion for one session.
+//!
+//! Everything is a smooth (C2) function of time so that the IMU model can differentiate it:
+//! phase blends use quintic smoothsteps, oscillations and noise are sums of sinusoids.
+//! Each cycle: rest -> reach (pre-shape) -> grasp -> manipulate -> release -> retract.
+
+use std::f64::consts::TAU;
+
+use glam::{DAffine3, DMat3, DQuat, DVec3};
+use serde::Serialize;
+
+use super::activities::{Activity, Grasp, Pivot, Seat};
+use super::subject::Subject;
+use crate::hand::{FINGERTIPS, HandModel, HandSide, NUM_DOFS};
+use crate::rng::Rng;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Phase {
+    Rest,
+    Reach,
+    Grasp,
+    Manipulate,
+    Release,
+    Retract,
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct MotionState {
+    pub angles: [f64; NUM_DOFS],
+    pub world_from_wrist: DAffine3,
+    pub world_from_rig: DAffine3,
+    /// Pose of the held object, whether in the hand or put down.
+    pub world_from_held: Option<DAffine3>,
+    pub phase: Phase,
+}
+
+/// Quintic smoothstep, C2 at both ends.
+fn smooth(x: f64) -> f64 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * x * (x * (x * 6.0 - 15.0) + 10.0)
+}
+
+/// Band-limited noise: a sum of a few sinusoids with random frequencies and phases.
+#[derive(Debug, Clone)]
+struct SmoothNoise {
+    terms: [(f64, f64, f64); 4],
+}
+
+impl SmoothNoise {
+    fn new(rng: &mut Rng, amplitude: f64, min_hz: f64, max_hz: f64) -> Self {
+        let terms = std::array::from_fn(|_| (amplitude * 0.5 * rng.range(0.5, 1.0), rng.range(min_hz, max_hz), rng.range(0.0, TAU)));
+        SmoothNoise { terms }
+    }
+    fn at(&self, t: f64) -> f64 {
+        self.terms.iter().map(|&(a, f, p)| a * (TAU * f * t + p).sin()).sum()
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Cycle {
+    start: f64,
+    duration: f64,
+    /// Rotation of the grasp about the vertical through the grasp point.
+    yaw: f64,
+    amplitude: f64,
+    frequency: f64,
+    phase: f64,
+    closure: f64,
+}
+
+#[derive(Debug, Clone)]
+pub struct Motion {
+    activity: Activity,
+    side: HandSide,
+    model: HandModel,
+    cycles: Vec<Cycle>,
+    relaxed: [f64; NUM_DOFS],
+    open: [f64; NUM_DOFS],
+    grasp: [f64; NUM_DOFS],
+    /// Held object in the canonical wrist frame.
+    wrist_from_held: Option<DAffine3>,
+    /// The hand at the grasp before the per-cycle yaw; and the point it grasps.
+    world_from_wrist_grasp: DAffine3,
+    grasp_point: DVec3,
+    world_from_wrist_rest: DAffine3,
+    finger_noise: [SmoothNoise; 5],
+    spread_noise: [SmoothNoise; 4],
+    wrist_noise: [SmoothNoise; 6],
+    head_noise: [SmoothNoise; 5],
+    subject: Subject,
+}
+
+/// Mirror a world direction or offset for a left-handed performance of a right-hand activity.
+fn world_mirror(side: HandSide, v: DVec3) -> DVec3 {
+    match side {
+        HandSide::Right => v,
+        HandSide::Left => DVec3::new(-v.x, v.y, v.z),
+    }
+}
+
+/// world_from_wrist whose fingers point along `fingers` and thumb along `thumb` (world).
+pub fn wrist_rotation(fingers: DVec3, thumb: DVec3, side: HandSide) -> DMat3 {
+    let f = fingers.normalize();
+    let t = (thumb - f * thumb.dot(f)).normalize();
+    // Canonical axes: x fingers, y back of the hand, z thumb; x cross y = z for a left hand.
+    let b = match side {
+        HandSide::Left => t.cross(f),
+        HandSide::Right => f.cross(t),
+    };
+    // world_from_wrist * mirror has columns (f, b, t).
+    DMat3::from_cols(f, b, t) * side.mirror()
+}
+
+fn grasp_angles(grasp: Grasp) -> [f64; NUM_DOFS] {
+    // (thumb CMC_FE, CMC_AA, MCP, IP) and per long finger (MCP_AA, MCP_FE, PIP, DIP).
+    let (thumb, fingers): ([f64; 4], [[f64; 4]; 4]) = match grasp {
+        Grasp::Power { radius } => {
+            let c = (1.25 - radius / 60.0).clamp(0.55, 1.1);
+            let f = |aa: f64| [aa, 0.25 + 0.7 * c, 1.25 * c, 0.75 * c];
+            ([0.45, 0.55, 0.45, 0.35], [f(-0.05), f(0.0), f(0.05), f(0.1)])
+        }
+        Grasp::Pinch => ([0.55, 0.6, 0.35, 0.25], [[0.0, 0.6, 0.75, 0.4], [0.0, 0.8, 1.2, 0.8], [0.05, 0.9, 1.3, 0.9], [0.1, 0.95, 1.35, 0.9]]),
+        Grasp::Tripod => ([0.5, 0.6, 0.35, 0.2], [[0.0, 0.55, 0.6, 0.3], [0.0, 0.65, 0.85, 0.45], [0.05, 0.95, 1.35, 0.9], [0.1, 1.0, 1.4, 0.9]]),
+        Grasp::Lateral => ([0.1, 0.05, 0.3, 0.25], [[0.0, 0.95, 1.4, 0.8], [0.0, 1.05, 1.5, 0.9], [0.05, 1.1, 1.5, 0.9], [0.1, 1.1, 1.5, 0.9]]),
+        Grasp::Flat => ([0.2, 0.35, 0.2, 0.1], [[0.05, 0.35, 0.55, 0.35], [0.0, 0.35, 0.6, 0.35], [-0.05, 0.35, 0.6, 0.35], [-0.1, 0.35, 0.55, 0.3]]),
+        Grasp::Scissors => ([0.45, 0.5, 0.3, 0.3], [[0.0, 0.55, 0.8, 0.5], [0.0, 0.6, 0.9, 0.55], [0.05, 1.0, 1.4, 0.9], [0.1, 1.0, 1.4, 0.9]]),
+    };
+    angles_from(thumb, fingers)
+}
+
+fn angles_from(thumb: [f64; 4], fingers: [[f64; 4]; 4]) -> [f64; NUM_DOFS] {
+    let mut a = [0.0; NUM_DOFS];
+    a[..4].copy_from_slice(&thumb);
+    for (f, v) in fingers.iter().enumerate() {
+        a[4 + 4 * f..8 + 4 * f].copy_from_slice(v);
+    }
+    a
+}
+
+fn lerp_angles(a: &[f64; NUM_DOFS], b: &[f64; NUM_DOFS], s: f64) -> [f64; NUM_DOFS] {
+    std::array::from_fn(|j| a[j] + (b[j] - a[j]) * s)
+}
+
+/// Held object's pose in the canonical wrist frame, from the seat and the closed grasp.
+fn seat_pose(model: &HandModel, seat: Seat, grasp: &[f64; NUM_DOFS]) -> DAffine3 {
+    let s = model.hand_scale;
+    match seat {
+        Seat::Palm { depth } => DAffine3::from_translation(DVec3::new(72.0 * s, -(13.0 * s + depth), -4.0 * s)),
+        Seat::PalmNormal { depth } => DAffine3::from_rotation_translation(
+            DQuat::from_rotation_x(std::f64::consts::FRAC_PI_2),
+            DVec3::new(70.0 * s, -(13.0 * s + depth), 0.0),
+        ),
+        Seat::UnderPalm => DAffine3::from_translation(DVec3::new(65.0 * s, -(13.0 * s + 8.0), 0.0)),
+        Seat::Fingertips => {
+            let lm = model.landmarks(grasp, DAffine3::IDENTITY, HandSide::Left);
+            let thumb = lm[FINGERTIPS[0]];
+            let index = lm[FINGERTIPS[1]];
+            let centre = (thumb + index) * 0.5;
+            let y = (thumb - index).normalize_or(DVec3::Z);
+            let z = (DVec3::X - y * y.x).normalize();
+            let x = y.cross(z);
+            DAffine3::from_mat3_translation(DMat3::from_cols(x, y, z), centre)
+        }
+    }
+}
+
+impl Motion {
+    pub fn new(activity: &Activity, subject: &Subject, side: HandSide, model: &HandModel, seed: u64, duration_s: f64) -> Self {
+        let rng = Rng::new(seed);
+        let mut cycle_rng = rng.fork("cycles");
+        let mut cycles = Vec::new();
+        let mut start = cycle_rng.range(-1.0, 0.0);
+        while start < duration_s + 1.0 {
+            let duration = (activity.cycle_s * cycle_rng.range(0.85, 1.15) / subject.speed).max(6.5);
+            cycles.push(Cycle {
+                start,
+                duration,
+                yaw: cycle_rng.range(-0.25, 0.25),
+                amplitude: cycle_rng.range(0.7, 1.25),
+                frequency: cycle_rng.range(0.85, 1.15) * subject.speed,
+                phase: cycle_rng.range(0.0, 1.0),
+                closure: cycle_rng.range(0.92, 1.04),
+            });
+            start += duration;
+        }
+        let grasp = grasp_angles(activity.grasp);
+        let relaxed = angles_from([0.25, 0.35, 0.25, 0.2], [[0.0, 0.45, 0.6, 0.35], [0.0, 0.5, 0.7, 0.4], [0.0, 0.55, 0.75, 0.45], [0.05, 0.6, 0.8, 0.5]]);
+        let open = angles_from([0.1, 0.45, 0.05, 0.05], [[0.1, 0.1, 0.15, 0.1], [0.0, 0.1, 0.15, 0.1], [-0.08, 0.1, 0.15, 0.1], [-0.15, 0.1, 0.15, 0.1]]);
+        let wrist_from_held = activity.held.as_ref().map(|(_, seat)| seat_pose(model, *seat, &grasp));
+
+        let rotation = wrist_rotation(world_mirror(side, activity.fingers_dir), world_mirror(side, activity.thumb_dir), side);
+        let grasp_point = subject.work_point(side);
+        // The grasped point (object centre, or palm centre) lands on the work point.
+        let held_point = wrist_from_held.map(|p| p.translation).unwrap_or(DVec3::new(55.0, -14.0, 0.0) * model.hand_scale);
+        let held_point = side.mirror() * held_point;
+        let world_from_wrist_grasp = DAffine3::from_mat3_translation(rotation, grasp_point - rotation * held_point);
+        let rest_rotation = wrist_rotation(world_mirror(side, DVec3::new(-0.5, -0.6, -1.0)), world_mirror(side, DVec3::new(-1.0, 0.6, 0.0)), side);
+        let world_from_wrist_rest = DAffine3::from_mat3_translation(
+            rest_rotation,
+            grasp_point + world_mirror(side, DVec3::new(70.0, -120.0, 190.0)),
+        );
+
+        let mut noise_rng = rng.fork("noise");
+        let n = &mut noise_rng;
+        Motion {
+            activity: activity.clone(),
+            side,
+            model: model.clone(),
+            cycles,
+            relaxed,
+            open,
+            grasp,
+            wrist_from_held,
+            world_from_wrist_grasp,
+            grasp_point,
+            world_from_wrist_rest,
+            finger_noise: std::array::from_fn(|_| SmoothNoise::new(n, 0.07, 0.1, 0.9)),
+            spread_noise: std::array::from_fn(|_| SmoothNoise::new(n, 0.03, 0.1, 0.6)),
+            wrist_noise: std::array::from_fn(|i| if i < 3 { SmoothNoise::new(n, 12.0, 0.05, 0.5) } else { SmoothNoise::new(n, 0.05, 0.05, 0.5) }),
+            head_noise: std::array::from_fn(|i| if i < 3 { SmoothNoise::new(n, 8.0, 0.05, 0.4) } else { SmoothNoise::new(n, 0.05, 0.05, 0.3) }),
+            subject: subject.clone(),
+        }
+    }
+
+    pub fn model(&self) -> &HandModel {
+        &self.model
+    }
+
+    pub fn side(&self) -> HandSide {
+        self.side
+    }
+
+    pub fn activity(&self) -> &Activity {
+        &self.activity
+    }
+
+    fn cycle_at(&self, t: f64) -> &Cycle {
+        let i = self.cycles.partition_point(|c| c.start <= t).saturating_sub(1);
+        &self.cycles[i.min(self.cycles.len() - 1)]
+    }
+
+    /// Fixtures (objects that stay put) in the world.
+    pub fn fixtures(&self) -> Vec<(DAffine3, &super::scene::ObjectModel)> {
+        self.activity
+            .fixtures
+            .iter()
+            .map(|(offset, rotation, object)| {
+                (DAffine3::from_rotation_translation(*rotation, self.grasp_point + world_mirror(self.side, *offset)), object)
+            })
+            .collect()
+    }
+
+    pub fn held_object(&self) -> Option<&super::scene::ObjectModel> {
+        self.activity.held.as_ref().map(|(o, _)| o)
+    }
+
+    fn grasp_pose_of(&self, cycle: &Cycle) -> DAffine3 {
+        let yaw = DAffine3::from_translation(self.grasp_point)
+            * DAffine3::from_rotation_y(cycle.yaw)
+            * DAffine3::from_translation(-self.grasp_point);
+        yaw * self.world_from_wrist_grasp
+    }
+
+    fn held_in_world(&self, world_from_wrist: DAffine3) -> Option<DAffine3> {
+        let mirror = DAffine3::from_mat3(self.side.mirror());
+        self.wrist_from_held.map(|x| world_from_wrist * mirror * x * mirror)
+    }
+
+    /// world_from_wrist at time t.
+    pub fn wrist_at(&self, t: f64) -> DAffine3 {
+        let cycle = self.cycle_at(t);
+        let u = t - cycle.start;
+        let end = cycle.duration;
+        let reach = smooth(u / 1.3) * (1.0 - smooth((u - (end - 1.4)) / 1.4));
+        let envelope = smooth((u - 1.8) / 0.6) * (1.0 - smooth((u - (end - 2.5)) / 0.6));
+        // Wrist: rest <-> grasp, with an arc on the way, then the manipulation around the grasp.
+        let grasp_pose = self.grasp_pose_of(cycle);
+        let rest = self.world_from_wrist_rest;
+        let q = DQuat::from_mat3(&rest.matrix3).slerp(DQuat::from_mat3(&grasp_pose.matrix3), reach);
+        let mut position = rest.translation.lerp(grasp_pose.translation, reach) + DVec3::Y * 45.0 * (std::f64::consts::PI * reach).sin();
+        let mut rotation = DMat3::from_quat(q);
+
+        let m = &self.activity.manipulation;
+        let w = TAU * m.frequency_hz * cycle.frequency;
+        let tau = u - 1.8;
+        let a = envelope * cycle.amplitude;
+        let pivot = match m.pivot {
+            Pivot::Object => self.held_in_world(grasp_pose).map(|p| p.translation).unwrap_or(self.grasp_point),
+            Pivot::Wrist => grasp_pose.translation,
+        };
+        let spin = DMat3::from_axis_angle(
+            world_mirror(self.side, m.rotation_axis).normalize(),
+            a * m.rotation_amplitude * (w * tau + TAU * cycle.phase).sin() * if self.side == HandSide::Left { -1.0 } else { 1.0 },
+        );
+        position = pivot + spin * (position - pivot);
+        rotation = spin * rotation;
+        let ta = world_mirror(self.side, m.translation_amplitude);
+        position += a * DVec3::new(ta.x * (w * tau).sin(), ta.y * (2.0 * w * tau).sin(), ta.z * (w * tau).cos() - ta.z);
+        position += DVec3::Y * m.lift_mm * envelope;
+
+        // Slow wander and physiological tremor (~9 Hz, sub-millimetre).
+        let wn = &self.wrist_noise;
+        let tremor = self.subject.tremor_mm * DVec3::new((TAU * 9.1 * t).sin(), (TAU * 8.7 * t + 1.0).sin(), (TAU * 9.6 * t + 2.0).sin());
+        position += DVec3::new(wn[0].at(t), wn[1].at(t), wn[2].at(t)) + tremor;
+        rotation = DMat3::from_euler(glam::EulerRot::XYZ, wn[3].at(t), wn[4].at(t), wn[5].at(t)) * rotation;
+
+        DAffine3::from_mat3_translation(rotation, position)
+    }
+
+    pub fn state_at(&self, t: f64) -> MotionState {
+        let cycle = self.cycle_at(t);
+        let u = t - cycle.start;
+        let end = cycle.duration;
+        let preshape = smooth(u / 0.9) * (1.0 - smooth((u - (end - 1.0)) / 1.0));
+        let closure = smooth((u - 1.1) / 0.7) * (1.0 - smooth((u - (end - 1.9)) / 0.6));
+        let envelope = smooth((u - 1.8) / 0.6) * (1.0 - smooth((u - (end - 2.5)) / 0.6));
+        let phase = if u < 0.05 || u > end - 0.05 {
+            Phase::Rest
+        } else if u < 1.1 {
+            Phase::Reach
+        } else if u < 1.8 {
+            Phase::Grasp
+        } else if u < end - 1.9 {
+            Phase::Manipulate
+        } else if u < end - 1.3 {
+            Phase::Release
+        } else {
+            Phase::Retract
+        };
+
+        let world_from_wrist = self.wrist_at(t);
+        let m = &self.activity.manipulation;
+        let tau = u - 1.8;
+        // Fingers: relaxed -> open pre-shape -> grasp, plus activity oscillation and coupled noise.
+        let mut angles = lerp_angles(&self.relaxed, &self.open, preshape);
+        let closed: [f64; NUM_DOFS] = std::array::from_fn(|j| self.grasp[j] * if j < 20 && j % 4 != 0 { cycle.closure } else { 1.0 });
+        angles = lerp_angles(&angles, &closed, closure);
+        let finger_wave = |f: usize| {
+            let x = 0.5 - 0.5 * (TAU * m.finger_frequency_hz * cycle.frequency * tau + TAU * m.finger_phase[f]).cos();
+            envelope * m.finger_amplitude[f] * x * x
+        };
+        let noise: [f64; 5] = std::array::from_fn(|f| self.finger_noise[f].at(t));
+        for f in 0..5 {
+            let neighbours = if f == 0 { 0.0 } else { noise[f - 1].max(-1.0) * 0.4 + if f < 4 { noise[f + 1] * 0.4 } else { 0.0 } };
+            let flex = finger_wave(f) + noise[f] + neighbours;
+            if f == 0 {
+                angles[0] += 0.5 * flex;
+                angles[2] += flex;
+                angles[3] += 0.8 * flex;
+            } else {
+                let j0 = 4 * f;
+                angles[j0] += self.spread_noise[f - 1].at(t);
+                angles[j0 + 1] += flex;
+                angles[j0 + 2] += flex;
+                angles[j0 + 3] += 0.7 * flex; // DIP follows PIP (shared tendon)
+            }
+        }
+        angles[20] = 0.0;
+        angles[21] = 0.0;
+        self.model.clamp_to_limits(&mut angles);
+
+
+        // The held object rides in the hand between grasp and release, and rests where it was
+        // taken or put down otherwise.
+        let attached = u >= 1.5 && u <= end - 1.6;
+        let world_from_held = if attached {
+            self.held_in_world(world_from_wrist)
+        } else if u < 1.5 {
+            self.held_in_world(self.wrist_at(cycle.start + 1.5))
+        } else {
+            self.held_in_world(self.wrist_at(cycle.start + end - 1.6))
+        };
+
+        MotionState { angles, world_from_wrist, world_from_rig: self.rig_pose(t), world_from_held, phase }
+    }
+
+    fn rig_pose(&self, t: f64) -> DAffine3 {
+        let h = &self.head_noise;
+        let position = self.subject.head_position + DVec3::new(h[0].at(t), h[1].at(t), h[2].at(t));
+        let rotation = DMat3::from_rotation_y(world_mirror_sign(self.side) * -0.12 + h[3].at(t))
+            * DMat3::from_rotation_x(-self.subject.head_pitch + h[4].at(t));
+        DAffine3::from_mat3_translation(rotation, position)
+    }
+}
+
+fn world_mirror_sign(side: HandSide) -> f64 {
+    match side {
+        HandSide::Right => 1.0,
+        HandSide::Left => -1.0,
+    }
+}
