@@ -11,3 +11,5 @@ pub mod glove;
 pub mod rng;
 pub mod sim;
 pub mod viz;
+pub mod recording;
+pub mod inspect;

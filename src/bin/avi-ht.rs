@@ -1,1 +1,168 @@
-fn main(){}
+//! `avi-ht`: the project's command-line tool.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand, ValueEnum};
+
+use avi_ht::camera::CameraRig;
+use avi_ht::glove::GloveCalibration;
+use avi_ht::hand::HandSide;
+use avi_ht::recording::Recording;
+use avi_ht::sim::activities::activity_names;
+use avi_ht::sim::session::{SessionConfig, SimSession};
+
+#[derive(Parser)]
+#[command(name = "avi-ht", version, about = "AVI-HT vision + IMU hand tracking tools")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Side {
+    Left,
+    Right,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Simulate a capture session (glove HID reports, camera frames, ground truth) into an MCAP file.
+    Sim {
+        /// Activity name (see --list) or index.
+        #[arg(long, default_value = "cutting_with_knife")]
+        activity: String,
+        #[arg(long, default_value_t = 0)]
+        subject: u32,
+        #[arg(long, default_value_t = 0)]
+        session: u32,
+        /// Seconds of capture.
+        #[arg(long, default_value_t = 10.0)]
+        duration: f64,
+        #[arg(long, value_enum, default_value_t = Side::Right)]
+        hand: Side,
+        /// Override the seed derived from activity, subject and session.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Make sensor N stop answering from A to B seconds: N@A-B (repeatable).
+        #[arg(long = "drop-sensor", value_name = "N@A-B")]
+        drop_sensor: Vec<String>,
+        /// Share of glove reports lost on the wire.
+        #[arg(long)]
+        report_loss: Option<f64>,
+        /// Camera rig calibration (default: calib/camera_rig_default.json or the built-in rig).
+        #[arg(long)]
+        rig: Option<PathBuf>,
+        /// Glove calibration (default: calib/glove_default.json or the built-in glove).
+        #[arg(long)]
+        glove: Option<PathBuf>,
+        #[arg(short, long, default_value = "session.mcap")]
+        output: PathBuf,
+        /// List the activities and exit.
+        #[arg(long)]
+        list: bool,
+    },
+    /// Print a recording's channels, rates, gaps and duration.
+    Inspect {
+        recording: PathBuf,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn parse_activity(name: &str) -> Result<usize> {
+    let names = activity_names();
+    if let Ok(i) = name.parse::<usize>() {
+        if i < names.len() {
+            return Ok(i);
+        }
+    }
+    names
+        .iter()
+        .position(|n| *n == name)
+        .with_context(|| format!("unknown activity `{name}`; known: {}", names.join(", ")))
+}
+
+fn parse_dropout(spec: &str) -> Result<(usize, f64, f64)> {
+    let bad = || format!("--drop-sensor `{spec}` must look like N@A-B, e.g. 5@2.0-4.5");
+    let (sensor, range) = spec.split_once('@').with_context(bad)?;
+    let (a, b) = range.split_once('-').with_context(bad)?;
+    let (sensor, a, b) = (sensor.parse().with_context(bad)?, a.parse::<f64>().with_context(bad)?, b.parse::<f64>().with_context(bad)?);
+    if !(a < b) {
+        bail!("--drop-sensor `{spec}`: start must be before end");
+    }
+    Ok((sensor, a, b))
+}
+
+/// Calibration file given on the command line, else the committed default, else built in.
+fn load_rig(path: Option<PathBuf>) -> Result<CameraRig> {
+    match path {
+        Some(p) => CameraRig::load(&p).with_context(|| format!("loading camera rig {}", p.display())),
+        None => Ok(CameraRig::default_rig()),
+    }
+}
+
+fn load_glove(path: Option<PathBuf>) -> Result<GloveCalibration> {
+    match path {
+        Some(p) => GloveCalibration::load(&p).with_context(|| format!("loading glove calibration {}", p.display())),
+        None => Ok(GloveCalibration::default_for(&avi_ht::hand::default_left_hand())),
+    }
+}
+
+fn main() -> Result<()> {
+    tracing_subscriber::fmt().with_env_filter(tracing_subscriber::EnvFilter::from_default_env()).with_writer(std::io::stderr).init();
+    match Cli::parse().command {
+        Command::Sim { list: true, .. } => {
+            for (i, n) in activity_names().iter().enumerate() {
+                println!("{i:>2} {n}");
+            }
+        }
+        Command::Sim { activity, subject, session, duration, hand, seed, drop_sensor, report_loss, rig, glove, output, list: _ } => {
+            let mut config = SessionConfig::new(parse_activity(&activity)?, subject, session, duration);
+            config.side = match hand {
+                Side::Left => HandSide::Left,
+                Side::Right => HandSide::Right,
+            };
+            if let Some(s) = seed {
+                config.seed = s;
+            }
+            if let Some(loss) = report_loss {
+                if !(0.0..=1.0).contains(&loss) {
+                    bail!("--report-loss {loss} must be between 0 and 1");
+                }
+                config.clock.report_loss = loss;
+            }
+            config.sensor_dropouts = drop_sensor.iter().map(|s| parse_dropout(s)).collect::<Result<_>>()?;
+            let sim = SimSession::new(config, &load_rig(rig)?, &load_glove(glove)?)?;
+            let started = Instant::now();
+            let summary = avi_ht::sim::export::write_recording(&sim, &output)
+                .with_context(|| format!("writing {}", output.display()))?;
+            let wall = started.elapsed().as_secs_f64();
+            println!(
+                "wrote {}: {} s of {} (subject {}, hand scale {:.3}), {} glove reports, {} stereo frames, mean occlusion {:.2}; {:.1} s wall ({:.1} frames/s)",
+                output.display(),
+                duration,
+                sim.activity.name,
+                sim.subject.id,
+                sim.model.hand_scale,
+                summary.glove_reports,
+                summary.frames,
+                summary.mean_occlusion_ratio,
+                wall,
+                summary.frames as f64 / wall
+            );
+        }
+        Command::Inspect { recording, json } => {
+            let rec = Recording::open(&recording)?;
+            let report = avi_ht::inspect::inspect(&rec)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{report}");
+            }
+        }
+    }
+    Ok(())
+}

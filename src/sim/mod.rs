@@ -8,3 +8,7 @@ pub mod subject;
 pub mod capture;
 pub mod hand_geometry;
 pub mod raytrace;
+pub mod clock;
+pub mod imu;
+pub mod session;
+pub mod export;

@@ -1,0 +1,98 @@
+//! Writes a recording. Messages must be written in non-decreasing log time per channel.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+
+use super::topics;
+use super::{CalibrationMessage, GroundTruthMessage, ImageHeader, schemas};
+use super::reader::RecordingError;
+
+pub struct RecordingWriter {
+    writer: mcap::Writer<BufWriter<File>>,
+    glove_hid: u16,
+    glove_info: u16,
+    cameras: Vec<u16>,
+    calibration: u16,
+    ground_truth: u16,
+    sequence: BTreeMap<u16, u32>,
+}
+
+fn mcap_err(path: &Path) -> impl Fn(mcap::McapError) -> RecordingError + '_ {
+    move |source| RecordingError::Mcap { path: path.display().to_string(), source }
+}
+
+impl RecordingWriter {
+    /// Creates the file and declares every channel; `camera_names` in rig order.
+    pub fn create(path: &Path, camera_names: &[String]) -> Result<Self, RecordingError> {
+        let file = File::create(path).map_err(|source| RecordingError::Io { path: path.display().to_string(), source })?;
+        let err = mcap_err(path);
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_level(1)
+            .chunk_size(Some(4 << 20))
+            .profile("avi-ht")
+            .create(BufWriter::new(file))
+            .map_err(&err)?;
+        let none = BTreeMap::new();
+        let glove_hid = writer.add_channel(0, topics::GLOVE_HID, topics::GLOVE_HID_ENCODING, &none).map_err(&err)?;
+        let glove_info = writer.add_channel(0, topics::GLOVE_INFO, topics::GLOVE_INFO_ENCODING, &none).map_err(&err)?;
+        let mut cameras = Vec::new();
+        for (i, name) in camera_names.iter().enumerate() {
+            let meta = BTreeMap::from([("camera_index".to_string(), i.to_string())]);
+            cameras.push(writer.add_channel(0, &topics::camera_image(name), topics::CAMERA_IMAGE_ENCODING, &meta).map_err(&err)?);
+        }
+        let calib_schema = writer.add_schema("avi_ht.Calibration", topics::JSON_SCHEMA, schemas::CALIBRATION.as_bytes()).map_err(&err)?;
+        let calibration = writer.add_channel(calib_schema, topics::CALIBRATION, topics::JSON, &none).map_err(&err)?;
+        let gt_schema = writer.add_schema("avi_ht.GroundTruth", topics::JSON_SCHEMA, schemas::GROUND_TRUTH.as_bytes()).map_err(&err)?;
+        let ground_truth = writer.add_channel(gt_schema, topics::GROUND_TRUTH, topics::JSON, &none).map_err(&err)?;
+        Ok(RecordingWriter { writer, glove_hid, glove_info, cameras, calibration, ground_truth, sequence: BTreeMap::new() })
+    }
+
+    fn write(&mut self, channel_id: u16, log_time: u64, publish_time: u64, data: &[u8]) -> Result<(), RecordingError> {
+        let seq = self.sequence.entry(channel_id).or_insert(0);
+        let header = mcap::records::MessageHeader { channel_id, sequence: *seq, log_time, publish_time };
+        *seq += 1;
+        self.writer
+            .write_to_known_channel(&header, data)
+            .map_err(|source| RecordingError::Mcap { path: "recording".into(), source })
+    }
+
+    pub fn metadata(&mut self, entries: BTreeMap<String, String>) -> Result<(), RecordingError> {
+        self.writer
+            .write_metadata(&mcap::records::Metadata { name: topics::SESSION_METADATA.to_string(), metadata: entries })
+            .map_err(|source| RecordingError::Mcap { path: "recording".into(), source })
+    }
+
+    /// A glove input report, logged at its host receive time.
+    pub fn glove_report(&mut self, host_receive_ns: u64, bytes: &[u8]) -> Result<(), RecordingError> {
+        self.write(self.glove_hid, host_receive_ns, host_receive_ns, bytes)
+    }
+
+    pub fn glove_info(&mut self, host_ns: u64, bytes: &[u8]) -> Result<(), RecordingError> {
+        self.write(self.glove_info, host_ns, host_ns, bytes)
+    }
+
+    /// A camera frame, logged at its arrival; publish time is the exposure timestamp.
+    pub fn image(&mut self, camera: usize, arrival_ns: u64, header: &ImageHeader, pixels: &[u8]) -> Result<(), RecordingError> {
+        let channel = *self.cameras.get(camera).ok_or(RecordingError::NoSuchCamera(camera))?;
+        self.write(channel, arrival_ns, header.exposure_mid_ns, &header.encode(pixels))
+    }
+
+    pub fn calibration(&mut self, host_ns: u64, message: &CalibrationMessage) -> Result<(), RecordingError> {
+        let json = serde_json::to_vec(message).map_err(RecordingError::Json)?;
+        self.write(self.calibration, host_ns, host_ns, &json)
+    }
+
+    /// Ground truth, logged at the frame's exposure time.
+    pub fn ground_truth(&mut self, message: &GroundTruthMessage) -> Result<(), RecordingError> {
+        let json = serde_json::to_vec(message).map_err(RecordingError::Json)?;
+        self.write(self.ground_truth, message.exposure_mid_ns, message.exposure_mid_ns, &json)
+    }
+
+    pub fn finish(mut self) -> Result<(), RecordingError> {
+        self.writer.finish().map_err(|source| RecordingError::Mcap { path: "recording".into(), source })?;
+        Ok(())
+    }
+}
