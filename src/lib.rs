@@ -13,3 +13,8 @@ pub mod sim;
 pub mod viz;
 pub mod recording;
 pub mod inspect;
+pub mod features;
+pub mod timing;
+pub mod crop;
+pub mod npz;
+pub mod dataset;

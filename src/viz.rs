@@ -108,3 +108,127 @@ pub fn draw_skeleton(pic: &mut Rgb, pixels: &[Option<DVec2>; NUM_LANDMARKS], vis
         }
     }
 }
+
+/// `avi-ht render`: frames of a recording with the ground-truth skeleton, and a contact sheet
+/// of the perspective crops that the tracker would feed its network.
+pub mod recording_pictures {
+    use std::collections::BTreeMap;
+    use std::path::{Path, PathBuf};
+
+    use glam::{DAffine3, DVec2, DVec3};
+
+    use super::{Rgb, draw_skeleton};
+    use crate::crop::{CROP_PIXELS, CROP_SIZE, CropCamera, hand_points};
+    use crate::recording::{CalibrationMessage, GroundTruthMessage, ImageHeader, Recording, topics};
+    use crate::sim::raytrace::Visibility;
+
+    #[derive(Debug, thiserror::Error)]
+    pub enum RenderError {
+        #[error(transparent)]
+        Recording(#[from] crate::recording::RecordingError),
+        #[error(transparent)]
+        Picture(#[from] super::PictureError),
+        #[error("{0}")]
+        Content(String),
+    }
+
+    fn visibility(code: u8) -> Visibility {
+        match code {
+            0 => Visibility::Visible,
+            2 => Visibility::OccludedByObject,
+            3 => Visibility::OccludedByHand,
+            _ => Visibility::OutOfView,
+        }
+    }
+
+    /// Writes `frame_NNNNN.png` for each wanted frame and `crops.png`; returns the paths.
+    /// With no frames given, picks six evenly spaced ones.
+    pub fn render(recording: &Recording, out_dir: &Path, wanted: &[u32]) -> Result<Vec<PathBuf>, RenderError> {
+        let mut calibration: Option<CalibrationMessage> = None;
+        let mut truths: BTreeMap<u32, GroundTruthMessage> = BTreeMap::new();
+        let mut images: BTreeMap<(u32, String), (ImageHeader, Vec<u8>)> = BTreeMap::new();
+        let mut total_frames = 0u32;
+        for m in recording.messages()? {
+            let m = m.map_err(|e| RenderError::Content(format!("bad message: {e}")))?;
+            if m.channel.topic == topics::GROUND_TRUTH {
+                total_frames += 1;
+            }
+        }
+        let chosen: Vec<u32> = if wanted.is_empty() {
+            (0..6).map(|k| (total_frames.saturating_sub(1)) * (2 * k + 1) / 12).collect()
+        } else {
+            wanted.to_vec()
+        };
+        for m in recording.messages()? {
+            let m = m.map_err(|e| RenderError::Content(format!("bad message: {e}")))?;
+            if m.channel.topic == topics::CALIBRATION {
+                calibration = Some(serde_json::from_slice(&m.data).map_err(|e| RenderError::Content(format!("bad calibration: {e}")))?);
+            } else if m.channel.topic == topics::GROUND_TRUTH {
+                let gt: GroundTruthMessage = serde_json::from_slice(&m.data).map_err(|e| RenderError::Content(format!("bad ground truth: {e}")))?;
+                if chosen.contains(&gt.frame_index) {
+                    truths.insert(gt.frame_index, gt);
+                }
+            } else if m.channel.message_encoding == topics::CAMERA_IMAGE_ENCODING {
+                if let Ok((h, pixels)) = ImageHeader::decode(&m.data) {
+                    if chosen.contains(&h.sequence) {
+                        images.insert((h.sequence, m.channel.topic.clone()), (h, pixels.to_vec()));
+                    }
+                }
+            }
+        }
+        let calibration = calibration.ok_or_else(|| RenderError::Content("recording has no /calibration message".into()))?;
+        let cameras = &calibration.camera_rig.cameras;
+        std::fs::create_dir_all(out_dir).map_err(|source| super::PictureError::Io { path: out_dir.display().to_string(), source })?;
+        let mut written = Vec::new();
+        let scale = 2;
+        let mut sheet = Rgb { width: CROP_SIZE * scale * 2 * 3, height: CROP_SIZE * scale * chosen.len().div_ceil(3), data: vec![] };
+        sheet.data = vec![0; sheet.width * sheet.height * 3];
+        for (slot, frame) in chosen.iter().enumerate() {
+            let Some(gt) = truths.get(frame) else { continue };
+            let mut pic = Rgb { width: cameras.iter().map(|c| c.width as usize).sum(), height: cameras.iter().map(|c| c.height as usize).max().unwrap_or(0), data: vec![] };
+            pic.data = vec![0; pic.width * pic.height * 3];
+            let rig_from_wrist = DAffine3::from(gt.rig_from_wrist);
+            let points_in_rig = hand_points(&calibration.hand_model, &gt.joint_angles_rad, rig_from_wrist, calibration.hand_side);
+            let mut x = 0;
+            for (c, camera) in cameras.iter().enumerate() {
+                let Some((header, pixels)) = images.get(&(*frame, topics::camera_image(&camera.name))) else { continue };
+                let mut view = Rgb::from_gray(header.width as usize, header.height as usize, pixels);
+                if let Some(truth) = gt.cameras.get(c) {
+                    let px: [Option<DVec2>; 21] = std::array::from_fn(|l| camera.project(DVec3::from_array(truth.landmarks_camera_mm[l])));
+                    let vis = truth.visibility.map(visibility);
+                    draw_skeleton(&mut view, &px, &vis);
+                    // Crop from the ground-truth pose, with the skeleton drawn in crop pixels.
+                    let camera_from_rig = camera.rig_from_camera().inverse();
+                    let points = points_in_rig.map(|p| camera_from_rig.transform_point3(p));
+                    if let Some(plan) = CropCamera::plan(camera, &points, calibration.hand_side) {
+                        let mut crop = [0f32; CROP_PIXELS];
+                        plan.sample(camera, pixels, &mut crop);
+                        let gray: Vec<u8> = crop.iter().map(|v| (v * 255.0) as u8).collect();
+                        let mut big = Rgb { width: CROP_SIZE * scale, height: CROP_SIZE * scale, data: vec![] };
+                        big.data = (0..CROP_SIZE * scale * CROP_SIZE * scale)
+                            .flat_map(|i| {
+                                let g = gray[(i / (CROP_SIZE * scale) / scale) * CROP_SIZE + (i % (CROP_SIZE * scale)) / scale];
+                                [g, g, g]
+                            })
+                            .collect();
+                        let cpx: [Option<DVec2>; 21] = std::array::from_fn(|l| {
+                            plan.project(DVec3::from_array(truth.landmarks_camera_mm[l])).map(|p| (p + DVec2::splat(0.5)) * scale as f64 - DVec2::splat(0.5))
+                        });
+                        draw_skeleton(&mut big, &cpx, &vis);
+                        let (col, row) = (slot % 3, slot / 3);
+                        sheet.blit(&big, (col * 2 + c) * CROP_SIZE * scale, row * CROP_SIZE * scale);
+                    }
+                }
+                pic.blit(&view, x, 0);
+                x += view.width;
+            }
+            let path = out_dir.join(format!("frame_{frame:05}.png"));
+            pic.write_png(&path)?;
+            written.push(path);
+        }
+        let path = out_dir.join("crops.png");
+        sheet.write_png(&path)?;
+        written.push(path);
+        Ok(written)
+    }
+}

@@ -88,6 +88,11 @@ fn in_order_stream_round_trips_across_sequence_and_clock_wrap() {
     }
     let st = r.stats();
     assert_eq!((st.samples, st.gap_events, st.duplicates, st.corrupt, st.incomplete), (10, 0, 0, 0, 0));
+    // feed() stamps report i at i*1000 ns: a sample's first and last reports are 2000 ns apart.
+    for (i, o) in out.iter().enumerate() {
+        assert_eq!(o.first_receive_ns, 3000 * i as u64);
+        assert_eq!(o.host_receive_ns, 3000 * i as u64 + 2000);
+    }
 }
 
 #[test]

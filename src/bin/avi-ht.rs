@@ -63,6 +63,39 @@ enum Command {
         #[arg(long)]
         list: bool,
     },
+    /// Draw frames of a recording with the ground-truth skeleton, and a contact sheet of crops.
+    Render {
+        recording: PathBuf,
+        /// Frame indices to draw (default: six evenly spaced).
+        #[arg(long = "frame")]
+        frames: Vec<u32>,
+        #[arg(short, long, default_value = "render")]
+        output: PathBuf,
+    },
+    /// Generate training shards (.npz) with crops, IMU windows and ground truth.
+    Dataset {
+        #[arg(short, long, default_value = "out/dataset")]
+        output: PathBuf,
+        #[arg(long, default_value_t = 6)]
+        subjects: u32,
+        /// Subjects held out for validation (comma separated).
+        #[arg(long, value_delimiter = ',', default_value = "4")]
+        val_subjects: Vec<u32>,
+        /// Subjects held out for testing (comma separated).
+        #[arg(long, value_delimiter = ',', default_value = "5")]
+        test_subjects: Vec<u32>,
+        #[arg(long, default_value_t = 1)]
+        sessions: u32,
+        /// Seconds per session.
+        #[arg(long, default_value_t = 30.0)]
+        seconds: f64,
+        /// Keep every Nth camera frame (6: 10 Hz of the 60 Hz stream).
+        #[arg(long, default_value_t = 6)]
+        stride: u32,
+        /// Only these activities (names or indices, comma separated).
+        #[arg(long, value_delimiter = ',')]
+        activities: Vec<String>,
+    },
     /// Print a recording's channels, rates, gaps and duration.
     Inspect {
         recording: PathBuf,
@@ -152,6 +185,47 @@ fn main() -> Result<()> {
                 summary.mean_occlusion_ratio,
                 wall,
                 summary.frames as f64 / wall
+            );
+        }
+        Command::Render { recording, frames, output } => {
+            let rec = Recording::open(&recording)?;
+            for path in avi_ht::viz::recording_pictures::render(&rec, &output, &frames)? {
+                println!("wrote {}", path.display());
+            }
+        }
+        Command::Dataset { output, subjects, val_subjects, test_subjects, sessions, seconds, stride, activities } => {
+            let config = avi_ht::dataset::DatasetConfig {
+                subjects,
+                val_subjects,
+                test_subjects,
+                sessions_per_activity: sessions,
+                seconds_per_session: seconds,
+                frame_stride: stride,
+                activities: activities.iter().map(|a| parse_activity(a)).collect::<Result<_>>()?,
+            };
+            let rig = load_rig(None)?;
+            let glove = load_glove(None)?;
+            let started = Instant::now();
+            let manifest = avi_ht::dataset::generate(&config, &rig, &glove, &output, |s| {
+                println!(
+                    "{:>7.1} s  {:<5} {:<40} {:>4} frames  occlusion {:.2}  (no IMU window {}, views without crop {})",
+                    started.elapsed().as_secs_f64(),
+                    format!("{:?}", s.split).to_lowercase(),
+                    s.file,
+                    s.frames,
+                    s.mean_occlusion_ratio,
+                    s.frames_without_imu_window,
+                    s.views_without_crop
+                );
+            })?;
+            println!(
+                "wrote {} shards, {} frames, {:.1} MB to {} in {:.1} s ({:.1} frames/s)",
+                manifest.shards.len(),
+                manifest.frames,
+                manifest.bytes as f64 / 1e6,
+                output.display(),
+                manifest.wall_s,
+                manifest.frames_per_s
             );
         }
         Command::Inspect { recording, json } => {

@@ -19,6 +19,9 @@ pub struct GloveSample {
     pub device_time_us_unwrapped: u64,
     /// Host CLOCK_MONOTONIC time at which the last report of the sample was received.
     pub host_receive_ns: u64,
+    /// Host time at which the first report of the sample was received (least delayed, so the
+    /// better observation for clock mapping).
+    pub first_receive_ns: u64,
 }
 
 /// Counters of everything that went wrong (and right) in a report stream.
@@ -49,6 +52,7 @@ struct Pending {
     fault_mask: u16,
     accel_saturation_mask: u16,
     gyro_saturation_mask: u16,
+    first_receive_ns: u64,
     last_receive_ns: u64,
 }
 
@@ -113,6 +117,7 @@ impl Reassembler {
         merge(p, &part);
         p.parts_present |= bit;
         p.last_receive_ns = p.last_receive_ns.max(host_receive_ns);
+        p.first_receive_ns = if p.parts_present == bit { host_receive_ns } else { p.first_receive_ns.min(host_receive_ns) };
         if p.parts_present.count_ones() as usize == PARTS_PER_SAMPLE {
             let done = *p;
             self.pending[slot] = None;
@@ -146,6 +151,7 @@ impl Reassembler {
             fault_mask: 0,
             accel_saturation_mask: 0,
             gyro_saturation_mask: 0,
+            first_receive_ns: 0,
             last_receive_ns: 0,
         });
         Some(free)
@@ -189,6 +195,7 @@ impl Reassembler {
             sequence_unwrapped,
             device_time_us_unwrapped,
             host_receive_ns: done.last_receive_ns,
+            first_receive_ns: done.first_receive_ns,
         }
     }
 }
