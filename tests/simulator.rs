@@ -1,0 +1,196 @@
+//! The simulated rig: IMU physics through the real byte path, clocks, faults, determinism,
+//! activities and occlusion.
+
+use avi_ht::camera::CameraRig;
+use avi_ht::features::{ImuScales, ImuStream};
+use avi_ht::glove::GloveCalibration;
+use avi_ht::hand::default_left_hand;
+use avi_ht::sim::activities::{activities, activity_names};
+use avi_ht::sim::imu::true_imu;
+use avi_ht::sim::session::{SessionConfig, SimSession};
+use avi_ht_drivers::glove::Reassembler;
+
+fn session(activity: usize, seconds: f64) -> SimSession {
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    SimSession::new(SessionConfig::new(activity, 1, 0, seconds), &CameraRig::default_rig(), &glove).unwrap()
+}
+
+#[test]
+fn there_are_at_least_17_named_activities_each_with_an_object() {
+    let all = activities();
+    assert!(all.len() >= 17);
+    let mut names = activity_names();
+    names.sort();
+    names.dedup();
+    assert_eq!(names.len(), all.len(), "names are unique");
+    assert!(all.iter().all(|a| a.held.is_some() || !a.fixtures.is_empty()));
+}
+
+#[test]
+fn glove_bytes_decode_to_the_true_motion_within_the_error_model() {
+    // Sim -> HID reports -> real parser -> physical units, compared with the true kinematics.
+    let s = session(0, 4.0);
+    let (reports, imu) = s.glove_reports();
+    let scales = ImuScales::new(&s.device_info(), &s.glove);
+    let mut reassembler = Reassembler::new();
+    let period_us = 5000;
+    let mut checked = 0;
+    let (mut accel_err_sum, mut gyro_err_sum) = (0.0, 0.0);
+    let biases = imu.gyro_biases();
+    for r in &reports {
+        let Some(sample) = reassembler.push(&r.bytes, r.host_receive_ns) else { continue };
+        let k = sample.sample.sequence as u64;
+        let t = s.clock.sample_time(k, period_us);
+        let truth = true_imu(&s.motion, &s.glove, t);
+        let measured = scales.convert(&sample, 0);
+        for i in 0..12 {
+            let a_err = (measured.accel[i].as_dvec3() - truth[i].specific_force).length();
+            // Turn-on biases drift slowly, so compare against the initial bias.
+            let g_err = (measured.gyro[i].as_dvec3() - biases[i] - truth[i].angular_rate).length();
+            assert!(a_err < 1.5 + 0.08 * truth[i].specific_force.length(), "accel error {a_err} at t={t}");
+            // Misalignment (1.5 deg per axis) and scale error (0.5%) grow with the rate.
+            assert!(g_err < 0.08 + 0.08 * truth[i].angular_rate.length(), "gyro error {g_err} at t={t}");
+            accel_err_sum += a_err;
+            gyro_err_sum += g_err;
+            checked += 1;
+        }
+    }
+    assert!(checked > 12 * 700, "checked {checked}");
+    assert!(accel_err_sum / (checked as f64) < 0.6);
+    assert!(gyro_err_sum / (checked as f64) < 0.05);
+    assert_eq!(reassembler.stats().corrupt, 0);
+}
+
+#[test]
+fn a_still_sensor_reads_gravity_and_fast_motion_reads_more() {
+    let writing = session(5, 6.0);
+    let hammering = session(9, 6.0);
+    let mut max_force: f64 = 0.0;
+    let mut near_g = 0;
+    let n = 600;
+    for k in 0..n {
+        let t = 0.01 * k as f64;
+        let f = true_imu(&writing.motion, &writing.glove, t)[0].specific_force.length();
+        max_force = max_force.max(true_imu(&hammering.motion, &hammering.glove, t)[5].specific_force.length());
+        if (f - 9.80665).abs() < 1.5 {
+            near_g += 1;
+        }
+    }
+    // Writing, the hand back mostly reads about 1 g; a fingertip swinging a hammer reads well above it.
+    assert!(near_g > n * 6 / 10, "{near_g} of {n} near 1 g");
+    assert!(max_force > 15.0, "max specific force {max_force}");
+}
+
+#[test]
+fn reports_arrive_in_order_with_realistic_latency_and_rate() {
+    let s = session(3, 10.0);
+    let (reports, _) = s.glove_reports();
+    assert!(reports.windows(2).all(|w| w[1].host_receive_ns > w[0].host_receive_ns));
+    let span_s = (reports.last().unwrap().host_receive_ns - reports[0].host_receive_ns) as f64 * 1e-9;
+    let rate = reports.len() as f64 / span_s;
+    assert!((590.0..610.0).contains(&rate), "report rate {rate}");
+    // The clock mapper recovers sample instants to well under a sample period.
+    let mut stream = ImuStream::new(ImuScales::new(&s.device_info(), &s.glove), avi_ht::dataset::SIM_GLOVE_FIXED_LATENCY_NS);
+    let mut errors = Vec::new();
+    for r in &reports {
+        if let Some(sample) = stream.push_report(&r.bytes, r.host_receive_ns) {
+            let truth = s.clock.host_ns(s.clock.sample_time(sample.sequence - reports_first_sequence(&reports), 5000));
+            if sample.host_time_ns > 0 && s.clock.sample_time(0, 5000) + 2.0 < (sample.host_time_ns - s.clock.host_start_ns) as f64 * 1e-9 {
+                errors.push((sample.host_time_ns as f64 - truth as f64) * 1e-3);
+            }
+        }
+    }
+    errors.sort_by(f64::total_cmp);
+    let q = |p: usize| errors[errors.len() * p / 100];
+    // The USB frame phase is an unobservable constant (< 1 ms); the jitter on top is filtered out.
+    assert!(q(50).abs() < 1500.0, "clock mapping median error {} us", q(50));
+    assert!(q(95) - q(5) < 300.0, "clock mapping spread {} us", q(95) - q(5));
+}
+
+fn reports_first_sequence(reports: &[avi_ht::sim::session::TimedReport]) -> u64 {
+    u16::from_le_bytes([reports[0].bytes[2], reports[0].bytes[3]]) as u64
+}
+
+#[test]
+fn a_dropped_sensor_sets_its_fault_bit_only_during_the_dropout() {
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let mut config = SessionConfig::new(2, 0, 0, 3.0);
+    config.sensor_dropouts = vec![(5, 1.0, 2.0)];
+    config.clock.report_loss = 0.0;
+    let s = SimSession::new(config, &CameraRig::default_rig(), &glove).unwrap();
+    let (reports, _) = s.glove_reports();
+    let mut r = Reassembler::new();
+    let (mut faulted, mut healthy) = (0, 0);
+    for rep in &reports {
+        if let Some(sample) = r.push(&rep.bytes, rep.host_receive_ns) {
+            let t = s.clock.sample_time(sample.sequence_unwrapped - reports_first_sequence(&reports), 5000);
+            let bit = sample.sample.fault_mask & (1 << 5) != 0;
+            if (1.0..2.0).contains(&t) {
+                assert!(bit && sample.sample.sensors[5].accel == [0; 3], "t={t}");
+                faulted += 1;
+            } else {
+                assert!(!bit, "t={t}");
+                healthy += 1;
+            }
+            assert_eq!(sample.sample.fault_mask & !(1 << 5), 0);
+        }
+    }
+    assert!(faulted > 150 && healthy > 350);
+}
+
+#[test]
+fn sessions_are_deterministic_in_their_seed() {
+    let a = session(6, 2.0);
+    let b = session(6, 2.0);
+    let (ra, _) = a.glove_reports();
+    let (rb, _) = b.glove_reports();
+    assert_eq!(ra.len(), rb.len());
+    assert!(ra.iter().zip(&rb).all(|(x, y)| x.bytes == y.bytes && x.host_receive_ns == y.host_receive_ns));
+    let t = a.frame_timings()[30];
+    assert_eq!(a.render_frame(&t).images, b.render_frame(&t).images);
+    let mut other = SessionConfig::new(6, 1, 0, 2.0);
+    other.seed ^= 1;
+    let c = SimSession::new(other, &CameraRig::default_rig(), &a.glove).unwrap();
+    assert_ne!(c.glove_reports().0[0].bytes, ra[0].bytes);
+}
+
+#[test]
+fn grasping_occludes_fingers_and_rendering_shows_the_hand() {
+    // Across a cutting session the held knife hides landmarks in some frames and not others,
+    // and the hand's pixels are brighter than the dark room behind them.
+    let s = session(0, 12.0);
+    let timings = s.frame_timings();
+    let mut ratios = Vec::new();
+    let mut object_occlusions = 0;
+    for t in timings.iter().step_by(20) {
+        let f = s.render_frame(t);
+        ratios.push(f.truth.occlusion_ratio());
+        object_occlusions += f.truth.views.iter().flat_map(|v| v.visibility).filter(|v| *v as u8 == 2).count();
+        let cam = &s.cameras.rig.cameras[0];
+        let wrist = f.truth.views[0].landmarks_in_camera[20];
+        if let Some(px) = cam.project(wrist) {
+            if cam.in_image(px, 2.0) && f.truth.views[0].visibility[20] as u8 == 0 {
+                let v = f.images[0][px.y.round() as usize * cam.width as usize + px.x.round() as usize];
+                assert!(v > 25, "palm pixel {v} too dark");
+            }
+        }
+        assert_eq!(f.images[0][0], 0, "corners outside the fisheye circle are black");
+    }
+    let (lo, hi) = ratios.iter().fold((1.0f64, 0.0f64), |(l, h), r| (l.min(*r), h.max(*r)));
+    assert!(object_occlusions > 0, "the knife never hid a landmark");
+    assert!(hi - lo > 0.15, "occlusion does not vary: {lo}..{hi}");
+}
+
+#[test]
+fn bad_session_configs_are_refused_with_the_reason() {
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let rig = CameraRig::default_rig();
+    let err = SimSession::new(SessionConfig::new(99, 0, 0, 1.0), &rig, &glove).err().unwrap().to_string();
+    assert!(err.contains("99"), "{err}");
+    let err = SimSession::new(SessionConfig::new(0, 0, 0, -1.0), &rig, &glove).err().unwrap().to_string();
+    assert!(err.contains("duration"), "{err}");
+    let mut c = SessionConfig::new(0, 0, 0, 1.0);
+    c.sensor_dropouts = vec![(12, 0.0, 1.0)];
+    let err = SimSession::new(c, &rig, &glove).err().unwrap().to_string();
+    assert!(err.contains("sensor 12"), "{err}");
+}
