@@ -21,7 +21,7 @@ pub struct OrientationFilter {
 
 impl Default for OrientationFilter {
     fn default() -> Self {
-        OrientationFilter { q: Quat::IDENTITY, bias: Vec3::ZERO, initialised: false, rest_s: 0.0, kp: 1.5, ki: 0.02 }
+        OrientationFilter { q: Quat::IDENTITY, bias: Vec3::ZERO, initialised: false, rest_s: 0.0, kp: 1.0, ki: 0.01 }
     }
 }
 
@@ -30,7 +30,7 @@ const REST_GYRO_RADPS: f32 = 0.06;
 const REST_ACCEL_MPS2: f32 = 0.25;
 const REST_TIME_S: f32 = 0.4;
 /// The accelerometer only corrects tilt when |accel| is near g (no strong linear acceleration).
-const CORRECTION_WINDOW_MPS2: f32 = 2.0;
+const CORRECTION_WINDOW_MPS2: f32 = 1.0;
 
 impl OrientationFilter {
     pub fn reset(&mut self) {
@@ -78,7 +78,9 @@ impl OrientationFilter {
             let up_measured = accel / norm;
             let up_estimated = self.q.inverse() * Vec3::Z;
             let error = up_measured.cross(up_estimated);
-            omega += error * self.kp;
+            // Trust the accelerometer less the further |a| is from g (linear acceleration).
+            let trust = 1.0 - (norm - STANDARD_GRAVITY).abs() / CORRECTION_WINDOW_MPS2;
+            omega += error * (self.kp * trust);
             if !self.at_rest() {
                 self.bias -= error * self.ki * dt;
             }

@@ -91,11 +91,15 @@ pub struct Motion {
     subject: Subject,
 }
 
-/// Mirror a world direction or offset for a left-handed performance of a right-hand activity.
-fn world_mirror(side: HandSide, v: DVec3) -> DVec3 {
+/// Activities are scripted for the right hand. A left-handed session is the exact mirror
+/// image (x -> -x in the world) of the right-handed one: poses are conjugated by the world
+/// mirror, and the hand's own mirror keeps wrist frames proper rotations.
+const WORLD_MIRROR: DMat3 = DMat3::from_cols(DVec3::NEG_X, DVec3::Y, DVec3::Z);
+
+fn mirror_pose(side: HandSide, world_from_x: DAffine3, x_mirror: DMat3) -> DAffine3 {
     match side {
-        HandSide::Right => v,
-        HandSide::Left => DVec3::new(-v.x, v.y, v.z),
+        HandSide::Right => world_from_x,
+        HandSide::Left => DAffine3::from_mat3(WORLD_MIRROR) * world_from_x * DAffine3::from_mat3(x_mirror),
     }
 }
 
@@ -189,16 +193,18 @@ impl Motion {
         let open = angles_from([0.1, 0.45, 0.05, 0.05], [[0.1, 0.1, 0.15, 0.1], [0.0, 0.1, 0.15, 0.1], [-0.08, 0.1, 0.15, 0.1], [-0.15, 0.1, 0.15, 0.1]]);
         let wrist_from_held = activity.held.as_ref().map(|(_, seat)| seat_pose(model, *seat, &grasp));
 
-        let rotation = wrist_rotation(world_mirror(side, activity.fingers_dir), world_mirror(side, activity.thumb_dir), side);
-        let grasp_point = subject.work_point(side);
+        // Everything below is the right-handed performance; `side` mirrors it at the end.
+        let right = HandSide::Right;
+        let rotation = wrist_rotation(activity.fingers_dir, activity.thumb_dir, right);
+        let grasp_point = subject.work_point;
         // The grasped point (object centre, or palm centre) lands on the work point.
         let held_point = wrist_from_held.map(|p| p.translation).unwrap_or(DVec3::new(55.0, -14.0, 0.0) * model.hand_scale);
-        let held_point = side.mirror() * held_point;
+        let held_point = right.mirror() * held_point;
         let world_from_wrist_grasp = DAffine3::from_mat3_translation(rotation, grasp_point - rotation * held_point);
-        let rest_rotation = wrist_rotation(world_mirror(side, DVec3::new(-0.5, -0.6, -1.0)), world_mirror(side, DVec3::new(-1.0, 0.6, 0.0)), side);
+        let rest_rotation = wrist_rotation(DVec3::new(-0.5, -0.6, -1.0), DVec3::new(-1.0, 0.6, 0.0), right);
         let world_from_wrist_rest = DAffine3::from_mat3_translation(
             rest_rotation,
-            grasp_point + world_mirror(side, DVec3::new(70.0, -120.0, 190.0)),
+            grasp_point + DVec3::new(70.0, -120.0, 190.0),
         );
 
         let mut noise_rng = rng.fork("noise");
@@ -246,7 +252,8 @@ impl Motion {
             .fixtures
             .iter()
             .map(|(offset, rotation, object)| {
-                (DAffine3::from_rotation_translation(*rotation, self.grasp_point + world_mirror(self.side, *offset)), object)
+                let pose = DAffine3::from_rotation_translation(*rotation, self.grasp_point + *offset);
+                (mirror_pose(self.side, pose, WORLD_MIRROR), object)
             })
             .collect()
     }
@@ -263,12 +270,13 @@ impl Motion {
     }
 
     fn held_in_world(&self, world_from_wrist: DAffine3) -> Option<DAffine3> {
-        let mirror = DAffine3::from_mat3(self.side.mirror());
+        // Right-handed: the canonical seat is mirrored into the right hand.
+        let mirror = DAffine3::from_mat3(HandSide::Right.mirror());
         self.wrist_from_held.map(|x| world_from_wrist * mirror * x * mirror)
     }
 
-    /// world_from_wrist at time t.
-    pub fn wrist_at(&self, t: f64) -> DAffine3 {
+    /// world_from_wrist of the right-handed performance at time t.
+    fn right_handed_wrist_at(&self, t: f64) -> DAffine3 {
         let cycle = self.cycle_at(t);
         let u = t - cycle.start;
         let end = cycle.duration;
@@ -290,12 +298,12 @@ impl Motion {
             Pivot::Wrist => grasp_pose.translation,
         };
         let spin = DMat3::from_axis_angle(
-            world_mirror(self.side, m.rotation_axis).normalize(),
-            a * m.rotation_amplitude * (w * tau + TAU * cycle.phase).sin() * if self.side == HandSide::Left { -1.0 } else { 1.0 },
+            m.rotation_axis.normalize(),
+            a * m.rotation_amplitude * (w * tau + TAU * cycle.phase).sin(),
         );
         position = pivot + spin * (position - pivot);
         rotation = spin * rotation;
-        let ta = world_mirror(self.side, m.translation_amplitude);
+        let ta = m.translation_amplitude;
         position += a * DVec3::new(ta.x * (w * tau).sin(), ta.y * (2.0 * w * tau).sin(), ta.z * (w * tau).cos() - ta.z);
         position += DVec3::Y * m.lift_mm * envelope;
 
@@ -329,7 +337,7 @@ impl Motion {
             Phase::Retract
         };
 
-        let world_from_wrist = self.wrist_at(t);
+        let world_from_wrist = self.right_handed_wrist_at(t);
         let m = &self.activity.manipulation;
         let tau = u - 1.8;
         // Fingers: relaxed -> open pre-shape -> grasp, plus activity oscillation and coupled noise.
@@ -367,26 +375,25 @@ impl Motion {
         let world_from_held = if attached {
             self.held_in_world(world_from_wrist)
         } else if u < 1.5 {
-            self.held_in_world(self.wrist_at(cycle.start + 1.5))
+            self.held_in_world(self.right_handed_wrist_at(cycle.start + 1.5))
         } else {
-            self.held_in_world(self.wrist_at(cycle.start + end - 1.6))
+            self.held_in_world(self.right_handed_wrist_at(cycle.start + end - 1.6))
         };
 
-        MotionState { angles, world_from_wrist, world_from_rig: self.rig_pose(t), world_from_held, phase }
+        MotionState {
+            angles,
+            world_from_wrist: mirror_pose(self.side, world_from_wrist, HandSide::Right.mirror()),
+            world_from_rig: mirror_pose(self.side, self.rig_pose(t), WORLD_MIRROR),
+            world_from_held: world_from_held.map(|p| mirror_pose(self.side, p, WORLD_MIRROR)),
+            phase,
+        }
     }
 
     fn rig_pose(&self, t: f64) -> DAffine3 {
         let h = &self.head_noise;
         let position = self.subject.head_position + DVec3::new(h[0].at(t), h[1].at(t), h[2].at(t));
-        let rotation = DMat3::from_rotation_y(world_mirror_sign(self.side) * -0.12 + h[3].at(t))
+        let rotation = DMat3::from_rotation_y(-0.12 + h[3].at(t))
             * DMat3::from_rotation_x(-self.subject.head_pitch + h[4].at(t));
         DAffine3::from_mat3_translation(rotation, position)
-    }
-}
-
-fn world_mirror_sign(side: HandSide) -> f64 {
-    match side {
-        HandSide::Right => 1.0,
-        HandSide::Left => -1.0,
     }
 }

@@ -3,7 +3,6 @@
 use glam::DVec3;
 use serde::Serialize;
 
-use crate::hand::HandSide;
 use crate::rng::Rng;
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -19,8 +18,8 @@ pub struct Subject {
     pub head_position: DVec3,
     /// How far the head is pitched down, radians.
     pub head_pitch: f64,
-    /// Where a right hand grasps, relative to the world origin, mm.
-    work_point_right: DVec3,
+    /// Where a right hand grasps, mm (left-handed sessions are the mirror image).
+    pub work_point: DVec3,
 }
 
 impl Subject {
@@ -37,15 +36,7 @@ impl Subject {
             speed: rng.range(0.85, 1.2),
             head_position: head,
             head_pitch: rng.range(0.30, 0.45),
-            work_point_right: head + DVec3::new(rng.range(40.0, 100.0), rng.range(-300.0, -250.0), -rng.range(270.0, 330.0) * reach),
-        }
-    }
-
-    pub fn work_point(&self, side: HandSide) -> DVec3 {
-        let p = self.work_point_right;
-        match side {
-            HandSide::Right => p,
-            HandSide::Left => DVec3::new(-p.x, p.y, p.z),
+            work_point: head + DVec3::new(rng.range(40.0, 100.0), rng.range(-300.0, -250.0), -rng.range(270.0, 330.0) * reach),
         }
     }
 }
