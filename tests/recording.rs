@@ -1,0 +1,135 @@
+//! Recordings written by the simulator read back channel by channel, agree with the
+//! contracts, and bad bytes get named errors.
+
+use std::path::PathBuf;
+
+use avi_ht::camera::CameraRig;
+use avi_ht::glove::GloveCalibration;
+use avi_ht::hand::default_left_hand;
+use avi_ht::recording::{CalibrationMessage, GroundTruthMessage, ImageError, ImageHeader, Recording, topics};
+use avi_ht::sim::export::write_recording;
+use avi_ht::sim::session::{SessionConfig, SimSession};
+use glam::{DAffine3, DVec3};
+
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("avi-ht-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn simulate(name: &str, tweak: impl FnOnce(&mut SessionConfig)) -> (PathBuf, SimSession) {
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let mut c = SessionConfig::new(12, 2, 1, 2.0);
+    tweak(&mut c);
+    let s = SimSession::new(c, &CameraRig::default_rig(), &glove).unwrap();
+    let path = temp(name);
+    write_recording(&s, &path).unwrap();
+    (path, s)
+}
+
+#[test]
+fn every_channel_reads_back_and_matches_its_contract() {
+    let (path, session) = simulate("all.mcap", |c| c.clock.report_loss = 0.0);
+    let rec = Recording::open(&path).unwrap();
+    let mut calibration: Option<CalibrationMessage> = None;
+    let mut truths = Vec::new();
+    let mut image_sequences = vec![Vec::new(); 2];
+    let mut hid = 0;
+    let mut last_log = 0;
+    for m in rec.messages().unwrap() {
+        let m = m.unwrap();
+        assert!(m.log_time >= last_log, "messages are in log-time order");
+        last_log = m.log_time;
+        match m.channel.topic.as_str() {
+            topics::GLOVE_HID => {
+                assert_eq!(m.channel.message_encoding, topics::GLOVE_HID_ENCODING);
+                assert_eq!(m.data.len(), 64);
+                hid += 1;
+            }
+            topics::CALIBRATION => calibration = Some(serde_json::from_slice(&m.data).unwrap()),
+            topics::GROUND_TRUTH => {
+                assert_eq!(m.channel.schema.as_ref().unwrap().encoding, "jsonschema");
+                let gt: GroundTruthMessage = serde_json::from_slice(&m.data).unwrap();
+                assert_eq!(m.log_time, gt.exposure_mid_ns);
+                truths.push(gt);
+            }
+            t if t.starts_with("/camera/") => {
+                let (h, pixels) = ImageHeader::decode(&m.data).unwrap();
+                assert_eq!((h.width, h.height, pixels.len()), (640, 512, 640 * 512));
+                assert_eq!(m.publish_time, h.exposure_mid_ns);
+                assert!(m.log_time > h.exposure_mid_ns, "frames arrive after their exposure");
+                let index: usize = m.channel.metadata["camera_index"].parse().unwrap();
+                image_sequences[index].push(h.sequence);
+            }
+            topics::GLOVE_INFO => {
+                let info = avi_ht_drivers::glove::DeviceInfo::decode(&m.data).unwrap();
+                assert_eq!(info, session.device_info());
+            }
+            other => panic!("undocumented channel {other}"),
+        }
+    }
+    assert_eq!(hid, session.glove_reports().0.len());
+    assert_eq!(truths.len(), 119);
+    assert_eq!(image_sequences[0], (0..119).collect::<Vec<u32>>());
+    assert_eq!(image_sequences[0], image_sequences[1]);
+    // The calibration's hand model and each frame's angles and wrist pose reproduce its landmarks.
+    let calibration = calibration.unwrap();
+    assert_eq!(calibration.camera_rig, CameraRig::default_rig());
+    for gt in truths.iter().step_by(10) {
+        let lm = calibration.hand_model.landmarks(&gt.joint_angles_rad, DAffine3::from(gt.world_from_wrist), calibration.hand_side);
+        for (a, b) in lm.iter().zip(&gt.landmarks_world_mm) {
+            assert!((*a - DVec3::from_array(*b)).length() < 1e-6);
+        }
+        // ...and the camera landmarks are the world ones seen from that camera.
+        let world_from_rig = DAffine3::from(gt.world_from_rig);
+        for (c, cam) in gt.cameras.iter().zip(&calibration.camera_rig.cameras) {
+            let camera_from_world = (world_from_rig * cam.rig_from_camera()).inverse();
+            let p = camera_from_world.transform_point3(DVec3::from_array(gt.landmarks_world_mm[0]));
+            assert!((p - DVec3::from_array(c.landmarks_camera_mm[0])).length() < 1e-6);
+        }
+    }
+    let meta = rec.session_metadata().unwrap();
+    assert_eq!(meta["activity"], "squeezing_ball");
+    assert_eq!(meta["subject"], "2");
+}
+
+#[test]
+fn inspect_reports_rates_and_finds_gaps() {
+    let (clean, _) = simulate("clean.mcap", |c| c.clock.report_loss = 0.0);
+    let report = avi_ht::inspect::inspect(&Recording::open(&clean).unwrap()).unwrap();
+    let glove = report.glove.as_ref().unwrap();
+    assert!((glove.sample_rate_hz - 200.0).abs() < 0.1, "{}", glove.sample_rate_hz);
+    assert_eq!((glove.gap_events, glove.corrupt, glove.truncated), (0, 0, 0));
+    for c in &report.cameras {
+        assert_eq!((c.frames, c.sequence_gaps), (119, 0));
+    }
+    let camera = report.channels.iter().find(|c| c.topic == "/camera/left/image").unwrap();
+    assert!((camera.rate_hz - 60.0).abs() < 0.5);
+    assert!((report.duration_s - 2.0).abs() < 0.05);
+    assert!(format!("{report}").contains("/glove/hid_report"));
+
+    let (lossy, _) = simulate("lossy.mcap", |c| c.clock.report_loss = 0.05);
+    let report = avi_ht::inspect::inspect(&Recording::open(&lossy).unwrap()).unwrap();
+    let glove = report.glove.unwrap();
+    assert!(glove.gap_events > 0 && glove.incomplete > 0, "{glove:?}");
+}
+
+#[test]
+fn bad_files_and_bad_image_bytes_get_named_errors() {
+    let path = temp("garbage.mcap");
+    std::fs::write(&path, b"this is not an mcap file at all").unwrap();
+    let err = avi_ht::inspect::inspect(&Recording::open(&path).unwrap()).err().unwrap().to_string();
+    assert!(err.contains("garbage.mcap") && err.contains("MCAP"), "{err}");
+    let missing = Recording::open(&temp("missing.mcap")).err().unwrap().to_string();
+    assert!(missing.contains("missing.mcap"), "{missing}");
+
+    let header = ImageHeader { width: 4, height: 2, stride: 4, sequence: 7, exposure_mid_ns: 1 << 40, exposure_us: 2000, gain_centi: 100, flags: 1 };
+    let bytes = header.encode(&[1, 2, 3, 4, 5, 6, 7, 8]);
+    let (back, pixels) = ImageHeader::decode(&bytes).unwrap();
+    assert_eq!((back, pixels), (header, &[1u8, 2, 3, 4, 5, 6, 7, 8][..]));
+    assert_eq!(ImageHeader::decode(&bytes[..10]), Err(ImageError::Short(10)));
+    assert!(matches!(ImageHeader::decode(&bytes[..bytes.len() - 1]), Err(ImageError::Size { .. })));
+    let mut magic = bytes.clone();
+    magic[0] = b'X';
+    assert_eq!(ImageHeader::decode(&magic), Err(ImageError::BadMagic));
+}
