@@ -1,0 +1,107 @@
+//! Training shards: the documented arrays with the documented shapes and sane contents.
+
+use std::collections::BTreeMap;
+use std::io::Read;
+
+use avi_ht::camera::CameraRig;
+use avi_ht::dataset::{DatasetConfig, Split, export_session, generate, split_of};
+use avi_ht::glove::GloveCalibration;
+use avi_ht::hand::default_left_hand;
+use avi_ht::sim::session::SessionConfig;
+
+/// Minimal .npy reader: (descr, shape, data bytes).
+fn read_npz(path: &std::path::Path) -> BTreeMap<String, (String, Vec<usize>, Vec<u8>)> {
+    let mut zip = zip::ZipArchive::new(std::fs::File::open(path).unwrap()).unwrap();
+    let mut out = BTreeMap::new();
+    for i in 0..zip.len() {
+        let mut f = zip.by_index(i).unwrap();
+        let name = f.name().trim_end_matches(".npy").to_string();
+        let mut bytes = Vec::new();
+        f.read_to_end(&mut bytes).unwrap();
+        assert_eq!(&bytes[..8], b"\x93NUMPY\x01\x00");
+        let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+        assert_eq!((10 + len) % 64, 0, "header is 64-byte aligned");
+        let header = std::str::from_utf8(&bytes[10..10 + len]).unwrap();
+        let descr = header.split("'descr': '").nth(1).unwrap().split('\'').next().unwrap().to_string();
+        let shape_text = header.split("'shape': (").nth(1).unwrap().split(')').next().unwrap();
+        let shape: Vec<usize> = shape_text.split(',').filter(|s| !s.trim().is_empty()).map(|s| s.trim().parse().unwrap()).collect();
+        out.insert(name, (descr, shape, bytes[10 + len..].to_vec()));
+    }
+    out
+}
+
+#[test]
+fn a_shard_holds_the_documented_arrays() {
+    let dir = std::env::temp_dir().join(format!("avi-ht-shard-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let summary = export_session(SessionConfig::new(14, 3, 0, 3.0), &CameraRig::default_rig(), &glove, 6, Split::Val, &dir).unwrap();
+    assert_eq!(summary.frames, 20); // frames 6, 12, ... after the 1-s warm-up, within 3 s
+    assert_eq!(summary.frames_without_imu_window, 0);
+    let arrays = read_npz(&dir.join(&summary.file));
+    let n = summary.frames;
+    let expect: [(&str, &str, Vec<usize>); 20] = [
+        ("crops", "|u1", vec![n, 2, 96, 96]),
+        ("crop_intrinsics", "<f4", vec![n, 2, 3]),
+        ("rig_from_crop", "<f4", vec![n, 2, 4, 4]),
+        ("crop_valid", "|u1", vec![n, 2]),
+        ("imu_window", "<f4", vec![n, 14, 23, 3]),
+        ("imu_valid", "|u1", vec![n, 12]),
+        ("joint_angles", "<f4", vec![n, 22]),
+        ("rig_from_wrist", "<f4", vec![n, 4, 4]),
+        ("landmarks_rig", "<f4", vec![n, 21, 3]),
+        ("landmarks_camera", "<f4", vec![n, 2, 21, 3]),
+        ("visibility", "|u1", vec![n, 2, 21]),
+        ("occlusion_ratio", "<f4", vec![n]),
+        ("world_from_rig", "<f4", vec![n, 4, 4]),
+        ("exposure_ns", "<u8", vec![n]),
+        ("frame_index", "<u4", vec![n]),
+        ("activity", "<u2", vec![n]),
+        ("subject", "<u2", vec![n]),
+        ("session", "<u2", vec![n]),
+        ("hand_side", "|u1", vec![n]),
+        ("hand_scale", "<f4", vec![n]),
+    ];
+    for (name, descr, shape) in &expect {
+        let (d, s, data) = arrays.get(*name).unwrap_or_else(|| panic!("missing {name}"));
+        assert_eq!((d.as_str(), s), (*descr, shape), "{name}");
+        let item = match &descr[1..] { "u1" => 1, "u2" => 2, "u4" | "f4" => 4, _ => 8 };
+        assert_eq!(data.len(), shape.iter().product::<usize>() * item, "{name} size");
+    }
+    assert_eq!(arrays.len(), 20, "no undocumented arrays");
+    // Crops are not blank, and the frame indices step by the stride.
+    let crops = &arrays["crops"].2;
+    let mean = crops.iter().map(|&v| v as f64).sum::<f64>() / crops.len() as f64;
+    assert!(mean > 15.0, "crops look empty: mean {mean}");
+    let frames: Vec<u32> = arrays["frame_index"].2.chunks(4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+    assert!(frames.windows(2).all(|w| w[1] - w[0] == 6));
+    // rig_from_wrist is a rigid transform with its translation in front of the headset (-z).
+    let m: Vec<f32> = arrays["rig_from_wrist"].2.chunks(4).take(16).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+    assert!(m[11] < -150.0 && m[15] == 1.0, "{m:?}");
+}
+
+#[test]
+fn splits_are_by_subject_and_the_manifest_lists_every_shard() {
+    assert_eq!(split_of(5, &[4], &[5]), Split::Test);
+    assert_eq!(split_of(4, &[4], &[5]), Split::Val);
+    assert_eq!(split_of(0, &[4], &[5]), Split::Train);
+    let dir = std::env::temp_dir().join(format!("avi-ht-dataset-{}", std::process::id()));
+    let config = DatasetConfig {
+        subjects: 2,
+        val_subjects: vec![],
+        test_subjects: vec![1],
+        sessions_per_activity: 1,
+        seconds_per_session: 1.6,
+        frame_stride: 12,
+        activities: vec![0, 7],
+    };
+    let mut seen = 0;
+    let manifest = generate(&config, &CameraRig::default_rig(), &GloveCalibration::default_for(&default_left_hand()), &dir, |_| seen += 1).unwrap();
+    assert_eq!((seen, manifest.shards.len()), (4, 4));
+    assert!(manifest.shards.iter().all(|s| (s.subject == 1) == (s.split == Split::Test)));
+    let text = std::fs::read_to_string(dir.join("manifest.json")).unwrap();
+    let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(json["format"], "avi-ht-shards/1");
+    assert_eq!(json["activities"][7], "drinking_from_cup");
+    assert_eq!(json["frames"].as_u64().unwrap() as usize, manifest.shards.iter().map(|s| s.frames).sum::<usize>());
+}
