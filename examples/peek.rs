@@ -17,18 +17,31 @@ fn main() {
         let t0 = std::time::Instant::now();
         let views = capture::capture(&cams, &motion, &glove, &st, &lm, &mut rng, &mut imgs);
         let dt = t0.elapsed();
-        let mut sheet = avi_ht::viz::Rgb { width: 1280, height: 512, data: vec![0; 1280*512*3] };
+        let mut sheet = avi_ht::viz::Rgb { width: 1280, height: 512, data: vec![0; 1280 * 512 * 3] };
         for c in 0..2 {
             let mut pic = avi_ht::viz::Rgb::from_gray(640, 512, &imgs[c]);
-            let px: [Option<DVec2>; 21] = std::array::from_fn(|l| rig.cameras[c].project(views[c].landmarks_in_camera[l]));
+            let px: [Option<DVec2>; 21] =
+                std::array::from_fn(|l| rig.cameras[c].project(views[c].landmarks_in_camera[l]));
             avi_ht::viz::draw_skeleton(&mut pic, &px, &views[c].visibility);
             sheet.blit(&pic, 640 * c, 0);
         }
         let (x0, y0, zw, zh) = (330usize, 170usize, 220usize, 150usize);
         let mut zoom = avi_ht::viz::Rgb { width: zw * 3, height: zh * 3, data: vec![0; zw * zh * 27] };
-        for y in 0..zh * 3 { for x in 0..zw * 3 { let g = imgs[0][(y0 + y / 3) * 640 + x0 + x / 3]; zoom.put(x as i64, y as i64, [g, g, g]); } }
+        for y in 0..zh * 3 {
+            for x in 0..zw * 3 {
+                let g = imgs[0][(y0 + y / 3) * 640 + x0 + x / 3];
+                zoom.put(x as i64, y as i64, [g, g, g]);
+            }
+        }
         zoom.write_png(std::path::Path::new(&format!("/tmp/zoom_{i:02}.png"))).unwrap();
         sheet.write_png(std::path::Path::new(&format!("/tmp/peek_{i:02}.png"))).unwrap();
-        println!("{i} {} {:?} occl {:.2} {:.2} render {:?}", act.name, st.phase, views[0].occluded_share(), views[1].occluded_share(), dt);
+        println!(
+            "{i} {} {:?} occl {:.2} {:.2} render {:?}",
+            act.name,
+            st.phase,
+            views[0].occluded_share(),
+            views[1].occluded_share(),
+            dt
+        );
     }
 }

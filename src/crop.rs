@@ -29,7 +29,12 @@ pub struct CropCamera {
 
 /// Points that bound the hand wherever its fingers go: landmarks of the tracked pose and of
 /// the neutral and open poses under the same wrist transform (3 x 21 points).
-pub fn hand_points(model: &HandModel, angles: &[f64; NUM_DOFS], frame_from_wrist: DAffine3, side: HandSide) -> [DVec3; 3 * NUM_LANDMARKS] {
+pub fn hand_points(
+    model: &HandModel,
+    angles: &[f64; NUM_DOFS],
+    frame_from_wrist: DAffine3,
+    side: HandSide,
+) -> [DVec3; 3 * NUM_LANDMARKS] {
     let tracked = model.landmarks(angles, frame_from_wrist, side);
     let neutral = model.landmarks(&model.neutral_pose(), frame_from_wrist, side);
     let open = model.landmarks(&[0.0; NUM_DOFS], frame_from_wrist, side);
@@ -43,13 +48,19 @@ pub fn hand_points(model: &HandModel, angles: &[f64; NUM_DOFS], frame_from_wrist
 impl CropCamera {
     /// Plans the crop of `camera` for hand points given in that camera's frame (the first 21
     /// being the tracked pose's landmarks). None when too little of the hand is in view.
-    pub fn plan(camera: &FisheyeCamera, points_in_camera: &[DVec3; 3 * NUM_LANDMARKS], side: HandSide) -> Option<CropCamera> {
+    pub fn plan(
+        camera: &FisheyeCamera,
+        points_in_camera: &[DVec3; 3 * NUM_LANDMARKS],
+        side: HandSide,
+    ) -> Option<CropCamera> {
         let tracked = &points_in_camera[..NUM_LANDMARKS];
         let inside = tracked.iter().filter(|p| camera.project(**p).is_some_and(|px| camera.in_image(px, 0.0))).count();
         if (inside as f64) < MIN_LANDMARKS_IN_VIEW * NUM_LANDMARKS as f64 {
             return None;
         }
-        let (lo, hi) = points_in_camera.iter().fold((DVec3::splat(f64::MAX), DVec3::splat(f64::MIN)), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+        let (lo, hi) = points_in_camera
+            .iter()
+            .fold((DVec3::splat(f64::MAX), DVec3::splat(f64::MIN)), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
         let z = ((lo + hi) * 0.5).try_normalize()?;
         // Upright: the wrist-to-middle-knuckle direction points up in the crop (-y).
         let up = tracked[MIDDLE_MCP] - tracked[WRIST_LANDMARK];

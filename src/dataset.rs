@@ -76,10 +76,8 @@ fn affine_to_row_major(a: DAffine3) -> [f32; 16] {
     let m = a.matrix3;
     let t = a.translation;
     [
-        m.x_axis.x, m.y_axis.x, m.z_axis.x, t.x,
-        m.x_axis.y, m.y_axis.y, m.z_axis.y, t.y,
-        m.x_axis.z, m.y_axis.z, m.z_axis.z, t.z,
-        0.0, 0.0, 0.0, 1.0,
+        m.x_axis.x, m.y_axis.x, m.z_axis.x, t.x, m.x_axis.y, m.y_axis.y, m.z_axis.y, t.y, m.x_axis.z, m.y_axis.z,
+        m.z_axis.z, t.z, 0.0, 0.0, 0.0, 1.0,
     ]
     .map(|v| v as f32)
 }
@@ -107,8 +105,13 @@ fn frame_record(session: &SimSession, timing: &FrameTiming, previous: &FrameTimi
         for (dst, src) in record.crops[v * CROP_PIXELS..(v + 1) * CROP_PIXELS].iter_mut().zip(&crop) {
             *dst = (src * 255.0).round() as u8;
         }
-        record.intrinsics[3 * v..3 * v + 3].copy_from_slice(&[plan.focal_px as f32, CROP_PRINCIPAL_POINT as f32, CROP_PRINCIPAL_POINT as f32]);
-        record.rig_from_crop[16 * v..16 * (v + 1)].copy_from_slice(&affine_to_row_major(plan.rig_from_crop(rig_from_camera)));
+        record.intrinsics[3 * v..3 * v + 3].copy_from_slice(&[
+            plan.focal_px as f32,
+            CROP_PRINCIPAL_POINT as f32,
+            CROP_PRINCIPAL_POINT as f32,
+        ]);
+        record.rig_from_crop[16 * v..16 * (v + 1)]
+            .copy_from_slice(&affine_to_row_major(plan.rig_from_crop(rig_from_camera)));
         record.crop_valid[v] = 1;
     }
     record
@@ -128,7 +131,8 @@ pub fn export_session(
     let (reports, _) = session.glove_reports();
     let timings = session.frame_timings();
     let stride = frame_stride.max(1);
-    let chosen: Vec<usize> = (1..timings.len()).filter(|&i| timings[i].index % stride == 0 && timings[i].exposure_s >= WARMUP_S).collect();
+    let chosen: Vec<usize> =
+        (1..timings.len()).filter(|&i| timings[i].index % stride == 0 && timings[i].exposure_s >= WARMUP_S).collect();
 
     // IMU windows: causal, in host-time order, exactly as a tracker would build them.
     let mut stream = ImuStream::new(ImuScales::new(&session.device_info(), &session.glove), SIM_GLOVE_FIXED_LATENCY_NS);
@@ -147,7 +151,8 @@ pub fn export_session(
         windows.push(builder.window(t.exposure_ns, 0, &mut w).ok().map(|_| w));
     }
 
-    let records: Vec<FrameRecord> = chosen.par_iter().map(|&i| frame_record(&session, &timings[i], &timings[i - 1])).collect();
+    let records: Vec<FrameRecord> =
+        chosen.par_iter().map(|&i| frame_record(&session, &timings[i], &timings[i - 1])).collect();
     let n = records.len();
     let activity_name = session.activity.name.to_string();
     let file = format!("{}_s{:02}_n{:02}.npz", activity_name, c.subject, c.session);
@@ -180,17 +185,33 @@ pub fn export_session(
     npz.add(
         "landmarks_rig",
         &[n, NUM_LANDMARKS, 3],
-        &flat(&|r| r.truth.landmarks_in_world.iter().flat_map(|p| rig_from_world(r).transform_point3(*p).as_vec3().to_array()).collect()),
+        &flat(&|r| {
+            r.truth
+                .landmarks_in_world
+                .iter()
+                .flat_map(|p| rig_from_world(r).transform_point3(*p).as_vec3().to_array())
+                .collect()
+        }),
     )?;
     npz.add(
         "landmarks_camera",
         &[n, 2, NUM_LANDMARKS, 3],
-        &flat(&|r| r.truth.views.iter().take(2).flat_map(|v| v.landmarks_in_camera.iter().flat_map(|p| p.as_vec3().to_array())).collect()),
+        &flat(&|r| {
+            r.truth
+                .views
+                .iter()
+                .take(2)
+                .flat_map(|v| v.landmarks_in_camera.iter().flat_map(|p| p.as_vec3().to_array()))
+                .collect()
+        }),
     )?;
     npz.add(
         "visibility",
         &[n, 2, NUM_LANDMARKS],
-        &records.iter().flat_map(|r| r.truth.views.iter().take(2).flat_map(|v| v.visibility.map(|x| x as u8))).collect::<Vec<u8>>(),
+        &records
+            .iter()
+            .flat_map(|r| r.truth.views.iter().take(2).flat_map(|v| v.visibility.map(|x| x as u8)))
+            .collect::<Vec<u8>>(),
     )?;
     npz.add("occlusion_ratio", &[n], &records.iter().map(|r| r.truth.occlusion_ratio() as f32).collect::<Vec<f32>>())?;
     npz.add("world_from_rig", &[n, 4, 4], &flat(&|r| affine_to_row_major(r.truth.world_from_rig).to_vec()))?;
@@ -235,7 +256,6 @@ pub struct DatasetManifest {
 
 pub const DATASET_FORMAT: &str = "avi-ht-shards/1";
 
-
 #[derive(Debug, Clone)]
 pub struct DatasetConfig {
     pub subjects: u32,
@@ -274,7 +294,8 @@ pub fn generate(
     let io = |source| DatasetError::Io { path: dir.display().to_string(), source };
     std::fs::create_dir_all(dir).map_err(io)?;
     let names = activity_names();
-    let activities: Vec<usize> = if config.activities.is_empty() { (0..names.len()).collect() } else { config.activities.clone() };
+    let activities: Vec<usize> =
+        if config.activities.is_empty() { (0..names.len()).collect() } else { config.activities.clone() };
     let started = std::time::Instant::now();
     let mut shards = Vec::new();
     for subject in 0..config.subjects {
@@ -308,6 +329,7 @@ pub fn generate(
     };
     let json = serde_json::to_string_pretty(&manifest).unwrap_or_default();
     let manifest_path = dir.join("manifest.json");
-    std::fs::write(&manifest_path, json).map_err(|source| DatasetError::Io { path: manifest_path.display().to_string(), source })?;
+    std::fs::write(&manifest_path, json)
+        .map_err(|source| DatasetError::Io { path: manifest_path.display().to_string(), source })?;
     Ok(manifest)
 }

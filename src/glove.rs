@@ -17,11 +17,17 @@ pub const HAND_BACK: usize = 0;
 /// Sensor order on the wire and in every tensor.
 pub const SENSOR_NAMES: [&str; NUM_SENSORS] = [
     "hand_back",
-    "thumb_metacarpal", "thumb_proximal", "thumb_distal",
-    "index_proximal", "index_distal",
-    "middle_proximal", "middle_distal",
-    "ring_proximal", "ring_distal",
-    "pinky_proximal", "pinky_distal",
+    "thumb_metacarpal",
+    "thumb_proximal",
+    "thumb_distal",
+    "index_proximal",
+    "index_distal",
+    "middle_proximal",
+    "middle_distal",
+    "ring_proximal",
+    "ring_distal",
+    "pinky_proximal",
+    "pinky_distal",
 ];
 
 /// Which finger (0 thumb .. 4 pinky) a sensor sits on; None for the hand back.
@@ -135,7 +141,10 @@ impl GloveCalibration {
             return invalid(format!("`sites` has {} entries, expected {NUM_SENSORS}", self.sites.len()));
         }
         if self.gyro_bias_radps.len() != NUM_SENSORS {
-            return invalid(format!("`gyro_bias_radps` has {} entries, expected {NUM_SENSORS}", self.gyro_bias_radps.len()));
+            return invalid(format!(
+                "`gyro_bias_radps` has {} entries, expected {NUM_SENSORS}",
+                self.gyro_bias_radps.len()
+            ));
         }
         for (i, s) in self.sites.iter().enumerate() {
             if s.name != SENSOR_NAMES[i] {
@@ -154,7 +163,12 @@ impl GloveCalibration {
 
     /// world_from_sensor for every site of a posed hand. For a right glove each site is the
     /// mirror-conjugate of the left one, so sensor frames stay right-handed.
-    pub fn world_from_sensors(&self, frames: &SkinningFrames, hand_scale: f64, side: HandSide) -> [DAffine3; NUM_SENSORS] {
+    pub fn world_from_sensors(
+        &self,
+        frames: &SkinningFrames,
+        hand_scale: f64,
+        side: HandSide,
+    ) -> [DAffine3; NUM_SENSORS] {
         let mirror = DAffine3::from_mat3(side.mirror());
         std::array::from_fn(|i| {
             let site = &self.sites[i];

@@ -173,7 +173,11 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport, RecordingError> {
             .collect(),
         glove: glove_seen.then(|| GloveReport {
             samples: stats.samples,
-            sample_rate_hz: if glove_span_s > 0.0 { (stats.samples.saturating_sub(1)) as f64 / glove_span_s } else { 0.0 },
+            sample_rate_hz: if glove_span_s > 0.0 {
+                (stats.samples.saturating_sub(1)) as f64 / glove_span_s
+            } else {
+                0.0
+            },
             reports: stats.reports,
             truncated: stats.truncated,
             corrupt: stats.corrupt,
@@ -208,7 +212,11 @@ impl std::fmt::Display for InspectReport {
         for (k, v) in &self.metadata {
             writeln!(f, "  {k:<12} {v}")?;
         }
-        writeln!(f, "\n{:<24} {:>8} {:>10} {:>12} {:>11}  encoding", "channel", "messages", "rate Hz", "max gap ms", "MB")?;
+        writeln!(
+            f,
+            "\n{:<24} {:>8} {:>10} {:>12} {:>11}  encoding",
+            "channel", "messages", "rate Hz", "max gap ms", "MB"
+        )?;
         for c in &self.channels {
             writeln!(
                 f,
@@ -222,7 +230,11 @@ impl std::fmt::Display for InspectReport {
             )?;
         }
         if let Some(g) = &self.glove {
-            writeln!(f, "\nglove      {} samples at {:.2} Hz (device clock) from {} reports", g.samples, g.sample_rate_hz, g.reports)?;
+            writeln!(
+                f,
+                "\nglove      {} samples at {:.2} Hz (device clock) from {} reports",
+                g.samples, g.sample_rate_hz, g.reports
+            )?;
             writeln!(
                 f,
                 "           gaps {} ({} samples missing), incomplete {}, duplicates {}, truncated {}, corrupt {}",

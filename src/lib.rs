@@ -5,16 +5,16 @@
 //! `crop` (perspective crops), `recording` (MCAP channels), `dataset` (training shards),
 //! `render` (pictures for people).
 
-pub mod hand;
 pub mod camera;
+pub mod crop;
+pub mod dataset;
+pub mod features;
 pub mod glove;
+pub mod hand;
+pub mod inspect;
+pub mod npz;
+pub mod recording;
 pub mod rng;
 pub mod sim;
-pub mod viz;
-pub mod recording;
-pub mod inspect;
-pub mod features;
 pub mod timing;
-pub mod crop;
-pub mod npz;
-pub mod dataset;
+pub mod viz;

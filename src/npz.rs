@@ -79,9 +79,7 @@ impl NpzWriter {
         let options = SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored).large_file(true);
         let zip_err = |source| NpzError::Zip { path: self.path.clone(), source };
         self.zip.start_file(format!("{name}.npy"), options).map_err(zip_err)?;
-        self.zip
-            .write_all(&npy_bytes(shape, data))
-            .map_err(|source| NpzError::Io { path: self.path.clone(), source })
+        self.zip.write_all(&npy_bytes(shape, data)).map_err(|source| NpzError::Io { path: self.path.clone(), source })
     }
 
     pub fn finish(self) -> Result<(), NpzError> {

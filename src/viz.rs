@@ -162,9 +162,13 @@ pub mod recording_pictures {
         for m in recording.messages()? {
             let m = m.map_err(|e| RenderError::Content(format!("bad message: {e}")))?;
             if m.channel.topic == topics::CALIBRATION {
-                calibration = Some(serde_json::from_slice(&m.data).map_err(|e| RenderError::Content(format!("bad calibration: {e}")))?);
+                calibration = Some(
+                    serde_json::from_slice(&m.data)
+                        .map_err(|e| RenderError::Content(format!("bad calibration: {e}")))?,
+                );
             } else if m.channel.topic == topics::GROUND_TRUTH {
-                let gt: GroundTruthMessage = serde_json::from_slice(&m.data).map_err(|e| RenderError::Content(format!("bad ground truth: {e}")))?;
+                let gt: GroundTruthMessage = serde_json::from_slice(&m.data)
+                    .map_err(|e| RenderError::Content(format!("bad ground truth: {e}")))?;
                 if chosen.contains(&gt.frame_index) {
                     truths.insert(gt.frame_index, gt);
                 }
@@ -176,25 +180,39 @@ pub mod recording_pictures {
                 }
             }
         }
-        let calibration = calibration.ok_or_else(|| RenderError::Content("recording has no /calibration message".into()))?;
+        let calibration =
+            calibration.ok_or_else(|| RenderError::Content("recording has no /calibration message".into()))?;
         let cameras = &calibration.camera_rig.cameras;
-        std::fs::create_dir_all(out_dir).map_err(|source| super::PictureError::Io { path: out_dir.display().to_string(), source })?;
+        std::fs::create_dir_all(out_dir)
+            .map_err(|source| super::PictureError::Io { path: out_dir.display().to_string(), source })?;
         let mut written = Vec::new();
         let scale = 2;
-        let mut sheet = Rgb { width: CROP_SIZE * scale * 2 * 3, height: CROP_SIZE * scale * chosen.len().div_ceil(3), data: vec![] };
+        let mut sheet = Rgb {
+            width: CROP_SIZE * scale * 2 * 3,
+            height: CROP_SIZE * scale * chosen.len().div_ceil(3),
+            data: vec![],
+        };
         sheet.data = vec![0; sheet.width * sheet.height * 3];
         for (slot, frame) in chosen.iter().enumerate() {
             let Some(gt) = truths.get(frame) else { continue };
-            let mut pic = Rgb { width: cameras.iter().map(|c| c.width as usize).sum(), height: cameras.iter().map(|c| c.height as usize).max().unwrap_or(0), data: vec![] };
+            let mut pic = Rgb {
+                width: cameras.iter().map(|c| c.width as usize).sum(),
+                height: cameras.iter().map(|c| c.height as usize).max().unwrap_or(0),
+                data: vec![],
+            };
             pic.data = vec![0; pic.width * pic.height * 3];
             let rig_from_wrist = DAffine3::from(gt.rig_from_wrist);
-            let points_in_rig = hand_points(&calibration.hand_model, &gt.joint_angles_rad, rig_from_wrist, calibration.hand_side);
+            let points_in_rig =
+                hand_points(&calibration.hand_model, &gt.joint_angles_rad, rig_from_wrist, calibration.hand_side);
             let mut x = 0;
             for (c, camera) in cameras.iter().enumerate() {
-                let Some((header, pixels)) = images.get(&(*frame, topics::camera_image(&camera.name))) else { continue };
+                let Some((header, pixels)) = images.get(&(*frame, topics::camera_image(&camera.name))) else {
+                    continue;
+                };
                 let mut view = Rgb::from_gray(header.width as usize, header.height as usize, pixels);
                 if let Some(truth) = gt.cameras.get(c) {
-                    let px: [Option<DVec2>; 21] = std::array::from_fn(|l| camera.project(DVec3::from_array(truth.landmarks_camera_mm[l])));
+                    let px: [Option<DVec2>; 21] =
+                        std::array::from_fn(|l| camera.project(DVec3::from_array(truth.landmarks_camera_mm[l])));
                     let vis = truth.visibility.map(visibility);
                     draw_skeleton(&mut view, &px, &vis);
                     // Crop from the ground-truth pose, with the skeleton drawn in crop pixels.
@@ -207,12 +225,14 @@ pub mod recording_pictures {
                         let mut big = Rgb { width: CROP_SIZE * scale, height: CROP_SIZE * scale, data: vec![] };
                         big.data = (0..CROP_SIZE * scale * CROP_SIZE * scale)
                             .flat_map(|i| {
-                                let g = gray[(i / (CROP_SIZE * scale) / scale) * CROP_SIZE + (i % (CROP_SIZE * scale)) / scale];
+                                let g = gray
+                                    [(i / (CROP_SIZE * scale) / scale) * CROP_SIZE + (i % (CROP_SIZE * scale)) / scale];
                                 [g, g, g]
                             })
                             .collect();
                         let cpx: [Option<DVec2>; 21] = std::array::from_fn(|l| {
-                            plan.project(DVec3::from_array(truth.landmarks_camera_mm[l])).map(|p| (p + DVec2::splat(0.5)) * scale as f64 - DVec2::splat(0.5))
+                            plan.project(DVec3::from_array(truth.landmarks_camera_mm[l]))
+                                .map(|p| (p + DVec2::splat(0.5)) * scale as f64 - DVec2::splat(0.5))
                         });
                         draw_skeleton(&mut big, &cpx, &vis);
                         let (col, row) = (slot % 3, slot / 3);

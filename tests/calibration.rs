@@ -12,7 +12,10 @@ fn calib(name: &str) -> std::path::PathBuf {
 #[test]
 fn committed_calibration_files_match_the_code() {
     assert_eq!(HandModel::load(&calib("hand_model_default_left.json")).unwrap(), default_left_hand());
-    assert_eq!(GloveCalibration::load(&calib("glove_default.json")).unwrap(), GloveCalibration::default_for(&default_left_hand()));
+    assert_eq!(
+        GloveCalibration::load(&calib("glove_default.json")).unwrap(),
+        GloveCalibration::default_for(&default_left_hand())
+    );
     assert_eq!(CameraRig::load(&calib("camera_rig_default.json")).unwrap(), CameraRig::default_rig());
 }
 

@@ -19,7 +19,8 @@ fn plan_at(s: &SimSession, t: f64, view: usize) -> Option<(CropCamera, [DVec3; 6
     let rig_from_wrist = state.world_from_rig.inverse() * state.world_from_wrist;
     let camera = &s.cameras.rig.cameras[view];
     let camera_from_rig = camera.rig_from_camera().inverse();
-    let points = hand_points(&s.model, &state.angles, rig_from_wrist, s.config.side).map(|p| camera_from_rig.transform_point3(p));
+    let points = hand_points(&s.model, &state.angles, rig_from_wrist, s.config.side)
+        .map(|p| camera_from_rig.transform_point3(p));
     CropCamera::plan(camera, &points, s.config.side).map(|c| (c, points))
 }
 
@@ -34,7 +35,10 @@ fn crops_frame_the_hand_points_at_95_percent_and_upright() {
                 let Some((crop, points)) = plan_at(&s, t, view) else { continue };
                 planned += 1;
                 let px: Vec<_> = points.iter().map(|p| crop.project(*p).unwrap()).collect();
-                let extent = px.iter().map(|p| (p.x - CROP_PRINCIPAL_POINT).abs().max((p.y - CROP_PRINCIPAL_POINT).abs())).fold(0.0, f64::max);
+                let extent = px
+                    .iter()
+                    .map(|p| (p.x - CROP_PRINCIPAL_POINT).abs().max((p.y - CROP_PRINCIPAL_POINT).abs()))
+                    .fold(0.0, f64::max);
                 assert!((extent - 0.95 * 48.0).abs() < 1e-6, "extent {extent}");
                 // Upright: the wrist is below the middle knuckle in the crop.
                 assert!(px[WRIST_LANDMARK].y > px[11].y, "wrist above knuckles at t={t}");
@@ -74,7 +78,8 @@ fn sampling_reads_the_fisheye_image_through_the_crop_camera() {
     let image: Vec<u8> = (0..w * h).map(|i| ((i % w) * 255 / (w - 1)) as u8).collect();
     let mut out = [0f32; CROP_PIXELS];
     crop.sample(camera, &image, &mut out);
-    let axis_px = camera.project(crop.camera_from_crop * DVec3::new(0.5 / crop.focal_px, 0.5 / crop.focal_px, 1.0)).unwrap();
+    let axis_px =
+        camera.project(crop.camera_from_crop * DVec3::new(0.5 / crop.focal_px, 0.5 / crop.focal_px, 1.0)).unwrap();
     let expected = (axis_px.x * 255.0 / (w - 1) as f64) / 255.0;
     let got = out[48 * 96 + 48] as f64;
     assert!((got - expected).abs() < 2.0 / 255.0, "{got} vs {expected}");
@@ -88,6 +93,7 @@ fn a_hand_outside_the_view_gets_no_crop() {
     let camera_from_rig = camera.rig_from_camera().inverse();
     // Put the wrist behind the headset.
     let behind = DAffine3::from_translation(DVec3::new(0.0, 0.0, 400.0));
-    let points = hand_points(&s.model, &[0.0; 22], behind, HandSide::Right).map(|p| camera_from_rig.transform_point3(p));
+    let points =
+        hand_points(&s.model, &[0.0; 22], behind, HandSide::Right).map(|p| camera_from_rig.transform_point3(p));
     assert!(CropCamera::plan(camera, &points, HandSide::Right).is_none());
 }

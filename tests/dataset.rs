@@ -24,7 +24,8 @@ fn read_npz(path: &std::path::Path) -> BTreeMap<String, (String, Vec<usize>, Vec
         let header = std::str::from_utf8(&bytes[10..10 + len]).unwrap();
         let descr = header.split("'descr': '").nth(1).unwrap().split('\'').next().unwrap().to_string();
         let shape_text = header.split("'shape': (").nth(1).unwrap().split(')').next().unwrap();
-        let shape: Vec<usize> = shape_text.split(',').filter(|s| !s.trim().is_empty()).map(|s| s.trim().parse().unwrap()).collect();
+        let shape: Vec<usize> =
+            shape_text.split(',').filter(|s| !s.trim().is_empty()).map(|s| s.trim().parse().unwrap()).collect();
         out.insert(name, (descr, shape, bytes[10 + len..].to_vec()));
     }
     out
@@ -35,7 +36,9 @@ fn a_shard_holds_the_documented_arrays() {
     let dir = std::env::temp_dir().join(format!("avi-ht-shard-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let glove = GloveCalibration::default_for(&default_left_hand());
-    let summary = export_session(SessionConfig::new(14, 3, 0, 3.0), &CameraRig::default_rig(), &glove, 6, Split::Val, &dir).unwrap();
+    let summary =
+        export_session(SessionConfig::new(14, 3, 0, 3.0), &CameraRig::default_rig(), &glove, 6, Split::Val, &dir)
+            .unwrap();
     assert_eq!(summary.frames, 20); // frames 6, 12, ... after the 1-s warm-up, within 3 s
     assert_eq!(summary.frames_without_imu_window, 0);
     let arrays = read_npz(&dir.join(&summary.file));
@@ -65,7 +68,12 @@ fn a_shard_holds_the_documented_arrays() {
     for (name, descr, shape) in &expect {
         let (d, s, data) = arrays.get(*name).unwrap_or_else(|| panic!("missing {name}"));
         assert_eq!((d.as_str(), s), (*descr, shape), "{name}");
-        let item = match &descr[1..] { "u1" => 1, "u2" => 2, "u4" | "f4" => 4, _ => 8 };
+        let item = match &descr[1..] {
+            "u1" => 1,
+            "u2" => 2,
+            "u4" | "f4" => 4,
+            _ => 8,
+        };
         assert_eq!(data.len(), shape.iter().product::<usize>() * item, "{name} size");
     }
     assert_eq!(arrays.len(), 20, "no undocumented arrays");
@@ -73,10 +81,12 @@ fn a_shard_holds_the_documented_arrays() {
     let crops = &arrays["crops"].2;
     let mean = crops.iter().map(|&v| v as f64).sum::<f64>() / crops.len() as f64;
     assert!(mean > 15.0, "crops look empty: mean {mean}");
-    let frames: Vec<u32> = arrays["frame_index"].2.chunks(4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+    let frames: Vec<u32> =
+        arrays["frame_index"].2.chunks(4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
     assert!(frames.windows(2).all(|w| w[1] - w[0] == 6));
     // rig_from_wrist is a rigid transform with its translation in front of the headset (-z).
-    let m: Vec<f32> = arrays["rig_from_wrist"].2.chunks(4).take(16).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+    let m: Vec<f32> =
+        arrays["rig_from_wrist"].2.chunks(4).take(16).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
     assert!(m[11] < -150.0 && m[15] == 1.0, "{m:?}");
 }
 
@@ -96,7 +106,14 @@ fn splits_are_by_subject_and_the_manifest_lists_every_shard() {
         activities: vec![0, 7],
     };
     let mut seen = 0;
-    let manifest = generate(&config, &CameraRig::default_rig(), &GloveCalibration::default_for(&default_left_hand()), &dir, |_| seen += 1).unwrap();
+    let manifest = generate(
+        &config,
+        &CameraRig::default_rig(),
+        &GloveCalibration::default_for(&default_left_hand()),
+        &dir,
+        |_| seen += 1,
+    )
+    .unwrap();
     assert_eq!((seen, manifest.shards.len()), (4, 4));
     assert!(manifest.shards.iter().all(|s| (s.subject == 1) == (s.split == Split::Test)));
     let text = std::fs::read_to_string(dir.join("manifest.json")).unwrap();

@@ -148,8 +148,12 @@ fn joint_axes_agree_with_finite_differences_of_fk() {
                     continue; // landmark not driven by this joint
                 }
                 let analytic = axis.cross(lm[l] - point);
-                assert!((numeric - analytic).length() < 1e-4 * (1.0 + analytic.length()),
-                    "joint {} landmark {}: {numeric} vs {analytic}", DOF_NAMES[j], LANDMARK_NAMES[l]);
+                assert!(
+                    (numeric - analytic).length() < 1e-4 * (1.0 + analytic.length()),
+                    "joint {} landmark {}: {numeric} vs {analytic}",
+                    DOF_NAMES[j],
+                    LANDMARK_NAMES[l]
+                );
             }
         }
     }

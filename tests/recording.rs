@@ -76,7 +76,11 @@ fn every_channel_reads_back_and_matches_its_contract() {
     let calibration = calibration.unwrap();
     assert_eq!(calibration.camera_rig, CameraRig::default_rig());
     for gt in truths.iter().step_by(10) {
-        let lm = calibration.hand_model.landmarks(&gt.joint_angles_rad, DAffine3::from(gt.world_from_wrist), calibration.hand_side);
+        let lm = calibration.hand_model.landmarks(
+            &gt.joint_angles_rad,
+            DAffine3::from(gt.world_from_wrist),
+            calibration.hand_side,
+        );
         for (a, b) in lm.iter().zip(&gt.landmarks_world_mm) {
             assert!((*a - DVec3::from_array(*b)).length() < 1e-6);
         }
@@ -123,7 +127,16 @@ fn bad_files_and_bad_image_bytes_get_named_errors() {
     let missing = Recording::open(&temp("missing.mcap")).err().unwrap().to_string();
     assert!(missing.contains("missing.mcap"), "{missing}");
 
-    let header = ImageHeader { width: 4, height: 2, stride: 4, sequence: 7, exposure_mid_ns: 1 << 40, exposure_us: 2000, gain_centi: 100, flags: 1 };
+    let header = ImageHeader {
+        width: 4,
+        height: 2,
+        stride: 4,
+        sequence: 7,
+        exposure_mid_ns: 1 << 40,
+        exposure_us: 2000,
+        gain_centi: 100,
+        flags: 1,
+    };
     let bytes = header.encode(&[1, 2, 3, 4, 5, 6, 7, 8]);
     let (back, pixels) = ImageHeader::decode(&bytes).unwrap();
     assert_eq!((back, pixels), (header, &[1u8, 2, 3, 4, 5, 6, 7, 8][..]));

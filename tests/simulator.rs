@@ -90,12 +90,15 @@ fn reports_arrive_in_order_with_realistic_latency_and_rate() {
     let rate = reports.len() as f64 / span_s;
     assert!((590.0..610.0).contains(&rate), "report rate {rate}");
     // The clock mapper recovers sample instants to well under a sample period.
-    let mut stream = ImuStream::new(ImuScales::new(&s.device_info(), &s.glove), avi_ht::dataset::SIM_GLOVE_FIXED_LATENCY_NS);
+    let mut stream =
+        ImuStream::new(ImuScales::new(&s.device_info(), &s.glove), avi_ht::dataset::SIM_GLOVE_FIXED_LATENCY_NS);
     let mut errors = Vec::new();
     for r in &reports {
         if let Some(sample) = stream.push_report(&r.bytes, r.host_receive_ns) {
             let truth = s.clock.host_ns(s.clock.sample_time(sample.sequence - reports_first_sequence(&reports), 5000));
-            if sample.host_time_ns > 0 && s.clock.sample_time(0, 5000) + 2.0 < (sample.host_time_ns - s.clock.host_start_ns) as f64 * 1e-9 {
+            if sample.host_time_ns > 0
+                && s.clock.sample_time(0, 5000) + 2.0 < (sample.host_time_ns - s.clock.host_start_ns) as f64 * 1e-9
+            {
                 errors.push((sample.host_time_ns as f64 - truth as f64) * 1e-3);
             }
         }

@@ -132,9 +132,9 @@ fn duplicates_truncations_and_corruption_are_counted_not_emitted() {
     bad[30] ^= 0x40;
     let input: Vec<Vec<u8>> = vec![
         reports[0].to_vec(),
-        reports[0].to_vec(), // duplicate part
+        reports[0].to_vec(),       // duplicate part
         reports[1][..40].to_vec(), // truncated
-        bad.to_vec(), // CRC failure
+        bad.to_vec(),              // CRC failure
         reports[1].to_vec(),
         reports[2].to_vec(), // completes sample 0
         reports[2].to_vec(), // duplicate of an emitted sample

@@ -122,7 +122,8 @@ fn parse_dropout(spec: &str) -> Result<(usize, f64, f64)> {
     let bad = || format!("--drop-sensor `{spec}` must look like N@A-B, e.g. 5@2.0-4.5");
     let (sensor, range) = spec.split_once('@').with_context(bad)?;
     let (a, b) = range.split_once('-').with_context(bad)?;
-    let (sensor, a, b) = (sensor.parse().with_context(bad)?, a.parse::<f64>().with_context(bad)?, b.parse::<f64>().with_context(bad)?);
+    let (sensor, a, b) =
+        (sensor.parse().with_context(bad)?, a.parse::<f64>().with_context(bad)?, b.parse::<f64>().with_context(bad)?);
     if !(a < b) {
         bail!("--drop-sensor `{spec}`: start must be before end");
     }
@@ -145,14 +146,30 @@ fn load_glove(path: Option<PathBuf>) -> Result<GloveCalibration> {
 }
 
 fn main() -> Result<()> {
-    tracing_subscriber::fmt().with_env_filter(tracing_subscriber::EnvFilter::from_default_env()).with_writer(std::io::stderr).init();
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .init();
     match Cli::parse().command {
         Command::Sim { list: true, .. } => {
             for (i, n) in activity_names().iter().enumerate() {
                 println!("{i:>2} {n}");
             }
         }
-        Command::Sim { activity, subject, session, duration, hand, seed, drop_sensor, report_loss, rig, glove, output, list: _ } => {
+        Command::Sim {
+            activity,
+            subject,
+            session,
+            duration,
+            hand,
+            seed,
+            drop_sensor,
+            report_loss,
+            rig,
+            glove,
+            output,
+            list: _,
+        } => {
             let mut config = SessionConfig::new(parse_activity(&activity)?, subject, session, duration);
             config.side = match hand {
                 Side::Left => HandSide::Left,

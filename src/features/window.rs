@@ -66,7 +66,13 @@ impl ImuFeatureBuilder {
         // A right glove's sites are the mirror-conjugates of the left ones, so its
         // sensor_from_back is the left one conjugated by the mirror.
         let back = rest(HAND_BACK);
-        let empty = Processed { sequence: 0, host_time_ns: 0, gravity: [Vec3::ZERO; NUM_SENSORS], relative_gyro: [Vec3::ZERO; NUM_SENSORS], valid_mask: 0 };
+        let empty = Processed {
+            sequence: 0,
+            host_time_ns: 0,
+            gravity: [Vec3::ZERO; NUM_SENSORS],
+            relative_gyro: [Vec3::ZERO; NUM_SENSORS],
+            valid_mask: 0,
+        };
         let mirror = match side {
             HandSide::Left => Mat3::IDENTITY,
             HandSide::Right => Mat3::from_diagonal(Vec3::new(-1.0, 1.0, 1.0)),
@@ -89,7 +95,13 @@ impl ImuFeatureBuilder {
             None => 0.0,
         };
         self.last = Some((s.sequence, s.device_time_us));
-        let mut p = Processed { sequence: s.sequence, host_time_ns: s.host_time_ns, gravity: [Vec3::ZERO; NUM_SENSORS], relative_gyro: [Vec3::ZERO; NUM_SENSORS], valid_mask: s.valid_mask };
+        let mut p = Processed {
+            sequence: s.sequence,
+            host_time_ns: s.host_time_ns,
+            gravity: [Vec3::ZERO; NUM_SENSORS],
+            relative_gyro: [Vec3::ZERO; NUM_SENSORS],
+            valid_mask: s.valid_mask,
+        };
         for i in 0..NUM_SENSORS {
             if s.valid_mask & (1 << i) != 0 {
                 self.filters[i].update(s.accel[i], s.gyro[i], dt);
@@ -165,7 +177,8 @@ impl ImuFeatureBuilder {
                 out.features[slot][i] = canonical_polar(self.side, p.gravity[i]).to_array();
             }
             for i in 1..NUM_SENSORS {
-                out.features[slot][GRAVITY_FEATURES + i - 1] = canonical_axial(self.side, p.relative_gyro[i]).to_array();
+                out.features[slot][GRAVITY_FEATURES + i - 1] =
+                    canonical_axial(self.side, p.relative_gyro[i]).to_array();
             }
         }
         out.sensor_valid = std::array::from_fn(|i| if valid & (1 << i) != 0 { 1.0 } else { 0.0 });
@@ -174,7 +187,12 @@ impl ImuFeatureBuilder {
 
 impl Default for ImuWindow {
     fn default() -> Self {
-        ImuWindow { features: [[[0.0; 3]; FEATURES]; WINDOW_LEN], sensor_valid: [0.0; NUM_SENSORS], end_time_ns: 0, bridged: 0 }
+        ImuWindow {
+            features: [[[0.0; 3]; FEATURES]; WINDOW_LEN],
+            sensor_valid: [0.0; NUM_SENSORS],
+            end_time_ns: 0,
+            bridged: 0,
+        }
     }
 }
 

@@ -45,12 +45,28 @@ fn thumb_flexion_direction() -> DVec3 {
 
 /// Joint limits in radians, [min, max], in DoF order.
 const LIMITS: [[f64; 2]; NUM_DOFS] = [
-    [-0.60, 0.90], [-0.50, 0.80], [-0.30, 1.10], [-0.35, 1.40],
-    [-0.35, 0.35], [-0.40, 1.60], [-0.05, 1.90], [-0.10, 1.40],
-    [-0.30, 0.30], [-0.40, 1.60], [-0.05, 1.95], [-0.10, 1.40],
-    [-0.30, 0.30], [-0.40, 1.60], [-0.05, 1.95], [-0.10, 1.40],
-    [-0.40, 0.40], [-0.40, 1.60], [-0.05, 1.95], [-0.10, 1.40],
-    [-1.20, 1.20], [-0.60, 0.60],
+    [-0.60, 0.90],
+    [-0.50, 0.80],
+    [-0.30, 1.10],
+    [-0.35, 1.40],
+    [-0.35, 0.35],
+    [-0.40, 1.60],
+    [-0.05, 1.90],
+    [-0.10, 1.40],
+    [-0.30, 0.30],
+    [-0.40, 1.60],
+    [-0.05, 1.95],
+    [-0.10, 1.40],
+    [-0.30, 0.30],
+    [-0.40, 1.60],
+    [-0.05, 1.95],
+    [-0.10, 1.40],
+    [-0.40, 0.40],
+    [-0.40, 1.60],
+    [-0.05, 1.95],
+    [-0.10, 1.40],
+    [-1.20, 1.20],
+    [-0.60, 0.60],
 ];
 
 /// The canonical (left) default hand model at scale 1.
@@ -68,9 +84,8 @@ pub fn default_left_hand() -> HandModel {
     let mcp = THUMB_CMC + d * THUMB_SEGMENTS[0];
     let ip = mcp + d * THUMB_SEGMENTS[1];
     let tip = ip + d * THUMB_SEGMENTS[2];
-    for (j, (axis, point)) in [(flex_axis, THUMB_CMC), (abduction_axis, THUMB_CMC), (flex_axis, mcp), (flex_axis, ip)]
-        .into_iter()
-        .enumerate()
+    for (j, (axis, point)) in
+        [(flex_axis, THUMB_CMC), (abduction_axis, THUMB_CMC), (flex_axis, mcp), (flex_axis, ip)].into_iter().enumerate()
     {
         axes[j] = axis.to_array();
         points[j] = point.to_array();

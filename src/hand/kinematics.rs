@@ -58,7 +58,12 @@ impl HandModel {
 
     /// world_from_frame skinning matrices. `world_from_wrist` places the hand; for a right hand
     /// the canonical frames are conjugated by the mirror so they stay proper rotations.
-    pub fn skinning_frames(&self, angles: &[f64; NUM_DOFS], world_from_wrist: DAffine3, side: HandSide) -> SkinningFrames {
+    pub fn skinning_frames(
+        &self,
+        angles: &[f64; NUM_DOFS],
+        world_from_wrist: DAffine3,
+        side: HandSide,
+    ) -> SkinningFrames {
         let joints = self.joint_transforms(angles);
         let mut depth_of_frame = [None::<usize>; NUM_FRAMES];
         let mut canonical = [DAffine3::IDENTITY; NUM_FRAMES];
@@ -88,7 +93,12 @@ impl HandModel {
     }
 
     /// The 21 landmarks (mm, in the frame of `world_from_wrist`'s output).
-    pub fn landmarks(&self, angles: &[f64; NUM_DOFS], world_from_wrist: DAffine3, side: HandSide) -> [DVec3; NUM_LANDMARKS] {
+    pub fn landmarks(
+        &self,
+        angles: &[f64; NUM_DOFS],
+        world_from_wrist: DAffine3,
+        side: HandSide,
+    ) -> [DVec3; NUM_LANDMARKS] {
         let frames = self.skinning_frames(angles, world_from_wrist, side);
         self.skin_landmarks(&frames, side)
     }

@@ -109,7 +109,10 @@ impl From<DAffine3> for Pose {
 impl From<Pose> for DAffine3 {
     fn from(p: Pose) -> Self {
         let [w, x, y, z] = p.rotation_wxyz;
-        DAffine3::from_rotation_translation(DQuat::from_xyzw(x, y, z, w).normalize(), DVec3::from_array(p.translation_mm))
+        DAffine3::from_rotation_translation(
+            DQuat::from_xyzw(x, y, z, w).normalize(),
+            DVec3::from_array(p.translation_mm),
+        )
     }
 }
 

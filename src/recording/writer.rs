@@ -5,9 +5,9 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
 
+use super::reader::RecordingError;
 use super::topics;
 use super::{CalibrationMessage, GroundTruthMessage, ImageHeader, schemas};
-use super::reader::RecordingError;
 
 pub struct RecordingWriter {
     writer: mcap::Writer<BufWriter<File>>,
@@ -26,7 +26,8 @@ fn mcap_err(path: &Path) -> impl Fn(mcap::McapError) -> RecordingError + '_ {
 impl RecordingWriter {
     /// Creates the file and declares every channel; `camera_names` in rig order.
     pub fn create(path: &Path, camera_names: &[String]) -> Result<Self, RecordingError> {
-        let file = File::create(path).map_err(|source| RecordingError::Io { path: path.display().to_string(), source })?;
+        let file =
+            File::create(path).map_err(|source| RecordingError::Io { path: path.display().to_string(), source })?;
         let err = mcap_err(path);
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
@@ -41,13 +42,29 @@ impl RecordingWriter {
         let mut cameras = Vec::new();
         for (i, name) in camera_names.iter().enumerate() {
             let meta = BTreeMap::from([("camera_index".to_string(), i.to_string())]);
-            cameras.push(writer.add_channel(0, &topics::camera_image(name), topics::CAMERA_IMAGE_ENCODING, &meta).map_err(&err)?);
+            cameras.push(
+                writer
+                    .add_channel(0, &topics::camera_image(name), topics::CAMERA_IMAGE_ENCODING, &meta)
+                    .map_err(&err)?,
+            );
         }
-        let calib_schema = writer.add_schema("avi_ht.Calibration", topics::JSON_SCHEMA, schemas::CALIBRATION.as_bytes()).map_err(&err)?;
+        let calib_schema = writer
+            .add_schema("avi_ht.Calibration", topics::JSON_SCHEMA, schemas::CALIBRATION.as_bytes())
+            .map_err(&err)?;
         let calibration = writer.add_channel(calib_schema, topics::CALIBRATION, topics::JSON, &none).map_err(&err)?;
-        let gt_schema = writer.add_schema("avi_ht.GroundTruth", topics::JSON_SCHEMA, schemas::GROUND_TRUTH.as_bytes()).map_err(&err)?;
+        let gt_schema = writer
+            .add_schema("avi_ht.GroundTruth", topics::JSON_SCHEMA, schemas::GROUND_TRUTH.as_bytes())
+            .map_err(&err)?;
         let ground_truth = writer.add_channel(gt_schema, topics::GROUND_TRUTH, topics::JSON, &none).map_err(&err)?;
-        Ok(RecordingWriter { writer, glove_hid, glove_info, cameras, calibration, ground_truth, sequence: BTreeMap::new() })
+        Ok(RecordingWriter {
+            writer,
+            glove_hid,
+            glove_info,
+            cameras,
+            calibration,
+            ground_truth,
+            sequence: BTreeMap::new(),
+        })
     }
 
     fn write(&mut self, channel_id: u16, log_time: u64, publish_time: u64, data: &[u8]) -> Result<(), RecordingError> {
@@ -75,7 +92,13 @@ impl RecordingWriter {
     }
 
     /// A camera frame, logged at its arrival; publish time is the exposure timestamp.
-    pub fn image(&mut self, camera: usize, arrival_ns: u64, header: &ImageHeader, pixels: &[u8]) -> Result<(), RecordingError> {
+    pub fn image(
+        &mut self,
+        camera: usize,
+        arrival_ns: u64,
+        header: &ImageHeader,
+        pixels: &[u8],
+    ) -> Result<(), RecordingError> {
         let channel = *self.cameras.get(camera).ok_or(RecordingError::NoSuchCamera(camera))?;
         self.write(channel, arrival_ns, header.exposure_mid_ns, &header.encode(pixels))
     }

@@ -99,11 +99,15 @@ fn along_z(offset: f64) -> DAffine3 {
     DAffine3::from_translation(DVec3::new(0.0, 0.0, offset))
 }
 
-fn tool(name: &'static str, handle_radius: f64, handle_length: f64, head: Shape, head_offset: f64, albedo: f64) -> ObjectModel {
-    obj(
-        name,
-        vec![part(cylinder(handle_radius, handle_length), albedo), part_at(head, 0.85, along_z(head_offset))],
-    )
+fn tool(
+    name: &'static str,
+    handle_radius: f64,
+    handle_length: f64,
+    head: Shape,
+    head_offset: f64,
+    albedo: f64,
+) -> ObjectModel {
+    obj(name, vec![part(cylinder(handle_radius, handle_length), albedo), part_at(head, 0.85, along_z(head_offset))])
 }
 
 /// All activities, in a fixed order (their index is the activity id in recordings and shards).
@@ -154,7 +158,13 @@ pub fn activities() -> Vec<Activity> {
             Some((tool("screwdriver", 15.0, 100.0, cylinder(3.5, 90.0), 95.0, 0.45), Seat::Palm { depth: 15.0 })),
             forward + left * 0.8,
             down + forward * 0.2,
-            Manipulation { pivot: Pivot::Object, rotation_axis: DVec3::Y, rotation_amplitude: 0.9, frequency_hz: 0.7, ..m() },
+            Manipulation {
+                pivot: Pivot::Object,
+                rotation_axis: DVec3::Y,
+                rotation_amplitude: 0.9,
+                frequency_hz: 0.7,
+                ..m()
+            },
             10.0,
         ),
         grasp_pose(
@@ -174,7 +184,11 @@ pub fn activities() -> Vec<Activity> {
             11.0,
         ),
         Activity {
-            fixtures: vec![(DVec3::new(-30.0, -45.0, 10.0), DQuat::IDENTITY, obj("keyboard", vec![part(cuboid(320.0, 22.0, 120.0), 0.35)]))],
+            fixtures: vec![(
+                DVec3::new(-30.0, -45.0, 10.0),
+                DQuat::IDENTITY,
+                obj("keyboard", vec![part(cuboid(320.0, 22.0, 120.0), 0.35)]),
+            )],
             ..grasp_pose(
                 "typing_on_keyboard",
                 Grasp::Flat,
@@ -193,26 +207,46 @@ pub fn activities() -> Vec<Activity> {
             )
         },
         Activity {
-            fixtures: vec![(DVec3::new(0.0, -70.0, 0.0), DQuat::IDENTITY, obj("paper", vec![part(cuboid(210.0, 2.0, 297.0), 0.9)]))],
+            fixtures: vec![(
+                DVec3::new(0.0, -70.0, 0.0),
+                DQuat::IDENTITY,
+                obj("paper", vec![part(cuboid(210.0, 2.0, 297.0), 0.9)]),
+            )],
             ..grasp_pose(
                 "writing_with_pen",
                 Grasp::Tripod,
                 Some((obj("pen", vec![part(cylinder(5.0, 140.0), 0.3)]), Seat::Fingertips)),
                 forward + down * 0.8 + left * 0.5,
                 left + up * 0.4,
-                Manipulation { translation_amplitude: DVec3::new(18.0, 3.0, 10.0), frequency_hz: 1.1, finger_amplitude: [0.08, 0.1, 0.08, 0.0, 0.0], finger_frequency_hz: 2.2, ..m() },
+                Manipulation {
+                    translation_amplitude: DVec3::new(18.0, 3.0, 10.0),
+                    frequency_hz: 1.1,
+                    finger_amplitude: [0.08, 0.1, 0.08, 0.0, 0.0],
+                    finger_frequency_hz: 2.2,
+                    ..m()
+                },
                 9.0,
             )
         },
         Activity {
-            fixtures: vec![(DVec3::new(0.0, -75.0, 0.0), DQuat::IDENTITY, obj("jar", vec![part(cylinder(44.0, 120.0), 0.6)]))],
+            fixtures: vec![(
+                DVec3::new(0.0, -75.0, 0.0),
+                DQuat::IDENTITY,
+                obj("jar", vec![part(cylinder(44.0, 120.0), 0.6)]),
+            )],
             ..grasp_pose(
                 "opening_jar",
                 Grasp::Power { radius: 45.0 },
                 Some((obj("jar_lid", vec![part(cylinder(46.0, 28.0), 0.8)]), Seat::PalmNormal { depth: 26.0 })),
                 forward + down * 1.2,
                 left + forward * 0.2,
-                Manipulation { pivot: Pivot::Object, rotation_axis: DVec3::Y, rotation_amplitude: 0.7, frequency_hz: 0.6, ..m() },
+                Manipulation {
+                    pivot: Pivot::Object,
+                    rotation_axis: DVec3::Y,
+                    rotation_amplitude: 0.7,
+                    frequency_hz: 0.6,
+                    ..m()
+                },
                 10.0,
             )
         },
@@ -222,7 +256,15 @@ pub fn activities() -> Vec<Activity> {
             Some((obj("cup", vec![part(cylinder(40.0, 100.0), 0.75)]), Seat::Palm { depth: 41.0 })),
             forward + left * 0.8,
             up,
-            Manipulation { pivot: Pivot::Object, rotation_axis: left, rotation_amplitude: 0.6, frequency_hz: 0.2, lift_mm: 140.0, translation_amplitude: DVec3::new(0.0, 0.0, 60.0), ..m() },
+            Manipulation {
+                pivot: Pivot::Object,
+                rotation_axis: left,
+                rotation_amplitude: 0.6,
+                frequency_hz: 0.2,
+                lift_mm: 140.0,
+                translation_amplitude: DVec3::new(0.0, 0.0, 60.0),
+                ..m()
+            },
             11.0,
         ),
         grasp_pose(
@@ -231,7 +273,14 @@ pub fn activities() -> Vec<Activity> {
             Some((obj("phone", vec![part(cuboid(150.0, 9.0, 72.0), 0.25)]), Seat::Palm { depth: 18.0 })),
             left + up * 0.6,
             forward + up * 0.3,
-            Manipulation { translation_amplitude: DVec3::new(5.0, 5.0, 5.0), frequency_hz: 0.3, finger_amplitude: [0.3, 0.0, 0.0, 0.0, 0.0], finger_frequency_hz: 1.8, lift_mm: 80.0, ..m() },
+            Manipulation {
+                translation_amplitude: DVec3::new(5.0, 5.0, 5.0),
+                frequency_hz: 0.3,
+                finger_amplitude: [0.3, 0.0, 0.0, 0.0, 0.0],
+                finger_frequency_hz: 1.8,
+                lift_mm: 80.0,
+                ..m()
+            },
             10.0,
         ),
         grasp_pose(
@@ -240,11 +289,21 @@ pub fn activities() -> Vec<Activity> {
             Some((tool("hammer", 15.0, 250.0, cuboid(30.0, 30.0, 110.0), 125.0, 0.5), Seat::Palm { depth: 15.0 })),
             forward * 0.3 + left,
             up + forward * 0.5,
-            Manipulation { rotation_axis: DVec3::X, rotation_amplitude: 0.55, frequency_hz: 1.4, translation_amplitude: DVec3::new(0.0, 30.0, 0.0), ..m() },
+            Manipulation {
+                rotation_axis: DVec3::X,
+                rotation_amplitude: 0.55,
+                frequency_hz: 1.4,
+                translation_amplitude: DVec3::new(0.0, 30.0, 0.0),
+                ..m()
+            },
             9.0,
         ),
         Activity {
-            fixtures: vec![(DVec3::new(0.0, -90.0, 0.0), DQuat::IDENTITY, obj("bowl", vec![part(cylinder(75.0, 60.0), 0.7)]))],
+            fixtures: vec![(
+                DVec3::new(0.0, -90.0, 0.0),
+                DQuat::IDENTITY,
+                obj("bowl", vec![part(cylinder(75.0, 60.0), 0.7)]),
+            )],
             ..grasp_pose(
                 "stirring_with_spoon",
                 Grasp::Tripod,
@@ -261,7 +320,13 @@ pub fn activities() -> Vec<Activity> {
             Some((obj("key", vec![part(cuboid(24.0, 3.0, 55.0), 0.9)]), Seat::Fingertips)),
             forward + left * 0.4,
             up + left * 0.2,
-            Manipulation { pivot: Pivot::Object, rotation_axis: forward, rotation_amplitude: 0.8, frequency_hz: 0.5, ..m() },
+            Manipulation {
+                pivot: Pivot::Object,
+                rotation_axis: forward,
+                rotation_amplitude: 0.8,
+                frequency_hz: 0.5,
+                ..m()
+            },
             8.0,
         ),
         grasp_pose(
@@ -270,18 +335,36 @@ pub fn activities() -> Vec<Activity> {
             Some((obj("ball", vec![part(Shape::Sphere { radius: 34.0 }, 0.65)]), Seat::Palm { depth: 30.0 })),
             forward + left * 0.7 + down * 0.3,
             up + left * 0.3,
-            Manipulation { finger_amplitude: [0.15, 0.22, 0.22, 0.22, 0.2], finger_frequency_hz: 1.0, translation_amplitude: DVec3::new(0.0, 10.0, 0.0), frequency_hz: 0.5, lift_mm: 60.0, ..m() },
+            Manipulation {
+                finger_amplitude: [0.15, 0.22, 0.22, 0.22, 0.2],
+                finger_frequency_hz: 1.0,
+                translation_amplitude: DVec3::new(0.0, 10.0, 0.0),
+                frequency_hz: 0.5,
+                lift_mm: 60.0,
+                ..m()
+            },
             9.0,
         ),
         Activity {
-            fixtures: vec![(DVec3::new(60.0, -40.0, 20.0), DQuat::IDENTITY, obj("book", vec![part(cuboid(220.0, 30.0, 160.0), 0.55)]))],
+            fixtures: vec![(
+                DVec3::new(60.0, -40.0, 20.0),
+                DQuat::IDENTITY,
+                obj("book", vec![part(cuboid(220.0, 30.0, 160.0), 0.55)]),
+            )],
             ..grasp_pose(
                 "turning_book_page",
                 Grasp::Pinch,
                 Some((obj("page_corner", vec![part(cuboid(40.0, 1.0, 40.0), 0.95)]), Seat::Fingertips)),
                 forward + down,
                 left + up * 0.2,
-                Manipulation { pivot: Pivot::Object, rotation_axis: forward, rotation_amplitude: 1.1, frequency_hz: 0.3, translation_amplitude: DVec3::new(60.0, 20.0, 0.0), ..m() },
+                Manipulation {
+                    pivot: Pivot::Object,
+                    rotation_axis: forward,
+                    rotation_amplitude: 1.1,
+                    frequency_hz: 0.3,
+                    translation_amplitude: DVec3::new(60.0, 20.0, 0.0),
+                    ..m()
+                },
                 8.0,
             )
         },
@@ -295,14 +378,24 @@ pub fn activities() -> Vec<Activity> {
             10.0,
         ),
         Activity {
-            fixtures: vec![(DVec3::new(0.0, -120.0, 0.0), DQuat::IDENTITY, obj("bottle", vec![part(cylinder(33.0, 200.0), 0.7)]))],
+            fixtures: vec![(
+                DVec3::new(0.0, -120.0, 0.0),
+                DQuat::IDENTITY,
+                obj("bottle", vec![part(cylinder(33.0, 200.0), 0.7)]),
+            )],
             ..grasp_pose(
                 "twisting_bottle_cap",
                 Grasp::Tripod,
                 Some((obj("cap", vec![part(cylinder(15.0, 16.0), 0.9)]), Seat::Fingertips)),
                 forward + down * 1.6,
                 left + forward * 0.3,
-                Manipulation { pivot: Pivot::Object, rotation_axis: DVec3::Y, rotation_amplitude: 0.8, frequency_hz: 0.9, ..m() },
+                Manipulation {
+                    pivot: Pivot::Object,
+                    rotation_axis: DVec3::Y,
+                    rotation_amplitude: 0.8,
+                    frequency_hz: 0.9,
+                    ..m()
+                },
                 8.0,
             )
         },
@@ -312,7 +405,13 @@ pub fn activities() -> Vec<Activity> {
             Some((obj("card", vec![part(cuboid(63.0, 1.0, 88.0), 0.95)]), Seat::Fingertips)),
             forward + left * 0.3 + down * 0.3,
             up + left * 0.4,
-            Manipulation { rotation_axis: DVec3::Y, rotation_amplitude: 0.5, translation_amplitude: DVec3::new(90.0, 0.0, 30.0), frequency_hz: 0.6, ..m() },
+            Manipulation {
+                rotation_axis: DVec3::Y,
+                rotation_amplitude: 0.5,
+                translation_amplitude: DVec3::new(90.0, 0.0, 30.0),
+                frequency_hz: 0.6,
+                ..m()
+            },
             8.0,
         ),
         grasp_pose(
@@ -321,7 +420,16 @@ pub fn activities() -> Vec<Activity> {
             Some((obj("fruit", vec![part(Shape::Sphere { radius: 38.0 }, 0.6)]), Seat::Palm { depth: 34.0 })),
             forward + left * 0.6,
             up + left * 0.2,
-            Manipulation { pivot: Pivot::Object, rotation_axis: DVec3::Y, rotation_amplitude: 0.5, frequency_hz: 0.35, finger_amplitude: [0.3, 0.05, 0.0, 0.0, 0.0], finger_frequency_hz: 1.2, lift_mm: 70.0, ..m() },
+            Manipulation {
+                pivot: Pivot::Object,
+                rotation_axis: DVec3::Y,
+                rotation_amplitude: 0.5,
+                frequency_hz: 0.35,
+                finger_amplitude: [0.3, 0.05, 0.0, 0.0, 0.0],
+                finger_frequency_hz: 1.2,
+                lift_mm: 70.0,
+                ..m()
+            },
             10.0,
         ),
     ];

@@ -21,7 +21,11 @@ pub struct SimCameras {
 
 impl SimCameras {
     pub fn new(rig: &CameraRig) -> Self {
-        SimCameras { rig: rig.clone(), rays: rig.cameras.iter().map(CameraRays::new).collect(), noise: SensorNoise::default() }
+        SimCameras {
+            rig: rig.clone(),
+            rays: rig.cameras.iter().map(CameraRays::new).collect(),
+            noise: SensorNoise::default(),
+        }
     }
 }
 
@@ -60,7 +64,11 @@ pub struct ViewTruth {
 impl ViewTruth {
     /// Share of the 21 landmarks hidden by the object or by the hand itself.
     pub fn occluded_share(&self) -> f64 {
-        let n = self.visibility.iter().filter(|v| matches!(v, Visibility::OccludedByObject | Visibility::OccludedByHand)).count();
+        let n = self
+            .visibility
+            .iter()
+            .filter(|v| matches!(v, Visibility::OccludedByObject | Visibility::OccludedByHand))
+            .count();
         n as f64 / NUM_LANDMARKS as f64
     }
 }

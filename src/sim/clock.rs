@@ -95,20 +95,31 @@ impl UsbLink {
     pub fn new(spec: &ClockSpec, rng: &Rng) -> Self {
         let mut r = rng.fork("usb");
         let frame_phase_s = r.uniform() * 1e-3;
-        UsbLink { spec: *spec, rng: r, next_frame_s: f64::NEG_INFINITY, last_delivery_s: f64::NEG_INFINITY, frame_phase_s }
+        UsbLink {
+            spec: *spec,
+            rng: r,
+            next_frame_s: f64::NEG_INFINITY,
+            last_delivery_s: f64::NEG_INFINITY,
+            frame_phase_s,
+        }
     }
 
     /// Session times at which the host receives each of a sample's reports (None if lost).
     pub fn deliver<const N: usize>(&mut self, sample_time_s: f64) -> [Option<f64>; N] {
         let ready = sample_time_s + self.spec.ready_delay_s;
-        let hiccup = if self.rng.uniform() < self.spec.hiccup_probability { self.rng.uniform() * self.spec.hiccup_max_s } else { 0.0 };
+        let hiccup = if self.rng.uniform() < self.spec.hiccup_probability {
+            self.rng.uniform() * self.spec.hiccup_max_s
+        } else {
+            0.0
+        };
         std::array::from_fn(|_| {
             // Next 1 ms frame boundary at or after both readiness and the previous report's frame.
             let earliest = ready.max(self.next_frame_s);
             let frame = ((earliest - self.frame_phase_s) / 1e-3).ceil() * 1e-3 + self.frame_phase_s;
             self.next_frame_s = frame + 1e-3;
-            let receive = (frame + self.spec.host_latency_s + self.rng.exponential(self.spec.host_jitter_mean_s) + hiccup)
-                .max(self.last_delivery_s + 1e-6);
+            let receive =
+                (frame + self.spec.host_latency_s + self.rng.exponential(self.spec.host_jitter_mean_s) + hiccup)
+                    .max(self.last_delivery_s + 1e-6);
             if self.rng.uniform() < self.spec.report_loss {
                 return None;
             }

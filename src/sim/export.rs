@@ -46,7 +46,9 @@ pub fn ground_truth_message(session: &SimSession, truth: &FrameTruth) -> GroundT
             .collect(),
         occlusion_ratio: truth.occlusion_ratio(),
         held_object: match (truth.world_from_held, session.motion.held_object()) {
-            (Some(pose), Some(object)) => Some(HeldObjectTruth { name: object.name.to_string(), world_from_object: pose.into() }),
+            (Some(pose), Some(object)) => {
+                Some(HeldObjectTruth { name: object.name.to_string(), world_from_object: pose.into() })
+            }
             _ => None,
         },
     }

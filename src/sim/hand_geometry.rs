@@ -71,7 +71,12 @@ pub fn hand_solids(
         push_chain(&[lm[l0], lm[l0 + 1], lm[l0 + 2], lm[1 + f]], &FINGER_RADII[f], s, out);
     }
     // Palm: a web of capsules from the carpus to each knuckle, and across the knuckles.
-    let carpus = [DVec3::new(14.0, 0.0, 18.0), DVec3::new(14.0, 0.0, 4.0), DVec3::new(14.0, 0.0, -10.0), DVec3::new(12.0, 0.0, -22.0)];
+    let carpus = [
+        DVec3::new(14.0, 0.0, 18.0),
+        DVec3::new(14.0, 0.0, 4.0),
+        DVec3::new(14.0, 0.0, -10.0),
+        DVec3::new(12.0, 0.0, -22.0),
+    ];
     for f in 0..4 {
         out.push(capsule(on_frame(1, carpus[f]), lm[8 + 3 * f], 12.0 * s));
     }

@@ -156,7 +156,8 @@ impl ImuSimulator {
         for i in 0..NUM_SENSORS {
             let e = &mut self.errors[i];
             let mounted = e.misalignment.transpose();
-            let accel = e.accel_scale * (mounted * truth[i].specific_force) + e.accel_bias + self.rng.normal3(accel_sigma);
+            let accel =
+                e.accel_scale * (mounted * truth[i].specific_force) + e.accel_bias + self.rng.normal3(accel_sigma);
             let gyro = e.gyro_scale * (mounted * truth[i].angular_rate) + e.gyro_bias + self.rng.normal3(gyro_sigma);
             e.accel_bias += self.rng.normal3(s.accel_bias_walk_mg_per_sqrt_s * 1e-3 * STANDARD_GRAVITY * dt.sqrt());
             e.gyro_bias += self.rng.normal3(s.gyro_bias_walk_dps_per_sqrt_s.to_radians() * dt.sqrt());

@@ -2,13 +2,13 @@
 //! pair, the glove's IMUs and their HID reports, the cameras' images, and ground truth.
 
 pub mod activities;
-pub mod motion;
-pub mod scene;
-pub mod subject;
 pub mod capture;
-pub mod hand_geometry;
-pub mod raytrace;
 pub mod clock;
-pub mod imu;
-pub mod session;
 pub mod export;
+pub mod hand_geometry;
+pub mod imu;
+pub mod motion;
+pub mod raytrace;
+pub mod scene;
+pub mod session;
+pub mod subject;

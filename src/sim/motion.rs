@@ -49,7 +49,9 @@ struct SmoothNoise {
 
 impl SmoothNoise {
     fn new(rng: &mut Rng, amplitude: f64, min_hz: f64, max_hz: f64) -> Self {
-        let terms = std::array::from_fn(|_| (amplitude * 0.5 * rng.range(0.5, 1.0), rng.range(min_hz, max_hz), rng.range(0.0, TAU)));
+        let terms = std::array::from_fn(|_| {
+            (amplitude * 0.5 * rng.range(0.5, 1.0), rng.range(min_hz, max_hz), rng.range(0.0, TAU))
+        });
         SmoothNoise { terms }
     }
     fn at(&self, t: f64) -> f64 {
@@ -124,11 +126,26 @@ fn grasp_angles(grasp: Grasp) -> [f64; NUM_DOFS] {
             let f = |aa: f64| [aa, 0.25 + 0.7 * c, 1.25 * c, 0.75 * c];
             ([0.45, 0.55, 0.45, 0.35], [f(-0.05), f(0.0), f(0.05), f(0.1)])
         }
-        Grasp::Pinch => ([0.55, 0.6, 0.35, 0.25], [[0.0, 0.6, 0.75, 0.4], [0.0, 0.8, 1.2, 0.8], [0.05, 0.9, 1.3, 0.9], [0.1, 0.95, 1.35, 0.9]]),
-        Grasp::Tripod => ([0.5, 0.6, 0.35, 0.2], [[0.0, 0.55, 0.6, 0.3], [0.0, 0.65, 0.85, 0.45], [0.05, 0.95, 1.35, 0.9], [0.1, 1.0, 1.4, 0.9]]),
-        Grasp::Lateral => ([0.1, 0.05, 0.3, 0.25], [[0.0, 0.95, 1.4, 0.8], [0.0, 1.05, 1.5, 0.9], [0.05, 1.1, 1.5, 0.9], [0.1, 1.1, 1.5, 0.9]]),
-        Grasp::Flat => ([0.2, 0.35, 0.2, 0.1], [[0.05, 0.35, 0.55, 0.35], [0.0, 0.35, 0.6, 0.35], [-0.05, 0.35, 0.6, 0.35], [-0.1, 0.35, 0.55, 0.3]]),
-        Grasp::Scissors => ([0.45, 0.5, 0.3, 0.3], [[0.0, 0.55, 0.8, 0.5], [0.0, 0.6, 0.9, 0.55], [0.05, 1.0, 1.4, 0.9], [0.1, 1.0, 1.4, 0.9]]),
+        Grasp::Pinch => (
+            [0.55, 0.6, 0.35, 0.25],
+            [[0.0, 0.6, 0.75, 0.4], [0.0, 0.8, 1.2, 0.8], [0.05, 0.9, 1.3, 0.9], [0.1, 0.95, 1.35, 0.9]],
+        ),
+        Grasp::Tripod => (
+            [0.5, 0.6, 0.35, 0.2],
+            [[0.0, 0.55, 0.6, 0.3], [0.0, 0.65, 0.85, 0.45], [0.05, 0.95, 1.35, 0.9], [0.1, 1.0, 1.4, 0.9]],
+        ),
+        Grasp::Lateral => (
+            [0.1, 0.05, 0.3, 0.25],
+            [[0.0, 0.95, 1.4, 0.8], [0.0, 1.05, 1.5, 0.9], [0.05, 1.1, 1.5, 0.9], [0.1, 1.1, 1.5, 0.9]],
+        ),
+        Grasp::Flat => (
+            [0.2, 0.35, 0.2, 0.1],
+            [[0.05, 0.35, 0.55, 0.35], [0.0, 0.35, 0.6, 0.35], [-0.05, 0.35, 0.6, 0.35], [-0.1, 0.35, 0.55, 0.3]],
+        ),
+        Grasp::Scissors => (
+            [0.45, 0.5, 0.3, 0.3],
+            [[0.0, 0.55, 0.8, 0.5], [0.0, 0.6, 0.9, 0.55], [0.05, 1.0, 1.4, 0.9], [0.1, 1.0, 1.4, 0.9]],
+        ),
     };
     angles_from(thumb, fingers)
 }
@@ -170,7 +187,14 @@ fn seat_pose(model: &HandModel, seat: Seat, grasp: &[f64; NUM_DOFS]) -> DAffine3
 }
 
 impl Motion {
-    pub fn new(activity: &Activity, subject: &Subject, side: HandSide, model: &HandModel, seed: u64, duration_s: f64) -> Self {
+    pub fn new(
+        activity: &Activity,
+        subject: &Subject,
+        side: HandSide,
+        model: &HandModel,
+        seed: u64,
+        duration_s: f64,
+    ) -> Self {
         let rng = Rng::new(seed);
         let mut cycle_rng = rng.fork("cycles");
         let mut cycles = Vec::new();
@@ -189,8 +213,14 @@ impl Motion {
             start += duration;
         }
         let grasp = grasp_angles(activity.grasp);
-        let relaxed = angles_from([0.25, 0.35, 0.25, 0.2], [[0.0, 0.45, 0.6, 0.35], [0.0, 0.5, 0.7, 0.4], [0.0, 0.55, 0.75, 0.45], [0.05, 0.6, 0.8, 0.5]]);
-        let open = angles_from([0.1, 0.45, 0.05, 0.05], [[0.1, 0.1, 0.15, 0.1], [0.0, 0.1, 0.15, 0.1], [-0.08, 0.1, 0.15, 0.1], [-0.15, 0.1, 0.15, 0.1]]);
+        let relaxed = angles_from(
+            [0.25, 0.35, 0.25, 0.2],
+            [[0.0, 0.45, 0.6, 0.35], [0.0, 0.5, 0.7, 0.4], [0.0, 0.55, 0.75, 0.45], [0.05, 0.6, 0.8, 0.5]],
+        );
+        let open = angles_from(
+            [0.1, 0.45, 0.05, 0.05],
+            [[0.1, 0.1, 0.15, 0.1], [0.0, 0.1, 0.15, 0.1], [-0.08, 0.1, 0.15, 0.1], [-0.15, 0.1, 0.15, 0.1]],
+        );
         let wrist_from_held = activity.held.as_ref().map(|(_, seat)| seat_pose(model, *seat, &grasp));
 
         // Everything below is the right-handed performance; `side` mirrors it at the end.
@@ -198,14 +228,13 @@ impl Motion {
         let rotation = wrist_rotation(activity.fingers_dir, activity.thumb_dir, right);
         let grasp_point = subject.work_point;
         // The grasped point (object centre, or palm centre) lands on the work point.
-        let held_point = wrist_from_held.map(|p| p.translation).unwrap_or(DVec3::new(55.0, -14.0, 0.0) * model.hand_scale);
+        let held_point =
+            wrist_from_held.map(|p| p.translation).unwrap_or(DVec3::new(55.0, -14.0, 0.0) * model.hand_scale);
         let held_point = right.mirror() * held_point;
         let world_from_wrist_grasp = DAffine3::from_mat3_translation(rotation, grasp_point - rotation * held_point);
         let rest_rotation = wrist_rotation(DVec3::new(-0.5, -0.6, -1.0), DVec3::new(-1.0, 0.6, 0.0), right);
-        let world_from_wrist_rest = DAffine3::from_mat3_translation(
-            rest_rotation,
-            grasp_point + DVec3::new(70.0, -120.0, 190.0),
-        );
+        let world_from_wrist_rest =
+            DAffine3::from_mat3_translation(rest_rotation, grasp_point + DVec3::new(70.0, -120.0, 190.0));
 
         let mut noise_rng = rng.fork("noise");
         let n = &mut noise_rng;
@@ -223,8 +252,12 @@ impl Motion {
             world_from_wrist_rest,
             finger_noise: std::array::from_fn(|_| SmoothNoise::new(n, 0.07, 0.1, 0.9)),
             spread_noise: std::array::from_fn(|_| SmoothNoise::new(n, 0.03, 0.1, 0.6)),
-            wrist_noise: std::array::from_fn(|i| if i < 3 { SmoothNoise::new(n, 12.0, 0.05, 0.5) } else { SmoothNoise::new(n, 0.05, 0.05, 0.5) }),
-            head_noise: std::array::from_fn(|i| if i < 3 { SmoothNoise::new(n, 8.0, 0.05, 0.4) } else { SmoothNoise::new(n, 0.05, 0.05, 0.3) }),
+            wrist_noise: std::array::from_fn(|i| {
+                if i < 3 { SmoothNoise::new(n, 12.0, 0.05, 0.5) } else { SmoothNoise::new(n, 0.05, 0.05, 0.5) }
+            }),
+            head_noise: std::array::from_fn(|i| {
+                if i < 3 { SmoothNoise::new(n, 8.0, 0.05, 0.4) } else { SmoothNoise::new(n, 0.05, 0.05, 0.3) }
+            }),
             subject: subject.clone(),
         }
     }
@@ -286,7 +319,8 @@ impl Motion {
         let grasp_pose = self.grasp_pose_of(cycle);
         let rest = self.world_from_wrist_rest;
         let q = DQuat::from_mat3(&rest.matrix3).slerp(DQuat::from_mat3(&grasp_pose.matrix3), reach);
-        let mut position = rest.translation.lerp(grasp_pose.translation, reach) + DVec3::Y * 45.0 * (std::f64::consts::PI * reach).sin();
+        let mut position = rest.translation.lerp(grasp_pose.translation, reach)
+            + DVec3::Y * 45.0 * (std::f64::consts::PI * reach).sin();
         let mut rotation = DMat3::from_quat(q);
 
         let m = &self.activity.manipulation;
@@ -309,7 +343,8 @@ impl Motion {
 
         // Slow wander and physiological tremor (~9 Hz, sub-millimetre).
         let wn = &self.wrist_noise;
-        let tremor = self.subject.tremor_mm * DVec3::new((TAU * 9.1 * t).sin(), (TAU * 8.7 * t + 1.0).sin(), (TAU * 9.6 * t + 2.0).sin());
+        let tremor = self.subject.tremor_mm
+            * DVec3::new((TAU * 9.1 * t).sin(), (TAU * 8.7 * t + 1.0).sin(), (TAU * 9.6 * t + 2.0).sin());
         position += DVec3::new(wn[0].at(t), wn[1].at(t), wn[2].at(t)) + tremor;
         rotation = DMat3::from_euler(glam::EulerRot::XYZ, wn[3].at(t), wn[4].at(t), wn[5].at(t)) * rotation;
 
@@ -342,7 +377,8 @@ impl Motion {
         let tau = u - 1.8;
         // Fingers: relaxed -> open pre-shape -> grasp, plus activity oscillation and coupled noise.
         let mut angles = lerp_angles(&self.relaxed, &self.open, preshape);
-        let closed: [f64; NUM_DOFS] = std::array::from_fn(|j| self.grasp[j] * if j < 20 && j % 4 != 0 { cycle.closure } else { 1.0 });
+        let closed: [f64; NUM_DOFS] =
+            std::array::from_fn(|j| self.grasp[j] * if j < 20 && j % 4 != 0 { cycle.closure } else { 1.0 });
         angles = lerp_angles(&angles, &closed, closure);
         let finger_wave = |f: usize| {
             let x = 0.5 - 0.5 * (TAU * m.finger_frequency_hz * cycle.frequency * tau + TAU * m.finger_phase[f]).cos();
@@ -350,7 +386,8 @@ impl Motion {
         };
         let noise: [f64; 5] = std::array::from_fn(|f| self.finger_noise[f].at(t));
         for f in 0..5 {
-            let neighbours = if f == 0 { 0.0 } else { noise[f - 1].max(-1.0) * 0.4 + if f < 4 { noise[f + 1] * 0.4 } else { 0.0 } };
+            let neighbours =
+                if f == 0 { 0.0 } else { noise[f - 1].max(-1.0) * 0.4 + if f < 4 { noise[f + 1] * 0.4 } else { 0.0 } };
             let flex = finger_wave(f) + noise[f] + neighbours;
             if f == 0 {
                 angles[0] += 0.5 * flex;
@@ -367,7 +404,6 @@ impl Motion {
         angles[20] = 0.0;
         angles[21] = 0.0;
         self.model.clamp_to_limits(&mut angles);
-
 
         // The held object rides in the hand between grasp and release, and rests where it was
         // taken or put down otherwise.
@@ -392,8 +428,8 @@ impl Motion {
     fn rig_pose(&self, t: f64) -> DAffine3 {
         let h = &self.head_noise;
         let position = self.subject.head_position + DVec3::new(h[0].at(t), h[1].at(t), h[2].at(t));
-        let rotation = DMat3::from_rotation_y(-0.12 + h[3].at(t))
-            * DMat3::from_rotation_x(-self.subject.head_pitch + h[4].at(t));
+        let rotation =
+            DMat3::from_rotation_y(-0.12 + h[3].at(t)) * DMat3::from_rotation_x(-self.subject.head_pitch + h[4].at(t));
         DAffine3::from_mat3_translation(rotation, position)
     }
 }

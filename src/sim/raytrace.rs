@@ -161,7 +161,14 @@ fn background(origin: DVec3, dir: DVec3) -> (f64, f64, f64) {
 }
 
 /// Renders one 8-bit frame.
-pub fn render(rays: &CameraRays, geometry: &FrameGeometry, world_from_camera: DAffine3, noise: SensorNoise, rng: &mut Rng, out: &mut Vec<u8>) {
+pub fn render(
+    rays: &CameraRays,
+    geometry: &FrameGeometry,
+    world_from_camera: DAffine3,
+    noise: SensorNoise,
+    rng: &mut Rng,
+    out: &mut Vec<u8>,
+) {
     let cam = &rays.camera;
     let (w, h) = (cam.width as usize, cam.height as usize);
     out.clear();
@@ -217,7 +224,12 @@ pub enum Visibility {
 
 /// Classifies a landmark (camera frame, mm) seen through `geometry`. `radius` is the size of
 /// the solid around the landmark: the first surface hit within it is the landmark's own.
-pub fn landmark_visibility(cam: &FisheyeCamera, geometry: &FrameGeometry, point_in_camera: DVec3, radius: f64) -> Visibility {
+pub fn landmark_visibility(
+    cam: &FisheyeCamera,
+    geometry: &FrameGeometry,
+    point_in_camera: DVec3,
+    radius: f64,
+) -> Visibility {
     let in_view = cam.project(point_in_camera).is_some_and(|px| cam.in_image(px, 0.0));
     if !in_view {
         return Visibility::OutOfView;

@@ -5,13 +5,24 @@ use glam::{DAffine3, DVec3};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Shape {
-    Sphere { radius: f64 },
+    Sphere {
+        radius: f64,
+    },
     /// Axis-aligned box in the part frame, with half extents.
-    Box { half: DVec3 },
+    Box {
+        half: DVec3,
+    },
     /// Capped cylinder along the part's z axis.
-    Cylinder { radius: f64, half_length: f64 },
+    Cylinder {
+        radius: f64,
+        half_length: f64,
+    },
     /// Segment from `a` to `b` (part frame) swept by a sphere.
-    Capsule { a: DVec3, b: DVec3, radius: f64 },
+    Capsule {
+        a: DVec3,
+        b: DVec3,
+        radius: f64,
+    },
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -34,7 +45,9 @@ impl Shape {
         match *self {
             Shape::Sphere { radius } => (DVec3::ZERO, radius),
             Shape::Box { half } => (DVec3::ZERO, half.length()),
-            Shape::Cylinder { radius, half_length } => (DVec3::ZERO, (radius * radius + half_length * half_length).sqrt()),
+            Shape::Cylinder { radius, half_length } => {
+                (DVec3::ZERO, (radius * radius + half_length * half_length).sqrt())
+            }
             Shape::Capsule { a, b, radius } => ((a + b) * 0.5, (b - a).length() * 0.5 + radius),
         }
     }
@@ -217,9 +230,7 @@ impl Placed {
         }
         let o = self.part_from_camera.translation;
         let d = self.part_from_camera.matrix3 * dir;
-        intersect(&self.shape, o, d).map(|h| Hit {
-            t: h.t,
-            normal: (self.camera_from_part.matrix3 * h.normal).normalize(),
-        })
+        intersect(&self.shape, o, d)
+            .map(|h| Hit { t: h.t, normal: (self.camera_from_part.matrix3 * h.normal).normalize() })
     }
 }

@@ -12,7 +12,9 @@ use crate::camera::CameraRig;
 use crate::glove::GloveCalibration;
 use crate::hand::{HandModel, HandSide, NUM_DOFS, NUM_LANDMARKS, default_left_hand};
 use crate::rng::Rng;
-use avi_ht_drivers::glove::protocol::{DeviceInfo, GloveSide, PROTOCOL_VERSION, REPORT_LEN, SENSOR_COUNT, encode_sample};
+use avi_ht_drivers::glove::protocol::{
+    DeviceInfo, GloveSide, PROTOCOL_VERSION, REPORT_LEN, SENSOR_COUNT, encode_sample,
+};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct SessionConfig {
@@ -122,7 +124,8 @@ const FRAME_READOUT_S: f64 = 7.0e-3;
 impl SimSession {
     pub fn new(config: SessionConfig, rig: &CameraRig, glove: &GloveCalibration) -> Result<Self, SessionError> {
         let all = activities();
-        let activity = all.get(config.activity).cloned().ok_or(SessionError::UnknownActivity(config.activity, all.len()))?;
+        let activity =
+            all.get(config.activity).cloned().ok_or(SessionError::UnknownActivity(config.activity, all.len()))?;
         if !(config.duration_s > 0.0 && config.duration_s <= 3600.0) {
             return Err(SessionError::BadDuration(config.duration_s));
         }
@@ -134,7 +137,17 @@ impl SimSession {
         let rng = Rng::new(config.seed);
         let motion = Motion::new(&activity, &subject, config.side, &model, config.seed, config.duration_s);
         let clock = DeviceClock::new(&config.clock, &rng);
-        Ok(SimSession { activity, subject, model, glove: glove.clone(), motion, clock, cameras: SimCameras::new(rig), rng, config })
+        Ok(SimSession {
+            activity,
+            subject,
+            model,
+            glove: glove.clone(),
+            motion,
+            clock,
+            cameras: SimCameras::new(rig),
+            rng,
+            config,
+        })
     }
 
     pub fn device_info(&self) -> DeviceInfo {
@@ -193,7 +206,12 @@ impl SimSession {
             .map(|index| {
                 let exposure_s = phase + index as f64 * period + r.normal() * 15e-6;
                 let arrival_s = exposure_s + FRAME_READOUT_S + r.exponential(200e-6);
-                FrameTiming { index, exposure_s, exposure_ns: self.clock.host_ns(exposure_s), arrival_ns: self.clock.host_ns(arrival_s) }
+                FrameTiming {
+                    index,
+                    exposure_s,
+                    exposure_ns: self.clock.host_ns(exposure_s),
+                    arrival_ns: self.clock.host_ns(arrival_s),
+                }
             })
             .collect()
     }
@@ -204,7 +222,8 @@ impl SimSession {
         let landmarks_in_world = self.model.landmarks(&state.angles, state.world_from_wrist, self.config.side);
         let mut rng = self.rng.fork(&format!("frame-{}", timing.index));
         let mut images = vec![Vec::new(); self.cameras.rays.len()];
-        let views = capture(&self.cameras, &self.motion, &self.glove, &state, &landmarks_in_world, &mut rng, &mut images);
+        let views =
+            capture(&self.cameras, &self.motion, &self.glove, &state, &landmarks_in_world, &mut rng, &mut images);
         RenderedFrame {
             images,
             truth: FrameTruth {

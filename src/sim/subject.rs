@@ -36,7 +36,8 @@ impl Subject {
             speed: rng.range(0.85, 1.2),
             head_position: head,
             head_pitch: rng.range(0.30, 0.45),
-            work_point: head + DVec3::new(rng.range(40.0, 100.0), rng.range(-300.0, -250.0), -rng.range(270.0, 330.0) * reach),
+            work_point: head
+                + DVec3::new(rng.range(40.0, 100.0), rng.range(-300.0, -250.0), -rng.range(270.0, 330.0) * reach),
         }
     }
 }

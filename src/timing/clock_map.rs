@@ -21,7 +21,13 @@ pub struct ClockMapper {
 
 impl ClockMapper {
     pub fn new(fixed_latency_ns: i64) -> Self {
-        ClockMapper { fixed_latency_ns, current: None, current_block: 0, minima: Vec::with_capacity(BLOCKS + 1), fit: None }
+        ClockMapper {
+            fixed_latency_ns,
+            current: None,
+            current_block: 0,
+            minima: Vec::with_capacity(BLOCKS + 1),
+            fit: None,
+        }
     }
 
     /// Adds one observation: a sample stamped `device_us` by the device was received at `host_ns`.
@@ -56,7 +62,8 @@ impl ClockMapper {
         let slope = if n >= 3.0 && sdd > 0.0 { sdo / sdd } else { 0.0 };
         // Minima sit at the low edge of the jitter; a line through them is a lower envelope
         // only up to the scatter of the minima, so shift it down onto the lowest one.
-        let lowest = self.minima.iter().map(|&(d, o)| o as f64 - (mean_o + slope * (d as f64 - mean_d))).fold(0.0f64, f64::min);
+        let lowest =
+            self.minima.iter().map(|&(d, o)| o as f64 - (mean_o + slope * (d as f64 - mean_d))).fold(0.0f64, f64::min);
         self.fit = Some((mean_d, mean_o + lowest, slope));
     }
 

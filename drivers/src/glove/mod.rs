@@ -4,7 +4,7 @@ pub mod protocol;
 pub mod reassembler;
 
 pub use protocol::{
-    DeviceConfig, DeviceInfo, DeviceSample, FeatureError, GloveSide, RawSensor, ReportError, ReportPart,
-    decode_report, encode_sample,
+    DeviceConfig, DeviceInfo, DeviceSample, FeatureError, GloveSide, RawSensor, ReportError, ReportPart, decode_report,
+    encode_sample,
 };
 pub use reassembler::{GloveSample, Reassembler, StreamStats};

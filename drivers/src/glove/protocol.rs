@@ -228,11 +228,7 @@ fn check_feature(bytes: &[u8], id: u8) -> Result<&[u8; REPORT_LEN], FeatureError
 }
 
 fn check_member(field: &'static str, value: u16, allowed: &[u16]) -> Result<(), FeatureError> {
-    if allowed.contains(&value) {
-        Ok(())
-    } else {
-        Err(FeatureError::InvalidField { field, value: value as u32 })
-    }
+    if allowed.contains(&value) { Ok(()) } else { Err(FeatureError::InvalidField { field, value: value as u32 }) }
 }
 
 impl DeviceInfo {

@@ -5,8 +5,7 @@
 //! [`StreamStats`], never panicked on.
 
 use super::protocol::{
-    DeviceSample, PARTS_PER_SAMPLE, RawSensor, ReportError, ReportPart, SENSOR_COUNT, SENSORS_PER_REPORT,
-    decode_report,
+    DeviceSample, PARTS_PER_SAMPLE, RawSensor, ReportError, ReportPart, SENSOR_COUNT, SENSORS_PER_REPORT, decode_report,
 };
 
 /// A complete sample with its host timestamp.
@@ -117,7 +116,8 @@ impl Reassembler {
         merge(p, &part);
         p.parts_present |= bit;
         p.last_receive_ns = p.last_receive_ns.max(host_receive_ns);
-        p.first_receive_ns = if p.parts_present == bit { host_receive_ns } else { p.first_receive_ns.min(host_receive_ns) };
+        p.first_receive_ns =
+            if p.parts_present == bit { host_receive_ns } else { p.first_receive_ns.min(host_receive_ns) };
         if p.parts_present.count_ones() as usize == PARTS_PER_SAMPLE {
             let done = *p;
             self.pending[slot] = None;
