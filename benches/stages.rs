@@ -74,8 +74,8 @@ fn stages(c: &mut Criterion) {
             CropCamera::plan(camera, black_box(&points), s.config.side)
         })
     });
-    let points =
-        hand_points(&s.model, &state.angles, rig_from_wrist, s.config.side).map(|p| camera_from_rig.transform_point3(p));
+    let points = hand_points(&s.model, &state.angles, rig_from_wrist, s.config.side)
+        .map(|p| camera_from_rig.transform_point3(p));
     let plan = CropCamera::plan(camera, &points, s.config.side).expect("hand in view");
     c.bench_function("crop: resample one 96x96 view from the fisheye image", |b| {
         let mut out = [0f32; CROP_PIXELS];
@@ -84,7 +84,8 @@ fn stages(c: &mut Criterion) {
 
     let mut group = c.benchmark_group("simulator");
     group.sample_size(20);
-    group.bench_function("render one stereo frame with ground truth", |b| b.iter(|| s.render_frame(black_box(&timing))));
+    group
+        .bench_function("render one stereo frame with ground truth", |b| b.iter(|| s.render_frame(black_box(&timing))));
     group.finish();
 }
 

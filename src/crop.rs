@@ -96,29 +96,64 @@ impl CropCamera {
     }
 
     /// Resamples the crop from an 8-bit image of `camera`; values in [0, 1], 0 outside the image.
+    ///
+    /// The fisheye projection is evaluated exactly on a coarse grid (every 8 crop pixels) and
+    /// interpolated in between: the map is smooth, so this is accurate to a few hundredths of
+    /// a pixel and removes ~98% of the trigonometry from the per-frame path. Allocation-free.
     pub fn sample(&self, camera: &FisheyeCamera, image: &[u8], out: &mut [f32; CROP_PIXELS]) {
+        const NODES: usize = CROP_SIZE / GRID_STEP + 1;
+        let mut grid = [[None::<DVec2>; NODES]; NODES];
+        for (j, row) in grid.iter_mut().enumerate() {
+            for (i, node) in row.iter_mut().enumerate() {
+                *node = self.image_point((i * GRID_STEP) as f64, (j * GRID_STEP) as f64, camera);
+            }
+        }
         let (w, h) = (camera.width as usize, camera.height as usize);
-        let get = |x: usize, y: usize| image.get(y * w + x).copied().unwrap_or(0) as f32;
+        let inv = 1.0 / GRID_STEP as f64;
         for v in 0..CROP_SIZE {
+            let (gj, fy) = (v / GRID_STEP, (v % GRID_STEP) as f64 * inv);
             for u in 0..CROP_SIZE {
-                let ray = DVec3::new(
-                    (u as f64 - CROP_PRINCIPAL_POINT) / self.focal_px,
-                    (v as f64 - CROP_PRINCIPAL_POINT) / self.focal_px,
-                    1.0,
-                );
-                let value = match camera.project(self.camera_from_crop * ray) {
-                    Some(px) if px.x >= 0.0 && px.y >= 0.0 && px.x <= (w - 1) as f64 && px.y <= (h - 1) as f64 => {
-                        let (x0, y0) = (px.x.floor() as usize, px.y.floor() as usize);
-                        let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
-                        let (fx, fy) = ((px.x - x0 as f64) as f32, (px.y - y0 as f64) as f32);
-                        let top = get(x0, y0) * (1.0 - fx) + get(x1, y0) * fx;
-                        let bottom = get(x0, y1) * (1.0 - fx) + get(x1, y1) * fx;
-                        (top * (1.0 - fy) + bottom * fy) / 255.0
+                let (gi, fx) = (u / GRID_STEP, (u % GRID_STEP) as f64 * inv);
+                let corners = (grid[gj][gi], grid[gj][gi + 1], grid[gj + 1][gi], grid[gj + 1][gi + 1]);
+                let px = match corners {
+                    (Some(a), Some(b), Some(c), Some(d)) => {
+                        let top = a + (b - a) * fx;
+                        let bottom = c + (d - c) * fx;
+                        Some(top + (bottom - top) * fy)
                     }
-                    _ => 0.0,
+                    // Near the edge of the lens's field: project this pixel exactly.
+                    _ => self.image_point(u as f64, v as f64, camera),
                 };
-                out[v * CROP_SIZE + u] = value;
+                out[v * CROP_SIZE + u] = match px {
+                    Some(p) => bilinear(image, w, h, p),
+                    None => 0.0,
+                };
             }
         }
     }
+
+    /// Fisheye image point seen through crop pixel (u, v).
+    fn image_point(&self, u: f64, v: f64, camera: &FisheyeCamera) -> Option<DVec2> {
+        let ray =
+            DVec3::new((u - CROP_PRINCIPAL_POINT) / self.focal_px, (v - CROP_PRINCIPAL_POINT) / self.focal_px, 1.0);
+        camera.project(self.camera_from_crop * ray)
+    }
+}
+
+/// Spacing of the exactly projected grid, crop pixels (96 / 8 = 12 cells).
+const GRID_STEP: usize = 8;
+
+/// Bilinear sample of an 8-bit image at `p` (pixel centres at integers), scaled to [0, 1];
+/// 0 outside the image.
+fn bilinear(image: &[u8], w: usize, h: usize, p: DVec2) -> f32 {
+    if !(p.x >= 0.0 && p.y >= 0.0 && p.x <= (w - 1) as f64 && p.y <= (h - 1) as f64) {
+        return 0.0;
+    }
+    let get = |x: usize, y: usize| image.get(y * w + x).copied().unwrap_or(0) as f32;
+    let (x0, y0) = (p.x as usize, p.y as usize);
+    let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+    let (fx, fy) = ((p.x - x0 as f64) as f32, (p.y - y0 as f64) as f32);
+    let top = get(x0, y0) * (1.0 - fx) + get(x1, y0) * fx;
+    let bottom = get(x0, y1) * (1.0 - fx) + get(x1, y1) * fx;
+    (top * (1.0 - fy) + bottom * fy) * (1.0 / 255.0)
 }

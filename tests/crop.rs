@@ -97,3 +97,37 @@ fn a_hand_outside_the_view_gets_no_crop() {
         hand_points(&s.model, &[0.0; 22], behind, HandSide::Right).map(|p| camera_from_rig.transform_point3(p));
     assert!(CropCamera::plan(camera, &points, HandSide::Right).is_none());
 }
+
+#[test]
+fn grid_interpolated_sampling_matches_exact_projection() {
+    let s = session(HandSide::Left);
+    for view in 0..2 {
+        let camera = &s.cameras.rig.cameras[view];
+        let Some((crop, _)) = plan_at(&s, 3.0, view) else { continue };
+        let (w, h) = (camera.width as usize, camera.height as usize);
+        // A smooth but non-linear test image.
+        let image: Vec<u8> = (0..w * h)
+            .map(|i| (127.0 + 120.0 * ((i % w) as f64 / 37.0).sin() * ((i / w) as f64 / 23.0).cos()) as u8)
+            .collect();
+        let mut fast = [0f32; CROP_PIXELS];
+        crop.sample(camera, &image, &mut fast);
+        let mut worst: f32 = 0.0;
+        for v in 0..96 {
+            for u in 0..96 {
+                let ray = DVec3::new((u as f64 - 47.5) / crop.focal_px, (v as f64 - 47.5) / crop.focal_px, 1.0);
+                let Some(p) = camera.project(crop.camera_from_crop * ray) else { continue };
+                if p.x < 0.0 || p.y < 0.0 || p.x > (w - 1) as f64 || p.y > (h - 1) as f64 {
+                    continue;
+                }
+                let (x0, y0) = (p.x as usize, p.y as usize);
+                let (fx, fy) = ((p.x - x0 as f64) as f32, (p.y - y0 as f64) as f32);
+                let g = |x: usize, y: usize| image[y.min(h - 1) * w + x.min(w - 1)] as f32;
+                let exact = ((g(x0, y0) * (1.0 - fx) + g(x0 + 1, y0) * fx) * (1.0 - fy)
+                    + (g(x0, y0 + 1) * (1.0 - fx) + g(x0 + 1, y0 + 1) * fx) * fy)
+                    / 255.0;
+                worst = worst.max((exact - fast[v * 96 + u]).abs());
+            }
+        }
+        assert!(worst < 1.5 / 255.0, "view {view}: worst difference {worst}");
+    }
+}
