@@ -17,8 +17,10 @@ use crate::npz::{NpzError, NpzWriter};
 use crate::sim::activities::activity_names;
 use crate::sim::session::{FrameTiming, SessionConfig, SessionError, SimSession};
 
-/// Fixed part of the simulated glove's delivery latency (USB ready delay + host latency).
-pub const SIM_GLOVE_FIXED_LATENCY_NS: i64 = 430_000;
+/// Fixed part of the simulated glove's delivery latency: the 0.35-ms ready delay, 0.08 ms on
+/// the host, and the mean (0.5 ms) of the wait for the next USB frame, whose phase against the
+/// glove's sampling is constant within a session but unknown.
+pub const SIM_GLOVE_FIXED_LATENCY_NS: i64 = 930_000;
 /// Frames before this session time are skipped: the IMU filters are still settling.
 const WARMUP_S: f64 = 1.0;
 

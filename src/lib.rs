@@ -6,6 +6,7 @@
 //! `render` (pictures for people).
 
 pub mod camera;
+pub mod contract;
 pub mod crop;
 pub mod dataset;
 pub mod features;

@@ -105,6 +105,12 @@ fn reports_arrive_in_order_with_realistic_latency_and_rate() {
     }
     errors.sort_by(f64::total_cmp);
     let q = |p: usize| errors[errors.len() * p / 100];
+    println!(
+        "clock mapping error (mapped - true sample time): p5 {:.0} us, median {:.0} us, p95 {:.0} us",
+        q(5),
+        q(50),
+        q(95)
+    );
     // The USB frame phase is an unobservable constant (< 1 ms); the jitter on top is filtered out.
     assert!(q(50).abs() < 1500.0, "clock mapping median error {} us", q(50));
     assert!(q(95) - q(5) < 300.0, "clock mapping spread {} us", q(95) - q(5));

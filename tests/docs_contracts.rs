@@ -1,0 +1,118 @@
+//! The contract documents are the source of truth: these tests read their tables and check
+//! the code against them, so a change to either side that is not made to the other fails.
+
+use std::collections::BTreeMap;
+
+use avi_ht::contract::{Dim, INPUTS, OUTPUTS};
+
+fn doc(name: &str) -> String {
+    std::fs::read_to_string(format!("{}/docs/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap()
+}
+
+/// Rows of the Markdown tables in `section` (up to the next heading) whose first cell is a
+/// `code` name: name -> the other cells.
+fn table(text: &str, section: &str) -> BTreeMap<String, Vec<String>> {
+    let start = text.find(section).unwrap_or_else(|| panic!("no section {section}"));
+    let body = &text[start + section.len()..];
+    let body = &body[..body.find("\n#").unwrap_or(body.len())];
+    body.lines()
+        .filter(|l| l.starts_with("| `"))
+        .map(|l| {
+            let cells: Vec<String> = l.trim_matches('|').split('|').map(|c| c.trim().to_string()).collect();
+            (cells[0].trim_matches('`').to_string(), cells[1..].to_vec())
+        })
+        .collect()
+}
+
+fn shape_text(shape: &[Dim]) -> String {
+    let dims: Vec<String> = shape
+        .iter()
+        .map(|d| match d {
+            Dim::Fixed(n) => n.to_string(),
+            Dim::Model(name) => name.to_string(),
+        })
+        .collect();
+    format!("[{}]", dims.join(", "))
+}
+
+#[test]
+fn model_contract_tensors_match_the_document() {
+    let text = doc("model-contract.md");
+    for (section, specs) in [("## Inputs", &INPUTS[..]), ("## Outputs", &OUTPUTS[..])] {
+        let rows = table(&text, section);
+        assert_eq!(rows.len(), specs.len(), "{section}: {:?}", rows.keys());
+        for spec in specs {
+            let row = rows.get(spec.name).unwrap_or_else(|| panic!("{} not documented in {section}", spec.name));
+            assert_eq!(row[0], shape_text(spec.shape), "{} shape", spec.name);
+            assert_eq!(row[1], spec.dtype, "{} dtype", spec.name);
+        }
+    }
+    assert!(text.contains(&format!("Contract version: `{}`", avi_ht::contract::CONTRACT_VERSION)));
+}
+
+#[test]
+fn shard_arrays_match_the_document() {
+    let rows = table(&doc("dataset.md"), "## Arrays of a shard");
+    let dir = std::env::temp_dir().join(format!("avi-ht-doc-shard-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let glove = avi_ht::glove::GloveCalibration::default_for(&avi_ht::hand::default_left_hand());
+    let config = avi_ht::sim::session::SessionConfig::new(3, 0, 0, 1.5);
+    let summary = avi_ht::dataset::export_session(
+        config,
+        &avi_ht::camera::CameraRig::default_rig(),
+        &glove,
+        10,
+        avi_ht::dataset::Split::Train,
+        &dir,
+    )
+    .unwrap();
+    let mut zip = zip::ZipArchive::new(std::fs::File::open(dir.join(&summary.file)).unwrap()).unwrap();
+    let mut documented: Vec<String> = Vec::new();
+    for (name, cells) in &rows {
+        // "`activity`, `subject`, `session`" rows document several arrays at once.
+        for n in name.split(", ").map(|n| n.trim_matches('`')) {
+            documented.push(n.to_string());
+            let mut f = zip.by_name(&format!("{n}.npy")).unwrap_or_else(|_| panic!("{n} documented but not written"));
+            let mut header = vec![0u8; 128];
+            std::io::Read::read_exact(&mut f, &mut header).unwrap();
+            let header = String::from_utf8_lossy(&header);
+            let dtype = match cells[1].as_str() {
+                "uint8" => "|u1",
+                "uint16" => "<u2",
+                "uint32" => "<u4",
+                "uint64" => "<u8",
+                "float32" => "<f4",
+                other => panic!("unknown dtype {other}"),
+            };
+            assert!(header.contains(&format!("'descr': '{dtype}'")), "{n}: {header}");
+            let dims = cells[0].trim_matches(|c| c == '[' || c == ']').replace('N', &summary.frames.to_string());
+            let expected = if dims.contains(',') { format!("({dims})") } else { format!("({dims},)") };
+            assert!(header.contains(&format!("'shape': {expected}")), "{n}: {header} vs {expected}");
+        }
+    }
+    assert_eq!(zip.len(), documented.len(), "every written array is documented");
+}
+
+#[test]
+fn recording_channels_match_the_document() {
+    use avi_ht::recording::topics;
+    let text = doc("recording.md");
+    let start = text.find("## Channels").unwrap();
+    let rows: Vec<Vec<String>> = text[start..]
+        .lines()
+        .skip_while(|l| !l.starts_with("| `"))
+        .take_while(|l| l.starts_with("| `"))
+        .map(|l| l.trim_matches('|').split('|').map(|c| c.trim().trim_matches('`').to_string()).collect())
+        .collect();
+    let expected = [
+        (topics::GLOVE_HID.to_string(), topics::GLOVE_HID_ENCODING),
+        (topics::GLOVE_INFO.to_string(), topics::GLOVE_INFO_ENCODING),
+        (topics::camera_image("<name>"), topics::CAMERA_IMAGE_ENCODING),
+        (topics::CALIBRATION.to_string(), topics::JSON),
+        (topics::GROUND_TRUTH.to_string(), topics::JSON),
+    ];
+    assert_eq!(rows.len(), expected.len());
+    for (row, (topic, encoding)) in rows.iter().zip(&expected) {
+        assert_eq!((&row[0], row[1].as_str()), (topic, *encoding));
+    }
+}
