@@ -22,15 +22,9 @@ pub struct ChannelReport {
 
 #[derive(Debug, Clone, Serialize)]
 pub struct GloveReport {
-    pub samples: u64,
+    #[serde(flatten)]
+    pub stream: StreamStats,
     pub sample_rate_hz: f64,
-    pub reports: u64,
-    pub truncated: u64,
-    pub corrupt: u64,
-    pub duplicates: u64,
-    pub incomplete: u64,
-    pub gap_events: u64,
-    pub missing_samples: u64,
     pub device: Option<String>,
 }
 
@@ -172,19 +166,12 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport, RecordingError> {
             })
             .collect(),
         glove: glove_seen.then(|| GloveReport {
-            samples: stats.samples,
+            stream: stats,
             sample_rate_hz: if glove_span_s > 0.0 {
                 (stats.samples.saturating_sub(1)) as f64 / glove_span_s
             } else {
                 0.0
             },
-            reports: stats.reports,
-            truncated: stats.truncated,
-            corrupt: stats.corrupt,
-            duplicates: stats.duplicates,
-            incomplete: stats.incomplete,
-            gap_events: stats.gap_events,
-            missing_samples: stats.missing_samples,
             device,
         }),
         cameras: cameras
@@ -229,18 +216,18 @@ impl std::fmt::Display for InspectReport {
                 c.message_encoding
             )?;
         }
-        if let Some(g) = &self.glove {
+        if let Some(GloveReport { stream: g, sample_rate_hz, device }) = &self.glove {
             writeln!(
                 f,
                 "\nglove      {} samples at {:.2} Hz (device clock) from {} reports",
-                g.samples, g.sample_rate_hz, g.reports
+                g.samples, sample_rate_hz, g.reports
             )?;
             writeln!(
                 f,
                 "           gaps {} ({} samples missing), incomplete {}, duplicates {}, truncated {}, corrupt {}",
                 g.gap_events, g.missing_samples, g.incomplete, g.duplicates, g.truncated, g.corrupt
             )?;
-            if let Some(d) = &g.device {
+            if let Some(d) = device {
                 writeln!(f, "           {d}")?;
             }
         }

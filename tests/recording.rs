@@ -103,7 +103,7 @@ fn inspect_reports_rates_and_finds_gaps() {
     let report = avi_ht::inspect::inspect(&Recording::open(&clean).unwrap()).unwrap();
     let glove = report.glove.as_ref().unwrap();
     assert!((glove.sample_rate_hz - 200.0).abs() < 0.1, "{}", glove.sample_rate_hz);
-    assert_eq!((glove.gap_events, glove.corrupt, glove.truncated), (0, 0, 0));
+    assert_eq!((glove.stream.gap_events, glove.stream.corrupt, glove.stream.truncated), (0, 0, 0));
     for c in &report.cameras {
         assert_eq!((c.frames, c.sequence_gaps), (119, 0));
     }
@@ -115,7 +115,7 @@ fn inspect_reports_rates_and_finds_gaps() {
     let (lossy, _) = simulate("lossy.mcap", |c| c.clock.report_loss = 0.05);
     let report = avi_ht::inspect::inspect(&Recording::open(&lossy).unwrap()).unwrap();
     let glove = report.glove.unwrap();
-    assert!(glove.gap_events > 0 && glove.incomplete > 0, "{glove:?}");
+    assert!(glove.stream.gap_events > 0 && glove.stream.incomplete > 0, "{glove:?}");
 }
 
 #[test]

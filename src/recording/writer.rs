@@ -10,6 +10,7 @@ use super::topics;
 use super::{CalibrationMessage, GroundTruthMessage, ImageHeader, schemas};
 
 pub struct RecordingWriter {
+    path: String,
     writer: mcap::Writer<BufWriter<File>>,
     glove_hid: u16,
     glove_info: u16,
@@ -57,6 +58,7 @@ impl RecordingWriter {
             .map_err(&err)?;
         let ground_truth = writer.add_channel(gt_schema, topics::GROUND_TRUTH, topics::JSON, &none).map_err(&err)?;
         Ok(RecordingWriter {
+            path: path.display().to_string(),
             writer,
             glove_hid,
             glove_info,
@@ -73,13 +75,13 @@ impl RecordingWriter {
         *seq += 1;
         self.writer
             .write_to_known_channel(&header, data)
-            .map_err(|source| RecordingError::Mcap { path: "recording".into(), source })
+            .map_err(|source| RecordingError::Mcap { path: self.path.clone(), source })
     }
 
     pub fn metadata(&mut self, entries: BTreeMap<String, String>) -> Result<(), RecordingError> {
         self.writer
             .write_metadata(&mcap::records::Metadata { name: topics::SESSION_METADATA.to_string(), metadata: entries })
-            .map_err(|source| RecordingError::Mcap { path: "recording".into(), source })
+            .map_err(|source| RecordingError::Mcap { path: self.path.clone(), source })
     }
 
     /// A glove input report, logged at its host receive time.
@@ -115,7 +117,7 @@ impl RecordingWriter {
     }
 
     pub fn finish(mut self) -> Result<(), RecordingError> {
-        self.writer.finish().map_err(|source| RecordingError::Mcap { path: "recording".into(), source })?;
+        self.writer.finish().map_err(|source| RecordingError::Mcap { path: self.path.clone(), source })?;
         Ok(())
     }
 }

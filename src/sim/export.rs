@@ -6,7 +6,6 @@ use std::path::Path;
 use rayon::prelude::*;
 
 use super::session::{FrameTruth, RenderedFrame, SimSession};
-use crate::hand::HandModel;
 use crate::recording::{
     CalibrationMessage, CameraTruth, GroundTruthMessage, HeldObjectTruth, ImageHeader, RecordingError, RecordingWriter,
 };
@@ -59,7 +58,7 @@ pub fn calibration_message(session: &SimSession) -> CalibrationMessage {
         camera_rig: session.cameras.rig.clone(),
         glove: session.glove.clone(),
         hand_side: session.config.side,
-        hand_model: HandModel::clone(&session.model),
+        hand_model: session.model.clone(),
     }
 }
 

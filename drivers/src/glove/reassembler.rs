@@ -25,6 +25,7 @@ pub struct GloveSample {
 
 /// Counters of everything that went wrong (and right) in a report stream.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct StreamStats {
     pub reports: u64,
     pub samples: u64,
