@@ -36,6 +36,25 @@ fn simulate_inspect_and_render_a_short_session() {
 }
 
 #[test]
+fn a_users_own_hand_model_drives_the_simulation() {
+    let dir = std::env::temp_dir().join(format!("avi-ht-cli-hand-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // A larger hand in the file format: the recording's calibration carries it unchanged.
+    let mut model: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/calib/hand_model_default_left.json")).unwrap(),
+    )
+    .unwrap();
+    model["hand_scale"] = serde_json::json!(1.2);
+    let hand = dir.join("hand.json");
+    std::fs::write(&hand, model.to_string()).unwrap();
+    let mcap = dir.join("s.mcap");
+    let (ok, out, err) =
+        avi_ht(&["sim", "--duration", "0.5", "--hand-model", hand.to_str().unwrap(), "-o", mcap.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(out.contains("hand scale 1.200"), "{out}");
+}
+
+#[test]
 fn bad_arguments_are_named() {
     let (ok, _, err) = avi_ht(&["sim", "--activity", "juggling"]);
     assert!(!ok && err.contains("unknown activity `juggling`") && err.contains("cutting_with_knife"), "{err}");
@@ -47,6 +66,8 @@ fn bad_arguments_are_named() {
     assert!(!ok && err.contains("--report-loss"), "{err}");
     let (ok, _, err) = avi_ht(&["inspect", "/nonexistent/x.mcap"]);
     assert!(!ok && err.contains("/nonexistent/x.mcap"), "{err}");
+    let (ok, _, err) = avi_ht(&["sim", "--hand-model", "/nonexistent/hand.json"]);
+    assert!(!ok && err.contains("loading hand model /nonexistent/hand.json"), "{err}");
     let (ok, out, _) = avi_ht(&["sim", "--list"]);
     assert!(ok && out.lines().count() >= 17);
 }

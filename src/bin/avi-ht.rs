@@ -8,7 +8,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 use avi_ht::camera::CameraRig;
 use avi_ht::glove::GloveCalibration;
-use avi_ht::hand::HandSide;
+use avi_ht::hand::{HandModel, HandSide};
 use avi_ht::recording::Recording;
 use avi_ht::sim::activities::activity_names;
 use avi_ht::sim::session::{SessionConfig, SimSession};
@@ -51,12 +51,16 @@ enum Command {
         /// Share of glove reports lost on the wire.
         #[arg(long)]
         report_loss: Option<f64>,
-        /// Camera rig calibration (default: calib/camera_rig_default.json or the built-in rig).
+        /// Camera rig calibration (default: the built-in rig, as in calib/camera_rig_default.json).
         #[arg(long)]
         rig: Option<PathBuf>,
-        /// Glove calibration (default: calib/glove_default.json or the built-in glove).
+        /// Glove calibration (default: the built-in glove, as in calib/glove_default.json, fitted
+        /// to the hand model).
         #[arg(long)]
         glove: Option<PathBuf>,
+        /// The subject's own hand model, UmeTrack-style JSON (default: ours, scaled per subject).
+        #[arg(long)]
+        hand_model: Option<PathBuf>,
         #[arg(short, long, default_value = "session.mcap")]
         output: PathBuf,
         /// List the activities and exit.
@@ -167,6 +171,7 @@ fn main() -> Result<()> {
             report_loss,
             rig,
             glove,
+            hand_model,
             output,
             list: _,
         } => {
@@ -185,7 +190,16 @@ fn main() -> Result<()> {
                 config.clock.report_loss = loss;
             }
             config.sensor_dropouts = drop_sensor.iter().map(|s| parse_dropout(s)).collect::<Result<_>>()?;
-            let sim = SimSession::new(config, &load_rig(rig)?, &load_glove(glove)?)?;
+            if let Some(path) = &hand_model {
+                config.hand_model =
+                    Some(HandModel::load(path).with_context(|| format!("loading hand model {}", path.display()))?);
+            }
+            let glove = match (glove, &config.hand_model) {
+                (Some(path), _) => load_glove(Some(path))?,
+                (None, Some(model)) => GloveCalibration::default_for(model),
+                (None, None) => load_glove(None)?,
+            };
+            let sim = SimSession::new(config, &load_rig(rig)?, &glove)?;
             let started = Instant::now();
             let summary = avi_ht::sim::export::write_recording(&sim, &output)
                 .with_context(|| format!("writing {}", output.display()))?;

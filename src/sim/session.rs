@@ -28,6 +28,9 @@ pub struct SessionConfig {
     pub clock: ClockSpec,
     /// (sensor, from s, to s): the sensor does not answer during that interval.
     pub sensor_dropouts: Vec<(usize, f64, f64)>,
+    /// The subject's own hand model (used as is, its `hand_scale` included); None: our
+    /// default hand scaled to the subject.
+    pub hand_model: Option<HandModel>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -54,6 +57,7 @@ impl SessionConfig {
             imu: ImuSpec::default(),
             clock: ClockSpec::default(),
             sensor_dropouts: Vec::new(),
+            hand_model: None,
         }
     }
 }
@@ -133,7 +137,7 @@ impl SimSession {
             return Err(SessionError::BadSensor(s));
         }
         let subject = Subject::new(config.subject);
-        let model = default_left_hand().scaled(subject.hand_scale);
+        let model = config.hand_model.clone().unwrap_or_else(|| default_left_hand().scaled(subject.hand_scale));
         let rng = Rng::new(config.seed);
         let motion = Motion::new(&activity, &subject, config.side, &model, config.seed, config.duration_s);
         let clock = DeviceClock::new(&config.clock, &rng);
