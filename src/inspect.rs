@@ -79,7 +79,8 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport, RecordingError> {
     let mut glove = Reassembler::new();
     let mut glove_seen = false;
     let mut device = None;
-    let (mut first_sample_us, mut last_sample_us) = (None, 0u64);
+    // (device time us, unwrapped sequence) of the first and last sample.
+    let (mut first_sample, mut last_sample) = (None, (0u64, 0u64));
     let (mut gt_frames, mut bad_gt, mut occlusion) = (0u64, 0u64, 0.0);
     for message in recording.messages()? {
         let m = message.map_err(|source| RecordingError::Mcap { path: recording.path().to_string(), source })?;
@@ -99,8 +100,9 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport, RecordingError> {
             topics::GLOVE_HID_ENCODING => {
                 glove_seen = true;
                 if let Some(s) = glove.push(&m.data, m.log_time) {
-                    first_sample_us.get_or_insert(s.device_time_us_unwrapped);
-                    last_sample_us = s.device_time_us_unwrapped;
+                    let here = (s.device_time_us_unwrapped, s.sequence_unwrapped);
+                    first_sample.get_or_insert(here);
+                    last_sample = here;
                 }
             }
             topics::GLOVE_INFO_ENCODING => {
@@ -143,7 +145,11 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport, RecordingError> {
     let first = channels.values().map(|c| c.first).min().unwrap_or(0);
     let last = channels.values().map(|c| c.last).max().unwrap_or(0);
     let stats: StreamStats = glove.stats();
-    let glove_span_s = first_sample_us.map(|f| (last_sample_us - f) as f64 * 1e-6).unwrap_or(0.0);
+    // The device's sampling rate: sequence steps per second of device clock (missing samples
+    // do not lower it; they are counted as gaps).
+    let (glove_span_s, glove_steps) = first_sample
+        .map(|(t, seq)| ((last_sample.0 - t) as f64 * 1e-6, (last_sample.1 - seq) as f64))
+        .unwrap_or((0.0, 0.0));
     Ok(InspectReport {
         path: recording.path().to_string(),
         duration_s: last.saturating_sub(first) as f64 * 1e-9,
@@ -168,7 +174,7 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport, RecordingError> {
         glove: glove_seen.then(|| GloveReport {
             stream: stats,
             sample_rate_hz: if glove_span_s > 0.0 {
-                (stats.samples.saturating_sub(1)) as f64 / glove_span_s
+                glove_steps / glove_span_s
             } else {
                 0.0
             },
