@@ -173,11 +173,7 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport, RecordingError> {
             .collect(),
         glove: glove_seen.then(|| GloveReport {
             stream: stats,
-            sample_rate_hz: if glove_span_s > 0.0 {
-                glove_steps / glove_span_s
-            } else {
-                0.0
-            },
+            sample_rate_hz: if glove_span_s > 0.0 { glove_steps / glove_span_s } else { 0.0 },
             device,
         }),
         cameras: cameras

@@ -172,12 +172,11 @@ pub mod recording_pictures {
                 if chosen.contains(&gt.frame_index) {
                     truths.insert(gt.frame_index, gt);
                 }
-            } else if m.channel.message_encoding == topics::CAMERA_IMAGE_ENCODING {
-                if let Ok((h, pixels)) = ImageHeader::decode(&m.data) {
-                    if chosen.contains(&h.sequence) {
-                        images.insert((h.sequence, m.channel.topic.clone()), (h, pixels.to_vec()));
-                    }
-                }
+            } else if m.channel.message_encoding == topics::CAMERA_IMAGE_ENCODING
+                && let Ok((h, pixels)) = ImageHeader::decode(&m.data)
+                && chosen.contains(&h.sequence)
+            {
+                images.insert((h.sequence, m.channel.topic.clone()), (h, pixels.to_vec()));
             }
         }
         let calibration =

@@ -144,7 +144,7 @@ fn faulted_sensors_are_flagged_and_zeroed_and_gaps_are_bridged() {
         } else {
             assert!(!(2.08..3.0).contains(t), "sensor 7 valid at {t} during its dropout");
         }
-        assert_eq!(w.sensor_valid.iter().filter(|v| **v == 0.0).count() <= 1, true);
+        assert!(w.sensor_valid.iter().filter(|v| **v == 0.0).count() <= 1);
     }
     assert!(flagged >= 5, "flagged {flagged}");
     assert!(bridged > 0, "2% report loss should bridge some samples");

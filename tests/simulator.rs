@@ -177,11 +177,12 @@ fn grasping_occludes_fingers_and_rendering_shows_the_hand() {
         object_occlusions += f.truth.views.iter().flat_map(|v| v.visibility).filter(|v| *v as u8 == 2).count();
         let cam = &s.cameras.rig.cameras[0];
         let wrist = f.truth.views[0].landmarks_in_camera[20];
-        if let Some(px) = cam.project(wrist) {
-            if cam.in_image(px, 2.0) && f.truth.views[0].visibility[20] as u8 == 0 {
-                let v = f.images[0][px.y.round() as usize * cam.width as usize + px.x.round() as usize];
-                assert!(v > 25, "palm pixel {v} too dark");
-            }
+        if let Some(px) = cam.project(wrist)
+            && cam.in_image(px, 2.0)
+            && f.truth.views[0].visibility[20] as u8 == 0
+        {
+            let v = f.images[0][px.y.round() as usize * cam.width as usize + px.x.round() as usize];
+            assert!(v > 25, "palm pixel {v} too dark");
         }
         assert_eq!(f.images[0][0], 0, "corners outside the fisheye circle are black");
     }

@@ -111,10 +111,10 @@ enum Command {
 
 fn parse_activity(name: &str) -> Result<usize> {
     let names = activity_names();
-    if let Ok(i) = name.parse::<usize>() {
-        if i < names.len() {
-            return Ok(i);
-        }
+    if let Ok(i) = name.parse::<usize>()
+        && i < names.len()
+    {
+        return Ok(i);
     }
     names
         .iter()
