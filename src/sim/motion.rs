@@ -68,7 +68,9 @@ struct Cycle {
     amplitude: f64,
     frequency: f64,
     phase: f64,
-    closure: f64,
+    /// How far each finger (thumb..pinky) closes relative to the grasp's posture: grasps
+    /// differ from one cycle to the next, so an occluded finger cannot be read off the object.
+    closure: [f64; 5],
 }
 
 #[derive(Debug, Clone)]
@@ -208,7 +210,10 @@ impl Motion {
                 amplitude: cycle_rng.range(0.7, 1.25),
                 frequency: cycle_rng.range(0.85, 1.15) * subject.speed,
                 phase: cycle_rng.range(0.0, 1.0),
-                closure: cycle_rng.range(0.92, 1.04),
+                closure: {
+                    let common = cycle_rng.range(0.92, 1.04);
+                    std::array::from_fn(|_| common * cycle_rng.range(0.88, 1.1))
+                },
             });
             start += duration;
         }
@@ -378,7 +383,7 @@ impl Motion {
         // Fingers: relaxed -> open pre-shape -> grasp, plus activity oscillation and coupled noise.
         let mut angles = lerp_angles(&self.relaxed, &self.open, preshape);
         let closed: [f64; NUM_DOFS] =
-            std::array::from_fn(|j| self.grasp[j] * if j < 20 && j % 4 != 0 { cycle.closure } else { 1.0 });
+            std::array::from_fn(|j| self.grasp[j] * if j < 20 && j % 4 != 0 { cycle.closure[j / 4] } else { 1.0 });
         angles = lerp_angles(&angles, &closed, closure);
         let finger_wave = |f: usize| {
             let x = 0.5 - 0.5 * (TAU * m.finger_frequency_hz * cycle.frequency * tau + TAU * m.finger_phase[f]).cos();
