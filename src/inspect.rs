@@ -50,6 +50,9 @@ pub struct InspectReport {
     pub ground_truth_frames: u64,
     pub bad_ground_truth: u64,
     pub mean_occlusion_ratio: f64,
+    /// Why reading stopped early (a recording cut off by a crash, say); everything before it
+    /// is reported.
+    pub read_error: Option<String>,
 }
 
 #[derive(Default)]
@@ -82,8 +85,21 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport, RecordingError> {
     // (device time us, unwrapped sequence) of the first and last sample.
     let (mut first_sample, mut last_sample) = (None, (0u64, 0u64));
     let (mut gt_frames, mut bad_gt, mut occlusion) = (0u64, 0u64, 0.0);
+    let mut read_error = None;
+    let mut read = 0u64;
     for message in recording.messages()? {
-        let m = message.map_err(|source| RecordingError::Mcap { path: recording.path().to_string(), source })?;
+        let m = match message {
+            Ok(m) => m,
+            // Nothing readable at all: not a recording. Otherwise report what came before.
+            Err(source) if read == 0 => {
+                return Err(RecordingError::Mcap { path: recording.path().to_string(), source });
+            }
+            Err(e) => {
+                read_error = Some(format!("reading stopped after {read} messages: {e}"));
+                break;
+            }
+        };
+        read += 1;
         let topic = m.channel.topic.clone();
         let acc = channels.entry(topic.clone()).or_default();
         if acc.count == 0 {
@@ -142,6 +158,14 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport, RecordingError> {
             _ => {}
         }
     }
+    // A cut-off file has no summary, so no metadata index: say so and go on.
+    let metadata = match recording.session_metadata() {
+        Ok(m) => m,
+        Err(e) => {
+            read_error.get_or_insert_with(|| format!("no summary section (metadata unavailable): {e}"));
+            BTreeMap::new()
+        }
+    };
     let first = channels.values().map(|c| c.first).min().unwrap_or(0);
     let last = channels.values().map(|c| c.last).max().unwrap_or(0);
     let stats: StreamStats = glove.stats();
@@ -153,7 +177,7 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport, RecordingError> {
     Ok(InspectReport {
         path: recording.path().to_string(),
         duration_s: last.saturating_sub(first) as f64 * 1e-9,
-        metadata: recording.session_metadata()?,
+        metadata,
         channels: channels
             .into_iter()
             .map(|(topic, c)| {
@@ -191,6 +215,7 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport, RecordingError> {
         ground_truth_frames: gt_frames,
         bad_ground_truth: bad_gt,
         mean_occlusion_ratio: if gt_frames > 0 { occlusion / gt_frames as f64 } else { 0.0 },
+        read_error,
     })
 }
 
@@ -198,6 +223,9 @@ impl std::fmt::Display for InspectReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(f, "recording  {}", self.path)?;
         writeln!(f, "duration   {:.3} s", self.duration_s)?;
+        if let Some(e) = &self.read_error {
+            writeln!(f, "WARNING    {e}")?;
+        }
         for (k, v) in &self.metadata {
             writeln!(f, "  {k:<12} {v}")?;
         }

@@ -148,8 +148,8 @@ pub mod recording_pictures {
         let mut truths: BTreeMap<u32, GroundTruthMessage> = BTreeMap::new();
         let mut images: BTreeMap<(u32, String), (ImageHeader, Vec<u8>)> = BTreeMap::new();
         let mut total_frames = 0u32;
-        for m in recording.messages()? {
-            let m = m.map_err(|e| RenderError::Content(format!("bad message: {e}")))?;
+        // A recording cut off by a crash is drawn up to the cut (`inspect` says where it is).
+        for m in recording.messages()?.map_while(Result::ok) {
             if m.channel.topic == topics::GROUND_TRUTH {
                 total_frames += 1;
             }
@@ -159,8 +159,7 @@ pub mod recording_pictures {
         } else {
             wanted.to_vec()
         };
-        for m in recording.messages()? {
-            let m = m.map_err(|e| RenderError::Content(format!("bad message: {e}")))?;
+        for m in recording.messages()?.map_while(Result::ok) {
             if m.channel.topic == topics::CALIBRATION {
                 calibration = Some(
                     serde_json::from_slice(&m.data)

@@ -119,11 +119,31 @@ fn inspect_reports_rates_and_finds_gaps() {
 }
 
 #[test]
+fn a_cut_off_recording_is_inspected_up_to_the_cut() {
+    // A recorder that crashed leaves a file without its summary and with a partial chunk.
+    let (path, _) = simulate("cut.mcap", |c| c.clock.report_loss = 0.0);
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = temp("cut-half.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let report = avi_ht::inspect::inspect(&Recording::open(&cut).unwrap()).unwrap();
+    let error = report.read_error.as_deref().unwrap_or_default();
+    assert!(error.contains("reading stopped after"), "{error}");
+    assert!(report.ground_truth_frames > 10 && report.ground_truth_frames < 119, "{}", report.ground_truth_frames);
+    assert!(format!("{report}").contains("WARNING"));
+    let complete = avi_ht::inspect::inspect(&Recording::open(&path).unwrap()).unwrap();
+    assert!(complete.read_error.is_none());
+}
+
+#[test]
 fn bad_files_and_bad_image_bytes_get_named_errors() {
     let path = temp("garbage.mcap");
     std::fs::write(&path, b"this is not an mcap file at all").unwrap();
-    let err = avi_ht::inspect::inspect(&Recording::open(&path).unwrap()).err().unwrap().to_string();
-    assert!(err.contains("garbage.mcap") && err.contains("MCAP"), "{err}");
+    let err = Recording::open(&path).err().unwrap().to_string();
+    assert!(err.contains("garbage.mcap") && err.contains("not an MCAP file"), "{err}");
+    // The magic and nothing after it: an empty report that says the file ends early.
+    std::fs::write(&path, mcap::MAGIC).unwrap();
+    let report = avi_ht::inspect::inspect(&Recording::open(&path).unwrap()).unwrap();
+    assert!(report.channels.is_empty() && report.read_error.is_some(), "{report}");
     let missing = Recording::open(&temp("missing.mcap")).err().unwrap().to_string();
     assert!(missing.contains("missing.mcap"), "{missing}");
 

@@ -11,6 +11,8 @@ pub enum RecordingError {
     Mcap { path: String, source: mcap::McapError },
     #[error("message is not valid JSON for its schema: {0}")]
     Json(serde_json::Error),
+    #[error("{path} is not an MCAP file (it does not start with the MCAP magic bytes)")]
+    NotMcap { path: String },
     #[error("no camera channel with index {0}")]
     NoSuchCamera(usize),
 }
@@ -28,6 +30,9 @@ impl Recording {
         // (if another process truncated it, reads would fault, which is why we only read files
         // this project wrote or was handed).
         let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+        if !map.starts_with(mcap::MAGIC) {
+            return Err(RecordingError::NotMcap { path: path.display().to_string() });
+        }
         Ok(Recording { path: path.display().to_string(), map })
     }
 
@@ -39,9 +44,11 @@ impl Recording {
         &self.map
     }
 
-    /// All messages in file order.
+    /// All messages in file order. A file cut off before its end (a crashed recorder) is read
+    /// up to the cut, where the stream yields an error.
     pub fn messages(&self) -> Result<mcap::MessageStream<'_>, RecordingError> {
-        mcap::MessageStream::new(&self.map).map_err(|source| RecordingError::Mcap { path: self.path.clone(), source })
+        mcap::MessageStream::new_with_options(&self.map, mcap::read::Options::IgnoreEndMagic.into())
+            .map_err(|source| RecordingError::Mcap { path: self.path.clone(), source })
     }
 
     pub fn summary(&self) -> Result<Option<mcap::Summary>, RecordingError> {
