@@ -41,10 +41,6 @@ impl OrientationFilter {
         self.initialised
     }
 
-    pub fn gyro_bias(&self) -> Vec3 {
-        self.bias
-    }
-
     pub fn at_rest(&self) -> bool {
         self.rest_s >= REST_TIME_S
     }

@@ -40,10 +40,6 @@ impl Recording {
         &self.path
     }
 
-    pub fn bytes(&self) -> &[u8] {
-        &self.map
-    }
-
     /// All messages in file order. A file cut off before its end (a crashed recorder) is read
     /// up to the cut, where the stream yields an error.
     pub fn messages(&self) -> Result<mcap::MessageStream<'_>, RecordingError> {

@@ -127,10 +127,6 @@ impl ImuSimulator {
         ImuSimulator { spec, errors, rng: rng.fork("imu-noise"), fault_mask: 0 }
     }
 
-    pub fn spec(&self) -> &ImuSpec {
-        &self.spec
-    }
-
     /// Initial gyro biases (rad/s, sensor axes): what a bias calibration should find.
     pub fn gyro_biases(&self) -> [DVec3; NUM_SENSORS] {
         self.errors.map(|e| e.gyro_bias)

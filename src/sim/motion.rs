@@ -275,10 +275,6 @@ impl Motion {
         self.side
     }
 
-    pub fn activity(&self) -> &Activity {
-        &self.activity
-    }
-
     fn cycle_at(&self, t: f64) -> &Cycle {
         let i = self.cycles.partition_point(|c| c.start <= t).saturating_sub(1);
         &self.cycles[i.min(self.cycles.len() - 1)]

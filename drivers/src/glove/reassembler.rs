@@ -102,7 +102,7 @@ impl Reassembler {
             self.stats.duplicates += 1;
             return None;
         }
-        let slot = self.slot_for(part.sequence, part.device_time_us)?;
+        let slot = self.slot_for(part.sequence, part.device_time_us);
         let Some(p) = self.pending[slot].as_mut() else { return None };
         if p.device_time_us != part.device_time_us {
             // Same sequence number, different clock: one of the two is corrupt. Keep the first.
@@ -128,9 +128,9 @@ impl Reassembler {
     }
 
     /// Finds or opens the pending slot of `sequence`; evicts the oldest when all are busy.
-    fn slot_for(&mut self, sequence: u16, device_time_us: u32) -> Option<usize> {
+    fn slot_for(&mut self, sequence: u16, device_time_us: u32) -> usize {
         if let Some(i) = self.pending.iter().position(|p| p.is_some_and(|p| p.sequence == sequence)) {
-            return Some(i);
+            return i;
         }
         let free = match self.pending.iter().position(Option::is_none) {
             Some(i) => i,
@@ -138,7 +138,7 @@ impl Reassembler {
                 let oldest = (0..PENDING_SLOTS)
                     .filter_map(|i| self.pending[i].map(|p| (i, p.sequence)))
                     .min_by_key(|&(_, s)| seq_delta(s, sequence))
-                    .map(|(i, _)| i)?;
+                    .map_or(0, |(i, _)| i); // every slot is busy here, so there is a minimum
                 self.pending[oldest] = None;
                 self.stats.incomplete += 1;
                 oldest
@@ -155,7 +155,7 @@ impl Reassembler {
             first_receive_ns: 0,
             last_receive_ns: 0,
         });
-        Some(free)
+        free
     }
 
     fn emit(&mut self, done: Pending) -> GloveSample {
