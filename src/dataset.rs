@@ -249,6 +249,7 @@ pub struct DatasetManifest {
     pub sessions_per_activity: u32,
     pub seconds_per_session: f64,
     pub frame_stride: u32,
+    pub imu_noise_scale: f64,
     pub frames: usize,
     pub bytes: u64,
     pub wall_s: f64,
@@ -268,6 +269,10 @@ pub struct DatasetConfig {
     pub frame_stride: u32,
     /// Activity indices; all when empty.
     pub activities: Vec<usize>,
+    /// Only subjects of these splits; all when empty (e.g. regenerate just the test split).
+    pub splits: Vec<Split>,
+    /// Factor on the simulated IMU white-noise densities (1 = the default glove).
+    pub imu_noise_scale: f64,
 }
 
 impl Default for DatasetConfig {
@@ -281,6 +286,8 @@ impl Default for DatasetConfig {
             seconds_per_session: 30.0,
             frame_stride: 6,
             activities: Vec::new(),
+            splits: Vec::new(),
+            imu_noise_scale: 1.0,
         }
     }
 }
@@ -302,9 +309,13 @@ pub fn generate(
     let mut shards = Vec::new();
     for subject in 0..config.subjects {
         let split = split_of(subject, &config.val_subjects, &config.test_subjects);
+        if !config.splits.is_empty() && !config.splits.contains(&split) {
+            continue;
+        }
         for &activity in &activities {
             for session in 0..config.sessions_per_activity {
-                let session_config = SessionConfig::new(activity, subject, session, config.seconds_per_session);
+                let mut session_config = SessionConfig::new(activity, subject, session, config.seconds_per_session);
+                session_config.imu = session_config.imu.with_noise_scale(config.imu_noise_scale);
                 let summary = export_session(session_config, rig, glove, config.frame_stride, split, dir)?;
                 progress(&summary);
                 shards.push(summary);
@@ -323,6 +334,7 @@ pub fn generate(
         sessions_per_activity: config.sessions_per_activity,
         seconds_per_session: config.seconds_per_session,
         frame_stride: config.frame_stride,
+        imu_noise_scale: config.imu_noise_scale,
         frames,
         bytes,
         wall_s,

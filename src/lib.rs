@@ -10,6 +10,7 @@ pub mod contract;
 pub mod crop;
 pub mod dataset;
 pub mod features;
+pub mod fusion;
 pub mod glove;
 pub mod hand;
 pub mod inspect;

@@ -1,8 +1,9 @@
-//! Writes NumPy `.npz` archives (uncompressed zip of `.npy` v1.0 arrays), readable with
-//! `numpy.load` and nothing of ours.
+//! NumPy `.npz` archives (zip of `.npy` v1.0 arrays): written uncompressed, readable with
+//! `numpy.load` and nothing of ours; read back (stored or deflated, little-endian, C order) for
+//! offline tools such as the EKF evaluation.
 
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::Path;
 
 use zip::write::SimpleFileOptions;
@@ -15,6 +16,10 @@ pub enum NpzError {
     Zip { path: String, source: zip::result::ZipError },
     #[error("array `{name}` has {len} elements, its shape {shape:?} needs {expected}")]
     Shape { name: String, len: usize, shape: Vec<usize>, expected: usize },
+    #[error("{path}: no array `{name}`")]
+    Missing { path: String, name: String },
+    #[error("{path}: array `{name}`: {problem}")]
+    Format { path: String, name: String, problem: String },
 }
 
 /// Element types we store, with their NumPy type strings.
@@ -87,4 +92,86 @@ impl NpzWriter {
         self.zip.finish().map_err(|source| NpzError::Zip { path, source })?;
         Ok(())
     }
+}
+
+/// One array read from an `.npz`, converted to f64 (every dtype we write converts exactly).
+#[derive(Debug, Clone, PartialEq)]
+pub struct NpyArray {
+    pub shape: Vec<usize>,
+    pub data: Vec<f64>,
+}
+
+pub struct NpzReader {
+    path: String,
+    zip: zip::ZipArchive<BufReader<File>>,
+}
+
+impl NpzReader {
+    pub fn open(path: &Path) -> Result<Self, NpzError> {
+        let name = path.display().to_string();
+        let file = File::open(path).map_err(|source| NpzError::Io { path: name.clone(), source })?;
+        let zip = zip::ZipArchive::new(BufReader::new(file))
+            .map_err(|source| NpzError::Zip { path: name.clone(), source })?;
+        Ok(NpzReader { path: name, zip })
+    }
+
+    pub fn read(&mut self, name: &str) -> Result<NpyArray, NpzError> {
+        let format = |problem: String| NpzError::Format { path: self.path.clone(), name: name.to_string(), problem };
+        let mut bytes = Vec::new();
+        {
+            let mut entry = self
+                .zip
+                .by_name(&format!("{name}.npy"))
+                .map_err(|_| NpzError::Missing { path: self.path.clone(), name: name.to_string() })?;
+            entry.read_to_end(&mut bytes).map_err(|source| NpzError::Io { path: self.path.clone(), source })?;
+        }
+        parse_npy(&bytes).map_err(format)
+    }
+}
+
+fn parse_npy(bytes: &[u8]) -> Result<NpyArray, String> {
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err("not an .npy array (bad magic)".into());
+    }
+    let (header_len, start) = match bytes[6] {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
+        2 | 3 if bytes.len() >= 12 => (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12),
+        v => return Err(format!("unsupported .npy version {v}")),
+    };
+    let header = std::str::from_utf8(bytes.get(start..start + header_len).ok_or("header cut off")?)
+        .map_err(|_| "header is not text")?;
+    let field = |key: &str| -> Result<&str, String> {
+        let at = header.find(&format!("'{key}':")).ok_or(format!("header has no '{key}'"))?;
+        Ok(header[at + key.len() + 3..].trim_start())
+    };
+    let descr = field("descr")?.trim_start_matches('\'').split('\'').next().unwrap_or("");
+    if field("fortran_order")?.starts_with("True") {
+        return Err("Fortran-ordered arrays are not supported".into());
+    }
+    let shape_text = field("shape")?;
+    let shape_text = &shape_text[1..shape_text.find(')').ok_or("bad shape")?];
+    let shape: Vec<usize> = shape_text
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse().map_err(|_| format!("bad dimension '{s}'")))
+        .collect::<Result<_, _>>()?;
+    let count: usize = shape.iter().product();
+    let body = &bytes[start + header_len..];
+    let (size, convert): (usize, fn(&[u8]) -> f64) = match descr {
+        "<f4" => (4, |b| f32::from_le_bytes(b.try_into().unwrap()) as f64),
+        "<f8" => (8, |b| f64::from_le_bytes(b.try_into().unwrap())),
+        "|u1" => (1, |b| b[0] as f64),
+        "|b1" => (1, |b| b[0] as f64),
+        "<u2" => (2, |b| u16::from_le_bytes(b.try_into().unwrap()) as f64),
+        "<u4" => (4, |b| u32::from_le_bytes(b.try_into().unwrap()) as f64),
+        "<i4" => (4, |b| i32::from_le_bytes(b.try_into().unwrap()) as f64),
+        "<u8" => (8, |b| u64::from_le_bytes(b.try_into().unwrap()) as f64),
+        "<i8" => (8, |b| i64::from_le_bytes(b.try_into().unwrap()) as f64),
+        other => return Err(format!("unsupported dtype '{other}'")),
+    };
+    if body.len() < count * size {
+        return Err(format!("data cut off: {} bytes for {count} elements of {size}", body.len()));
+    }
+    Ok(NpyArray { shape, data: body[..count * size].chunks_exact(size).map(convert).collect() })
 }

@@ -170,3 +170,35 @@ fn limits_clamp_and_neutral_pose_is_their_midpoint() {
     let n = model.neutral_pose();
     assert!((n[5] - 0.6).abs() < 1e-12 && n[20] == 0.0 && n[21] == 0.0);
 }
+
+#[test]
+fn committed_fk_parity_fixture_matches_the_code() {
+    use avi_ht::hand::parity::{FK_PARITY_FIXTURE, fk_parity_cases};
+    let root = env!("CARGO_MANIFEST_DIR");
+    let committed: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{root}/{FK_PARITY_FIXTURE}")).unwrap()).unwrap();
+    let cases = serde_json::to_value(fk_parity_cases(&default_left_hand(), 16, 20261213)).unwrap();
+    let (a, b) = (committed.as_array().unwrap(), cases.as_array().unwrap());
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(b) {
+        assert_eq!(x["side"], y["side"]);
+        let close = |u: &serde_json::Value, v: &serde_json::Value| {
+            let flat = |w: &serde_json::Value| -> Vec<f64> {
+                serde_json::to_string(w)
+                    .unwrap()
+                    .split(|c: char| "[], ".contains(c))
+                    .filter(|s| !s.is_empty())
+                    .map(|s| s.parse().unwrap())
+                    .collect()
+            };
+            let (fu, fv) = (flat(u), flat(v));
+            fu.len() == fv.len() && fu.iter().zip(&fv).all(|(p, q)| (p - q).abs() < 1e-9)
+        };
+        for key in ["hand_scale", "joint_angles", "world_from_wrist", "landmarks"] {
+            assert!(
+                close(&x[key], &y[key]),
+                "fixture field {key} differs from the code; rerun `cargo run --example write_fk_fixture`"
+            );
+        }
+    }
+}

@@ -7,6 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 
 use avi_ht::camera::CameraRig;
+use avi_ht::fusion::ekf::{EkfSettings, STATE};
 use avi_ht::glove::GloveCalibration;
 use avi_ht::hand::{HandModel, HandSide};
 use avi_ht::recording::Recording;
@@ -99,6 +100,34 @@ enum Command {
         /// Only these activities (names or indices, comma separated).
         #[arg(long, value_delimiter = ',')]
         activities: Vec<String>,
+        /// Only the subjects of these splits (train, val, test; comma separated).
+        #[arg(long, value_delimiter = ',')]
+        splits: Vec<String>,
+        /// Factor on the simulated IMU white-noise densities (the noise sensitivity study).
+        #[arg(long, default_value_t = 1.0)]
+        imu_noise_scale: f64,
+    },
+    /// Run the EKF fusion baseline over a split's shards, given the vision model's predictions.
+    Ekf {
+        /// Dataset directory (with manifest.json).
+        #[arg(long, default_value = "out/dataset")]
+        data: PathBuf,
+        #[arg(long, default_value = "test")]
+        split: String,
+        /// Directory with one .npz of vision predictions (joint_angles, rig_from_wrist) per shard.
+        #[arg(long)]
+        predictions: PathBuf,
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Random-walk variance of each angle, rad^2/s.
+        #[arg(long, default_value_t = EkfSettings::default().process_var_per_s)]
+        process_var: f64,
+        /// Variance of a gravity-direction component.
+        #[arg(long, default_value_t = EkfSettings::default().gravity_var)]
+        gravity_var: f64,
+        /// Variance of the vision angles, rad^2: one value, or 20 comma-separated (per finger DoF).
+        #[arg(long, value_delimiter = ',', default_value = "0.01")]
+        vision_var: Vec<f64>,
     },
     /// Print a recording's channels, rates, gaps and duration.
     Inspect {
@@ -224,7 +253,64 @@ fn main() -> Result<()> {
                 println!("wrote {}", path.display());
             }
         }
-        Command::Dataset { output, subjects, val_subjects, test_subjects, sessions, seconds, stride, activities } => {
+        Command::Ekf { data, split, predictions, output, process_var, gravity_var, vision_var } => {
+            parse_split(&split)?;
+            let vision_var: [f64; STATE] = match vision_var.len() {
+                1 => [vision_var[0]; STATE],
+                STATE => std::array::from_fn(|i| vision_var[i]),
+                n => bail!("--vision-var takes 1 or {STATE} values, got {n}"),
+            };
+            for (name, v) in [("--process-var", process_var), ("--gravity-var", gravity_var)]
+                .into_iter()
+                .chain(vision_var.iter().map(|&v| ("--vision-var", v)))
+            {
+                if !(v.is_finite() && v > 0.0) {
+                    bail!("{name} must be a positive number, got {v}");
+                }
+            }
+            let manifest_path = data.join("manifest.json");
+            let manifest: serde_json::Value = serde_json::from_str(
+                &std::fs::read_to_string(&manifest_path)
+                    .with_context(|| format!("cannot read {}", manifest_path.display()))?,
+            )
+            .with_context(|| format!("{} is not JSON", manifest_path.display()))?;
+            let shards = manifest["shards"].as_array().context("manifest.json has no `shards` list")?;
+            std::fs::create_dir_all(&output).with_context(|| format!("cannot create {}", output.display()))?;
+            let settings = EkfSettings { process_var_per_s: process_var, gravity_var, ..EkfSettings::default() };
+            let model = avi_ht::hand::default_left_hand();
+            let glove = load_glove(None)?;
+            let started = Instant::now();
+            let mut frames = 0;
+            for shard in shards.iter().filter(|s| s["split"] == split.as_str()) {
+                let file = shard["file"].as_str().context("manifest shard without `file`")?;
+                let result = avi_ht::fusion::offline::fuse_shard(
+                    &data.join(file),
+                    &predictions.join(file),
+                    &output.join(file),
+                    &model,
+                    &glove,
+                    settings,
+                    &vision_var,
+                )?;
+                frames += result.frames;
+            }
+            println!("fused {frames} frames in {:.2} s -> {}", started.elapsed().as_secs_f64(), output.display());
+        }
+        Command::Dataset {
+            output,
+            subjects,
+            val_subjects,
+            test_subjects,
+            sessions,
+            seconds,
+            stride,
+            activities,
+            splits,
+            imu_noise_scale,
+        } => {
+            if !(0.0..=100.0).contains(&imu_noise_scale) {
+                bail!("--imu-noise-scale must be between 0 and 100, got {imu_noise_scale}");
+            }
             let config = avi_ht::dataset::DatasetConfig {
                 subjects,
                 val_subjects,
@@ -233,6 +319,8 @@ fn main() -> Result<()> {
                 seconds_per_session: seconds,
                 frame_stride: stride,
                 activities: activities.iter().map(|a| parse_activity(a)).collect::<Result<_>>()?,
+                splits: splits.iter().map(|s| parse_split(s)).collect::<Result<_>>()?,
+                imu_noise_scale,
             };
             let rig = load_rig(None)?;
             let glove = load_glove(None)?;
@@ -270,4 +358,14 @@ fn main() -> Result<()> {
         }
     }
     Ok(())
+}
+
+fn parse_split(name: &str) -> Result<avi_ht::dataset::Split> {
+    use avi_ht::dataset::Split;
+    match name {
+        "train" => Ok(Split::Train),
+        "val" => Ok(Split::Val),
+        "test" => Ok(Split::Test),
+        other => bail!("unknown split '{other}' in --splits (expected train, val or test)"),
+    }
 }

@@ -7,3 +7,4 @@ mod model;
 pub use default_hand::default_left_hand;
 pub use kinematics::{HandSide, SkinningFrames};
 pub use model::*;
+pub mod parity;

@@ -31,6 +31,18 @@ pub struct ImuSpec {
     pub misalignment_deg: f64,
 }
 
+impl ImuSpec {
+    /// The same IMU with its white-noise densities times `factor` (the sensitivity study's
+    /// x0..x2 of the noise floor); biases, scale errors and misalignment are unchanged.
+    pub fn with_noise_scale(self, factor: f64) -> Self {
+        ImuSpec {
+            accel_noise_ug_per_sqrt_hz: self.accel_noise_ug_per_sqrt_hz * factor,
+            gyro_noise_dps_per_sqrt_hz: self.gyro_noise_dps_per_sqrt_hz * factor,
+            ..self
+        }
+    }
+}
+
 impl Default for ImuSpec {
     /// A consumer 6-axis MEMS IMU of the kind sewn into data gloves.
     fn default() -> Self {

@@ -1,0 +1,1 @@
+"""AVI-HT training, export and evaluation (PyTorch). See models/README.md."""

@@ -1,0 +1,199 @@
+"""Training shards (docs/dataset.md) in memory, clip sampling and the paper's augmentations."""
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+IMU_SENSORS = 12
+# Sensor groups for dropout and the per-finger ablation: the hand back (0) is shared, since every
+# wrist-relative gyro feature is relative to it.
+SENSOR_GROUPS = {
+    "thumb": [1, 2, 3],
+    "index": [4, 5],
+    "middle": [6, 7],
+    "ring": [8, 9],
+    "pinky": [10, 11],
+}
+FINGER_NAMES = list(SENSOR_GROUPS)
+
+ARRAYS = [
+    "crops", "crop_intrinsics", "rig_from_crop", "crop_valid", "imu_window", "imu_valid",
+    "joint_angles", "rig_from_wrist", "landmarks_rig", "visibility", "occlusion_ratio",
+    "activity", "subject", "session", "hand_side", "hand_scale", "frame_index",
+]
+
+
+@dataclass
+class Split:
+    """All frames of one split, concatenated, with the shard each frame came from."""
+
+    arrays: dict
+    shard_of_frame: np.ndarray
+    shard_starts: list
+    shard_names: list
+    activities: list
+
+    def __len__(self):
+        return len(self.shard_of_frame)
+
+    def clip_starts(self, clip_len: int) -> np.ndarray:
+        """Start indices of non-overlapping clips of consecutive frames inside one shard."""
+        starts = []
+        for begin, end in zip(self.shard_starts, self.shard_starts[1:] + [len(self)]):
+            starts.extend(range(begin, end - clip_len + 1, clip_len))
+        return np.asarray(starts, dtype=np.int64)
+
+
+def load_split(dataset_dir: Path, split: str, max_shards: int | None = None) -> Split:
+    dataset_dir = Path(dataset_dir)
+    manifest = json.loads((dataset_dir / "manifest.json").read_text())
+    shards = [s for s in manifest["shards"] if s["split"] == split]
+    if max_shards is not None:
+        shards = shards[:max_shards]
+    if not shards:
+        raise ValueError(f"{dataset_dir}: no shards in split '{split}'")
+    parts = {k: [] for k in ARRAYS}
+    owner, starts, names, total = [], [], [], 0
+    for i, shard in enumerate(shards):
+        path = dataset_dir / shard["file"]
+        with np.load(path) as npz:
+            missing = [k for k in ARRAYS if k not in npz]
+            if missing:
+                raise ValueError(f"{path}: missing arrays {missing} (docs/dataset.md)")
+            n = len(npz["frame_index"])
+            for k in ARRAYS:
+                parts[k].append(npz[k])
+        owner.append(np.full(n, i, dtype=np.int32))
+        starts.append(total)
+        names.append(shard["file"])
+        total += n
+    arrays = {k: np.concatenate(v) for k, v in parts.items()}
+    return Split(arrays, np.concatenate(owner), starts, names, manifest["activities"])
+
+
+def batch_tensors(split: Split, idx: np.ndarray, device) -> dict:
+    """The model inputs and labels of frames `idx` as float32 tensors (crops scaled to [0, 1])."""
+    a = split.arrays
+    t = lambda x: torch.from_numpy(np.ascontiguousarray(x)).to(device)
+    return {
+        "crops": t(a["crops"][idx]).float().div_(255.0),
+        "crop_intrinsics": t(a["crop_intrinsics"][idx]),
+        "rig_from_crop": t(a["rig_from_crop"][idx]),
+        "crop_valid": t(a["crop_valid"][idx]).float(),
+        "imu_window": t(a["imu_window"][idx]),
+        "imu_valid": t(a["imu_valid"][idx]).float(),
+        "joint_angles": t(a["joint_angles"][idx]),
+        "rig_from_wrist": t(a["rig_from_wrist"][idx]),
+        "landmarks_rig": t(a["landmarks_rig"][idx]),
+        "hand_scale": t(a["hand_scale"][idx]),
+        "hand_side": t(a["hand_side"][idx]).float(),
+    }
+
+
+# ---------------------------------------------------------------- augmentations (training only)
+
+def fast_motion(batch: dict, gen: torch.Generator, max_angle_deg=6.0, max_roll_deg=8.0, max_zoom=0.12):
+    """Fast-motion augmentation: the crop camera is aimed off the hand (as when the hand moved fast
+    since the previous frame's pose was used to place it). The crop camera is turned by a random
+    small rotation and its focal length scaled; the crop is re-rendered from the original by the
+    exact pinhole homography and `rig_from_crop`/`crop_intrinsics` are updated to match, so labels
+    stay correct. Pixels that come from outside the original crop are black."""
+    crops = batch["crops"]
+    b, v, h, w = crops.shape
+    dev = crops.device
+    n = b * v
+    rand = lambda lo, hi: (torch.rand(n, generator=gen) * (hi - lo) + lo).to(dev)
+    ax = torch.deg2rad(rand(-max_angle_deg, max_angle_deg))
+    ay = torch.deg2rad(rand(-max_angle_deg, max_angle_deg))
+    az = torch.deg2rad(rand(-max_roll_deg, max_roll_deg))
+    zoom = torch.exp(rand(-max_zoom, max_zoom))
+    r = euler_xyz(ax, ay, az)  # old_crop_from_new_crop
+    intr = batch["crop_intrinsics"].reshape(n, 3)
+    f_old, cx, cy = intr[:, 0], intr[:, 1], intr[:, 2]
+    f_new = f_old * zoom
+    u = torch.arange(w, device=dev, dtype=torch.float32)
+    vv = torch.arange(h, device=dev, dtype=torch.float32)
+    gy, gx = torch.meshgrid(vv, u, indexing="ij")
+    rays = torch.stack([
+        (gx[None] - cx[:, None, None]) / f_new[:, None, None],
+        (gy[None] - cy[:, None, None]) / f_new[:, None, None],
+        torch.ones(n, h, w, device=dev),
+    ], -1)  # [n,h,w,3] in the new crop frame
+    old = torch.einsum("nij,nhwj->nhwi", r, rays)
+    z = old[..., 2].clamp_min(1e-3)
+    px = cx[:, None, None] + f_old[:, None, None] * old[..., 0] / z
+    py = cy[:, None, None] + f_old[:, None, None] * old[..., 1] / z
+    grid = torch.stack([px / (w - 1) * 2 - 1, py / (h - 1) * 2 - 1], -1)
+    warped = torch.nn.functional.grid_sample(
+        crops.reshape(n, 1, h, w), grid, mode="bilinear", padding_mode="zeros", align_corners=True
+    )
+    valid = batch["crop_valid"].reshape(n) > 0.5
+    out = torch.where(valid[:, None, None, None], warped, crops.reshape(n, 1, h, w))
+    batch["crops"] = out.reshape(b, v, h, w)
+    rig_from_crop = batch["rig_from_crop"].reshape(n, 4, 4).clone()
+    new_rot = rig_from_crop[:, :3, :3] @ r
+    rig_from_crop[:, :3, :3] = torch.where(valid[:, None, None], new_rot, rig_from_crop[:, :3, :3])
+    batch["rig_from_crop"] = rig_from_crop.reshape(b, v, 4, 4)
+    new_intr = intr.clone()
+    new_intr[:, 0] = torch.where(valid, f_new, f_old)
+    batch["crop_intrinsics"] = new_intr.reshape(b, v, 3)
+
+
+def photometric(batch: dict, gen: torch.Generator, noise_sigma=10.0 / 255.0, gamma_range=(0.5, 1.7)):
+    """Gamma jitter (per frame, 0.5-1.7) and per-frame Gaussian image noise (sigma 10 of 255)."""
+    crops = batch["crops"]
+    b = crops.shape[0]
+    dev = crops.device
+    lo, hi = math.log(gamma_range[0]), math.log(gamma_range[1])
+    gamma = torch.exp(torch.rand(b, generator=gen) * (hi - lo) + lo).to(dev)
+    noisy = crops.clamp_min(1e-6) ** gamma[:, None, None, None]
+    noisy = noisy + torch.randn(crops.shape, generator=gen).to(dev) * noise_sigma
+    valid = batch["crop_valid"][:, :, None, None] > 0.5
+    batch["crops"] = torch.where(valid, noisy.clamp(0.0, 1.0), crops)
+
+
+def sensor_dropout(batch: dict, gen: torch.Generator, p_sensor=0.08, p_one_group=0.15, p_all=0.03):
+    """Random per-sensor dropout, as the tracker sees a failed IMU: the sensor's features are zero
+    and imu_valid is 0; without the hand back every wrist-relative rate is zero too
+    (imu-features.md). Some frames keep only the hand back and one finger group (the per-finger
+    ablation), some lose the whole glove."""
+    valid = batch["imu_valid"].clone()
+    b = valid.shape[0]
+    dev = valid.device
+    keep = (torch.rand(b, IMU_SENSORS, generator=gen) >= p_sensor).float()
+    mode = torch.rand(b, generator=gen)
+    group_ids = torch.randint(0, len(FINGER_NAMES), (b,), generator=gen)
+    groups = torch.zeros(len(FINGER_NAMES), IMU_SENSORS)
+    for g, name in enumerate(FINGER_NAMES):
+        groups[g, 0] = 1.0
+        groups[g, SENSOR_GROUPS[name]] = 1.0
+    keep = torch.where((mode < p_all)[:, None], torch.zeros_like(keep), keep)
+    one_group = (mode >= p_all) & (mode < p_all + p_one_group)
+    keep = torch.where(one_group[:, None], groups[group_ids], keep).to(dev)
+    apply_sensor_mask(batch, valid * keep)
+
+
+def apply_sensor_mask(batch: dict, valid: torch.Tensor):
+    """Zero the features of sensors with valid 0, the way the feature builder reports a fault."""
+    window = batch["imu_window"].clone()
+    gravity_ok = valid  # [B,12]
+    gyro_ok = valid[:, 1:] * valid[:, :1]  # wrist-relative: needs the hand back as well
+    window[:, :, :12, :] *= gravity_ok[:, None, :, None]
+    window[:, :, 12:, :] *= gyro_ok[:, None, :, None]
+    batch["imu_window"] = window
+    batch["imu_valid"] = valid
+
+
+def euler_xyz(ax, ay, az):
+    cx, sx = torch.cos(ax), torch.sin(ax)
+    cy, sy = torch.cos(ay), torch.sin(ay)
+    cz, sz = torch.cos(az), torch.sin(az)
+    one, zero = torch.ones_like(ax), torch.zeros_like(ax)
+    rx = torch.stack([one, zero, zero, zero, cx, -sx, zero, sx, cx], -1).reshape(-1, 3, 3)
+    ry = torch.stack([cy, zero, sy, zero, one, zero, -sy, zero, cy], -1).reshape(-1, 3, 3)
+    rz = torch.stack([cz, -sz, zero, sz, cz, zero, zero, zero, one], -1).reshape(-1, 3, 3)
+    return rz @ ry @ rx

@@ -1,0 +1,355 @@
+"""Evaluation of the exported models on the held-out test split (unseen subjects), from ONNX Runtime:
+the paper's Table 1 (all frames and heavily occluded frames), per-DoF angle errors and their CDF,
+per-finger IMU contribution and per-activity heatmaps, IMU noise and time-shift sensitivity.
+The EKF row runs the Rust EKF (`avi-ht ekf`) on the vision model's predictions, with its noise
+settings chosen on the validation split.
+
+    models/evaluate            (after models/train; writes models/eval/)
+"""
+
+import argparse
+import json
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import onnxruntime as ort
+import torch
+
+from . import data as D
+from .export import MODELS_DIR, session_options
+from .hand import DOF_NAMES, FINGER_LANDMARKS, HandKinematics
+from .losses import landmarks_in_rig, table_row
+from .nets import INPUT_NAMES, OUTPUT_NAMES
+
+REPO = MODELS_DIR.parent
+EVAL_DIR = MODELS_DIR / "eval"
+HEAVY_OCCLUSION = 0.5  # a frame is heavily occluded when at least half its landmarks are hidden (mean of cameras)
+SHIFTS = [-4, -3, -2, -1, 0, 1, 2, 3, 4]  # in shard frames = 0.1 s (10 Hz shards)
+NOISE_SCALES = [0.0, 0.5, 1.0, 1.5, 2.0]
+# The noise study regenerates the test split per level; to keep that short it uses these 6 of the
+# 18 activities (all levels, x1 included, on the same subset).
+NOISE_ACTIVITIES = "cutting_with_knife,cutting_with_scissors,using_screwdriver,typing_on_keyboard,opening_jar,hammering_nail"
+ROWS = ["UMETrack (vision only)", "UMETrack + EKF", "IMU-Tracker (IMU only)", "AVI-HT-UME (ours)"]
+
+
+class OnnxModel:
+    def __init__(self, name):
+        path = MODELS_DIR / f"{name}.onnx"
+        self.session = ort.InferenceSession(str(path), session_options(2), providers=["CPUExecutionProvider"])
+        self.state_shape = [d for d in self.session.get_inputs()[INPUT_NAMES.index("state_in")].shape]
+
+    def run_split(self, split, imu_override=None):
+        """Predictions for every frame, shard by shard, the recurrent state carried within a shard
+        (one session) and reset at its start. imu_override(i) -> (window, valid) replaces the IMU."""
+        a = split.arrays
+        n = len(split)
+        angles = np.zeros((n, 22), np.float32)
+        wrist = np.zeros((n, 4, 4), np.float32)
+        attention = np.zeros((n, 12), np.float32)
+        state = None
+        for i in range(n):
+            if i in split.shard_starts_set:
+                state = np.zeros(self.state_shape, np.float32)
+            window, valid = (a["imu_window"][i], a["imu_valid"][i]) if imu_override is None else imu_override(i)
+            feed = {
+                "crops": (a["crops"][i:i + 1].astype(np.float32) / 255.0),
+                "crop_intrinsics": a["crop_intrinsics"][i:i + 1],
+                "rig_from_crop": a["rig_from_crop"][i:i + 1],
+                "crop_valid": a["crop_valid"][i:i + 1].astype(np.float32),
+                "imu_window": window[None].astype(np.float32),
+                "imu_valid": valid[None].astype(np.float32),
+                "state_in": state,
+            }
+            out = dict(zip(OUTPUT_NAMES, self.session.run(OUTPUT_NAMES, feed)))
+            state = out["state_out"]
+            angles[i], wrist[i], attention[i] = out["joint_angles"][0], out["rig_from_wrist"][0], out["imu_attention"][0]
+        return {"joint_angles": angles, "rig_from_wrist": wrist, "imu_attention": attention}
+
+
+def landmark_errors(fk, split, pred, with_wrist=True):
+    """Per-landmark errors [N,21] (mm): with the predicted wrist, and with the true wrist (.T)."""
+    a = split.arrays
+    t = lambda x: torch.from_numpy(np.ascontiguousarray(x)).float()
+    side, scale, gt = t(a["hand_side"]), t(a["hand_scale"]), t(a["landmarks_rig"])
+    angles = t(pred["joint_angles"])
+    with torch.no_grad():
+        aligned = landmarks_in_rig(fk, angles, t(a["rig_from_wrist"]), side, scale)
+        err_t = (aligned - gt).norm(dim=-1).numpy()
+        err = None
+        if with_wrist:
+            full = landmarks_in_rig(fk, angles, t(pred["rig_from_wrist"]), side, scale)
+            err = (full - gt).norm(dim=-1).numpy()
+    return err, err_t
+
+
+def sensor_subset(split, keep):
+    """IMU override keeping only sensors `keep` (the hand back is needed by every gyro feature)."""
+    mask = np.zeros(12, np.float32)
+    mask[keep] = 1.0
+
+    def override(i):
+        valid = split.arrays["imu_valid"][i].astype(np.float32) * mask
+        window = split.arrays["imu_window"][i].copy()
+        window[:, :12] *= valid[None, :, None]
+        window[:, 12:] *= (valid[1:] * valid[0])[None, :, None]
+        return window, valid
+    return override
+
+
+def time_shift(split, k):
+    """IMU window taken from the frame k shard-frames later (k * 0.1 s), clamped inside the session."""
+    a = split.arrays
+
+    def override(i):
+        s = split.shard_of_frame[i]
+        begin = split.shard_starts[s]
+        end = split.shard_starts[s + 1] if s + 1 < len(split.shard_starts) else len(split)
+        j = min(max(i + k, begin), end - 1)
+        return a["imu_window"][j], a["imu_valid"][j]
+    return override
+
+
+def save_predictions(split, pred, out_dir: Path):
+    out_dir.mkdir(parents=True, exist_ok=True)
+    starts = split.shard_starts + [len(split)]
+    for s, name in enumerate(split.shard_names):
+        sl = slice(starts[s], starts[s + 1])
+        np.savez(out_dir / name, joint_angles=pred["joint_angles"][sl], rig_from_wrist=pred["rig_from_wrist"][sl])
+
+
+def run_ekf(data, split_name, predictions, out, settings, vision_var):
+    binary = REPO / "target" / "release" / "avi-ht"
+    if not binary.exists():
+        subprocess.run(["cargo", "build", "--release", "--bin", "avi-ht"], cwd=REPO, check=True)
+    cmd = [str(binary), "ekf", "--data", str(data), "--split", split_name, "--predictions", str(predictions),
+           "-o", str(out), "--process-var", str(settings[0]), "--gravity-var", str(settings[1]),
+           "--vision-var", ",".join(f"{v:.6g}" for v in vision_var)]
+    subprocess.run(cmd, check=True, capture_output=True)
+
+
+def load_predictions(split, out_dir: Path):
+    parts = [np.load(out_dir / name) for name in split.shard_names]
+    return {k: np.concatenate([p[k] for p in parts]) for k in ("joint_angles", "rig_from_wrist")}
+
+
+def with_shard_index(split):
+    split.shard_starts_set = set(split.shard_starts)
+    return split
+
+
+def fmt_table(rows: dict, columns) -> str:
+    lines = ["| method | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
+    for name, row in rows.items():
+        cells = [f"{row[c]:.2f}" if c in row else "-" for c in columns]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--data", type=Path, default=REPO / "out" / "dataset")
+    p.add_argument("--runs", type=Path, default=MODELS_DIR / "runs")
+    p.add_argument("--noise-data", type=Path, default=REPO / "out", help="where out/dataset-noise-<k> go")
+    p.add_argument("--max-shards", type=int, help="evaluate on the first N test shards only (quick check)")
+    args = p.parse_args(argv)
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t_start = time.time()
+    torch.set_num_threads(2)
+    EVAL_DIR.mkdir(parents=True, exist_ok=True)
+    work = REPO / "out" / "eval"
+    fk = HandKinematics()
+    test = with_shard_index(D.load_split(args.data, "test", args.max_shards))
+    val = with_shard_index(D.load_split(args.data, "val", args.max_shards))
+    models = {k: OnnxModel(n) for k, n in (("vision", "umetrack_vision"), ("fused", "avi_ht_ume"), ("imu", "imu_tracker"))}
+    timing = {}
+
+    def timed(key, fn):
+        t0 = time.time()
+        r = fn()
+        timing[key] = {"s": time.time() - t0}
+        return r
+
+    pred = {k: timed(k, lambda m=m: m.run_split(test)) for k, m in models.items()}
+    fps = {k: len(test) / timing[k]["s"] for k in pred}
+
+    # EKF: vision variance per DoF and the two noise settings from the validation split.
+    val_vision = models["vision"].run_split(val)
+    vision_var = np.maximum(((val_vision["joint_angles"] - val.arrays["joint_angles"])[:, :20] ** 2).mean(0), 1e-5)
+    save_predictions(val, val_vision, work / "vision_val")
+    save_predictions(test, pred["vision"], work / "vision_test")
+    grid = [(q, g) for q in (0.05, 0.5, 5.0) for g in (0.003, 0.01, 0.03, 0.1)]
+    tuning = []
+    for q, g in grid:
+        run_ekf(args.data, "val", work / "vision_val", work / "ekf_val", (q, g), vision_var)
+        _, e_t = landmark_errors(fk, val, load_predictions(val, work / "ekf_val"))
+        tuning.append({"process_var": q, "gravity_var": g, "val_mkpe_t": float(e_t.mean())})
+    best = min(tuning, key=lambda r: r["val_mkpe_t"])
+    run_ekf(args.data, "test", work / "vision_test", work / "ekf_test", (best["process_var"], best["gravity_var"]), vision_var)
+    pred["ekf"] = load_predictions(test, work / "ekf_test")
+
+    errs = {k: landmark_errors(fk, test, pred[k], with_wrist=k != "imu") for k in ("vision", "ekf", "imu", "fused")}
+    heavy = test.arrays["occlusion_ratio"] >= HEAVY_OCCLUSION
+    row_keys = dict(zip(("vision", "ekf", "imu", "fused"), ROWS))
+    table_all = {row_keys[k]: table_row(*errs[k]) for k in errs}
+    table_heavy = {row_keys[k]: table_row(None if errs[k][0] is None else errs[k][0][heavy], errs[k][1][heavy]) for k in errs}
+    cols = ["MKPE", "F.MKPE", "MKPE.T", "F.MKPE.T", "P.A", "P.A.T"]
+
+    def gain(table, metric):
+        v, f = table[ROWS[0]][metric], table[ROWS[3]][metric]
+        return 100.0 * (v - f) / v
+
+    # Per-DoF angle errors (degrees) and their CDF.
+    deg = {k: np.degrees(np.abs(pred[k]["joint_angles"] - test.arrays["joint_angles"])) for k in errs}
+    fig, ax = plt.subplots(figsize=(13, 4))
+    width = 0.2
+    for j, k in enumerate(("vision", "ekf", "imu", "fused")):
+        ax.bar(np.arange(22) + (j - 1.5) * width, deg[k].mean(0), width, label=row_keys[k])
+    ax.set_xticks(np.arange(22), DOF_NAMES, rotation=60, ha="right", fontsize=8)
+    ax.set_ylabel("mean |angle error| (deg)")
+    ax.set_title("Per-DoF absolute joint-angle error, test split")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(EVAL_DIR / "per_dof_error.png", dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    thresholds = np.linspace(0, 30, 301)
+    for k in ("vision", "ekf", "imu", "fused"):
+        e = deg[k][:, :20].ravel()
+        ax.plot(thresholds, [(e <= t).mean() * 100 for t in thresholds], label=row_keys[k])
+    ax.set_xlabel("absolute joint-angle error threshold (deg), 20 finger DoFs")
+    ax.set_ylabel("% of joint angles below")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(EVAL_DIR / "angle_error_cdf.png", dpi=110)
+    plt.close(fig)
+
+    # Per-finger IMU contribution: the fused model with the hand back + one finger group at a time.
+    groups = list(D.SENSOR_GROUPS.items())
+    finger_gap = np.zeros((len(groups), 5))
+    activity_ids = sorted(set(int(a) for a in test.arrays["activity"]))
+    activity_gap = np.zeros((len(groups) + 1, len(activity_ids)))
+    vis_t = errs["vision"][1]
+    group_tables = {}
+    for g, (name, sensors) in enumerate(groups):
+        pg = timed(f"group_{name}", lambda s=sensors: models["fused"].run_split(test, sensor_subset(test, [0] + s)))
+        _, e_t = landmark_errors(fk, test, pg)
+        group_tables[name] = float(e_t.mean())
+        for f in range(5):
+            finger_gap[g, f] = e_t[:, FINGER_LANDMARKS[f]].mean() - vis_t[:, FINGER_LANDMARKS[f]].mean()
+        for c, act in enumerate(activity_ids):
+            sel = test.arrays["activity"] == act
+            activity_gap[g, c] = e_t[sel].mean() - vis_t[sel].mean()
+    for c, act in enumerate(activity_ids):
+        sel = test.arrays["activity"] == act
+        activity_gap[-1, c] = errs["fused"][1][sel].mean() - vis_t[sel].mean()
+    names = test.activities
+    fig, axes = plt.subplots(1, 2, figsize=(16, 4.5), gridspec_kw={"width_ratios": [1, 3]})
+    lim = max(abs(finger_gap).max(), abs(activity_gap).max())
+    im = axes[0].imshow(finger_gap, cmap="RdBu", vmin=-lim, vmax=lim)
+    axes[0].set_xticks(range(5), D.FINGER_NAMES)
+    axes[0].set_yticks(range(len(groups)), [f"{n} IMUs" for n, _ in groups])
+    axes[0].set_xlabel("evaluated finger")
+    for (i, j), v in np.ndenumerate(finger_gap):
+        axes[0].text(j, i, f"{v:.1f}", ha="center", va="center", fontsize=8)
+    axes[0].set_title("MKPE.T gap (mm), one sensor group")
+    axes[1].imshow(activity_gap, cmap="RdBu", vmin=-lim, vmax=lim, aspect="auto")
+    axes[1].set_xticks(range(len(activity_ids)), [names[a] for a in activity_ids], rotation=60, ha="right", fontsize=8)
+    axes[1].set_yticks(range(len(groups) + 1), [f"{n} IMUs" for n, _ in groups] + ["all IMUs"])
+    for (i, j), v in np.ndenumerate(activity_gap):
+        axes[1].text(j, i, f"{v:.1f}", ha="center", va="center", fontsize=7)
+    axes[1].set_title("MKPE.T gap (mm) by activity")
+    fig.colorbar(im, ax=axes, shrink=0.8, label="AVI-HT - UMETrack, mm (negative: AVI-HT better)")
+    fig.savefig(EVAL_DIR / "imu_contribution.png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+    # Sensitivity: time shift (IMU window from k * 0.1 s later) on frames where every shift stays inside the session.
+    shift_rows = []
+    inner = np.ones(len(test), bool)
+    for s, begin in enumerate(test.shard_starts):
+        end = test.shard_starts[s + 1] if s + 1 < len(test.shard_starts) else len(test)
+        inner[begin:begin + max(SHIFTS)] = False
+        inner[end - max(SHIFTS):end] = False
+    for k in SHIFTS:
+        pk = pred["fused"] if k == 0 else timed(f"shift_{k}", lambda k=k: models["fused"].run_split(test, time_shift(test, k)))
+        e, e_t = landmark_errors(fk, test, pk)
+        shift_rows.append({"shift_s": k * 0.1, "MKPE": float(e[inner].mean()), "MKPE.T": float(e_t[inner].mean())})
+    # Sensitivity: IMU noise, test split regenerated with the white-noise densities scaled.
+    noise_rows = []
+    for scale in NOISE_SCALES:
+        d = args.noise_data / f"dataset-noise-{scale:g}"
+        if not (d / "manifest.json").exists():
+            subprocess.run([str(REPO / "target" / "release" / "avi-ht"), "dataset", "-o", str(d), "--splits", "test",
+                            "--imu-noise-scale", str(scale), "--activities", NOISE_ACTIVITIES],
+                           check=True, capture_output=True)
+        split = with_shard_index(D.load_split(d, "test", args.max_shards))
+        pn = timed(f"noise_{scale}", lambda s=split: models["fused"].run_split(s))
+        e, e_t = landmark_errors(fk, split, pn)
+        noise_rows.append({"noise_scale": scale, "MKPE": float(e.mean()), "MKPE.T": float(e_t.mean())})
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for key in ("MKPE", "MKPE.T"):
+        axes[0].plot([r["noise_scale"] for r in noise_rows], [r[key] for r in noise_rows], "o-", label=key)
+        axes[1].plot([r["shift_s"] for r in shift_rows], [r[key] for r in shift_rows], "o-", label=key)
+    axes[0].set_xlabel("IMU white noise (x simulated floor)")
+    axes[1].set_xlabel("IMU window shift (s)")
+    for a in axes:
+        a.set_ylabel("mm")
+        a.grid(alpha=0.3)
+        a.legend()
+    axes[0].set_title("AVI-HT-UME vs IMU noise")
+    axes[1].set_title("AVI-HT-UME vs vision-IMU misalignment")
+    fig.tight_layout()
+    fig.savefig(EVAL_DIR / "sensitivity.png", dpi=110)
+    plt.close(fig)
+
+    attention = pred["fused"]["imu_attention"]
+    results = {
+        "test_frames": len(test), "heavy_frames": int(heavy.sum()), "heavy_occlusion_threshold": HEAVY_OCCLUSION,
+        "table": table_all, "table_heavy": table_heavy,
+        "gains_pct": {m: gain(table_all, m) for m in ("MKPE", "F.MKPE", "MKPE.T", "F.MKPE.T")},
+        "gains_heavy_pct": {m: gain(table_heavy, m) for m in ("MKPE", "F.MKPE", "MKPE.T", "F.MKPE.T")},
+        "ekf_tuning_on_val": tuning, "ekf_chosen": best,
+        "one_group_mkpe_t": group_tables, "finger_gap": finger_gap.tolist(), "activity_gap": activity_gap.tolist(),
+        "activities": [names[a] for a in activity_ids], "shift": shift_rows, "noise": noise_rows,
+        "per_dof_mean_abs_deg": {row_keys[k]: deg[k].mean(0).tolist() for k in deg},
+        "mean_imu_attention": attention.mean(0).tolist(), "frames_per_s_onnx": fps,
+        "wall_s": time.time() - t_start,
+    }
+    (EVAL_DIR / "results.json").write_text(json.dumps(results, indent=2) + "\n")
+    md = [
+        "# Evaluation on the test split",
+        "",
+        "Generated by `models/evaluate` (ONNX Runtime, the committed models; test split = subject 5, "
+        f"unseen in training; {len(test)} frames, {int(heavy.sum())} heavily occluded). Errors in mm, P.A in 0-100.",
+        "",
+        "## Table 1, all test frames", "", fmt_table(table_all, cols), "",
+        f"## Table 1, heavily occluded frames (occlusion ratio >= {HEAVY_OCCLUSION})", "", fmt_table(table_heavy, cols), "",
+        "## AVI-HT-UME vs vision-only (reduction, %)", "",
+        "| metric | all frames | heavily occluded |", "|---|---|---|",
+    ]
+    for m in ("MKPE", "F.MKPE", "MKPE.T", "F.MKPE.T"):
+        md.append(f"| {m} | {results['gains_pct'][m]:.1f} | {results['gains_heavy_pct'][m]:.1f} |")
+    md += ["", f"EKF settings chosen on the validation split: process variance {best['process_var']} rad^2/s, "
+           f"gravity variance {best['gravity_var']}; vision variance per DoF measured on validation.", "",
+           "## Plots", "", "- `per_dof_error.png`, `angle_error_cdf.png` (paper Fig. 4)",
+           "- `imu_contribution.png` (paper Fig. 5): the fused model trained once with random per-sensor dropout, "
+           "evaluated with the hand back + one finger group at a time",
+           "- `sensitivity.png` (paper Fig. 6): noise by regenerating the test split with scaled IMU white noise; "
+           "shift by taking the IMU window of the frame k x 0.1 s later", "",
+           "## Sensitivity", "", "| IMU noise | MKPE | MKPE.T |", "|---|---|---|"]
+    md += [f"| x{r['noise_scale']:g} | {r['MKPE']:.2f} | {r['MKPE.T']:.2f} |" for r in noise_rows]
+    md += ["", "| shift (s) | MKPE | MKPE.T |", "|---|---|---|"]
+    md += [f"| {r['shift_s']:+.1f} | {r['MKPE']:.2f} | {r['MKPE.T']:.2f} |" for r in shift_rows]
+    md += ["", f"ONNX Runtime evaluation speed (2 threads, batch 1): " +
+           ", ".join(f"{k} {v:.0f} frames/s" for k, v in fps.items()) + f"; whole evaluation {results['wall_s']:.0f} s.", ""]
+    (EVAL_DIR / "results.md").write_text("\n".join(md))
+    print("\n".join(md))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,85 @@
+"""The whole training job: dataset (if missing), vision-only, fused (from vision-only), IMU-only,
+ONNX export of each, evaluation. Every stage is resumable: rerunning skips finished models and
+resumes an interrupted one from its checkpoint.
+
+    models/train                      # 2 CPU cores, about 90 minutes
+    models/train --profile gpu --gpus 8
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+MODELS = REPO / "models"
+
+# Epochs per model and profile. CPU: sized for ~90 min on 2 cores (models/README.md).
+EPOCHS = {
+    "cpu": {"vision": 16, "fused": 12, "imu": 24},
+    "gpu": {"vision": 40, "fused": 40, "imu": 40},
+}
+# Exported file name of each model.
+NAMES = {"vision": "umetrack_vision", "fused": "avi_ht_ume", "imu": "imu_tracker"}
+
+
+def run(cmd, **kw):
+    print("+", " ".join(str(c) for c in cmd), flush=True)
+    subprocess.run([str(c) for c in cmd], check=True, **kw)
+
+
+def ensure_dataset(data: Path):
+    if (data / "manifest.json").exists():
+        return
+    run(["cargo", "build", "--release", "--bin", "avi-ht"], cwd=REPO)
+    run([REPO / "target" / "release" / "avi-ht", "dataset", "-o", data], cwd=REPO)
+
+
+def train(kind, args, runs: Path, wall: dict):
+    run_dir = runs / kind
+    if (run_dir / "summary.json").exists():
+        print(f"{kind}: already trained ({run_dir / 'summary.json'})", flush=True)
+        return
+    epochs = args.epochs or EPOCHS[args.profile][kind]
+    cmd = [sys.executable, "-m", "avi_ht.train"] if args.gpus <= 1 else [
+        sys.executable, "-m", "torch.distributed.run", f"--nproc_per_node={args.gpus}", "-m", "avi_ht.train"]
+    cmd += ["--kind", kind, "--data", args.data, "--run", run_dir, "--epochs", epochs, "--profile", args.profile,
+            "--threads", args.threads]
+    if kind == "fused":
+        cmd += ["--init-from", runs / "vision" / "best.pt"]  # as in the paper: start from vision-only
+    t0 = time.time()
+    run(cmd, cwd=MODELS)
+    wall[kind] = time.time() - t0
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--data", type=Path, default=REPO / "out" / "dataset")
+    p.add_argument("--runs", type=Path, default=MODELS / "runs")
+    p.add_argument("--profile", choices=list(EPOCHS), default="cpu")
+    p.add_argument("--gpus", type=int, default=1, help="GPUs for DDP (torchrun); 1 = no DDP")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--epochs", type=int, help="override the profile's epochs (for quick trials)")
+    p.add_argument("--skip-eval", action="store_true")
+    args = p.parse_args(argv)
+    args.data = args.data.resolve()
+    runs = args.runs.resolve()
+    t0 = time.time()
+    ensure_dataset(args.data)
+    wall = {}
+    for kind in ("vision", "fused", "imu"):
+        train(kind, args, runs, wall)
+    from .export import export  # imported late: the training stages do not need onnx
+    for kind, name in NAMES.items():
+        export(runs / kind / "best.pt", name, args.data, MODELS)
+    if not args.skip_eval:
+        from . import evaluate
+        evaluate.main(["--data", str(args.data), "--runs", str(runs)])
+    print(f"pipeline done in {time.time() - t0:.0f} s", flush=True)
+
+
+if __name__ == "__main__":
+    main()

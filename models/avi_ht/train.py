@@ -1,0 +1,259 @@
+"""Train one model (vision, fused or imu) on the shards; resumable; DDP under torchrun.
+
+    python -m avi_ht.train --kind vision --data out/dataset --run models/runs/vision --epochs 12
+
+Checkpoints (model, optimiser, scheduler, position inside the epoch, RNG) are written every
+`--checkpoint-minutes` and at the end of each epoch; rerunning the same command resumes.
+"""
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+
+from . import data as D
+from .losses import landmarks_in_rig, training_loss
+from .nets import TrackerModel, Widths
+
+# The paper's optimiser.
+LR = 7.89e-4
+WEIGHT_DECAY = 1e-6
+BETAS = (0.9, 0.999)
+EPS = 1e-8
+
+PROFILES = {
+    # 2 CPU cores, about 90 minutes for all three models (models/README.md).
+    "cpu": {"device": "cpu", "widths": Widths(), "clips_per_batch": 16},
+    # One or more GPUs: wider encoder, the paper's batch per GPU.
+    "gpu": {"device": "cuda", "widths": Widths(stem=32, stages=(64, 128, 256), ftl_vectors=24, fused=128,
+                                               state=64, token=192, imu_lift=64, head_hidden=384),
+            "clips_per_batch": 16},
+}
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--kind", required=True, choices=["vision", "fused", "imu"])
+    p.add_argument("--data", type=Path, required=True, help="dataset directory (avi-ht dataset -o ...)")
+    p.add_argument("--run", type=Path, required=True, help="run directory (checkpoints, log, final weights)")
+    p.add_argument("--epochs", type=int, required=True)
+    p.add_argument("--profile", choices=list(PROFILES), default="cpu")
+    p.add_argument("--init-from", type=Path, help="weights to start from (the fused model starts from vision)")
+    p.add_argument("--clip-len", type=int, help="frames per clip for the recurrent state (default 3; imu: 1)")
+    p.add_argument("--max-train-shards", type=int, help="use only the first N training shards")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--checkpoint-minutes", type=float, default=3.0)
+    p.add_argument("--seed", type=int, default=1)
+    return p.parse_args(argv)
+
+
+def setup_distributed(device_kind):
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    local = int(os.environ.get("LOCAL_RANK", "0"))
+    if world > 1:
+        dist.init_process_group("nccl" if device_kind == "cuda" else "gloo")
+    if device_kind == "cuda":
+        torch.cuda.set_device(local)
+        device = torch.device("cuda", local)
+    else:
+        device = torch.device("cpu")
+    return rank, world, device
+
+
+def make_model(kind, widths, init_from=None):
+    model = TrackerModel(kind, widths)
+    if init_from is not None:
+        state = torch.load(init_from, map_location="cpu", weights_only=True)
+        own = model.state_dict()
+        shared = {k: v for k, v in state["model"].items() if k in own and own[k].shape == v.shape}
+        model.load_state_dict(shared, strict=False)
+        print(f"initialised {len(shared)}/{len(own)} tensors from {init_from}", flush=True)
+    return model
+
+
+def patch_shuffle(crops, gen, patch=16):
+    """No-hand negatives for hand_present: the crop cut into 16x16 patches in random order keeps the
+    image statistics but no hand shape."""
+    b, v, h, w = crops.shape
+    n = (h // patch) * (w // patch)
+    tiles = crops.reshape(b, v, h // patch, patch, w // patch, patch).permute(0, 1, 2, 4, 3, 5).reshape(b, v, n, patch, patch)
+    perm = torch.randperm(n, generator=gen)
+    tiles = tiles[:, :, perm]
+    return tiles.reshape(b, v, h // patch, w // patch, patch, patch).permute(0, 1, 2, 4, 3, 5).reshape(b, v, h, w)
+
+
+def run_clip(model, split, starts, clip_len, device, gen=None, train=False, kind="vision"):
+    """Forward a batch of clips, carrying the ConvGRU state; returns the summed loss and stats."""
+    core = model.module if hasattr(model, "module") else model
+    state = torch.zeros((len(starts),) + core.state_shape()[1:], device=device)
+    total, stats = 0.0, []
+    negatives = None
+    for t in range(clip_len):
+        batch = D.batch_tensors(split, starts + t, device)
+        if train:
+            if kind != "imu":
+                D.fast_motion(batch, gen)
+                D.photometric(batch, gen)
+            if kind != "vision":
+                D.sensor_dropout(batch, gen)
+        out = model(batch["crops"], batch["crop_intrinsics"], batch["rig_from_crop"], batch["crop_valid"],
+                    batch["imu_window"], batch["imu_valid"], state)
+        loss, s = training_loss(core.fk, out, batch, use_wrist=kind != "imu")
+        if kind != "imu":
+            present_pos = -torch.log(out["hand_present"].clamp_min(1e-6)).mean()
+            loss = loss + present_pos
+            if train and t == clip_len - 1:
+                negatives = batch
+        total = total + loss
+        stats.append(s)
+        state = out["state_out"]
+    if negatives is not None:
+        # hand_present negatives: a quarter of the clips' last frames with shuffled crops, zero state.
+        k = max(1, len(starts) // 4)
+        crops = patch_shuffle(negatives["crops"][:k], gen)
+        out = model(crops, negatives["crop_intrinsics"][:k], negatives["rig_from_crop"][:k],
+                    negatives["crop_valid"][:k], negatives["imu_window"][:k], negatives["imu_valid"][:k],
+                    torch.zeros((k,) + core.state_shape()[1:], device=device))
+        total = total + (-torch.log((1 - out["hand_present"]).clamp_min(1e-6)).mean())
+    merged = {k: float(np.mean([s[k] for s in stats])) for k in stats[0]}
+    return total / clip_len, merged
+
+
+@torch.no_grad()
+def validate(model, split, clip_len, device, kind, clips_per_batch=32):
+    model.eval()
+    starts = split.clip_starts(clip_len)
+    core = model.module if hasattr(model, "module") else model
+    errs, errs_t = [], []
+    for i in range(0, len(starts), clips_per_batch):
+        s = starts[i:i + clips_per_batch]
+        state = torch.zeros((len(s),) + core.state_shape()[1:], device=device)
+        for t in range(clip_len):
+            batch = D.batch_tensors(split, s + t, device)
+            out = model(batch["crops"], batch["crop_intrinsics"], batch["rig_from_crop"], batch["crop_valid"],
+                        batch["imu_window"], batch["imu_valid"], state)
+            state = out["state_out"]
+            gt = batch["landmarks_rig"]
+            aligned = landmarks_in_rig(core.fk, out["joint_angles"], batch["rig_from_wrist"], batch["hand_side"], batch["hand_scale"])
+            errs_t.append((aligned - gt).norm(dim=-1).mean().item())
+            if kind != "imu":
+                pred = landmarks_in_rig(core.fk, out["joint_angles"], out["rig_from_wrist"], batch["hand_side"], batch["hand_scale"])
+                errs.append((pred - gt).norm(dim=-1).mean().item())
+    model.train()
+    return {"val_mkpe": float(np.mean(errs)) if errs else None, "val_mkpe_t": float(np.mean(errs_t))}
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    profile = PROFILES[args.profile]
+    torch.set_num_threads(args.threads)
+    rank, world, device = setup_distributed(profile["device"])
+    torch.manual_seed(args.seed)
+    run = args.run
+    run.mkdir(parents=True, exist_ok=True)
+    clip_len = args.clip_len or (1 if args.kind == "imu" else 3)
+    widths = profile["widths"]
+
+    train = D.load_split(args.data, "train", args.max_train_shards)
+    val = D.load_split(args.data, "val")
+    starts_all = train.clip_starts(clip_len)
+    cpb = profile["clips_per_batch"] * (3 if clip_len == 1 else 1)  # keep ~48 frames per step
+    steps_per_epoch = len(starts_all) // (cpb * world)
+
+    model = make_model(args.kind, widths, args.init_from).to(device, memory_format=torch.channels_last)
+    opt = torch.optim.Adam(model.parameters(), lr=LR, betas=BETAS, eps=EPS, weight_decay=WEIGHT_DECAY)
+    decay_epoch = max(1, round(0.75 * args.epochs))  # x0.1 step decay at 75% of the epochs
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=decay_epoch, gamma=0.1)
+
+    ckpt_path = run / "checkpoint.pt"
+    epoch, step, best, history, elapsed_before = 0, 0, float("inf"), [], 0.0
+    if ckpt_path.exists():
+        ck = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        model.load_state_dict({k: v for k, v in ck["model"].items() if not k.startswith("fk.")})
+        opt.load_state_dict(ck["optimizer"])
+        sched.load_state_dict(ck["scheduler"])
+        epoch, step, best, history = ck["epoch"], ck["step"], ck["best"], ck["history"]
+        elapsed_before = ck["elapsed_s"]
+        torch.set_rng_state(ck["torch_rng"])
+        if rank == 0:
+            print(f"resuming {ckpt_path}: epoch {epoch}, step {step}", flush=True)
+    if world > 1:
+        model = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
+    core = model.module if world > 1 else model
+
+    config = {"kind": args.kind, "epochs": args.epochs, "profile": args.profile, "widths": widths.to_dict(),
+              "clip_len": clip_len, "clips_per_batch": cpb, "world_size": world, "train_frames": len(train),
+              "val_frames": len(val), "lr": LR, "weight_decay": WEIGHT_DECAY, "betas": BETAS, "eps": EPS,
+              "decay_epoch": decay_epoch, "init_from": str(args.init_from) if args.init_from else None,
+              "parameters": sum(p.numel() for p in core.parameters())}
+    if rank == 0:
+        (run / "config.json").write_text(json.dumps(config, indent=2))
+        print(json.dumps(config), flush=True)
+
+    def save(epoch_, step_):
+        if rank != 0:
+            return
+        tmp = run / "checkpoint.pt.tmp"
+        torch.save({"model": core.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+                    "epoch": epoch_, "step": step_, "best": best, "history": history,
+                    "elapsed_s": elapsed_before + time.time() - t_start, "torch_rng": torch.get_rng_state()}, tmp)
+        os.replace(tmp, ckpt_path)  # atomic: an interrupted save leaves the previous checkpoint
+
+    t_start = time.time()
+    last_save = time.time()
+    model.train()
+    while epoch < args.epochs:
+        order = np.random.default_rng(args.seed * 1000 + epoch).permutation(starts_all)
+        order = order[rank::world]
+        gen = torch.Generator().manual_seed(args.seed * 100003 + epoch * 1009 + step)
+        running = []
+        while step < steps_per_epoch:
+            batch_starts = order[step * cpb:(step + 1) * cpb]
+            loss, stats = run_clip(model, train, batch_starts, clip_len, device, gen, train=True, kind=args.kind)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
+            opt.step()
+            step += 1
+            running.append(stats)
+            if rank == 0 and step % 25 == 0:
+                m = {k: np.mean([r[k] for r in running]) for k in running[0]}
+                print(f"epoch {epoch} step {step}/{steps_per_epoch} loss {float(loss):.3f} "
+                      + " ".join(f"{k} {v:.2f}" for k, v in m.items())
+                      + f" elapsed {elapsed_before + time.time() - t_start:.0f}s", flush=True)
+                running = []
+            if time.time() - last_save > args.checkpoint_minutes * 60:
+                save(epoch, step)
+                last_save = time.time()
+        sched.step()
+        epoch += 1
+        step = 0
+        if rank == 0:
+            v = validate(model, val, clip_len, device, args.kind)
+            v["epoch"] = epoch
+            v["elapsed_s"] = elapsed_before + time.time() - t_start
+            history.append(v)
+            print("validation", json.dumps(v), flush=True)
+            score = v["val_mkpe"] if v["val_mkpe"] is not None else v["val_mkpe_t"]
+            if score < best:
+                best = score
+                torch.save({"model": core.state_dict(), "config": config, "validation": v}, run / "best.pt")
+        save(epoch, 0)
+        last_save = time.time()
+    if rank == 0:
+        summary = {"config": config, "history": history, "best_val": best,
+                   "wall_s": elapsed_before + time.time() - t_start}
+        (run / "summary.json").write_text(json.dumps(summary, indent=2))
+        print("done", json.dumps({"best_val": best, "wall_s": summary["wall_s"]}), flush=True)
+    if world > 1:
+        dist.destroy_process_group()
+
+
+if __name__ == "__main__":
+    main()
