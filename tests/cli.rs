@@ -71,3 +71,70 @@ fn bad_arguments_are_named() {
     let (ok, out, _) = avi_ht(&["sim", "--list"]);
     assert!(ok && out.lines().count() >= 17);
 }
+
+#[test]
+fn noise_scaled_test_split_and_ekf_over_it() {
+    use avi_ht::npz::{NpzReader, NpzWriter};
+    let dir = std::env::temp_dir().join(format!("avi-ht-cli-ekf-{}", std::process::id()));
+    let d = |name: &str| dir.join(name).to_str().unwrap().to_string();
+    let common = ["--subjects", "2", "--val-subjects", "0", "--test-subjects", "1", "--seconds", "2.5"];
+    let generate = |out: &str, scale: &str| {
+        let mut args = vec!["dataset", "-o", out, "--splits", "test", "--imu-noise-scale", scale];
+        args.extend(common);
+        args.extend(["--activities", "opening_jar"]);
+        avi_ht(&args)
+    };
+    let (ok, _, err) = generate(&d("quiet"), "0");
+    assert!(ok, "{err}");
+    let (ok, _, err) = generate(&d("noisy"), "1");
+    assert!(ok, "{err}");
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("quiet/manifest.json")).unwrap()).unwrap();
+    let shards = manifest["shards"].as_array().unwrap();
+    assert_eq!(shards.len(), 1, "only the test subject");
+    assert_eq!(shards[0]["split"], "test");
+    assert_eq!(manifest["imu_noise_scale"], 0.0);
+    let file = shards[0]["file"].as_str().unwrap().to_string();
+    let mut quiet = NpzReader::open(&dir.join("quiet").join(&file)).unwrap();
+    let mut noisy = NpzReader::open(&dir.join("noisy").join(&file)).unwrap();
+    // Same session: identical images and labels, different IMU noise.
+    assert_eq!(quiet.read("crops").unwrap(), noisy.read("crops").unwrap());
+    assert_eq!(quiet.read("joint_angles").unwrap(), noisy.read("joint_angles").unwrap());
+    let (wq, wn) = (quiet.read("imu_window").unwrap(), noisy.read("imu_window").unwrap());
+    assert_ne!(wq.data, wn.data);
+
+    // The EKF over vision "predictions" (here the truth plus an offset) writes one output per shard.
+    let truth = quiet.read("joint_angles").unwrap();
+    let n = truth.shape[0];
+    std::fs::create_dir_all(dir.join("pred")).unwrap();
+    let mut w = NpzWriter::create(&dir.join("pred").join(&file)).unwrap();
+    let offset: Vec<f32> = truth.data.iter().enumerate().map(|(i, &a)| (a + if i % 22 < 20 { 0.2 } else { 0.0 }) as f32).collect();
+    w.add("joint_angles", &[n, 22], &offset).unwrap();
+    w.add("rig_from_wrist", &[n, 4, 4], &vec![0f32; n * 16]).unwrap();
+    w.finish().unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec!["ekf".to_string(), "--data".into(), d("quiet"), "--predictions".into(), d("pred"), "-o".into(), d("ekf")];
+        args.extend(extra.iter().map(|s| s.to_string()));
+        avi_ht(&args.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let (ok, out, err) = run(&["--vision-var", "0.04"]);
+    assert!(ok, "{err}");
+    assert!(out.contains(&format!("fused {n} frames")), "{out}");
+    let fused = NpzReader::open(&dir.join("ekf").join(&file)).unwrap().read("joint_angles").unwrap();
+    let err_of = |a: &[f64]| (0..n).map(|k| (0..20).map(|j| (a[k * 22 + j] - truth.data[k * 22 + j]).abs()).sum::<f64>()).sum::<f64>();
+    let offset64: Vec<f64> = offset.iter().map(|&v| v as f64).collect();
+    assert!(err_of(&fused.data) < 0.8 * err_of(&offset64), "gravity should pull a 0.2-rad offset back");
+
+    let (ok, _, err) = run(&["--vision-var", "0.1,0.2"]);
+    assert!(!ok && err.contains("--vision-var takes 1 or 20 values, got 2"), "{err}");
+    let (ok, _, err) = run(&["--process-var=-1"]);
+    assert!(!ok && err.contains("--process-var must be a positive number"), "{err}");
+    std::fs::remove_file(dir.join("pred").join(&file)).unwrap();
+    let (ok, _, err) = run(&[]);
+    assert!(!ok && err.contains(&file), "a missing prediction file is named: {err}");
+    let (ok, _, err) = avi_ht(&["dataset", "-o", &d("bad"), "--imu-noise-scale=-1"]);
+    assert!(!ok && err.contains("--imu-noise-scale"), "{err}");
+    let (ok, _, err) = avi_ht(&["dataset", "-o", &d("bad"), "--splits", "tset"]);
+    assert!(!ok && err.contains("unknown split 'tset'"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}

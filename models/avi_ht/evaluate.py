@@ -35,8 +35,8 @@ ROWS = ["UMETrack (vision only)", "UMETrack + EKF", "IMU-Tracker (IMU only)", "A
 
 
 class OnnxModel:
-    def __init__(self, name):
-        path = MODELS_DIR / f"{name}.onnx"
+    def __init__(self, name, models_dir=MODELS_DIR):
+        path = models_dir / f"{name}.onnx"
         self.session = ort.InferenceSession(str(path), session_options(2), providers=["CPUExecutionProvider"])
         self.state_shape = [d for d in self.session.get_inputs()[INPUT_NAMES.index("state_in")].shape]
 
@@ -119,14 +119,18 @@ def save_predictions(split, pred, out_dir: Path):
         np.savez(out_dir / name, joint_angles=pred["joint_angles"][sl], rig_from_wrist=pred["rig_from_wrist"][sl])
 
 
-def run_ekf(data, split_name, predictions, out, settings, vision_var):
+def run_ekf(data, split_name, predictions, out, settings, vision_var, max_shards=None):
     binary = REPO / "target" / "release" / "avi-ht"
     if not binary.exists():
         subprocess.run(["cargo", "build", "--release", "--bin", "avi-ht"], cwd=REPO, check=True)
     cmd = [str(binary), "ekf", "--data", str(data), "--split", split_name, "--predictions", str(predictions),
            "-o", str(out), "--process-var", str(settings[0]), "--gravity-var", str(settings[1]),
            "--vision-var", ",".join(f"{v:.6g}" for v in vision_var)]
-    subprocess.run(cmd, check=True, capture_output=True)
+    if max_shards is not None:
+        cmd += ["--max-shards", str(max_shards)]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise SystemExit(f"avi-ht ekf failed:\n{done.stderr}")
 
 
 def load_predictions(split, out_dir: Path):
@@ -152,7 +156,9 @@ def main(argv=None):
     p.add_argument("--data", type=Path, default=REPO / "out" / "dataset")
     p.add_argument("--runs", type=Path, default=MODELS_DIR / "runs")
     p.add_argument("--noise-data", type=Path, default=REPO / "out", help="where out/dataset-noise-<k> go")
-    p.add_argument("--max-shards", type=int, help="evaluate on the first N test shards only (quick check)")
+    p.add_argument("--max-shards", type=int, help="evaluate on the first N shards only (quick check; no noise study)")
+    p.add_argument("--models", type=Path, default=MODELS_DIR, help="directory with the .onnx files")
+    p.add_argument("--out", type=Path, default=MODELS_DIR / "eval", help="where tables and plots go")
     args = p.parse_args(argv)
     import matplotlib
     matplotlib.use("Agg")
@@ -160,12 +166,14 @@ def main(argv=None):
 
     t_start = time.time()
     torch.set_num_threads(2)
+    global EVAL_DIR
+    EVAL_DIR = args.out
     EVAL_DIR.mkdir(parents=True, exist_ok=True)
     work = REPO / "out" / "eval"
     fk = HandKinematics()
     test = with_shard_index(D.load_split(args.data, "test", args.max_shards))
     val = with_shard_index(D.load_split(args.data, "val", args.max_shards))
-    models = {k: OnnxModel(n) for k, n in (("vision", "umetrack_vision"), ("fused", "avi_ht_ume"), ("imu", "imu_tracker"))}
+    models = {k: OnnxModel(n, args.models) for k, n in (("vision", "umetrack_vision"), ("fused", "avi_ht_ume"), ("imu", "imu_tracker"))}
     timing = {}
 
     def timed(key, fn):
@@ -185,11 +193,12 @@ def main(argv=None):
     grid = [(q, g) for q in (0.05, 0.5, 5.0) for g in (0.003, 0.01, 0.03, 0.1)]
     tuning = []
     for q, g in grid:
-        run_ekf(args.data, "val", work / "vision_val", work / "ekf_val", (q, g), vision_var)
+        run_ekf(args.data, "val", work / "vision_val", work / "ekf_val", (q, g), vision_var, args.max_shards)
         _, e_t = landmark_errors(fk, val, load_predictions(val, work / "ekf_val"))
         tuning.append({"process_var": q, "gravity_var": g, "val_mkpe_t": float(e_t.mean())})
     best = min(tuning, key=lambda r: r["val_mkpe_t"])
-    run_ekf(args.data, "test", work / "vision_test", work / "ekf_test", (best["process_var"], best["gravity_var"]), vision_var)
+    run_ekf(args.data, "test", work / "vision_test", work / "ekf_test", (best["process_var"], best["gravity_var"]), vision_var,
+            args.max_shards)
     pred["ekf"] = load_predictions(test, work / "ekf_test")
 
     errs = {k: landmark_errors(fk, test, pred[k], with_wrist=k != "imu") for k in ("vision", "ekf", "imu", "fused")}
@@ -250,15 +259,15 @@ def main(argv=None):
         activity_gap[-1, c] = errs["fused"][1][sel].mean() - vis_t[sel].mean()
     names = test.activities
     fig, axes = plt.subplots(1, 2, figsize=(16, 4.5), gridspec_kw={"width_ratios": [1, 3]})
-    lim = max(abs(finger_gap).max(), abs(activity_gap).max())
-    im = axes[0].imshow(finger_gap, cmap="RdBu", vmin=-lim, vmax=lim)
+    lim = max(abs(finger_gap).max(), abs(activity_gap).max(), 1e-3)
+    im = axes[0].imshow(finger_gap, cmap="RdBu_r", vmin=-lim, vmax=lim)
     axes[0].set_xticks(range(5), D.FINGER_NAMES)
     axes[0].set_yticks(range(len(groups)), [f"{n} IMUs" for n, _ in groups])
     axes[0].set_xlabel("evaluated finger")
     for (i, j), v in np.ndenumerate(finger_gap):
         axes[0].text(j, i, f"{v:.1f}", ha="center", va="center", fontsize=8)
     axes[0].set_title("MKPE.T gap (mm), one sensor group")
-    axes[1].imshow(activity_gap, cmap="RdBu", vmin=-lim, vmax=lim, aspect="auto")
+    axes[1].imshow(activity_gap, cmap="RdBu_r", vmin=-lim, vmax=lim, aspect="auto")
     axes[1].set_xticks(range(len(activity_ids)), [names[a] for a in activity_ids], rotation=60, ha="right", fontsize=8)
     axes[1].set_yticks(range(len(groups) + 1), [f"{n} IMUs" for n, _ in groups] + ["all IMUs"])
     for (i, j), v in np.ndenumerate(activity_gap):
@@ -281,7 +290,7 @@ def main(argv=None):
         shift_rows.append({"shift_s": k * 0.1, "MKPE": float(e[inner].mean()), "MKPE.T": float(e_t[inner].mean())})
     # Sensitivity: IMU noise, test split regenerated with the white-noise densities scaled.
     noise_rows = []
-    for scale in NOISE_SCALES:
+    for scale in NOISE_SCALES if args.max_shards is None else []:
         d = args.noise_data / f"dataset-noise-{scale:g}"
         if not (d / "manifest.json").exists():
             subprocess.run([str(REPO / "target" / "release" / "avi-ht"), "dataset", "-o", str(d), "--splits", "test",
@@ -349,6 +358,9 @@ def main(argv=None):
            ", ".join(f"{k} {v:.0f} frames/s" for k, v in fps.items()) + f"; whole evaluation {results['wall_s']:.0f} s.", ""]
     (EVAL_DIR / "results.md").write_text("\n".join(md))
     print("\n".join(md))
+    if args.models == MODELS_DIR and args.max_shards is None:
+        from .cards import write_cards
+        write_cards(args.runs, results)
 
 
 if __name__ == "__main__":

@@ -29,7 +29,13 @@ class ContractWrapper(torch.nn.Module):
         self.model = model
 
     def forward(self, crops, crop_intrinsics, rig_from_crop, crop_valid, imu_window, imu_valid, state_in):
-        out = self.model(crops, crop_intrinsics, rig_from_crop, crop_valid, imu_window, imu_valid, state_in)
+        inputs = (crops, crop_intrinsics, rig_from_crop, crop_valid, imu_window, imu_valid, state_in)
+        out = self.model(*inputs)
+        # The contract has every model declare every input, but the exporter drops inputs a model
+        # does not use (the vision model ignores the IMU). A zero-weight touch of one element of each
+        # keeps them in the graph; non-finite values are masked so they cannot leak into an output.
+        touch = sum(torch.where(torch.isfinite(x.flatten()[:1]), x.flatten()[:1], torch.zeros(1)) for x in inputs)
+        out["hand_present"] = out["hand_present"] + 0.0 * touch
         return tuple(out[k] for k in OUTPUT_NAMES)
 
 
@@ -90,6 +96,7 @@ def export(weights: Path, name: str, data_dir: Path, out_dir: Path = MODELS_DIR,
     state_t = np.zeros(state_shape, np.float32)
     state_o = np.zeros(state_shape, np.float32)
     max_diff = 0.0
+    per_output = {k: 0.0 for k in OUTPUT_NAMES}
     reference = {}
     with torch.no_grad():
         for i in range(frames):
@@ -97,8 +104,11 @@ def export(weights: Path, name: str, data_dir: Path, out_dir: Path = MODELS_DIR,
             outs = session.run(OUTPUT_NAMES, inp_o)
             inp_t = frame_inputs(test, i, state_t)
             ref = wrapper(*(torch.from_numpy(inp_t[k]) for k in INPUT_NAMES))
-            for o, r in zip(outs, ref):
-                max_diff = max(max_diff, float(np.abs(o - r.numpy()).max()))
+            for k, o, r in zip(OUTPUT_NAMES, outs, ref):
+                # Within 1e-4, relative to the value's size where it is above 1 (translations in mm).
+                scaled = np.abs(o - r.numpy()) / np.maximum(1.0, np.abs(r.numpy()))
+                per_output[k] = max(per_output[k], float(scaled.max()))
+                max_diff = max(max_diff, float(scaled.max()))
             state_o = outs[OUTPUT_NAMES.index("state_out")]
             state_t = ref[OUTPUT_NAMES.index("state_out")].numpy()
             if i < 3:
@@ -107,7 +117,7 @@ def export(weights: Path, name: str, data_dir: Path, out_dir: Path = MODELS_DIR,
                 for k, o in zip(OUTPUT_NAMES, outs):
                     reference.setdefault("out_" + k, []).append(o[0])
     if max_diff > 1e-4:
-        raise SystemExit(f"{name}: ONNX Runtime differs from PyTorch by {max_diff:.2e} (> 1e-4)")
+        raise SystemExit(f"{name}: ONNX Runtime differs from PyTorch by {max_diff:.2e} (> 1e-4): {per_output}")
     np.savez_compressed(out_dir / "reference" / f"{name}.npz", **{k: np.stack(v) for k, v in reference.items()})
 
     # Latency in ONNX Runtime on one core (intra-op threads 1), the daemon's setting.
@@ -124,13 +134,13 @@ def export(weights: Path, name: str, data_dir: Path, out_dir: Path = MODELS_DIR,
         "name": name, "kind": model.kind, "file": path.name, "sha256": sha256(path), "bytes": path.stat().st_size,
         "contract_version": CONTRACT_VERSION, "opset": OPSET, "state_shape": list(state_shape),
         "parameters": sum(p.numel() for p in model.parameters()),
-        "ort_vs_torch_max_abs_diff": max_diff, "ort_version": ort.__version__, "torch_version": torch.__version__,
+        "ort_vs_torch_max_scaled_diff": max_diff, "ort_vs_torch_per_output": per_output, "ort_version": ort.__version__, "torch_version": torch.__version__,
         "latency_ms_1_thread": {"p50": float(np.percentile(times, 50)), "p90": float(np.percentile(times, 90)),
                                 "p99": float(np.percentile(times, 99)), "runs": len(times)},
         "training": {"config": ck["config"], "validation": ck.get("validation")},
     }
     (out_dir / "reference" / f"{name}.json").write_text(json.dumps(info, indent=2) + "\n")
-    print(json.dumps({k: info[k] for k in ("name", "sha256", "ort_vs_torch_max_abs_diff", "latency_ms_1_thread")}))
+    print(json.dumps({k: info[k] for k in ("name", "sha256", "ort_vs_torch_per_output", "latency_ms_1_thread")}))
     return info
 
 

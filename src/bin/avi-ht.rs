@@ -128,6 +128,9 @@ enum Command {
         /// Variance of the vision angles, rad^2: one value, or 20 comma-separated (per finger DoF).
         #[arg(long, value_delimiter = ',', default_value = "0.01")]
         vision_var: Vec<f64>,
+        /// Only the first N shards of the split (quick checks).
+        #[arg(long)]
+        max_shards: Option<usize>,
     },
     /// Print a recording's channels, rates, gaps and duration.
     Inspect {
@@ -253,7 +256,7 @@ fn main() -> Result<()> {
                 println!("wrote {}", path.display());
             }
         }
-        Command::Ekf { data, split, predictions, output, process_var, gravity_var, vision_var } => {
+        Command::Ekf { data, split, predictions, output, process_var, gravity_var, vision_var, max_shards } => {
             parse_split(&split)?;
             let vision_var: [f64; STATE] = match vision_var.len() {
                 1 => [vision_var[0]; STATE],
@@ -281,7 +284,7 @@ fn main() -> Result<()> {
             let glove = load_glove(None)?;
             let started = Instant::now();
             let mut frames = 0;
-            for shard in shards.iter().filter(|s| s["split"] == split.as_str()) {
+            for shard in shards.iter().filter(|s| s["split"] == split.as_str()).take(max_shards.unwrap_or(usize::MAX)) {
                 let file = shard["file"].as_str().context("manifest shard without `file`")?;
                 let result = avi_ht::fusion::offline::fuse_shard(
                     &data.join(file),

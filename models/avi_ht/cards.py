@@ -1,0 +1,61 @@
+"""Model cards (models/<name>.md) from the export record, the training summary and the evaluation."""
+
+import json
+from pathlib import Path
+
+from .export import MODELS_DIR
+
+DESCRIPTIONS = {
+    "avi_ht_ume": ("AVI-HT-UME (fused)", "fused",
+                   "Vision encoder + IMU encoder + hierarchical cross-sensor attention with the kinematic prior; "
+                   "started from the trained vision-only model; trained with random per-sensor dropout.",
+                   "AVI-HT-UME (ours)"),
+    "umetrack_vision": ("UMETrack-style vision-only baseline", "vision",
+                        "The same vision encoder and heads as AVI-HT-UME, without the IMU (`imu_attention` is zeros).",
+                        "UMETrack (vision only)"),
+    "imu_tracker": ("IMU-only baseline (IMU-Tracker row)", "imu",
+                    "The IMU encoder and level-1 attention (a learned query in place of the vision token) to the 20 "
+                    "finger angles; no wrist: `rig_from_wrist` is identity and `hand_present` says whether the glove "
+                    "delivers.",
+                    "IMU-Tracker (IMU only)"),
+}
+
+
+def write_cards(runs: Path, results: dict | None):
+    for name, (title, kind, what, row) in DESCRIPTIONS.items():
+        info = json.loads((MODELS_DIR / "reference" / f"{name}.json").read_text())
+        summary_path = runs / kind / "summary.json"
+        summary = json.loads(summary_path.read_text()) if summary_path.exists() else None
+        cfg = info["training"]["config"]
+        lat = info["latency_ms_1_thread"]
+        lines = [
+            f"# {title}: `{name}.onnx`", "", what, "",
+            "| | |", "|---|---|",
+            f"| file | `models/{name}.onnx`, {info['bytes'] / 1e6:.2f} MB |",
+            f"| sha256 | `{info['sha256']}` |",
+            f"| contract | version {info['contract_version']} (`docs/model-contract.md`), ONNX opset {info['opset']}, batch 1 |",
+            f"| recurrent state | `state_in`/`state_out` {info['state_shape']} |",
+            f"| parameters | {info['parameters']:,} |",
+            f"| data | `avi-ht dataset` defaults: {cfg['train_frames']:,} training frames (subjects 0-3), "
+            f"{cfg['val_frames']:,} validation frames (subject 4); test = subject 5 |",
+            "| command | `models/train` (all models, from scratch; resumes if interrupted) |",
+            f"| epochs | {cfg['epochs']} (Adam lr {cfg['lr']}, weight decay {cfg['weight_decay']}, x0.1 at epoch {cfg['decay_epoch']}), "
+            f"{cfg['clips_per_batch']} clips of {cfg['clip_len']} frames per step |",
+        ]
+        if cfg.get("init_from"):
+            lines.append("| initialised from | the vision-only model's best checkpoint |")
+        if summary:
+            lines.append(f"| training wall time | {summary['wall_s'] / 60:.1f} min on 2 CPU cores (profile `{cfg['profile']}`) |")
+            best = min(summary["history"], key=lambda h: h["val_mkpe"] if h["val_mkpe"] is not None else h["val_mkpe_t"])
+            v = f"MKPE {best['val_mkpe']:.2f} mm, " if best["val_mkpe"] is not None else ""
+            lines.append(f"| best validation | epoch {best['epoch']}: {v}MKPE.T {best['val_mkpe_t']:.2f} mm |")
+        lines.append(f"| ONNX Runtime latency | p50 {lat['p50']:.3f} ms, p90 {lat['p90']:.3f} ms, p99 {lat['p99']:.3f} ms "
+                     f"(1 intra-op thread, {lat['runs']} runs, this 2-core VM, onnxruntime {info['ort_version']}) |")
+        lines.append(f"| ONNX Runtime vs PyTorch | max difference {info['ort_vs_torch_max_scaled_diff']:.1e} (absolute, relative for values above 1) over 24 consecutive test frames |")
+        if results:
+            r = results["table"][row]
+            lines += ["", "## Test split (subject 5, unseen)", "",
+                      "| " + " | ".join(r) + " |", "|" + "---|" * len(r), "| " + " | ".join(f"{x:.2f}" for x in r.values()) + " |",
+                      "", "Full tables and plots: `models/eval/results.md` (`models/evaluate`)."]
+        lines += ["", "Reference inputs/outputs for CI: `models/reference/" + name + ".npz` (checked by `tests/python/test_models.py`).", ""]
+        (MODELS_DIR / f"{name}.md").write_text("\n".join(lines))
