@@ -46,7 +46,7 @@ def train(kind, args, runs: Path, wall: dict):
     epochs = args.epochs or EPOCHS[args.profile][kind]
     cmd = [sys.executable, "-m", "avi_ht.train"] if args.gpus <= 1 else [
         sys.executable, "-m", "torch.distributed.run", f"--nproc_per_node={args.gpus}", "-m", "avi_ht.train"]
-    cmd += ["--kind", kind, "--data", args.data, "--run", run_dir, "--epochs", epochs, "--profile", args.profile,
+    cmd += ["--kind", kind, "--data", args.data, "--run-dir", run_dir, "--epochs", epochs, "--profile", args.profile,
             "--threads", args.threads]
     if kind == "fused":
         cmd += ["--init-from", runs / "vision" / "best.pt"]  # as in the paper: start from vision-only

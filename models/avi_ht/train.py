@@ -1,6 +1,6 @@
 """Train one model (vision, fused or imu) on the shards; resumable; DDP under torchrun.
 
-    python -m avi_ht.train --kind vision --data out/dataset --run models/runs/vision --epochs 12
+    python -m avi_ht.train --kind vision --data out/dataset --run-dir models/runs/vision --epochs 16
 
 Checkpoints (model, optimiser, scheduler, position inside the epoch, RNG) are written every
 `--checkpoint-minutes` and at the end of each epoch; rerunning the same command resumes.
@@ -40,7 +40,7 @@ def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--kind", required=True, choices=["vision", "fused", "imu"])
     p.add_argument("--data", type=Path, required=True, help="dataset directory (avi-ht dataset -o ...)")
-    p.add_argument("--run", type=Path, required=True, help="run directory (checkpoints, log, final weights)")
+    p.add_argument("--run-dir", type=Path, required=True, help="run directory (checkpoints, log, final weights)")
     p.add_argument("--epochs", type=int, required=True)
     p.add_argument("--profile", choices=list(PROFILES), default="cpu")
     p.add_argument("--init-from", type=Path, help="weights to start from (the fused model starts from vision)")
@@ -155,7 +155,7 @@ def main(argv=None):
     torch.set_num_threads(args.threads)
     rank, world, device = setup_distributed(profile["device"])
     torch.manual_seed(args.seed)
-    run = args.run
+    run = args.run_dir
     run.mkdir(parents=True, exist_ok=True)
     clip_len = args.clip_len or (1 if args.kind == "imu" else 3)
     widths = profile["widths"]
@@ -235,7 +235,7 @@ def main(argv=None):
         epoch += 1
         step = 0
         if rank == 0:
-            v = validate(model, val, clip_len, device, args.kind)
+            v = validate(core, val, clip_len, device, args.kind)  # unwrapped: only rank 0 runs it
             v["epoch"] = epoch
             v["elapsed_s"] = elapsed_before + time.time() - t_start
             history.append(v)
@@ -246,6 +246,8 @@ def main(argv=None):
                 torch.save({"model": core.state_dict(), "config": config, "validation": v}, run / "best.pt")
         save(epoch, 0)
         last_save = time.time()
+        if world > 1:
+            dist.barrier()  # the other ranks wait for validation and the checkpoint
     if rank == 0:
         summary = {"config": config, "history": history, "best_val": best,
                    "wall_s": elapsed_before + time.time() - t_start}
