@@ -1,5 +1,5 @@
-//! Per-stage costs of what exists so far: glove report parsing, IMU features, crops, and the
-//! simulator's frame rendering. Run: `cargo bench --bench stages`.
+//! Per-stage costs of what exists so far: glove report parsing, IMU features, crops, the EKF
+//! fusion baseline, and the simulator's frame rendering. Run: `cargo bench --bench stages`.
 
 use std::hint::black_box;
 
@@ -7,6 +7,7 @@ use avi_ht::camera::CameraRig;
 use avi_ht::crop::{CROP_PIXELS, CropCamera, hand_points};
 use avi_ht::dataset::SIM_GLOVE_FIXED_LATENCY_NS;
 use avi_ht::features::{ImuFeatureBuilder, ImuScales, ImuStream, ImuWindow};
+use avi_ht::fusion::ekf::{EkfFrame, EkfSettings, FingerEkf, STATE};
 use avi_ht::glove::GloveCalibration;
 use avi_ht::hand::default_left_hand;
 use avi_ht::sim::session::{SessionConfig, SimSession};
@@ -80,6 +81,28 @@ fn stages(c: &mut Criterion) {
     c.bench_function("crop: resample one 96x96 view from the fisheye image", |b| {
         let mut out = [0f32; CROP_PIXELS];
         b.iter(|| plan.sample(camera, black_box(&frame.images[0]), &mut out))
+    });
+
+    let model = default_left_hand();
+    let glove = GloveCalibration::default_for(&model);
+    let mut ekf = FingerEkf::new(&model, &glove, EkfSettings::default());
+    let mut window = ImuWindow::default();
+    builder.window(frame_time, 0, &mut window).expect("window");
+    let imu_window = window.features;
+    let imu_valid = [true; avi_ht::glove::NUM_SENSORS];
+    let vision = state.angles;
+    let mut t = 0.0;
+    c.bench_function("fusion: one EKF frame (vision + 11 gravity measurements)", |b| {
+        b.iter(|| {
+            t += 1.0 / 60.0;
+            ekf.step(&EkfFrame {
+                time_s: t,
+                vision_angles: black_box(&vision),
+                vision_var: &[0.01; STATE],
+                imu_window: &imu_window,
+                imu_valid: &imu_valid,
+            })
+        })
     });
 
     let mut group = c.benchmark_group("simulator");
