@@ -13,6 +13,7 @@ pub mod features;
 pub mod fusion;
 pub mod glove;
 pub mod hand;
+pub mod inference;
 pub mod inspect;
 pub mod npz;
 pub mod recording;

@@ -1,5 +1,6 @@
 //! NumPy `.npz` archives (zip of `.npy` v1.0 arrays): written uncompressed, readable with
-//! `numpy.load` and nothing of ours; read back (stored or deflated, little-endian, C order) for
+//! `numpy.load` and nothing of ours; read back (stored entries as `numpy.savez` writes them,
+//! little-endian, C order) for
 //! offline tools such as the EKF evaluation.
 
 use std::fs::File;

@@ -108,12 +108,21 @@ fn noise_scaled_test_split_and_ekf_over_it() {
     let n = truth.shape[0];
     std::fs::create_dir_all(dir.join("pred")).unwrap();
     let mut w = NpzWriter::create(&dir.join("pred").join(&file)).unwrap();
-    let offset: Vec<f32> = truth.data.iter().enumerate().map(|(i, &a)| (a + if i % 22 < 20 { 0.2 } else { 0.0 }) as f32).collect();
+    let offset: Vec<f32> =
+        truth.data.iter().enumerate().map(|(i, &a)| (a + if i % 22 < 20 { 0.2 } else { 0.0 }) as f32).collect();
     w.add("joint_angles", &[n, 22], &offset).unwrap();
     w.add("rig_from_wrist", &[n, 4, 4], &vec![0f32; n * 16]).unwrap();
     w.finish().unwrap();
     let run = |extra: &[&str]| {
-        let mut args = vec!["ekf".to_string(), "--data".into(), d("quiet"), "--predictions".into(), d("pred"), "-o".into(), d("ekf")];
+        let mut args = vec![
+            "ekf".to_string(),
+            "--data".into(),
+            d("quiet"),
+            "--predictions".into(),
+            d("pred"),
+            "-o".into(),
+            d("ekf"),
+        ];
         args.extend(extra.iter().map(|s| s.to_string()));
         avi_ht(&args.iter().map(String::as_str).collect::<Vec<_>>())
     };
@@ -121,7 +130,9 @@ fn noise_scaled_test_split_and_ekf_over_it() {
     assert!(ok, "{err}");
     assert!(out.contains(&format!("fused {n} frames")), "{out}");
     let fused = NpzReader::open(&dir.join("ekf").join(&file)).unwrap().read("joint_angles").unwrap();
-    let err_of = |a: &[f64]| (0..n).map(|k| (0..20).map(|j| (a[k * 22 + j] - truth.data[k * 22 + j]).abs()).sum::<f64>()).sum::<f64>();
+    let err_of = |a: &[f64]| {
+        (0..n).map(|k| (0..20).map(|j| (a[k * 22 + j] - truth.data[k * 22 + j]).abs()).sum::<f64>()).sum::<f64>()
+    };
     let offset64: Vec<f64> = offset.iter().map(|&v| v as f64).collect();
     assert!(err_of(&fused.data) < 0.8 * err_of(&offset64), "gravity should pull a 0.2-rad offset back");
 

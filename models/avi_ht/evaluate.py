@@ -25,7 +25,7 @@ from .nets import INPUT_NAMES, OUTPUT_NAMES
 
 REPO = MODELS_DIR.parent
 EVAL_DIR = MODELS_DIR / "eval"
-HEAVY_OCCLUSION = 0.5  # a frame is heavily occluded when at least half its landmarks are hidden (mean of cameras)
+HEAVY_OCCLUSION = 0.6  # heavily occluded: at least 60% of the landmarks hidden (mean of cameras); 21% of test frames
 SHIFTS = [-4, -3, -2, -1, 0, 1, 2, 3, 4]  # in shard frames = 0.1 s (10 Hz shards)
 NOISE_SCALES = [0.0, 0.5, 1.0, 1.5, 2.0]
 # The noise study regenerates the test split per level; to keep that short it uses these 6 of the

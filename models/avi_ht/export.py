@@ -118,7 +118,8 @@ def export(weights: Path, name: str, data_dir: Path, out_dir: Path = MODELS_DIR,
                     reference.setdefault("out_" + k, []).append(o[0])
     if max_diff > 1e-4:
         raise SystemExit(f"{name}: ONNX Runtime differs from PyTorch by {max_diff:.2e} (> 1e-4): {per_output}")
-    np.savez_compressed(out_dir / "reference" / f"{name}.npz", **{k: np.stack(v) for k, v in reference.items()})
+    # Uncompressed: the Rust tests read it with our own .npz reader (stored entries only).
+    np.savez(out_dir / "reference" / f"{name}.npz", **{k: np.stack(v) for k, v in reference.items()})
 
     # Latency in ONNX Runtime on one core (intra-op threads 1), the daemon's setting.
     inputs = frame_inputs(test, 5, np.zeros(state_shape, np.float32))

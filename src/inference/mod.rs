@@ -1,0 +1,307 @@
+//! Running a contract model (`docs/model-contract.md`) in ONNX Runtime: the runtime library is
+//! loaded at run time from a path the caller names, a model is refused unless its inputs and
+//! outputs match the contract, and the recurrent state is carried between frames.
+//!
+//! Per frame the caller fills [`ModelInputs`] (fixed-size arrays, allocated once) and gets
+//! [`ModelOutputs`]; the ConvGRU state stays inside [`ContractModel`].
+
+use std::path::{Path, PathBuf};
+
+use ort::session::Session;
+use ort::session::builder::GraphOptimizationLevel;
+use ort::value::{TensorElementType, TensorRef, ValueType};
+
+use crate::contract::{CONTRACT_METADATA_KEY, CONTRACT_VERSION, Dim, INPUTS, OUTPUTS, TensorSpec};
+use crate::crop::CROP_SIZE;
+use crate::features::{FEATURES, WINDOW_LEN};
+use crate::glove::NUM_SENSORS;
+use crate::hand::{NUM_DOFS, NUM_LANDMARKS};
+
+/// The ONNX Runtime release the tracker is built against (`ort` 2.0.0-rc.15, API 31).
+pub const ONNXRUNTIME_LIBRARY: &str = "libonnxruntime.so.1.31.1";
+
+#[derive(Debug, thiserror::Error)]
+pub enum InferenceError {
+    #[error(
+        "ONNX Runtime library not found: tried {}; run scripts/fetch-onnxruntime or set `onnxruntime` in the config",
+        tried.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+    )]
+    RuntimeMissing { tried: Vec<PathBuf> },
+    #[error("cannot load ONNX Runtime from {path}: {reason}")]
+    RuntimeLoad { path: PathBuf, reason: String },
+    #[error("model file {path} does not exist")]
+    ModelMissing { path: PathBuf },
+    #[error("cannot load model {path}: {reason}")]
+    ModelLoad { path: PathBuf, reason: String },
+    #[error("model {path} does not match the model contract: {problem}")]
+    Contract { path: PathBuf, problem: String },
+    #[error("inference failed: {0}")]
+    Run(String),
+}
+
+/// Where to look for the runtime library: the configured path if given, else next to the
+/// executable and in `../lib` beside it, else the repository's `target/onnxruntime/`.
+pub fn runtime_candidates(configured: Option<&Path>) -> Vec<PathBuf> {
+    if let Some(p) = configured {
+        return vec![p.to_path_buf()];
+    }
+    let mut out = Vec::new();
+    if let Ok(exe) = std::env::current_exe()
+        && let Some(dir) = exe.parent()
+    {
+        out.push(dir.join(ONNXRUNTIME_LIBRARY));
+        out.push(dir.join("../lib").join(ONNXRUNTIME_LIBRARY));
+        // target/<profile>/ or target/<profile>/deps/ in this repository
+        for up in [dir.join("../onnxruntime"), dir.join("../../onnxruntime")] {
+            out.push(up.join(ONNXRUNTIME_LIBRARY));
+        }
+    }
+    out
+}
+
+/// Loads ONNX Runtime (once per process) and returns its environment.
+pub fn load_runtime(configured: Option<&Path>) -> Result<ort::environment::Environment, InferenceError> {
+    let tried = runtime_candidates(configured);
+    let Some(path) = tried.iter().find(|p| p.is_file()).cloned() else {
+        return Err(InferenceError::RuntimeMissing { tried });
+    };
+    let reason = |e: &dyn std::fmt::Display| e.to_string();
+    ort::init_from(&path)
+        .map_err(|e| InferenceError::RuntimeLoad { path: path.clone(), reason: reason(&e) })?
+        .with_name("avi-ht")
+        .build()
+        .map_err(|e| InferenceError::RuntimeLoad { path, reason: reason(&e) })
+}
+
+/// How ONNX Runtime runs a small model on few cores.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InferenceSettings {
+    /// Intra-op threads (1-2 on the headset's spare cores).
+    pub intra_threads: usize,
+    /// Let worker threads spin between runs: lower latency, but busy CPU at 60 Hz duty cycle.
+    pub spinning: bool,
+}
+
+impl Default for InferenceSettings {
+    fn default() -> Self {
+        InferenceSettings { intra_threads: 1, spinning: false }
+    }
+}
+
+const CROP_PIXELS: usize = CROP_SIZE * CROP_SIZE;
+
+/// One frame's inputs, in contract layout (row-major, batch dimension dropped).
+#[derive(Debug, Clone)]
+pub struct ModelInputs {
+    pub crops: [f32; 2 * CROP_PIXELS],
+    pub crop_intrinsics: [f32; 6],
+    pub rig_from_crop: [f32; 32],
+    pub crop_valid: [f32; 2],
+    pub imu_window: [f32; WINDOW_LEN * FEATURES * 3],
+    pub imu_valid: [f32; NUM_SENSORS],
+}
+
+impl Default for ModelInputs {
+    fn default() -> Self {
+        ModelInputs {
+            crops: [0.0; 2 * CROP_PIXELS],
+            crop_intrinsics: [0.0; 6],
+            rig_from_crop: [0.0; 32],
+            crop_valid: [0.0; 2],
+            imu_window: [0.0; WINDOW_LEN * FEATURES * 3],
+            imu_valid: [0.0; NUM_SENSORS],
+        }
+    }
+}
+
+/// One frame's outputs (batch dimension dropped).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModelOutputs {
+    pub joint_angles: [f32; NUM_DOFS],
+    /// Row-major 4x4, mm.
+    pub rig_from_wrist: [f32; 16],
+    pub landmark_sigma: [f32; NUM_LANDMARKS],
+    pub imu_attention: [f32; NUM_SENSORS],
+    pub hand_present: f32,
+}
+
+impl Default for ModelOutputs {
+    fn default() -> Self {
+        ModelOutputs {
+            joint_angles: [0.0; NUM_DOFS],
+            rig_from_wrist: [0.0; 16],
+            landmark_sigma: [0.0; NUM_LANDMARKS],
+            imu_attention: [0.0; NUM_SENSORS],
+            hand_present: 0.0,
+        }
+    }
+}
+
+/// A loaded model that satisfies the contract.
+pub struct ContractModel {
+    session: Session,
+    path: PathBuf,
+    /// For each of the session's inputs (in its order), the index into `INPUTS`.
+    input_order: Vec<usize>,
+    state_shape: [usize; 4],
+    state: Vec<f32>,
+    pub kind: Option<String>,
+}
+
+fn dims_of(spec: &TensorSpec) -> Vec<Option<usize>> {
+    spec.shape.iter().map(|d| if let Dim::Fixed(n) = d { Some(*n) } else { None }).collect()
+}
+
+/// Checks one declared tensor against its contract spec; returns its concrete shape.
+fn check_tensor(spec: &TensorSpec, dtype: &ValueType) -> Result<Vec<usize>, String> {
+    let ValueType::Tensor { ty, shape, .. } = dtype else {
+        return Err(format!("`{}` is not a tensor", spec.name));
+    };
+    if *ty != TensorElementType::Float32 {
+        return Err(format!("`{}` has element type {ty:?}, the contract says {}", spec.name, spec.dtype));
+    }
+    let want = dims_of(spec);
+    let got: Vec<i64> = shape.iter().copied().collect();
+    let mismatch =
+        got.len() != want.len() || got.iter().zip(&want).any(|(g, w)| *g <= 0 || w.is_some_and(|w| *g as usize != w));
+    if mismatch {
+        let contract: Vec<String> = spec
+            .shape
+            .iter()
+            .map(|d| match d {
+                Dim::Fixed(n) => n.to_string(),
+                Dim::Model(s) => s.to_string(),
+            })
+            .collect();
+        return Err(format!("`{}` has shape {got:?}, the contract says [{}]", spec.name, contract.join(", ")));
+    }
+    Ok(got.iter().map(|&g| g as usize).collect())
+}
+
+impl ContractModel {
+    pub fn load(
+        env: &ort::environment::Environment,
+        path: &Path,
+        settings: InferenceSettings,
+    ) -> Result<Self, InferenceError> {
+        if !path.is_file() {
+            return Err(InferenceError::ModelMissing { path: path.to_path_buf() });
+        }
+        let load_err =
+            |e: &dyn std::fmt::Display| InferenceError::ModelLoad { path: path.to_path_buf(), reason: e.to_string() };
+        let session = Session::builder(env)
+            .map_err(|e| load_err(&e))?
+            .with_optimization_level(GraphOptimizationLevel::Level3)
+            .and_then(|b| b.with_intra_threads(settings.intra_threads.max(1)))
+            .and_then(|b| b.with_inter_threads(1))
+            .and_then(|b| b.with_intra_op_spinning(settings.spinning))
+            .and_then(|b| b.with_inter_op_spinning(settings.spinning))
+            .map_err(|e| load_err(&e))?
+            .commit_from_file(path)
+            .map_err(|e| load_err(&e))?;
+        let contract = |problem: String| InferenceError::Contract { path: path.to_path_buf(), problem };
+
+        let version = session.metadata().ok().and_then(|m| m.custom(CONTRACT_METADATA_KEY));
+        if version.as_deref() != Some(CONTRACT_VERSION) {
+            return Err(contract(format!(
+                "metadata `{CONTRACT_METADATA_KEY}` is {version:?}, expected \"{CONTRACT_VERSION}\""
+            )));
+        }
+        let kind = session.metadata().ok().and_then(|m| m.custom("avi_ht_kind"));
+
+        let mut input_order = Vec::new();
+        let mut state_in = None;
+        for outlet in session.inputs() {
+            let Some(i) = INPUTS.iter().position(|s| s.name == outlet.name()) else {
+                return Err(contract(format!("unexpected input `{}`", outlet.name())));
+            };
+            let shape = check_tensor(&INPUTS[i], outlet.dtype()).map_err(contract)?;
+            if INPUTS[i].name == "state_in" {
+                state_in = Some(shape);
+            }
+            input_order.push(i);
+        }
+        for spec in &INPUTS {
+            if !session.inputs().iter().any(|o| o.name() == spec.name) {
+                return Err(contract(format!("missing input `{}`", spec.name)));
+            }
+        }
+        let mut state_out = None;
+        for spec in &OUTPUTS {
+            let Some(outlet) = session.outputs().iter().find(|o| o.name() == spec.name) else {
+                return Err(contract(format!("missing output `{}`", spec.name)));
+            };
+            let shape = check_tensor(spec, outlet.dtype()).map_err(contract)?;
+            if spec.name == "state_out" {
+                state_out = Some(shape);
+            }
+        }
+        let (Some(state_in), Some(state_out)) = (state_in, state_out) else { unreachable!("checked above") };
+        if state_in != state_out {
+            return Err(contract(format!("state_in {state_in:?} and state_out {state_out:?} differ")));
+        }
+        let state_shape = [state_in[0], state_in[1], state_in[2], state_in[3]];
+        let state = vec![0.0; state_shape.iter().product()];
+        Ok(ContractModel { session, path: path.to_path_buf(), input_order, state_shape, state, kind })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn state_shape(&self) -> [usize; 4] {
+        self.state_shape
+    }
+
+    /// Zero the recurrent state (start, and after tracking loss).
+    pub fn reset_state(&mut self) {
+        self.state.fill(0.0);
+    }
+
+    /// Runs one frame and carries the recurrent state to the next.
+    pub fn run(&mut self, inputs: &ModelInputs, out: &mut ModelOutputs) -> Result<(), InferenceError> {
+        let run_err = |e: ort::Error| InferenceError::Run(e.to_string());
+        let v = 2usize;
+        let tensor = |i: usize| -> Result<TensorRef<'_, f32>, ort::Error> {
+            match INPUTS[i].name {
+                "crops" => TensorRef::from_array_view(([1, v, CROP_SIZE, CROP_SIZE], &inputs.crops[..])),
+                "crop_intrinsics" => TensorRef::from_array_view(([1, v, 3], &inputs.crop_intrinsics[..])),
+                "rig_from_crop" => TensorRef::from_array_view(([1, v, 4, 4], &inputs.rig_from_crop[..])),
+                "crop_valid" => TensorRef::from_array_view(([1, v], &inputs.crop_valid[..])),
+                "imu_window" => TensorRef::from_array_view(([1, WINDOW_LEN, FEATURES, 3], &inputs.imu_window[..])),
+                "imu_valid" => TensorRef::from_array_view(([1, NUM_SENSORS], &inputs.imu_valid[..])),
+                _ => TensorRef::from_array_view((self.state_shape, &self.state[..])),
+            }
+        };
+        // Inputs in the session's order. (The ort crate builds its name list and output map per
+        // run; the zero-allocation path is the latency issue's work.)
+        let values: Vec<TensorRef<'_, f32>> =
+            self.input_order.iter().map(|&i| tensor(i)).collect::<Result<_, _>>().map_err(run_err)?;
+        let values: Vec<ort::session::SessionInputValue<'_>> = values.into_iter().map(Into::into).collect();
+        let outputs = self.session.run(values.as_slice()).map_err(run_err)?;
+        let read = |name: &str, dst: &mut [f32]| -> Result<(), InferenceError> {
+            let (_, data) = outputs[name].try_extract_tensor::<f32>().map_err(run_err)?;
+            if data.len() != dst.len() {
+                return Err(InferenceError::Run(format!(
+                    "output `{name}` has {} values, expected {}",
+                    data.len(),
+                    dst.len()
+                )));
+            }
+            dst.copy_from_slice(data);
+            Ok(())
+        };
+        read("joint_angles", &mut out.joint_angles)?;
+        read("rig_from_wrist", &mut out.rig_from_wrist)?;
+        read("landmark_sigma", &mut out.landmark_sigma)?;
+        read("imu_attention", &mut out.imu_attention)?;
+        let mut present = [0.0f32];
+        read("hand_present", &mut present)?;
+        out.hand_present = present[0];
+        let mut state = std::mem::take(&mut self.state);
+        let result = read("state_out", &mut state);
+        drop(outputs);
+        self.state = state;
+        result
+    }
+}

@@ -1,0 +1,139 @@
+//! The tracker's ONNX Runtime path: contract checks refuse wrong models with a clear error, and the
+//! committed models reproduce, frame by frame with the state carried, the outputs recorded at export.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use avi_ht::inference::{ContractModel, InferenceError, InferenceSettings, ModelInputs, ModelOutputs, load_runtime};
+use avi_ht::npz::NpzReader;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The runtime is process-wide; tests share one environment.
+fn env() -> &'static ort::environment::Environment {
+    static ENV: OnceLock<ort::environment::Environment> = OnceLock::new();
+    ENV.get_or_init(|| {
+        let lib =
+            std::env::var_os("ORT_DYLIB_PATH").map(PathBuf::from).expect("ORT_DYLIB_PATH (set in .cargo/config.toml)");
+        load_runtime(Some(&lib)).unwrap_or_else(|e| panic!("{e} (run scripts/fetch-onnxruntime)"))
+    })
+}
+
+fn fixture(name: &str) -> PathBuf {
+    root().join("tests/fixtures/onnx").join(format!("{name}.onnx"))
+}
+
+fn load(path: &Path) -> Result<ContractModel, InferenceError> {
+    ContractModel::load(env(), path, InferenceSettings::default())
+}
+
+#[test]
+fn a_missing_runtime_library_is_named() {
+    let err = load_runtime(Some(Path::new("/nonexistent/libonnxruntime.so.1.31.1"))).unwrap_err().to_string();
+    assert!(err.contains("/nonexistent/libonnxruntime.so.1.31.1") && err.contains("fetch-onnxruntime"), "{err}");
+}
+
+#[test]
+fn models_that_break_the_contract_are_refused_with_the_reason() {
+    let cases = [
+        ("wrong_crops_shape", "`crops` has shape [1, 1, 96, 96], the contract says [1, 2, 96, 96]"),
+        ("no_contract_metadata", "metadata `avi_ht_contract` is None"),
+        ("missing_hand_present", "missing output `hand_present`"),
+    ];
+    for (name, expected) in cases {
+        let err = load(&fixture(name)).err().unwrap_or_else(|| panic!("{name} was accepted")).to_string();
+        assert!(err.contains(expected) && err.contains(name), "{name}: {err}");
+    }
+    let err = load(&root().join("models/no_such_model.onnx")).err().unwrap().to_string();
+    assert!(err.contains("no_such_model.onnx does not exist"), "{err}");
+    let not_onnx = root().join("Cargo.toml");
+    let err = load(&not_onnx).err().unwrap().to_string();
+    assert!(err.starts_with("cannot load model") && err.contains("Cargo.toml"), "{err}");
+}
+
+#[test]
+fn the_state_is_carried_and_reset() {
+    // valid_tiny: state_out = state_in / 2 + 1, hand_present = sigmoid(sum(state_in)); its state is
+    // [1, 4, 2, 2] (the model chooses C, H, W).
+    let mut model = load(&fixture("valid_tiny")).unwrap();
+    assert_eq!(model.state_shape(), [1, 4, 2, 2]);
+    let sigmoid = |x: f32| 1.0 / (1.0 + (-x).exp());
+    let mut out = ModelOutputs::default();
+    let inputs = ModelInputs::default();
+    model.run(&inputs, &mut out).unwrap();
+    assert_eq!(out.hand_present, 0.5, "zero state at start");
+    assert_eq!(out.rig_from_wrist[0], 1.0);
+    model.run(&inputs, &mut out).unwrap();
+    assert!((out.hand_present - sigmoid(16.0)).abs() < 1e-6, "state of ones carried: {}", out.hand_present);
+    model.run(&inputs, &mut out).unwrap();
+    assert!((out.hand_present - sigmoid(24.0)).abs() < 1e-6, "state of 1.5 carried: {}", out.hand_present);
+    model.reset_state();
+    model.run(&inputs, &mut out).unwrap();
+    assert_eq!(out.hand_present, 0.5, "reset");
+}
+
+fn to_f32(a: &avi_ht::npz::NpyArray) -> Vec<f32> {
+    a.data.iter().map(|&v| v as f32).collect()
+}
+
+#[test]
+fn committed_models_reproduce_their_reference_outputs() {
+    for name in ["avi_ht_ume", "umetrack_vision", "imu_tracker"] {
+        let path = root().join("models").join(format!("{name}.onnx"));
+        let mut model = load(&path).unwrap_or_else(|e| panic!("{e}"));
+        let mut r = NpzReader::open(&root().join("models/reference").join(format!("{name}.npz"))).unwrap();
+        let arrays: Vec<Vec<f32>> = [
+            "in_crops",
+            "in_crop_intrinsics",
+            "in_rig_from_crop",
+            "in_crop_valid",
+            "in_imu_window",
+            "in_imu_valid",
+            "out_joint_angles",
+            "out_rig_from_wrist",
+            "out_landmark_sigma",
+            "out_imu_attention",
+            "out_hand_present",
+        ]
+        .iter()
+        .map(|k| to_f32(&r.read(k).unwrap()))
+        .collect();
+        let frames = r.read("in_crops").unwrap().shape[0];
+        assert!(frames >= 2);
+        let mut inputs = ModelInputs::default();
+        let mut out = ModelOutputs::default();
+        let (nc, nw) = (inputs.crops.len(), inputs.imu_window.len());
+        let close = |got: &[f32], want: &[f32], what: &str, k: usize| {
+            for (g, w) in got.iter().zip(want) {
+                assert!((g - w).abs() <= 1e-4 * w.abs().max(1.0), "{name} {what} frame {k}: {g} vs {w}");
+            }
+        };
+        for k in 0..frames {
+            let slice = |a: &Vec<f32>, n: usize| a[k * n..(k + 1) * n].to_vec();
+            inputs.crops.copy_from_slice(&slice(&arrays[0], nc));
+            inputs.crop_intrinsics.copy_from_slice(&slice(&arrays[1], 6));
+            inputs.rig_from_crop.copy_from_slice(&slice(&arrays[2], 32));
+            inputs.crop_valid.copy_from_slice(&slice(&arrays[3], 2));
+            inputs.imu_window.copy_from_slice(&slice(&arrays[4], nw));
+            inputs.imu_valid.copy_from_slice(&slice(&arrays[5], 12));
+            model.run(&inputs, &mut out).unwrap();
+            close(&out.joint_angles, &slice(&arrays[6], 22), "joint_angles", k);
+            close(&out.rig_from_wrist, &slice(&arrays[7], 16), "rig_from_wrist", k);
+            close(&out.landmark_sigma, &slice(&arrays[8], 21), "landmark_sigma", k);
+            close(&out.imu_attention, &slice(&arrays[9], 12), "imu_attention", k);
+            close(&[out.hand_present], &slice(&arrays[10], 1), "hand_present", k);
+        }
+        // After a reset the first frame's outputs come back (the reference starts from a zero state).
+        model.reset_state();
+        inputs.crops.copy_from_slice(&arrays[0][..nc]);
+        inputs.imu_window.copy_from_slice(&arrays[4][..nw]);
+        inputs.crop_intrinsics.copy_from_slice(&arrays[1][..6]);
+        inputs.rig_from_crop.copy_from_slice(&arrays[2][..32]);
+        inputs.crop_valid.copy_from_slice(&arrays[3][..2]);
+        inputs.imu_valid.copy_from_slice(&arrays[5][..12]);
+        model.run(&inputs, &mut out).unwrap();
+        close(&out.joint_angles, &arrays[6][..22], "joint_angles after reset", 0);
+    }
+}
