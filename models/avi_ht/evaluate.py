@@ -32,6 +32,7 @@ NOISE_SCALES = [0.0, 0.5, 1.0, 1.5, 2.0]
 # 18 activities (all levels, x1 included, on the same subset).
 NOISE_ACTIVITIES = "cutting_with_knife,cutting_with_scissors,using_screwdriver,typing_on_keyboard,opening_jar,hammering_nail"
 ROWS = ["UMETrack (vision only)", "UMETrack + EKF", "IMU-Tracker (IMU only)", "AVI-HT-UME (ours)"]
+CONTROL_ROW = "control: vision only, trained as long as AVI-HT-UME"
 
 
 class OnnxModel:
@@ -159,6 +160,7 @@ def main(argv=None):
     p.add_argument("--max-shards", type=int, help="evaluate on the first N shards only (quick check; no noise study)")
     p.add_argument("--models", type=Path, default=MODELS_DIR, help="directory with the .onnx files")
     p.add_argument("--out", type=Path, default=MODELS_DIR / "eval", help="where tables and plots go")
+    p.add_argument("--control", type=Path, help="a vision-only .onnx trained as long as the fused model (extra row)")
     args = p.parse_args(argv)
     import matplotlib
     matplotlib.use("Agg")
@@ -206,6 +208,11 @@ def main(argv=None):
     row_keys = dict(zip(("vision", "ekf", "imu", "fused"), ROWS))
     table_all = {row_keys[k]: table_row(*errs[k]) for k in errs}
     table_heavy = {row_keys[k]: table_row(None if errs[k][0] is None else errs[k][0][heavy], errs[k][1][heavy]) for k in errs}
+    if args.control is not None:
+        control = OnnxModel(args.control.stem, args.control.parent).run_split(test)
+        e, e_t = landmark_errors(fk, test, control)
+        table_all[CONTROL_ROW] = table_row(e, e_t)
+        table_heavy[CONTROL_ROW] = table_row(e[heavy], e_t[heavy])
     cols = ["MKPE", "F.MKPE", "MKPE.T", "F.MKPE.T", "P.A", "P.A.T"]
 
     def gain(table, metric):
@@ -329,7 +336,6 @@ def main(argv=None):
         "mean_imu_attention": attention.mean(0).tolist(), "frames_per_s_onnx": fps,
         "wall_s": time.time() - t_start,
     }
-    (EVAL_DIR / "results.json").write_text(json.dumps(results, indent=2) + "\n")
     md = [
         "# Evaluation on the test split",
         "",
@@ -343,6 +349,17 @@ def main(argv=None):
     ]
     for m in ("MKPE", "F.MKPE", "MKPE.T", "F.MKPE.T"):
         md.append(f"| {m} | {results['gains_pct'][m]:.1f} | {results['gains_heavy_pct'][m]:.1f} |")
+    if CONTROL_ROW in table_all:
+        results["gains_vs_control_pct"] = {m: 100.0 * (table_all[CONTROL_ROW][m] - table_all[ROWS[3]][m]) / table_all[CONTROL_ROW][m]
+                                           for m in ("MKPE", "F.MKPE", "MKPE.T", "F.MKPE.T")}
+        results["gains_vs_control_heavy_pct"] = {
+            m: 100.0 * (table_heavy[CONTROL_ROW][m] - table_heavy[ROWS[3]][m]) / table_heavy[CONTROL_ROW][m]
+            for m in ("MKPE", "F.MKPE", "MKPE.T", "F.MKPE.T")}
+        md += ["", "Against the control (the vision-only model trained on for as many epochs as the fused model got "
+               "on top of it, so both have the same total training):", "",
+               "| metric | all frames | heavily occluded |", "|---|---|---|"]
+        for m in ("MKPE", "F.MKPE", "MKPE.T", "F.MKPE.T"):
+            md.append(f"| {m} | {results['gains_vs_control_pct'][m]:.1f} | {results['gains_vs_control_heavy_pct'][m]:.1f} |")
     md += ["", f"EKF settings chosen on the validation split: process variance {best['process_var']} rad^2/s, "
            f"gravity variance {best['gravity_var']}; vision variance per DoF measured on validation.", "",
            "## Plots", "", "- `per_dof_error.png`, `angle_error_cdf.png` (paper Fig. 4)",
@@ -357,6 +374,7 @@ def main(argv=None):
     md += ["", f"ONNX Runtime evaluation speed (2 threads, batch 1): " +
            ", ".join(f"{k} {v:.0f} frames/s" for k, v in fps.items()) + f"; whole evaluation {results['wall_s']:.0f} s.", ""]
     (EVAL_DIR / "results.md").write_text("\n".join(md))
+    (EVAL_DIR / "results.json").write_text(json.dumps(results, indent=2) + "\n")
     print("\n".join(md))
     if args.models == MODELS_DIR and args.max_shards is None:
         from .cards import write_cards

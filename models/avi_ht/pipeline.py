@@ -24,6 +24,7 @@ EPOCHS = {
 }
 # Exported file name of each model.
 NAMES = {"vision": "umetrack_vision", "fused": "avi_ht_ume", "imu": "imu_tracker"}
+CONTROL_NAME = "umetrack_vision_control"
 
 
 def run(cmd, **kw):
@@ -38,21 +39,23 @@ def ensure_dataset(data: Path):
     run([REPO / "target" / "release" / "avi-ht", "dataset", "-o", data], cwd=REPO)
 
 
-def train(kind, args, runs: Path, wall: dict):
-    run_dir = runs / kind
+def train(kind, args, runs: Path, wall: dict, run_name=None, init_from=None, epochs=None):
+    run_dir = runs / (run_name or kind)
     if (run_dir / "summary.json").exists():
-        print(f"{kind}: already trained ({run_dir / 'summary.json'})", flush=True)
+        print(f"{run_dir.name}: already trained ({run_dir / 'summary.json'})", flush=True)
         return
-    epochs = args.epochs or EPOCHS[args.profile][kind]
+    epochs = epochs or args.epochs or EPOCHS[args.profile][kind]
     cmd = [sys.executable, "-m", "avi_ht.train"] if args.gpus <= 1 else [
         sys.executable, "-m", "torch.distributed.run", f"--nproc_per_node={args.gpus}", "-m", "avi_ht.train"]
     cmd += ["--kind", kind, "--data", args.data, "--run-dir", run_dir, "--epochs", epochs, "--profile", args.profile,
             "--threads", args.threads]
     if kind == "fused":
-        cmd += ["--init-from", runs / "vision" / "best.pt"]  # as in the paper: start from vision-only
+        init_from = runs / "vision" / "best.pt"  # as in the paper: start from vision-only
+    if init_from is not None:
+        cmd += ["--init-from", init_from]
     t0 = time.time()
     run(cmd, cwd=MODELS)
-    wall[kind] = time.time() - t0
+    wall[run_dir.name] = time.time() - t0
 
 
 def main(argv=None):
@@ -72,12 +75,20 @@ def main(argv=None):
     wall = {}
     for kind in ("vision", "fused", "imu"):
         train(kind, args, runs, wall)
+    # Control for the evaluation: the vision-only model trained on from its best checkpoint for as
+    # many epochs as the fused model got on top of it, so that "fused vs vision" is not "more
+    # training vs less". Not committed; its row is reported next to the baseline's.
+    fused_epochs = args.epochs or EPOCHS[args.profile]["fused"]
+    train("vision", args, runs, wall, run_name="vision_control", init_from=runs / "vision" / "best.pt", epochs=fused_epochs)
     from .export import export  # imported late: the training stages do not need onnx
     for kind, name in NAMES.items():
         export(runs / kind / "best.pt", name, args.data, MODELS)
+    control_dir = REPO / "out" / "models-control"
+    (control_dir / "reference").mkdir(parents=True, exist_ok=True)
+    export(runs / "vision_control" / "best.pt", CONTROL_NAME, args.data, control_dir)
     if not args.skip_eval:
         from . import evaluate
-        evaluate.main(["--data", str(args.data), "--runs", str(runs)])
+        evaluate.main(["--data", str(args.data), "--runs", str(runs), "--control", str(control_dir / f"{CONTROL_NAME}.onnx")])
     print(f"pipeline done in {time.time() - t0:.0f} s", flush=True)
 
 
