@@ -192,7 +192,7 @@ def main(argv=None):
     vision_var = np.maximum(((val_vision["joint_angles"] - val.arrays["joint_angles"])[:, :20] ** 2).mean(0), 1e-5)
     save_predictions(val, val_vision, work / "vision_val")
     save_predictions(test, pred["vision"], work / "vision_test")
-    grid = [(q, g) for q in (0.05, 0.5, 5.0) for g in (0.003, 0.01, 0.03, 0.1)]
+    grid = [(q, g) for q in (0.05, 0.5, 5.0, 50.0) for g in (0.001, 0.003, 0.01, 0.03, 0.1)]
     tuning = []
     for q, g in grid:
         run_ekf(args.data, "val", work / "vision_val", work / "ekf_val", (q, g), vision_var, args.max_shards)
