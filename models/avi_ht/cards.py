@@ -43,7 +43,8 @@ def write_cards(runs: Path, results: dict | None):
             f"{cfg['clips_per_batch']} clips of {cfg['clip_len']} frames per step |",
         ]
         if cfg.get("init_from"):
-            lines.append("| initialised from | the vision-only model's best checkpoint |")
+            sources = ", ".join(f"`{Path(p).parent.name}/{Path(p).name}`" for p in cfg["init_from"])
+            lines.append(f"| initialised from | {sources} (later ones override where tensors match) |")
         if summary:
             lines.append(f"| training wall time | {summary['wall_s'] / 60:.1f} min on 2 CPU cores (profile `{cfg['profile']}`) |")
             best = min(summary["history"], key=lambda h: h["val_mkpe"] if h["val_mkpe"] is not None else h["val_mkpe_t"])

@@ -1,5 +1,5 @@
-"""The whole training job: dataset (if missing), vision-only, fused (from vision-only), IMU-only,
-ONNX export of each, evaluation. Every stage is resumable: rerunning skips finished models and
+"""The whole training job: dataset (if missing), vision-only, IMU-only, fused (from both), a
+training-length control, ONNX export of each, evaluation. Every stage is resumable: rerunning skips finished models and
 resumes an interrupted one from its checkpoint.
 
     models/train                      # 2 CPU cores, about 90 minutes
@@ -50,9 +50,12 @@ def train(kind, args, runs: Path, wall: dict, run_name=None, init_from=None, epo
     cmd += ["--kind", kind, "--data", args.data, "--run-dir", run_dir, "--epochs", epochs, "--profile", args.profile,
             "--threads", args.threads]
     if kind == "fused":
-        init_from = runs / "vision" / "best.pt"  # as in the paper: start from vision-only
+        # As in the paper the fused model starts from the trained vision-only model; its IMU encoder
+        # and attention start from the IMU-only model (vision weights override where both have them).
+        # With the IMU encoder from scratch, 12 fine-tuning epochs left it behind the IMU-only model.
+        init_from = [runs / "imu" / "best.pt", runs / "vision" / "best.pt"]
     if init_from is not None:
-        cmd += ["--init-from", init_from]
+        cmd += ["--init-from", *([init_from] if isinstance(init_from, Path) else init_from)]
     t0 = time.time()
     run(cmd, cwd=MODELS)
     wall[run_dir.name] = time.time() - t0
@@ -73,7 +76,7 @@ def main(argv=None):
     t0 = time.time()
     ensure_dataset(args.data)
     wall = {}
-    for kind in ("vision", "fused", "imu"):
+    for kind in ("vision", "imu", "fused"):
         train(kind, args, runs, wall)
     # Control for the evaluation: the vision-only model trained on from its best checkpoint for as
     # many epochs as the fused model got on top of it, so that "fused vs vision" is not "more

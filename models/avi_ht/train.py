@@ -43,7 +43,9 @@ def parse_args(argv=None):
     p.add_argument("--run-dir", type=Path, required=True, help="run directory (checkpoints, log, final weights)")
     p.add_argument("--epochs", type=int, required=True)
     p.add_argument("--profile", choices=list(PROFILES), default="cpu")
-    p.add_argument("--init-from", type=Path, help="weights to start from (the fused model starts from vision)")
+    p.add_argument("--init-from", type=Path, nargs="+",
+                   help="weights to start from, later files overriding earlier ones where tensors match "
+                        "(the fused model starts from the IMU-only and then the vision-only model)")
     p.add_argument("--clip-len", type=int, help="frames per clip for the recurrent state (default 3; imu: 1)")
     p.add_argument("--max-train-shards", type=int, help="use only the first N training shards")
     p.add_argument("--threads", type=int, default=2)
@@ -68,12 +70,14 @@ def setup_distributed(device_kind):
 
 def make_model(kind, widths, init_from=None):
     model = TrackerModel(kind, widths)
-    if init_from is not None:
-        state = torch.load(init_from, map_location="cpu", weights_only=True)
+    if isinstance(init_from, (str, Path)):
+        init_from = [init_from]
+    for path in init_from or []:
+        state = torch.load(path, map_location="cpu", weights_only=False)
         own = model.state_dict()
         shared = {k: v for k, v in state["model"].items() if k in own and own[k].shape == v.shape}
         model.load_state_dict(shared, strict=False)
-        print(f"initialised {len(shared)}/{len(own)} tensors from {init_from}", flush=True)
+        print(f"initialised {len(shared)}/{len(own)} tensors from {path}", flush=True)
     return model
 
 
@@ -190,7 +194,7 @@ def main(argv=None):
     config = {"kind": args.kind, "epochs": args.epochs, "profile": args.profile, "widths": widths.to_dict(),
               "clip_len": clip_len, "clips_per_batch": cpb, "world_size": world, "train_frames": len(train),
               "val_frames": len(val), "lr": LR, "weight_decay": WEIGHT_DECAY, "betas": BETAS, "eps": EPS,
-              "decay_epoch": decay_epoch, "init_from": str(args.init_from) if args.init_from else None,
+              "decay_epoch": decay_epoch, "init_from": [str(p) for p in args.init_from] if args.init_from else None,
               "parameters": sum(p.numel() for p in core.parameters())}
     if rank == 0:
         (run / "config.json").write_text(json.dumps(config, indent=2))
