@@ -104,6 +104,7 @@ fn splits_are_by_subject_and_the_manifest_lists_every_shard() {
         seconds_per_session: 1.6,
         frame_stride: 12,
         activities: vec![0, 7],
+        ..DatasetConfig::default()
     };
     let mut seen = 0;
     let manifest = generate(
