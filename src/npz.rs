@@ -159,6 +159,7 @@ fn parse_npy(bytes: &[u8]) -> Result<NpyArray, String> {
         .collect::<Result<_, _>>()?;
     let count: usize = shape.iter().product();
     let body = &bytes[start + header_len..];
+    // The converters get chunks_exact(size) slices, so their try_into() cannot fail.
     let (size, convert): (usize, fn(&[u8]) -> f64) = match descr {
         "<f4" => (4, |b| f32::from_le_bytes(b.try_into().unwrap()) as f64),
         "<f8" => (8, |b| f64::from_le_bytes(b.try_into().unwrap())),
