@@ -1,0 +1,66 @@
+//! A subscriber for one hand: poll with [`PoseSubscriber::try_receive`] (lowest latency, for a
+//! game loop), or sleep until the daemon's event with [`PoseSubscriber::wait`].
+
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+use crate::payload::{Hand, HandPose, LAYOUT_VERSION};
+use crate::service::{ServiceError, create_node, open_event_service, open_pose_service, pose_service_name};
+
+pub struct PoseSubscriber {
+    name: String,
+    subscriber: Subscriber<ipc::Service, HandPose, ()>,
+    listener: Listener<ipc::Service>,
+    // Declared last: ports must drop before their node.
+    _node: Node<ipc::Service>,
+}
+
+impl PoseSubscriber {
+    /// Subscribes to `hand` of the daemon whose service prefix is `prefix`
+    /// ([`crate::DEFAULT_PREFIX`] unless the daemon's config says otherwise). Works before the
+    /// daemon runs: the service is created and the daemon joins it.
+    pub fn open(prefix: &str, hand: Hand) -> Result<Self, ServiceError> {
+        let name = pose_service_name(prefix, hand);
+        let node = create_node("avi-ht-subscriber")?;
+        let pose = open_pose_service(&node, prefix, hand)?;
+        let event = open_event_service(&node, prefix, hand)?;
+        let port = |port: &'static str, e: &dyn std::fmt::Debug| ServiceError::Port {
+            name: name.clone(),
+            port,
+            reason: format!("{e:?}"),
+        };
+        let subscriber = pose.subscriber_builder().create().map_err(|e| port("subscriber", &e))?;
+        let listener = event.listener_builder().create().map_err(|e| port("listener", &e))?;
+        Ok(PoseSubscriber { name, subscriber, listener, _node: node })
+    }
+
+    /// The oldest unread pose, if any. Poses of another layout version are skipped.
+    pub fn try_receive(&self) -> Result<Option<HandPose>, ServiceError> {
+        loop {
+            let sample = self
+                .subscriber
+                .receive()
+                .map_err(|e| ServiceError::Receive { name: self.name.clone(), reason: format!("{e:?}") })?;
+            match sample {
+                None => return Ok(None),
+                Some(s) if s.payload().layout_version == LAYOUT_VERSION => return Ok(Some(*s.payload())),
+                Some(_) => continue,
+            }
+        }
+    }
+
+    /// Sleeps until the daemon signals a new pose or `timeout` passes; then returns the oldest
+    /// unread pose, if any.
+    pub fn wait(&self, timeout: Duration) -> Result<Option<HandPose>, ServiceError> {
+        if let Some(pose) = self.try_receive()? {
+            return Ok(Some(pose));
+        }
+        self.listener
+            .timed_wait(|_| {}, timeout)
+            .map_err(|e| ServiceError::Receive { name: self.name.clone(), reason: format!("{e:?}") })?;
+        self.try_receive()
+    }
+}
