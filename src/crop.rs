@@ -140,6 +140,53 @@ impl CropCamera {
     }
 }
 
+/// Where a view's crop camera sits, in the contract's layout (`crop_intrinsics`, `rig_from_crop`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ViewGeometry {
+    /// f, cx, cy.
+    pub intrinsics: [f32; 3],
+    /// Row-major 4x4, mm.
+    pub rig_from_crop: [f32; 16],
+}
+
+/// One view's crop for the model: planned from hand points in the rig (`hand_points` of the
+/// prior pose), sampled from the camera's 8-bit image and quantised to 8 bits (the level the
+/// training shards store, so the tracker feeds the model exactly what it was trained on).
+/// None when too little of the hand is in this camera's view. The one implementation shared by
+/// the dataset export and the tracker. Allocation-free.
+pub fn crop_view(
+    camera: &FisheyeCamera,
+    image: &[u8],
+    points_in_rig: &[DVec3; 3 * NUM_LANDMARKS],
+    side: HandSide,
+    pixels: &mut [u8; CROP_PIXELS],
+) -> Option<ViewGeometry> {
+    let rig_from_camera = camera.rig_from_camera();
+    let camera_from_rig = rig_from_camera.inverse();
+    let points = points_in_rig.map(|p| camera_from_rig.transform_point3(p));
+    let plan = CropCamera::plan(camera, &points, side)?;
+    let mut crop = [0f32; CROP_PIXELS];
+    plan.sample(camera, image, &mut crop);
+    for (dst, src) in pixels.iter_mut().zip(&crop) {
+        *dst = (src * 255.0).round() as u8;
+    }
+    Some(ViewGeometry {
+        intrinsics: [plan.focal_px as f32, CROP_PRINCIPAL_POINT as f32, CROP_PRINCIPAL_POINT as f32],
+        rig_from_crop: affine_to_row_major(plan.rig_from_crop(rig_from_camera)),
+    })
+}
+
+/// A rigid (or reflecting) transform as a row-major 4x4, the contract's matrix layout.
+pub fn affine_to_row_major(a: DAffine3) -> [f32; 16] {
+    let m = a.matrix3;
+    let t = a.translation;
+    [
+        m.x_axis.x, m.y_axis.x, m.z_axis.x, t.x, m.x_axis.y, m.y_axis.y, m.z_axis.y, t.y, m.x_axis.z, m.y_axis.z,
+        m.z_axis.z, t.z, 0.0, 0.0, 0.0, 1.0,
+    ]
+    .map(|v| v as f32)
+}
+
 /// Spacing of the exactly projected grid, crop pixels (96 / 8 = 12 cells).
 const GRID_STEP: usize = 8;
 

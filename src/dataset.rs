@@ -4,12 +4,11 @@
 
 use std::path::{Path, PathBuf};
 
-use glam::DAffine3;
 use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::camera::CameraRig;
-use crate::crop::{CROP_PIXELS, CROP_PRINCIPAL_POINT, CropCamera, hand_points};
+use crate::crop::{CROP_PIXELS, affine_to_row_major, crop_view, hand_points};
 use crate::features::{FEATURES, ImuFeatureBuilder, ImuScales, ImuStream, ImuWindow, WINDOW_LEN};
 use crate::glove::{GloveCalibration, NUM_SENSORS};
 use crate::hand::{NUM_DOFS, NUM_LANDMARKS};
@@ -74,16 +73,6 @@ struct FrameRecord {
     truth: crate::sim::session::FrameTruth,
 }
 
-fn affine_to_row_major(a: DAffine3) -> [f32; 16] {
-    let m = a.matrix3;
-    let t = a.translation;
-    [
-        m.x_axis.x, m.y_axis.x, m.z_axis.x, t.x, m.x_axis.y, m.y_axis.y, m.z_axis.y, t.y, m.x_axis.z, m.y_axis.z,
-        m.z_axis.z, t.z, 0.0, 0.0, 0.0, 1.0,
-    ]
-    .map(|v| v as f32)
-}
-
 /// Renders the frame and makes both crops from the previous frame's pose (what a tracker has).
 fn frame_record(session: &SimSession, timing: &FrameTiming, previous: &FrameTiming) -> FrameRecord {
     let frame = session.render_frame(timing);
@@ -97,23 +86,14 @@ fn frame_record(session: &SimSession, timing: &FrameTiming, previous: &FrameTimi
         crop_valid: [0; 2],
         truth: frame.truth,
     };
-    let mut crop = [0f32; CROP_PIXELS];
     for (v, camera) in session.cameras.rig.cameras.iter().enumerate().take(2) {
-        let rig_from_camera = camera.rig_from_camera();
-        let camera_from_rig = rig_from_camera.inverse();
-        let points = points_in_rig.map(|p| camera_from_rig.transform_point3(p));
-        let Some(plan) = CropCamera::plan(camera, &points, session.config.side) else { continue };
-        plan.sample(camera, &frame.images[v], &mut crop);
-        for (dst, src) in record.crops[v * CROP_PIXELS..(v + 1) * CROP_PIXELS].iter_mut().zip(&crop) {
-            *dst = (src * 255.0).round() as u8;
-        }
-        record.intrinsics[3 * v..3 * v + 3].copy_from_slice(&[
-            plan.focal_px as f32,
-            CROP_PRINCIPAL_POINT as f32,
-            CROP_PRINCIPAL_POINT as f32,
-        ]);
-        record.rig_from_crop[16 * v..16 * (v + 1)]
-            .copy_from_slice(&affine_to_row_major(plan.rig_from_crop(rig_from_camera)));
+        let pixels: &mut [u8; CROP_PIXELS] =
+            (&mut record.crops[v * CROP_PIXELS..(v + 1) * CROP_PIXELS]).try_into().expect("one crop");
+        let Some(view) = crop_view(camera, &frame.images[v], &points_in_rig, session.config.side, pixels) else {
+            continue;
+        };
+        record.intrinsics[3 * v..3 * v + 3].copy_from_slice(&view.intrinsics);
+        record.rig_from_crop[16 * v..16 * (v + 1)].copy_from_slice(&view.rig_from_crop);
         record.crop_valid[v] = 1;
     }
     record

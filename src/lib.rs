@@ -8,6 +8,7 @@
 pub mod camera;
 pub mod contract;
 pub mod crop;
+pub mod daemon;
 pub mod dataset;
 pub mod features;
 pub mod fusion;
@@ -17,7 +18,10 @@ pub mod inference;
 pub mod inspect;
 pub mod npz;
 pub mod recording;
+pub mod ring;
 pub mod rng;
 pub mod sim;
+pub mod sources;
 pub mod timing;
+pub mod tracker;
 pub mod viz;

@@ -67,6 +67,16 @@ impl ClockMapper {
         self.fit = Some((mean_d, mean_o + lowest, slope));
     }
 
+    /// A line is fitted (the first second of observations is complete).
+    pub fn is_settled(&self) -> bool {
+        self.fit.is_some()
+    }
+
+    /// Forgets everything (the device clock restarted or jumped).
+    pub fn reset(&mut self) {
+        *self = ClockMapper::new(self.fixed_latency_ns);
+    }
+
     /// Host time of a device timestamp; None before the first observation.
     pub fn host_ns(&self, device_us: u64) -> Option<u64> {
         // Until a block completes, the running minimum is the best estimate.

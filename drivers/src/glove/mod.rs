@@ -1,7 +1,9 @@
 //! The AVI-HT glove: 12 six-axis IMUs behind a USB full-speed HID interface.
 
+pub mod hid;
 pub mod protocol;
 pub mod reassembler;
+pub mod usb;
 
 pub use protocol::{
     DeviceConfig, DeviceInfo, DeviceSample, FeatureError, GloveSide, RawSensor, ReportError, ReportPart, decode_report,

@@ -1,0 +1,58 @@
+//! Prints a hand's poses as they arrive: `cargo run -p avi-ht-client --example watch -- [left|right] [prefix] [count]`.
+//! Sleeps on the daemon's event between poses (no busy polling).
+
+use std::time::Duration;
+
+use avi_ht_client::{DEFAULT_PREFIX, FusionMode, Hand, PoseSubscriber, status};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let hand = match args.first().map(String::as_str) {
+        Some("right") => Hand::Right,
+        _ => Hand::Left,
+    };
+    let prefix = args.get(1).map(String::as_str).unwrap_or(DEFAULT_PREFIX);
+    let count: Option<u64> = args.get(2).and_then(|c| c.parse().ok());
+    let poses = PoseSubscriber::open(prefix, hand)?;
+    eprintln!("waiting for {} hand poses on avi-ht/{prefix}/{}/pose", hand.name(), hand.name());
+    let mut received = 0u64;
+    let mut idle = Duration::ZERO;
+    while count.is_none_or(|c| received < c) {
+        let Some(p) = poses.wait(Duration::from_millis(200))? else {
+            idle += Duration::from_millis(200);
+            if idle >= Duration::from_secs(10) {
+                eprintln!("no pose for 10 s");
+                break;
+            }
+            continue;
+        };
+        idle = Duration::ZERO;
+        received += 1;
+        let latency_us = (p.publish_time_ns.saturating_sub(p.capture_time_ns)) as f64 / 1e3;
+        let mode = p.mode().map_or("?", FusionMode::name);
+        let flags: Vec<&str> = [
+            (status::HAND_PRESENT, "hand"),
+            (status::GLOVE_MISSING, "no-glove"),
+            (status::LEFT_CAMERA_MISSING, "no-left-cam"),
+            (status::RIGHT_CAMERA_MISSING, "no-right-cam"),
+            (status::DEGRADED, "degraded"),
+            (status::REACQUIRING, "acquiring"),
+        ]
+        .iter()
+        .filter(|(bit, _)| p.status & bit != 0)
+        .map(|(_, name)| *name)
+        .collect();
+        let [x, y, z] = p.wrist_position_mm;
+        let index_tip = p.landmarks_mm[8];
+        println!(
+            "#{:<5} {:<6} wrist ({x:7.1} {y:7.1} {z:7.1}) mm  index tip ({:7.1} {:7.1} {:7.1})  capture->publish {latency_us:6.0} us  [{}]",
+            p.sequence,
+            mode,
+            index_tip[0],
+            index_tip[1],
+            index_tip[2],
+            flags.join(" ")
+        );
+    }
+    Ok(())
+}

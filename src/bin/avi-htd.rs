@@ -1,0 +1,114 @@
+//! `avi-htd`: the hand-tracking daemon. Reads the glove and the cameras (or replays a
+//! recording), tracks, and publishes poses over iceoryx2. Config: `docs/daemon.md`.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, Result};
+use clap::Parser;
+
+use avi_ht::daemon::{self, Config};
+
+#[derive(Parser)]
+#[command(name = "avi-htd", version, about = "AVI-HT hand-tracking daemon")]
+struct Args {
+    /// The TOML config (docs/daemon.md).
+    #[arg(long, short)]
+    config: PathBuf,
+    /// Replay this recording instead of the config's source.
+    #[arg(long)]
+    replay: Option<PathBuf>,
+    /// Replay pacing: realtime or fast (lossless, as fast as tracking goes).
+    #[arg(long)]
+    pace: Option<String>,
+    /// Fusion mode: avi-ht, vision, imu or ekf.
+    #[arg(long)]
+    mode: Option<String>,
+    /// Service prefix (services are avi-ht/<prefix>/<hand>/pose).
+    #[arg(long)]
+    service_prefix: Option<String>,
+    /// Write the run's counters as JSON here at exit.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// Check the config and the models, then exit.
+    #[arg(long)]
+    check: bool,
+}
+
+static SIGNALLED: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    SIGNALLED.store(true, Ordering::SeqCst);
+}
+
+fn main() -> Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,ort=warn".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let args = Args::parse();
+    let mut config = Config::load(&args.config)?;
+    // Command-line overrides are applied, then the whole config is validated again.
+    let mut overridden = false;
+    let cwd = std::env::current_dir()?;
+    if let Some(r) = &args.replay {
+        config.source.kind = "replay".into();
+        config.source.recording = Some(cwd.join(r));
+        overridden = true;
+    }
+    if let Some(p) = &args.pace {
+        config.source.pace = p.clone();
+        overridden = true;
+    }
+    if let Some(m) = &args.mode {
+        config.mode = m.clone();
+        overridden = true;
+    }
+    if let Some(p) = &args.service_prefix {
+        config.publish.service_prefix = p.clone();
+        overridden = true;
+    }
+    if overridden {
+        config.revalidate(&args.config.display().to_string())?;
+    }
+    if args.check {
+        daemon::check(&config)?;
+        println!("{}: config and models OK", args.config.display());
+        return Ok(());
+    }
+    // SAFETY: installing an async-signal-safe handler (it only stores an atomic).
+    unsafe {
+        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        std::thread::Builder::new().name("avi-htd-signals".into()).spawn(move || {
+            while !SIGNALLED.load(Ordering::SeqCst) && !stop.load(Ordering::Relaxed) {
+                std::thread::sleep(std::time::Duration::from_millis(50));
+            }
+            stop.store(true, Ordering::Relaxed);
+        })?;
+    }
+    let mut notify = daemon::systemd::Notify::from_env();
+    let ready = std::cell::Cell::new(false);
+    let report = daemon::run(&config, stop.clone(), || {
+        if !ready.get() {
+            ready.set(true);
+            notify.ready();
+        }
+        notify.watchdog();
+    })
+    .context("avi-htd stopped")?;
+    stop.store(true, Ordering::Relaxed);
+    let json = serde_json::to_string_pretty(&report)?;
+    eprintln!("{json}");
+    if let Some(path) = &args.report {
+        std::fs::write(path, &json).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}

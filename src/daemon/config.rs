@@ -1,0 +1,361 @@
+//! The daemon's TOML config (`docs/daemon.md`). Parsed strictly: an unknown key, a wrong type
+//! or a value out of range is an error that names the key and the value. Relative paths are
+//! relative to the config file's folder.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use avi_ht_client::FusionMode;
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// "left" or "right".
+    pub hand: String,
+    /// "avi-ht" (default), "vision", "imu" or "ekf".
+    #[serde(default = "default_mode")]
+    pub mode: String,
+    #[serde(default)]
+    pub source: SourceConfig,
+    #[serde(default)]
+    pub calibration: CalibrationConfig,
+    #[serde(default)]
+    pub glove: GloveConfig,
+    #[serde(default)]
+    pub cameras: CamerasConfig,
+    #[serde(default)]
+    pub timing: TimingConfig,
+    #[serde(default)]
+    pub inference: InferenceConfig,
+    #[serde(default)]
+    pub tracking: TrackingConfig,
+    #[serde(default)]
+    pub ekf: EkfConfig,
+    #[serde(default)]
+    pub publish: PublishConfig,
+    /// Folder the config was read from (relative paths resolve against it).
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+fn default_mode() -> String {
+    "avi-ht".into()
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default)]
+#[serde(deny_unknown_fields)]
+pub struct SourceConfig {
+    /// "devices" (USB glove + V4L2 cameras) or "replay".
+    pub kind: String,
+    /// Replay: the MCAP recording.
+    pub recording: Option<PathBuf>,
+    /// Replay: "realtime" or "fast".
+    pub pace: String,
+    /// Replay: glove unplugged over these recording-time intervals [[start_s, end_s], ...].
+    pub glove_unplugged_s: Vec<[f64; 2]>,
+    /// Replay: these cameras (rig index) send nothing.
+    pub cameras_missing: Vec<usize>,
+    /// Replay: every camera is dark over these intervals.
+    pub cameras_dark_s: Vec<[f64; 2]>,
+}
+
+impl Default for SourceConfig {
+    fn default() -> Self {
+        SourceConfig {
+            kind: "devices".into(),
+            recording: None,
+            pace: "realtime".into(),
+            glove_unplugged_s: Vec::new(),
+            cameras_missing: Vec::new(),
+            cameras_dark_s: Vec::new(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(default)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrationConfig {
+    /// Camera rig file; replay uses the recording's calibration when this is not set.
+    pub camera_rig: Option<PathBuf>,
+    pub glove: Option<PathBuf>,
+    pub hand_model: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default)]
+#[serde(deny_unknown_fields)]
+pub struct GloveConfig {
+    /// Only open the glove with this serial number (empty: the first AVI-HT glove).
+    pub serial: String,
+    pub sample_rate_hz: u16,
+    pub accel_range_g: u16,
+    pub gyro_range_dps: u16,
+    /// The part of the delivery latency that is never jitter, us (docs/timing.md).
+    pub fixed_latency_us: u32,
+    /// No sample for this long counts as glove missing, ms.
+    pub timeout_ms: u32,
+}
+
+impl Default for GloveConfig {
+    fn default() -> Self {
+        GloveConfig {
+            serial: String::new(),
+            sample_rate_hz: 200,
+            accel_range_g: 16,
+            gyro_range_dps: 2000,
+            fixed_latency_us: 930,
+            timeout_ms: 100,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default)]
+#[serde(deny_unknown_fields)]
+pub struct CamerasConfig {
+    /// V4L2 device per rig camera, in rig order.
+    pub devices: Vec<String>,
+    /// Two frames whose exposures are closer than this are one stereo pair, us.
+    pub pair_tolerance_us: u32,
+    /// Mid-exposure to arrival when the driver gives no usable timestamp, us.
+    pub readout_delay_us: u32,
+    /// A camera without a frame for this long is missing, ms.
+    pub timeout_ms: u32,
+    /// Ring slots per camera (frames in flight before the newest is dropped).
+    pub ring_frames: usize,
+}
+
+impl Default for CamerasConfig {
+    fn default() -> Self {
+        CamerasConfig {
+            devices: vec!["/dev/video0".into(), "/dev/video1".into()],
+            pair_tolerance_us: 2000,
+            readout_delay_us: 7000,
+            timeout_ms: 100,
+            ring_frames: 4,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default)]
+#[serde(deny_unknown_fields)]
+pub struct TimingConfig {
+    /// Added to each frame's time before choosing its IMU sample, us (calibrated camera-IMU offset).
+    pub imu_offset_us: i64,
+}
+
+impl Default for TimingConfig {
+    fn default() -> Self {
+        TimingConfig { imu_offset_us: 0 }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default)]
+#[serde(deny_unknown_fields)]
+pub struct InferenceConfig {
+    /// libonnxruntime.so.1.31.1; empty: next to the executable, ../lib, or target/onnxruntime.
+    pub onnxruntime: Option<PathBuf>,
+    pub fused_model: Option<PathBuf>,
+    pub vision_model: Option<PathBuf>,
+    pub imu_model: Option<PathBuf>,
+    pub intra_threads: usize,
+    pub spinning: bool,
+}
+
+impl Default for InferenceConfig {
+    fn default() -> Self {
+        InferenceConfig {
+            onnxruntime: None,
+            fused_model: Some("models/avi_ht_ume.onnx".into()),
+            vision_model: Some("models/umetrack_vision.onnx".into()),
+            imu_model: Some("models/imu_tracker.onnx".into()),
+            intra_threads: 1,
+            spinning: false,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default)]
+#[serde(deny_unknown_fields)]
+pub struct TrackingConfig {
+    pub presence_threshold: f32,
+    pub lost_after_frames: u32,
+}
+
+impl Default for TrackingConfig {
+    fn default() -> Self {
+        TrackingConfig { presence_threshold: 0.5, lost_after_frames: 3 }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default)]
+#[serde(deny_unknown_fields)]
+pub struct EkfConfig {
+    pub process_var_per_s: f64,
+    pub gravity_var: f64,
+    /// Variance of the vision model's finger angles, rad^2: one value, or one per finger DoF (20).
+    pub vision_var: Vec<f64>,
+}
+
+impl Default for EkfConfig {
+    fn default() -> Self {
+        EkfConfig { process_var_per_s: 50.0, gravity_var: 0.003, vision_var: vec![0.004] }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default)]
+#[serde(deny_unknown_fields)]
+pub struct PublishConfig {
+    /// Services are `avi-ht/<prefix>/<hand>/pose`.
+    pub service_prefix: String,
+}
+
+impl Default for PublishConfig {
+    fn default() -> Self {
+        PublishConfig { service_prefix: avi_ht_client::DEFAULT_PREFIX.into() }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read config {path}: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("config {path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("config {path}: `{key}` = {value}: {problem}")]
+    Invalid { path: String, key: &'static str, value: String, problem: String },
+}
+
+impl Config {
+    pub fn load(path: &Path) -> Result<Config, ConfigError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ConfigError::Io { path: path.display().to_string(), source })?;
+        let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        Config::from_toml(&text, &path.display().to_string(), &base)
+    }
+
+    pub fn from_toml(text: &str, name: &str, base_dir: &Path) -> Result<Config, ConfigError> {
+        let mut config: Config =
+            toml::from_str(text).map_err(|e| ConfigError::Parse { path: name.into(), message: e.to_string() })?;
+        config.base_dir = base_dir.to_path_buf();
+        config.validate(name)?;
+        Ok(config)
+    }
+
+    /// Validates again after command-line overrides.
+    pub fn revalidate(&self, name: &str) -> Result<(), ConfigError> {
+        self.validate(name)
+    }
+
+    fn validate(&self, name: &str) -> Result<(), ConfigError> {
+        let bad = |key: &'static str, value: String, problem: &str| ConfigError::Invalid {
+            path: name.into(),
+            key,
+            value,
+            problem: problem.into(),
+        };
+        if !["left", "right"].contains(&self.hand.as_str()) {
+            return Err(bad("hand", format!("{:?}", self.hand), "must be \"left\" or \"right\""));
+        }
+        if FusionMode::from_name(&self.mode).is_none() {
+            return Err(bad("mode", format!("{:?}", self.mode), "must be one of \"avi-ht\", \"vision\", \"imu\", \"ekf\""));
+        }
+        let s = &self.source;
+        match s.kind.as_str() {
+            "devices" => {}
+            "replay" => {
+                if s.recording.is_none() {
+                    return Err(bad("source.recording", "(missing)".into(), "a replay needs a recording"));
+                }
+            }
+            _ => return Err(bad("source.kind", format!("{:?}", s.kind), "must be \"devices\" or \"replay\"")),
+        }
+        if !["realtime", "fast"].contains(&s.pace.as_str()) {
+            return Err(bad("source.pace", format!("{:?}", s.pace), "must be \"realtime\" or \"fast\""));
+        }
+        for key_intervals in [("source.glove_unplugged_s", &s.glove_unplugged_s), ("source.cameras_dark_s", &s.cameras_dark_s)]
+        {
+            if let Some(iv) = key_intervals.1.iter().find(|[a, b]| !(a.is_finite() && b.is_finite() && a < b)) {
+                return Err(bad(key_intervals.0, format!("{iv:?}"), "each interval must be [start, end] with start < end"));
+            }
+        }
+        let g = &self.glove;
+        if !avi_ht_drivers::glove::protocol::SUPPORTED_RATES_HZ.contains(&g.sample_rate_hz) {
+            return Err(bad("glove.sample_rate_hz", g.sample_rate_hz.to_string(), "the glove supports 100 or 200"));
+        }
+        if !avi_ht_drivers::glove::protocol::SUPPORTED_ACCEL_RANGES_G.contains(&g.accel_range_g) {
+            return Err(bad("glove.accel_range_g", g.accel_range_g.to_string(), "must be 2, 4, 8 or 16"));
+        }
+        if !avi_ht_drivers::glove::protocol::SUPPORTED_GYRO_RANGES_DPS.contains(&g.gyro_range_dps) {
+            return Err(bad("glove.gyro_range_dps", g.gyro_range_dps.to_string(), "must be 250, 500, 1000 or 2000"));
+        }
+        if g.fixed_latency_us > 20_000 {
+            return Err(bad("glove.fixed_latency_us", g.fixed_latency_us.to_string(), "must be at most 20000"));
+        }
+        if !(10..=5000).contains(&g.timeout_ms) {
+            return Err(bad("glove.timeout_ms", g.timeout_ms.to_string(), "must be 10..=5000"));
+        }
+        let c = &self.cameras;
+        if !(100..=8000).contains(&c.pair_tolerance_us) {
+            return Err(bad("cameras.pair_tolerance_us", c.pair_tolerance_us.to_string(), "must be 100..=8000 (half a frame at 60 Hz)"));
+        }
+        if c.readout_delay_us > 100_000 {
+            return Err(bad("cameras.readout_delay_us", c.readout_delay_us.to_string(), "must be at most 100000"));
+        }
+        if !(20..=5000).contains(&c.timeout_ms) {
+            return Err(bad("cameras.timeout_ms", c.timeout_ms.to_string(), "must be 20..=5000"));
+        }
+        if !(2..=64).contains(&c.ring_frames) {
+            return Err(bad("cameras.ring_frames", c.ring_frames.to_string(), "must be 2..=64"));
+        }
+        if self.timing.imu_offset_us.abs() > 500_000 {
+            return Err(bad("timing.imu_offset_us", self.timing.imu_offset_us.to_string(), "must be within +-500000 (the IMU history is 0.64 s)"));
+        }
+        let i = &self.inference;
+        if !(1..=16).contains(&i.intra_threads) {
+            return Err(bad("inference.intra_threads", i.intra_threads.to_string(), "must be 1..=16"));
+        }
+        let t = &self.tracking;
+        if !(t.presence_threshold > 0.0 && t.presence_threshold < 1.0) {
+            return Err(bad("tracking.presence_threshold", t.presence_threshold.to_string(), "must be in (0, 1)"));
+        }
+        if !(1..=600).contains(&t.lost_after_frames) {
+            return Err(bad("tracking.lost_after_frames", t.lost_after_frames.to_string(), "must be 1..=600"));
+        }
+        let e = &self.ekf;
+        if !(e.process_var_per_s > 0.0 && e.process_var_per_s.is_finite()) {
+            return Err(bad("ekf.process_var_per_s", e.process_var_per_s.to_string(), "must be positive"));
+        }
+        if !(e.gravity_var > 0.0 && e.gravity_var.is_finite()) {
+            return Err(bad("ekf.gravity_var", e.gravity_var.to_string(), "must be positive"));
+        }
+        if !(e.vision_var.len() == 1 || e.vision_var.len() == 20) || e.vision_var.iter().any(|v| !(*v > 0.0)) {
+            return Err(bad("ekf.vision_var", format!("{:?}", e.vision_var), "must be 1 or 20 positive values"));
+        }
+        let p = &self.publish.service_prefix;
+        if p.is_empty() || !p.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_') {
+            return Err(bad("publish.service_prefix", format!("{p:?}"), "must be non-empty letters, digits, '-' or '_'"));
+        }
+        Ok(())
+    }
+
+    pub fn resolve(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() { p.to_path_buf() } else { self.base_dir.join(p) }
+    }
+
+    pub fn fusion_mode(&self) -> FusionMode {
+        FusionMode::from_name(&self.mode).unwrap_or(FusionMode::AviHt)
+    }
+
+    pub fn hand(&self) -> avi_ht_client::Hand {
+        if self.hand == "right" { avi_ht_client::Hand::Right } else { avi_ht_client::Hand::Left }
+    }
+}

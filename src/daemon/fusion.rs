@@ -1,0 +1,313 @@
+//! The fusion thread: drains the rings (never blocking on a driver), pairs the two cameras'
+//! frames by exposure time, drops stale frames, tracks, publishes.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use avi_ht_client::HandPose;
+
+use super::publish::PosePublisher;
+use crate::features::{ImuFeatureBuilder, ImuSample};
+use crate::ring::Consumer;
+use crate::sources::glove_ingest::GloveStatus;
+use crate::sources::{CameraFrame, monotonic_ns};
+use crate::tracker::{FrameInput, TrackError, Tracker, VIEWS};
+
+/// How long a frame waits for its stereo partner after arriving (live pacing).
+const PARTNER_WAIT_NS: u64 = 4_000_000;
+
+#[derive(Debug, Clone, Copy)]
+pub struct FusionSettings {
+    /// Process every frame in order (as-fast-as-possible replay); else keep only the newest.
+    pub lossless: bool,
+    pub pair_tolerance_ns: u64,
+    /// A camera whose newest frame is this much older than the data stream's time is missing.
+    pub camera_timeout_ns: u64,
+    /// The glove is missing when its newest sample is this much older than the stream's time.
+    pub glove_timeout_ns: u64,
+    /// Pose period in IMU-only mode (no camera), ns.
+    pub imu_only_period_ns: u64,
+}
+
+/// What the fusion thread counted.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct FusionStats {
+    pub frames: u64,
+    pub published: u64,
+    pub paired_frames: u64,
+    pub single_view_frames: u64,
+    pub imu_only_poses: u64,
+    /// Frames skipped because a newer one was waiting (real-time pacing only).
+    pub stale_frames_dropped: u64,
+    pub untracked_frames: u64,
+    pub publish_errors: u64,
+    pub imu_samples: u64,
+    pub acquisitions: u64,
+    pub inferences: u64,
+}
+
+pub struct FusionLoop {
+    pub imu: Consumer<ImuSample>,
+    pub cameras: Vec<Consumer<CameraFrame>>,
+    pub builder: ImuFeatureBuilder,
+    pub tracker: Tracker,
+    pub publisher: PosePublisher,
+    pub glove: Arc<GloveStatus>,
+    pub settings: FusionSettings,
+    pub stats: FusionStats,
+    /// Newest data time seen on the glove and on each camera (host ns).
+    last_imu_ns: Option<u64>,
+    last_frame_ns: [Option<u64>; VIEWS],
+    last_imu_only_ns: u64,
+    first_data_ns: Option<u64>,
+    dropped_since_publish: u32,
+    pose: HandPose,
+    last_error: Option<TrackError>,
+}
+
+impl FusionLoop {
+    pub fn new(
+        imu: Consumer<ImuSample>,
+        cameras: Vec<Consumer<CameraFrame>>,
+        builder: ImuFeatureBuilder,
+        tracker: Tracker,
+        publisher: PosePublisher,
+        glove: Arc<GloveStatus>,
+        settings: FusionSettings,
+    ) -> Self {
+        FusionLoop {
+            imu,
+            cameras,
+            builder,
+            tracker,
+            publisher,
+            glove,
+            settings,
+            stats: FusionStats::default(),
+            last_imu_ns: None,
+            last_frame_ns: [None; VIEWS],
+            last_imu_only_ns: 0,
+            first_data_ns: None,
+            dropped_since_publish: 0,
+            pose: HandPose::empty(),
+            last_error: None,
+        }
+    }
+
+    /// The stream's present: the newest time any sensor reported.
+    fn data_now(&self) -> Option<u64> {
+        self.last_frame_ns.iter().chain([&self.last_imu_ns]).flatten().copied().max()
+    }
+
+    fn camera_missing(&self, v: usize) -> bool {
+        let Some(now) = self.data_now() else { return true };
+        if self.cameras.get(v).is_none_or(|c| c.finished()) {
+            return true;
+        }
+        // A camera that never sent anything is missing once the stream has run for a timeout.
+        let since = self.last_frame_ns[v].or(self.first_data_ns).unwrap_or(now);
+        now.saturating_sub(since) > self.settings.camera_timeout_ns
+    }
+
+    fn glove_present(&self) -> bool {
+        let connected = self.glove.connected.load(Ordering::Acquire);
+        let now = self.data_now().unwrap_or(0);
+        connected && self.last_imu_ns.is_some_and(|t| now.saturating_sub(t) <= self.settings.glove_timeout_ns)
+    }
+
+    /// Everything has ended (replay finished, drivers gone).
+    fn finished(&self) -> bool {
+        self.imu.finished() && self.cameras.iter().all(|c| c.finished())
+    }
+
+    fn drain_imu(&mut self) -> bool {
+        let mut any = false;
+        while let Some(sample) = self.imu.front() {
+            self.builder.push(sample);
+            self.last_imu_ns = Some(self.last_imu_ns.map_or(sample.host_time_ns, |t| t.max(sample.host_time_ns)));
+            self.imu.pop();
+            self.stats.imu_samples += 1;
+            any = true;
+        }
+        any
+    }
+
+    /// In real-time pacing, a frame with a newer one behind it is stale: drop it.
+    fn drop_stale(&mut self) {
+        if self.settings.lossless {
+            return;
+        }
+        for c in &mut self.cameras {
+            while c.len() > 1 {
+                c.pop();
+                self.stats.stale_frames_dropped += 1;
+                self.dropped_since_publish += 1;
+            }
+        }
+    }
+
+    /// Which views to track now: Some(mask) when a frame (or pair) is ready.
+    fn ready_views(&self) -> Option<[bool; VIEWS]> {
+        let fronts: [Option<(u64, u64)>; VIEWS] = std::array::from_fn(|v| {
+            self.cameras.get(v).and_then(|c| c.front()).map(|f| (f.exposure_mid_ns, f.receive_ns))
+        });
+        let tol = self.settings.pair_tolerance_ns;
+        match (fronts[0], fronts[1]) {
+            (Some((a, _)), Some((b, _))) if a.abs_diff(b) <= tol => Some([true, true]),
+            // Not a pair: the older frame's partner is not coming (the other camera moved on).
+            (Some((a, _)), Some((b, _))) => Some(if a < b { [true, false] } else { [false, true] }),
+            (Some(a), None) => self.partner_gone(1, a).then_some([true, false]),
+            (None, Some(b)) => self.partner_gone(0, b).then_some([false, true]),
+            (None, None) => None,
+        }
+    }
+
+    /// Whether camera `other` will not deliver a partner for the waiting frame
+    /// (exposure, receive time).
+    fn partner_gone(&self, other: usize, (exposure, receive): (u64, u64)) -> bool {
+        if other >= self.cameras.len() || self.camera_missing(other) {
+            return true;
+        }
+        // The other camera already delivered a frame after this one: its partner was lost.
+        if self.last_frame_ns[other].is_some_and(|last| last > exposure + self.settings.pair_tolerance_ns) {
+            return true;
+        }
+        // Live: wait at most 4 ms after arrival for the partner's transfer.
+        !self.settings.lossless && monotonic_ns().saturating_sub(receive) > PARTNER_WAIT_NS
+    }
+
+    fn note_frame_times(&mut self) {
+        for v in 0..self.cameras.len().min(VIEWS) {
+            if let Some(f) = self.cameras[v].front() {
+                let t = f.exposure_mid_ns;
+                self.last_frame_ns[v] = Some(self.last_frame_ns[v].map_or(t, |l| l.max(t)));
+            }
+        }
+    }
+
+    /// One step: returns false when there was nothing to do.
+    pub fn step(&mut self) -> bool {
+        let mut worked = self.drain_imu();
+        self.drop_stale();
+        self.note_frame_times();
+        if self.first_data_ns.is_none() {
+            self.first_data_ns = self.data_now();
+        }
+        if let Some(use_view) = self.ready_views() {
+            self.track_frame(use_view);
+            worked = true;
+        } else if self.cameras.iter().enumerate().all(|(v, _)| self.camera_missing(v)) && self.glove_present() {
+            // No camera: IMU-only poses at the camera rate, on the IMU's clock.
+            let now = self.last_imu_ns.unwrap_or(0);
+            if now >= self.last_imu_only_ns + self.settings.imu_only_period_ns {
+                self.last_imu_only_ns = now;
+                self.track_imu_only(now);
+                worked = true;
+            }
+        }
+        worked
+    }
+
+    fn track_frame(&mut self, use_view: [bool; VIEWS]) {
+        let glove = self.glove_present();
+        {
+            let fronts: [Option<&CameraFrame>; VIEWS] = std::array::from_fn(|v| {
+                if use_view[v] { self.cameras.get(v).and_then(|c| c.front()) } else { None }
+            });
+            let capture = fronts.iter().flatten().map(|f| f.exposure_mid_ns).min().unwrap_or(0);
+            let receive = fronts.iter().flatten().map(|f| f.receive_ns).max().unwrap_or(0);
+            let input = FrameInput { views: fronts, capture_ns: capture, receive_ns: receive };
+            let result = self.tracker.track(&input, &self.builder, glove, &mut self.pose);
+            self.note_result(result);
+        }
+        self.stats.frames += 1;
+        if use_view.iter().all(|u| *u) {
+            self.stats.paired_frames += 1;
+        } else {
+            self.stats.single_view_frames += 1;
+        }
+        for v in 0..VIEWS {
+            if use_view[v] {
+                self.cameras[v].pop();
+            }
+        }
+    }
+
+    fn track_imu_only(&mut self, now: u64) {
+        let glove = self.glove_present();
+        let input = FrameInput { views: [None, None], capture_ns: now, receive_ns: now };
+        let result = self.tracker.track(&input, &self.builder, glove, &mut self.pose);
+        self.stats.imu_only_poses += 1;
+        self.note_result(result);
+    }
+
+    fn note_result(&mut self, result: Result<(), TrackError>) {
+        match result {
+            Ok(()) => {
+                self.last_error = None;
+                self.pose.dropped_frames = self.dropped_since_publish;
+                let _s = tracing::trace_span!("publish").entered();
+                match self.publisher.publish(&mut self.pose) {
+                    Ok(()) => {
+                        self.stats.published += 1;
+                        self.dropped_since_publish = 0;
+                    }
+                    Err(e) => {
+                        self.stats.publish_errors += 1;
+                        tracing::warn!("publishing failed: {e}");
+                    }
+                }
+            }
+            Err(e) => {
+                self.stats.untracked_frames += 1;
+                self.dropped_since_publish += 1;
+                // Say it once per change, not per frame.
+                if self.last_error.as_ref() != Some(&e) {
+                    tracing::warn!("frame not tracked: {e}");
+                    self.last_error = Some(e);
+                }
+            }
+        }
+        self.stats.acquisitions = self.tracker.acquisitions;
+        self.stats.inferences = self.tracker.inferences;
+    }
+
+    /// Runs until `stop` or until every source has finished. `tick` runs every iteration (the
+    /// watchdog) and every `report_every` with the stats (status log).
+    pub fn run(
+        &mut self,
+        stop: &AtomicBool,
+        mut tick: impl FnMut(),
+        report_every: Duration,
+        mut report: impl FnMut(&FusionStats),
+    ) -> FusionStats {
+        let mut last_report = Instant::now();
+        self.imu.wake_this_thread_on_push();
+        for c in &self.cameras {
+            c.wake_this_thread_on_push();
+        }
+        loop {
+            if stop.load(Ordering::Relaxed) {
+                break;
+            }
+            let worked = self.step();
+            tick();
+            if last_report.elapsed() >= report_every {
+                last_report = Instant::now();
+                report(&self.stats);
+            }
+            if !worked {
+                if self.finished() {
+                    // Drain what is left, then stop.
+                    while self.step() {}
+                    break;
+                }
+                // Nothing ready: sleep until a producer wakes us, or 1 ms.
+                std::thread::park_timeout(Duration::from_millis(1));
+            }
+        }
+        self.stats.publish_errors = self.publisher.publish_errors;
+        self.stats.clone()
+    }
+}

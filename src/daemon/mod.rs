@@ -1,0 +1,315 @@
+//! `avi-htd`: wiring of sources, rings, the fusion thread and the publisher (`docs/daemon.md`).
+//!
+//! Threads: one per source (the replay, or the glove and each camera), each pushing into its own
+//! pre-allocated ring; the fusion thread (the caller's) drains them, tracks and publishes.
+
+pub mod config;
+pub mod fusion;
+pub mod publish;
+pub mod systemd;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use avi_ht_client::FusionMode;
+
+pub use config::{Config, ConfigError};
+use fusion::{FusionLoop, FusionSettings, FusionStats};
+use publish::PosePublisher;
+
+use crate::camera::CameraRig;
+use crate::features::{ImuFeatureBuilder, ImuSample};
+use crate::fusion::ekf::{EkfSettings, STATE};
+use crate::glove::GloveCalibration;
+use crate::hand::{HandModel, HandSide};
+use crate::inference::{ContractModel, InferenceError, InferenceSettings, load_runtime};
+use crate::recording::{Recording, topics};
+use crate::ring::ring;
+use crate::sources::replay::{Pace, ReplayFaults, ReplayStats, recorded_calibration, replay};
+use crate::sources::{CameraFrame, CameraIngest, GloveIngest};
+use crate::tracker::{Models, Tracker, TrackerCalibration, TrackerSettings};
+
+/// IMU samples in flight (2.5 s at 200 Hz): the glove never waits on the fusion thread.
+const IMU_RING: usize = 512;
+
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Recording(#[from] crate::recording::RecordingError),
+    #[error("calibration: {0}")]
+    Calibration(String),
+    #[error(transparent)]
+    Inference(#[from] InferenceError),
+    #[error(transparent)]
+    Tracker(#[from] crate::tracker::TrackerError),
+    #[error(transparent)]
+    Publish(#[from] avi_ht_client::ServiceError),
+    #[error("source: {0}")]
+    Source(String),
+}
+
+/// What a run did (printed at exit, written by `--report`).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RunReport {
+    pub service: String,
+    pub mode: String,
+    pub fusion: FusionStats,
+    pub replay: Option<ReplayReport>,
+    pub glove_connects: u64,
+    pub glove_malformed_reports: u64,
+    pub glove_missing_samples: u64,
+    pub glove_dropped_samples: u64,
+    pub camera_frames: Vec<u64>,
+    pub camera_dropped_frames: Vec<u64>,
+    pub camera_malformed_frames: Vec<u64>,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ReplayReport {
+    pub glove_reports: u64,
+    pub camera_frames: u64,
+    pub withheld_reports: u64,
+    pub withheld_frames: u64,
+    pub duration_s: f64,
+}
+
+impl From<&ReplayStats> for ReplayReport {
+    fn from(s: &ReplayStats) -> Self {
+        ReplayReport {
+            glove_reports: s.glove_reports,
+            camera_frames: s.camera_frames,
+            withheld_reports: s.withheld_reports,
+            withheld_frames: s.withheld_frames,
+            duration_s: s.duration_s,
+        }
+    }
+}
+
+fn side_of(config: &Config) -> HandSide {
+    if config.hand == "right" { HandSide::Right } else { HandSide::Left }
+}
+
+/// The calibration: files named in the config win; a replay falls back to its recording's.
+fn load_calibration(config: &Config, recording: Option<&Recording>) -> Result<TrackerCalibration, DaemonError> {
+    let recorded = match recording {
+        Some(r) => recorded_calibration(r)?,
+        None => None,
+    };
+    let c = &config.calibration;
+    let cal = |e: &dyn std::fmt::Display| DaemonError::Calibration(e.to_string());
+    let missing = |what: &str| {
+        DaemonError::Calibration(format!("no {what}: set calibration.{what} in the config (a replay takes it from its recording)"))
+    };
+    let rig = match (&c.camera_rig, &recorded) {
+        (Some(p), _) => CameraRig::load(&config.resolve(p)).map_err(|e| cal(&e))?,
+        (None, Some(r)) => r.camera_rig.clone(),
+        (None, None) => return Err(missing("camera_rig")),
+    };
+    let glove = match (&c.glove, &recorded) {
+        (Some(p), _) => GloveCalibration::load(&config.resolve(p)).map_err(|e| cal(&e))?,
+        (None, Some(r)) => r.glove.clone(),
+        (None, None) => return Err(missing("glove")),
+    };
+    let hand = match (&c.hand_model, &recorded) {
+        (Some(p), _) => HandModel::load(&config.resolve(p)).map_err(|e| cal(&e))?,
+        (None, Some(r)) => r.hand_model.clone(),
+        (None, None) => return Err(missing("hand_model")),
+    };
+    let side = side_of(config);
+    if let Some(r) = &recorded
+        && r.hand_side != side
+    {
+        return Err(DaemonError::Calibration(format!(
+            "the recording is of a {:?} hand but the config says hand = {:?}",
+            r.hand_side, config.hand
+        )));
+    }
+    Ok(TrackerCalibration { rig, glove, hand, side })
+}
+
+/// The calibration for live devices: the files named in the config.
+pub(crate) fn load_device_calibration(config: &Config) -> Result<TrackerCalibration, DaemonError> {
+    load_calibration(config, None)
+}
+
+/// Loads the models the configured mode and its fall-backs use. The configured mode's model
+/// must load; a fall-back that fails is logged and that fall-back is off.
+fn load_models(config: &Config) -> Result<Models, DaemonError> {
+    let i = &config.inference;
+    let env = load_runtime(i.onnxruntime.as_ref().map(|p| config.resolve(p)).as_deref())?;
+    let settings = InferenceSettings { intra_threads: i.intra_threads, spinning: i.spinning };
+    let mode = config.fusion_mode();
+    let required = |which: &str| match mode {
+        FusionMode::AviHt => which == "fused",
+        FusionMode::Vision | FusionMode::Ekf => which == "vision",
+        FusionMode::Imu => which == "imu",
+    };
+    let load = |which: &'static str, path: &Option<PathBuf>| -> Result<Option<ContractModel>, DaemonError> {
+        let Some(path) = path else { return Ok(None) };
+        let path = config.resolve(path);
+        match ContractModel::load(&env, &path, settings) {
+            Ok(m) => {
+                tracing::info!("{which} model {}", path.display());
+                Ok(Some(m))
+            }
+            Err(e) if required(which) => Err(e.into()),
+            Err(e) => {
+                tracing::warn!("{which} model unavailable, its fall-back mode is off: {e}");
+                Ok(None)
+            }
+        }
+    };
+    Ok(Models {
+        fused: load("fused", &i.fused_model)?,
+        vision: load("vision", &i.vision_model)?,
+        imu: load("imu", &i.imu_model)?,
+    })
+}
+
+fn tracker_settings(config: &Config) -> TrackerSettings {
+    let e = &config.ekf;
+    let vision_var: [f64; STATE] = std::array::from_fn(|k| if e.vision_var.len() == STATE { e.vision_var[k] } else { e.vision_var[0] });
+    TrackerSettings {
+        mode: config.fusion_mode(),
+        presence_threshold: config.tracking.presence_threshold,
+        lost_after_frames: config.tracking.lost_after_frames,
+        imu_offset_ns: config.timing.imu_offset_us * 1000,
+        ekf: EkfSettings { process_var_per_s: e.process_var_per_s, gravity_var: e.gravity_var, initial_var: 0.25 },
+        ekf_vision_var: vision_var,
+        ..TrackerSettings::default()
+    }
+}
+
+fn intervals(v: &[[f64; 2]]) -> Vec<(f64, f64)> {
+    v.iter().map(|[a, b]| (*a, *b)).collect()
+}
+
+/// Loads the runtime and the models the config names, as a start would, and stops there.
+pub fn check(config: &Config) -> Result<(), DaemonError> {
+    load_models(config).map(|_| ())
+}
+
+/// Runs the daemon until `stop` or the end of a replay. `tick` runs every fusion-loop
+/// iteration (the systemd watchdog).
+pub fn run(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -> Result<RunReport, DaemonError> {
+    if config.source.kind != "replay" {
+        return crate::sources::devices::run_devices(config, stop, tick);
+    }
+    let path = config.resolve(config.source.recording.as_deref().unwrap_or(Path::new("")));
+    let recording = Recording::open(&path)?;
+    let calibration = load_calibration(config, Some(&recording))?;
+    let pace = if config.source.pace == "fast" { Pace::Fast } else { Pace::RealTime };
+    let lossless = pace == Pace::Fast;
+    let faults = ReplayFaults {
+        glove_unplugged_s: intervals(&config.source.glove_unplugged_s),
+        cameras_missing: config.source.cameras_missing.clone(),
+        cameras_dark_s: intervals(&config.source.cameras_dark_s),
+    };
+    let camera_topics: Vec<String> = calibration.rig.cameras.iter().map(|c| topics::camera_image(&c.name)).collect();
+    let parts = Pipeline::build(config, calibration, lossless)?;
+    let Pipeline { mut fusion, mut glove, mut cameras } = parts;
+    let replay_stop = stop.clone();
+    let source = std::thread::Builder::new()
+        .name("avi-htd-replay".into())
+        .spawn(move || {
+            let stats = replay(&recording, pace, &faults, &mut glove, &mut cameras, &camera_topics, &replay_stop);
+            (stats, glove, cameras)
+        })
+        .map_err(|e| DaemonError::Source(format!("cannot start the replay thread: {e}")))?;
+    let report_every = Duration::from_secs(5);
+    let stats = fusion.run(&stop, tick, report_every, |s| {
+        tracing::info!(frames = s.frames, published = s.published, dropped = s.stale_frames_dropped, "running");
+    });
+    // The replay ends on its own; when the fusion loop stopped first, stop the replay too.
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let (replayed, glove, cameras) =
+        source.join().map_err(|_| DaemonError::Source("the replay thread panicked".into()))?;
+    let replayed = replayed?;
+    Ok(report(config, &fusion, stats, Some(ReplayReport::from(&replayed)), &glove, &cameras))
+}
+
+fn report(
+    config: &Config,
+    fusion: &FusionLoop,
+    stats: FusionStats,
+    replay: Option<ReplayReport>,
+    glove: &GloveIngest,
+    cameras: &[CameraIngest],
+) -> RunReport {
+    use std::sync::atomic::Ordering::Relaxed;
+    let (malformed, missing) = glove.parser_counts();
+    RunReport {
+        service: fusion.publisher.service_name().to_string(),
+        mode: config.mode.clone(),
+        fusion: stats,
+        replay,
+        glove_connects: glove.status.connects.load(Relaxed),
+        glove_malformed_reports: malformed,
+        glove_missing_samples: missing,
+        glove_dropped_samples: glove.status.dropped_samples.load(Relaxed),
+        camera_frames: cameras.iter().map(|c| c.status.frames.load(Relaxed)).collect(),
+        camera_dropped_frames: cameras.iter().map(|c| c.status.dropped_frames.load(Relaxed)).collect(),
+        camera_malformed_frames: cameras.iter().map(|c| c.status.malformed_frames.load(Relaxed)).collect(),
+    }
+}
+
+/// The parts every source shares: rings, ingests, tracker, publisher, fusion loop.
+pub(crate) struct Pipeline {
+    pub fusion: FusionLoop,
+    pub glove: GloveIngest,
+    pub cameras: Vec<CameraIngest>,
+}
+
+impl Pipeline {
+    pub(crate) fn build(config: &Config, calibration: TrackerCalibration, lossless: bool) -> Result<Pipeline, DaemonError> {
+        let models = load_models(config)?;
+        let side = calibration.side;
+        let builder = ImuFeatureBuilder::new(&calibration.glove, side);
+        let (imu_tx, imu_rx) = ring(IMU_RING, empty_sample);
+        let glove = GloveIngest::new(
+            calibration.glove.clone(),
+            side,
+            config.glove.fixed_latency_us as i64 * 1000,
+            imu_tx,
+            lossless,
+        );
+        let mut cameras = Vec::new();
+        let mut consumers = Vec::new();
+        for camera in calibration.rig.cameras.iter().take(crate::tracker::VIEWS) {
+            let (w, h) = (camera.width, camera.height);
+            let (tx, rx) = ring(config.cameras.ring_frames, || CameraFrame::with_capacity(w, h));
+            let mut ingest = CameraIngest::new(w, h, config.cameras.readout_delay_us as u64 * 1000, tx, lossless);
+            ingest.set_exposure_us(calibration.rig.exposure_us);
+            cameras.push(ingest);
+            consumers.push(rx);
+        }
+        let frame_rate = calibration.rig.frame_rate_hz.max(1.0);
+        let publisher = PosePublisher::new(&config.publish.service_prefix, config.hand())?;
+        tracing::info!("publishing on {}", publisher.service_name());
+        let tracker = Tracker::new(calibration, models, tracker_settings(config))?;
+        let settings = FusionSettings {
+            lossless,
+            pair_tolerance_ns: config.cameras.pair_tolerance_us as u64 * 1000,
+            camera_timeout_ns: config.cameras.timeout_ms as u64 * 1_000_000,
+            glove_timeout_ns: config.glove.timeout_ms as u64 * 1_000_000,
+            imu_only_period_ns: (1e9 / frame_rate) as u64,
+        };
+        let fusion = FusionLoop::new(imu_rx, consumers, builder, tracker, publisher, glove.status.clone(), settings);
+        Ok(Pipeline { fusion, glove, cameras })
+    }
+}
+
+fn empty_sample() -> ImuSample {
+    ImuSample {
+        sequence: 0,
+        device_time_us: 0,
+        host_time_ns: 0,
+        accel: [glam::Vec3::ZERO; crate::glove::NUM_SENSORS],
+        gyro: [glam::Vec3::ZERO; crate::glove::NUM_SENSORS],
+        valid_mask: 0,
+    }
+}

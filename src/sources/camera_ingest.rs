@@ -1,0 +1,168 @@
+//! Camera frames into the per-camera ring: the frame is copied once, from the driver's buffer
+//! (or the recording) into a pre-allocated slot, with its exposure time on the host clock.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+
+use crate::recording::ImageHeader;
+use crate::ring::Producer;
+
+/// One camera frame in a ring slot.
+#[derive(Debug)]
+pub struct CameraFrame {
+    pub sequence: u32,
+    /// Host CLOCK_MONOTONIC at the middle of the exposure, ns.
+    pub exposure_mid_ns: u64,
+    /// Host CLOCK_MONOTONIC when the frame entered the daemon, ns.
+    pub receive_ns: u64,
+    pub width: u32,
+    pub height: u32,
+    /// The exposure time came from the device's own (monotonic) timestamp.
+    pub device_timestamp: bool,
+    /// width * height bytes, row-major (allocated once for the camera's size).
+    pub pixels: Box<[u8]>,
+}
+
+impl CameraFrame {
+    pub fn with_capacity(width: u32, height: u32) -> Self {
+        CameraFrame {
+            sequence: 0,
+            exposure_mid_ns: 0,
+            receive_ns: 0,
+            width,
+            height,
+            device_timestamp: false,
+            pixels: vec![0; width as usize * height as usize].into_boxed_slice(),
+        }
+    }
+}
+
+#[derive(Debug, Default)]
+pub struct CameraStatus {
+    pub connected: AtomicBool,
+    pub frames: AtomicU64,
+    /// Frames refused by a full ring (the fusion thread fell behind): dropped, never queued.
+    pub dropped_frames: AtomicU64,
+    /// Frames of the wrong size or a malformed recording message.
+    pub malformed_frames: AtomicU64,
+    /// Device timestamps rejected as non-monotonic (the receive time was used instead).
+    pub rejected_timestamps: AtomicU64,
+}
+
+/// Metadata of a frame as a driver delivers it.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameMeta {
+    pub sequence: u32,
+    /// The device's exposure-middle time on the host monotonic clock, if it gives one.
+    pub device_exposure_mid_ns: Option<u64>,
+    pub receive_ns: u64,
+    pub width: u32,
+    pub height: u32,
+    pub stride: u32,
+}
+
+pub struct CameraIngest {
+    width: u32,
+    height: u32,
+    /// Receive time minus exposure middle when there is no usable device timestamp: read-out
+    /// plus half the exposure (from the rig calibration).
+    nominal_delay_ns: u64,
+    half_exposure_ns: u64,
+    last_device_ns: Option<u64>,
+    producer: Producer<CameraFrame>,
+    lossless: bool,
+    pub status: Arc<CameraStatus>,
+}
+
+impl CameraIngest {
+    pub fn new(width: u32, height: u32, nominal_delay_ns: u64, producer: Producer<CameraFrame>, lossless: bool) -> Self {
+        CameraIngest {
+            width,
+            height,
+            nominal_delay_ns,
+            half_exposure_ns: 0,
+            last_device_ns: None,
+            producer,
+            lossless,
+            status: Arc::new(CameraStatus::default()),
+        }
+    }
+
+    /// Half the exposure time, to move a start-of-exposure stamp to mid-exposure.
+    pub fn set_exposure_us(&mut self, exposure_us: u32) {
+        self.half_exposure_ns = exposure_us as u64 * 500;
+    }
+
+    pub fn half_exposure_ns(&self) -> u64 {
+        self.half_exposure_ns
+    }
+
+    /// The exposure time to trust: the device's only while it increases and is not in the
+    /// future of the receive time; otherwise the receive time minus the nominal delay.
+    pub fn exposure_time(&mut self, device_ns: Option<u64>, receive_ns: u64) -> (u64, bool) {
+        if let Some(t) = device_ns {
+            let monotonic = self.last_device_ns.is_none_or(|last| t > last) && t <= receive_ns;
+            if monotonic {
+                self.last_device_ns = Some(t);
+                return (t, true);
+            }
+            self.status.rejected_timestamps.fetch_add(1, Ordering::Relaxed);
+        }
+        (receive_ns.saturating_sub(self.nominal_delay_ns), false)
+    }
+
+    /// One frame from a driver. Allocation-free.
+    pub fn push_frame(&mut self, meta: FrameMeta, pixels: &[u8]) -> bool {
+        let (w, h, stride) = (meta.width as usize, meta.height as usize, meta.stride as usize);
+        if meta.width != self.width || meta.height != self.height || stride < w || pixels.len() < stride * h {
+            self.status.malformed_frames.fetch_add(1, Ordering::Relaxed);
+            return false;
+        }
+        let (exposure, from_device) = self.exposure_time(meta.device_exposure_mid_ns, meta.receive_ns);
+        self.status.frames.fetch_add(1, Ordering::Relaxed);
+        let fill = |slot: &mut CameraFrame| {
+            slot.sequence = meta.sequence;
+            slot.exposure_mid_ns = exposure;
+            slot.receive_ns = meta.receive_ns;
+            slot.width = meta.width;
+            slot.height = meta.height;
+            slot.device_timestamp = from_device;
+            for (row, dst) in slot.pixels.chunks_exact_mut(w).enumerate() {
+                dst.copy_from_slice(&pixels[row * stride..row * stride + w]);
+            }
+        };
+        loop {
+            if self.producer.try_push_with(fill) {
+                return true;
+            }
+            if !self.lossless || self.producer.consumer_gone() {
+                self.status.dropped_frames.fetch_add(1, Ordering::Relaxed);
+                return false;
+            }
+            std::thread::yield_now();
+        }
+    }
+
+    /// One recorded frame message (`avi-ht.gray-image.v1`); recorded times are moved onto the
+    /// replay's clock by `shift_ns`.
+    pub fn push_message(&mut self, bytes: &[u8], receive_ns: u64, shift_ns: i64) -> bool {
+        let Ok((header, pixels)) = ImageHeader::decode(bytes) else {
+            self.status.malformed_frames.fetch_add(1, Ordering::Relaxed);
+            return false;
+        };
+        let device = (header.flags & 1 != 0).then(|| (header.exposure_mid_ns as i64 + shift_ns).max(0) as u64);
+        let meta = FrameMeta {
+            sequence: header.sequence,
+            device_exposure_mid_ns: device,
+            receive_ns,
+            width: header.width,
+            height: header.height,
+            stride: header.stride,
+        };
+        self.push_frame(meta, pixels)
+    }
+
+    pub fn close(&self) {
+        self.producer.close();
+    }
+}

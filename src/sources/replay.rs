@@ -1,0 +1,156 @@
+//! Replays a recording as if its devices were plugged in: glove reports and camera frames go,
+//! as the bytes that were recorded, through the same ingest code as live drivers, paced at the
+//! recorded rate (stamped with the host clock as they enter, like live data) or as fast as the
+//! fusion thread takes them (stamped with the recorded spacing, nothing dropped).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use super::camera_ingest::CameraIngest;
+use super::glove_ingest::GloveIngest;
+use super::monotonic_ns;
+use crate::recording::{CalibrationMessage, Recording, RecordingError, topics};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pace {
+    /// The recorded timing: what a headset sees.
+    RealTime,
+    /// As fast as the fusion thread consumes; lossless (evaluation, tests).
+    Fast,
+}
+
+/// Faults to inject while replaying, for testing the daemon's degraded modes end to end.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReplayFaults {
+    /// Recording-time intervals (s from the first message) during which the glove is unplugged:
+    /// its reports are withheld, and it reconnects (device-information report again) after.
+    pub glove_unplugged_s: Vec<(f64, f64)>,
+    /// Cameras (by index in the rig) whose frames are withheld for the whole replay.
+    pub cameras_missing: Vec<usize>,
+    /// Intervals during which every camera's frames are withheld.
+    pub cameras_dark_s: Vec<(f64, f64)>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReplayStats {
+    pub glove_reports: u64,
+    pub camera_frames: u64,
+    pub withheld_reports: u64,
+    pub withheld_frames: u64,
+    pub duration_s: f64,
+    /// Recorded time minus replay clock: add to a recorded host time to get the replay's.
+    pub shift_ns: i64,
+}
+
+/// The calibration the recording carries (`/calibration`), if any.
+pub fn recorded_calibration(recording: &Recording) -> Result<Option<CalibrationMessage>, RecordingError> {
+    for message in recording.messages()? {
+        let message =
+            message.map_err(|source| RecordingError::Mcap { path: recording.path().to_string(), source })?;
+        if message.channel.topic == topics::CALIBRATION {
+            return serde_json::from_slice(&message.data).map(Some).map_err(RecordingError::Json);
+        }
+    }
+    Ok(None)
+}
+
+fn within(intervals: &[(f64, f64)], t: f64) -> bool {
+    intervals.iter().any(|&(a, b)| t >= a && t < b)
+}
+
+/// Replays `recording` into the ingests until its end or `stop`. `camera_topics[i]` is the
+/// topic of camera `i` of the rig. Returns when done; closes every ring.
+pub fn replay(
+    recording: &Recording,
+    pace: Pace,
+    faults: &ReplayFaults,
+    glove: &mut GloveIngest,
+    cameras: &mut [CameraIngest],
+    camera_topics: &[String],
+    stop: &AtomicBool,
+) -> Result<ReplayStats, RecordingError> {
+    let mut stats = ReplayStats::default();
+    let result = replay_inner(recording, pace, faults, glove, cameras, camera_topics, stop, &mut stats);
+    glove.disconnect();
+    glove.close();
+    for c in cameras.iter() {
+        c.close();
+    }
+    result.map(|_| stats)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn replay_inner(
+    recording: &Recording,
+    pace: Pace,
+    faults: &ReplayFaults,
+    glove: &mut GloveIngest,
+    cameras: &mut [CameraIngest],
+    camera_topics: &[String],
+    stop: &AtomicBool,
+    stats: &mut ReplayStats,
+) -> Result<(), RecordingError> {
+    let start_ns = monotonic_ns() + 20_000_000;
+    let mut first_log: Option<u64> = None;
+    let mut info_report: Option<Vec<u8>> = None;
+    let mut unplugged = false;
+    for message in recording.messages()? {
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        let message =
+            message.map_err(|source| RecordingError::Mcap { path: recording.path().to_string(), source })?;
+        let log = message.log_time;
+        let t0 = *first_log.get_or_insert(log);
+        let since_start_ns = log.saturating_sub(t0);
+        let t = since_start_ns as f64 * 1e-9;
+        stats.duration_s = t;
+        stats.shift_ns = start_ns as i64 - t0 as i64;
+        let receive_ns = match pace {
+            Pace::RealTime => {
+                let due = start_ns + since_start_ns;
+                let now = monotonic_ns();
+                if due > now {
+                    std::thread::sleep(Duration::from_nanos(due - now));
+                }
+                monotonic_ns()
+            }
+            Pace::Fast => start_ns + since_start_ns,
+        };
+        let topic = message.channel.topic.as_str();
+        if topic == topics::GLOVE_INFO {
+            info_report = Some(message.data.to_vec());
+            if let Err(e) = glove.connect(&message.data) {
+                tracing::warn!("replayed glove refused: {e}");
+            }
+        } else if topic == topics::GLOVE_HID {
+            let out = within(&faults.glove_unplugged_s, t);
+            if out != unplugged {
+                unplugged = out;
+                if out {
+                    glove.disconnect();
+                } else if let Some(info) = &info_report
+                    && let Err(e) = glove.connect(info)
+                {
+                    tracing::warn!("replayed glove refused on reconnect: {e}");
+                }
+            }
+            if out {
+                stats.withheld_reports += 1;
+                continue;
+            }
+            stats.glove_reports += 1;
+            glove.push_report(&message.data, receive_ns);
+        } else if let Some(i) = camera_topics.iter().position(|c| c == topic) {
+            if faults.cameras_missing.contains(&i) || within(&faults.cameras_dark_s, t) {
+                stats.withheld_frames += 1;
+                continue;
+            }
+            if let Some(camera) = cameras.get_mut(i) {
+                stats.camera_frames += 1;
+                camera.push_message(&message.data, receive_ns, stats.shift_ns);
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,482 @@
+//! The per-frame tracker: IMU window, crops from the previous pose (or re-acquisition), the
+//! model of the fusion mode that the available sensors allow, and the published pose.
+//!
+//! Mode fall-back (the published `fusion_mode` and `DEGRADED` bit say which ran):
+//! AVI-HT or EKF without the glove -> vision; no camera with the glove -> IMU-only (fingers
+//! only, the wrist is held); no camera and no glove -> nothing to track.
+
+mod acquire;
+
+pub use acquire::{AcquisitionGrid, Prior};
+
+use glam::{DAffine3, DMat3, DQuat, DVec3};
+
+use avi_ht_client::{FusionMode, HandPose, status};
+
+use crate::camera::CameraRig;
+use crate::crop::{CROP_PIXELS, crop_view, hand_points};
+use crate::features::{ImuFeatureBuilder, ImuWindow, WindowError};
+use crate::fusion::ekf::{EkfFrame, EkfSettings, FingerEkf, STATE};
+use crate::glove::{GloveCalibration, HAND_BACK, NUM_SENSORS};
+use crate::hand::{HandModel, HandSide, NUM_DOFS};
+use crate::inference::{ContractModel, InferenceError, ModelInputs, ModelOutputs};
+use crate::sources::CameraFrame;
+
+/// Views the model takes (the first two cameras of the rig).
+pub const VIEWS: usize = 2;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackerSettings {
+    pub mode: FusionMode,
+    /// hand_present at or above this counts as tracking.
+    pub presence_threshold: f32,
+    /// Frames in a row without a hand before the pose is dropped and re-acquisition starts.
+    pub lost_after_frames: u32,
+    /// Added to the frame time before choosing the nearest IMU sample, ns.
+    pub imu_offset_ns: i64,
+    pub ekf: EkfSettings,
+    /// Variance of the vision model's finger angles for the EKF, rad^2, per finger DoF.
+    pub ekf_vision_var: [f64; STATE],
+    pub acquisition: AcquisitionGrid,
+}
+
+impl Default for TrackerSettings {
+    fn default() -> Self {
+        TrackerSettings {
+            mode: FusionMode::AviHt,
+            presence_threshold: 0.5,
+            lost_after_frames: 3,
+            imu_offset_ns: 0,
+            ekf: EkfSettings { process_var_per_s: 50.0, gravity_var: 0.003, initial_var: 0.25 },
+            ekf_vision_var: [0.004; STATE],
+            acquisition: AcquisitionGrid::default(),
+        }
+    }
+}
+
+/// The models a tracker may run; each is optional, the configured mode's is required.
+#[derive(Default)]
+pub struct Models {
+    pub fused: Option<ContractModel>,
+    pub vision: Option<ContractModel>,
+    pub imu: Option<ContractModel>,
+}
+
+/// What the tracker is told about the hardware.
+#[derive(Debug, Clone)]
+pub struct TrackerCalibration {
+    pub rig: CameraRig,
+    pub glove: GloveCalibration,
+    pub hand: HandModel,
+    pub side: HandSide,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrackerError {
+    #[error("fusion mode `{mode}` needs the {which} model, which is not configured or failed to load")]
+    ModelNeeded { mode: &'static str, which: &'static str },
+    #[error("the camera rig has {0} cameras; the tracker needs at least 1 and uses the first 2")]
+    Cameras(usize),
+}
+
+/// One frame to track: up to two views (missing cameras are None) and its times.
+pub struct FrameInput<'a> {
+    pub views: [Option<&'a CameraFrame>; VIEWS],
+    pub capture_ns: u64,
+    pub receive_ns: u64,
+}
+
+/// Why a frame produced no pose at all.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrackError {
+    #[error("no camera view and no glove data: nothing to track")]
+    NothingToTrack,
+    #[error("no model available for the sensors that work (mode {0})")]
+    NoModel(&'static str),
+    #[error(transparent)]
+    Inference(#[from] InferenceErrorText),
+}
+
+/// An inference error as text (the ort error is not Clone).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct InferenceErrorText(pub String);
+
+impl From<InferenceError> for TrackError {
+    fn from(e: InferenceError) -> Self {
+        TrackError::Inference(InferenceErrorText(e.to_string()))
+    }
+}
+
+pub struct Tracker {
+    calibration: TrackerCalibration,
+    settings: TrackerSettings,
+    models: Models,
+    ekf: FingerEkf,
+    last_ekf_time_ns: Option<u64>,
+    inputs: ModelInputs,
+    outputs: ModelOutputs,
+    window: ImuWindow,
+    crop: [u8; CROP_PIXELS],
+    prior: Option<Prior>,
+    lost_frames: u32,
+    /// Last wrist pose from vision, held in IMU-only mode.
+    held_wrist: DAffine3,
+    candidates: Vec<Prior>,
+    /// Statistics for the daemon's status log.
+    pub acquisitions: u64,
+    pub inferences: u64,
+}
+
+fn affine_from_row_major(m: &[f32; 16]) -> DAffine3 {
+    let c = |i: usize| m[i] as f64;
+    let rotation = DMat3::from_cols(
+        DVec3::new(c(0), c(4), c(8)),
+        DVec3::new(c(1), c(5), c(9)),
+        DVec3::new(c(2), c(6), c(10)),
+    );
+    DAffine3 { matrix3: rotation, translation: DVec3::new(c(3), c(7), c(11)) }
+}
+
+impl Tracker {
+    pub fn new(
+        calibration: TrackerCalibration,
+        models: Models,
+        settings: TrackerSettings,
+    ) -> Result<Self, TrackerError> {
+        let mode = settings.mode;
+        let need = |present: bool, which| {
+            if present { Ok(()) } else { Err(TrackerError::ModelNeeded { mode: mode.name(), which }) }
+        };
+        match mode {
+            FusionMode::AviHt => need(models.fused.is_some(), "fused")?,
+            FusionMode::Vision | FusionMode::Ekf => need(models.vision.is_some(), "vision")?,
+            FusionMode::Imu => need(models.imu.is_some(), "IMU")?,
+        }
+        if calibration.rig.cameras.is_empty() {
+            return Err(TrackerError::Cameras(0));
+        }
+        let ekf = FingerEkf::new(&calibration.hand, &calibration.glove, settings.ekf);
+        let candidates = settings.acquisition.candidates(calibration.side, calibration.hand.neutral_pose());
+        Ok(Tracker {
+            ekf,
+            last_ekf_time_ns: None,
+            inputs: ModelInputs::default(),
+            outputs: ModelOutputs::default(),
+            window: ImuWindow::default(),
+            crop: [0; CROP_PIXELS],
+            prior: None,
+            lost_frames: 0,
+            held_wrist: DAffine3::IDENTITY,
+            candidates,
+            acquisitions: 0,
+            inferences: 0,
+            calibration,
+            settings,
+            models,
+        })
+    }
+
+    pub fn settings(&self) -> &TrackerSettings {
+        &self.settings
+    }
+
+    /// The pose crops are made from, if tracking.
+    pub fn prior(&self) -> Option<&Prior> {
+        self.prior.as_ref()
+    }
+
+    /// Forget the tracked pose and every model's recurrent state (start, loss, a long gap).
+    pub fn reset(&mut self) {
+        self.prior = None;
+        self.lost_frames = 0;
+        for m in [&mut self.models.fused, &mut self.models.vision, &mut self.models.imu].into_iter().flatten() {
+            m.reset_state();
+        }
+        self.ekf.reset();
+        self.last_ekf_time_ns = None;
+    }
+
+    /// The mode that runs with these sensors, if any.
+    fn choose_mode(&self, have_view: bool, glove_ok: bool) -> Option<FusionMode> {
+        let wanted = self.settings.mode;
+        let available = |m: FusionMode| match m {
+            FusionMode::AviHt => self.models.fused.is_some() && have_view && glove_ok,
+            FusionMode::Vision => self.models.vision.is_some() && have_view,
+            FusionMode::Ekf => self.models.vision.is_some() && have_view && glove_ok,
+            FusionMode::Imu => self.models.imu.is_some() && glove_ok,
+        };
+        let order: &[FusionMode] = match wanted {
+            FusionMode::AviHt => &[FusionMode::AviHt, FusionMode::Vision, FusionMode::Imu],
+            FusionMode::Ekf => &[FusionMode::Ekf, FusionMode::Vision, FusionMode::Imu],
+            FusionMode::Vision => &[FusionMode::Vision, FusionMode::AviHt, FusionMode::Imu],
+            FusionMode::Imu => &[FusionMode::Imu, FusionMode::Vision],
+        };
+        // With a camera, a vision mode beats IMU-only even when IMU-only was configured: the
+        // wrist would otherwise be unknown. Without one, IMU-only is all there is.
+        order.iter().copied().find(|&m| available(m))
+    }
+
+    /// Tracks one frame into `out` (every field written). `glove_connected`: the glove driver
+    /// has a device (its data may still be too short for a window).
+    pub fn track(
+        &mut self,
+        frame: &FrameInput,
+        imu: &ImuFeatureBuilder,
+        glove_connected: bool,
+        out: &mut HandPose,
+    ) -> Result<(), TrackError> {
+        let _span = tracing::trace_span!("track").entered();
+        *out = HandPose::empty();
+        out.capture_time_ns = frame.capture_ns;
+        out.receive_time_ns = frame.receive_ns;
+        out.hand_side = match self.calibration.side {
+            HandSide::Left => 0,
+            HandSide::Right => 1,
+        };
+        let window = {
+            let _s = tracing::trace_span!("imu_window").entered();
+            imu.window(frame.capture_ns, self.settings.imu_offset_ns, &mut self.window)
+        };
+        let glove_ok = glove_connected && window.is_ok() && self.window.sensor_valid[HAND_BACK] > 0.5;
+        if !glove_ok {
+            out.status |= status::GLOVE_MISSING;
+        }
+        if let (Ok(()), true) = (window, glove_ok) {
+            out.imu_valid_mask =
+                (0..NUM_SENSORS).filter(|&i| self.window.sensor_valid[i] > 0.5).fold(0, |m, i| m | 1 << i);
+            if self.window.bridged > 0 {
+                out.status |= status::IMU_GAP_BRIDGED;
+            }
+            if out.imu_valid_mask != (1 << NUM_SENSORS) - 1 {
+                out.status |= status::IMU_SENSOR_MISSING;
+            }
+        }
+        if matches!(window, Err(WindowError::NotEnoughHistory { .. })) && glove_connected {
+            out.status |= status::CLOCK_SETTLING;
+        }
+        for (v, view) in frame.views.iter().enumerate() {
+            if view.is_none() {
+                out.status |= if v == 0 { status::LEFT_CAMERA_MISSING } else { status::RIGHT_CAMERA_MISSING };
+            }
+        }
+        let have_view = frame.views.iter().any(Option::is_some);
+        if !have_view && !glove_ok {
+            return Err(TrackError::NothingToTrack);
+        }
+        let Some(mode) = self.choose_mode(have_view, glove_ok) else {
+            return Err(TrackError::NoModel(self.settings.mode.name()));
+        };
+        out.fusion_mode = mode as u8;
+        if mode != self.settings.mode {
+            out.status |= status::DEGRADED;
+        }
+        self.fill_imu_inputs(glove_ok);
+        match mode {
+            FusionMode::Imu => self.track_imu(out)?,
+            _ => self.track_vision(mode, frame, out)?,
+        }
+        Ok(())
+    }
+
+    fn fill_imu_inputs(&mut self, glove_ok: bool) {
+        if glove_ok {
+            for (dst, src) in self.inputs.imu_window.iter_mut().zip(self.window.features.iter().flatten().flatten()) {
+                *dst = *src;
+            }
+            self.inputs.imu_valid = self.window.sensor_valid;
+        } else {
+            self.inputs.imu_window.fill(0.0);
+            self.inputs.imu_valid.fill(0.0);
+        }
+    }
+
+    /// Crops every view from `prior` into the inputs; returns the mask of views cropped.
+    fn fill_crops(&mut self, frame: &FrameInput, prior: &Prior) -> u32 {
+        let _s = tracing::trace_span!("crop").entered();
+        let c = &self.calibration;
+        let points = hand_points(&c.hand, &prior.angles, prior.rig_from_wrist, c.side);
+        let mut used = 0;
+        for v in 0..VIEWS {
+            let dst = &mut self.inputs.crops[v * CROP_PIXELS..(v + 1) * CROP_PIXELS];
+            let cropped = match (frame.views[v], c.rig.cameras.get(v)) {
+                (Some(image), Some(camera)) if image.width == camera.width && image.height == camera.height => {
+                    crop_view(camera, &image.pixels, &points, c.side, &mut self.crop)
+                }
+                _ => None,
+            };
+            match cropped {
+                Some(view) => {
+                    for (d, s) in dst.iter_mut().zip(&self.crop) {
+                        *d = *s as f32 * (1.0 / 255.0);
+                    }
+                    self.inputs.crop_intrinsics[3 * v..3 * v + 3].copy_from_slice(&view.intrinsics);
+                    self.inputs.rig_from_crop[16 * v..16 * v + 16].copy_from_slice(&view.rig_from_crop);
+                    self.inputs.crop_valid[v] = 1.0;
+                    used |= 1 << v;
+                }
+                None => {
+                    dst.fill(0.0);
+                    self.inputs.crop_intrinsics[3 * v..3 * v + 3].fill(0.0);
+                    self.inputs.rig_from_crop[16 * v..16 * v + 16].fill(0.0);
+                    self.inputs.crop_valid[v] = 0.0;
+                }
+            }
+        }
+        used
+    }
+
+    fn run_model(&mut self, mode: FusionMode) -> Result<(), TrackError> {
+        let _s = tracing::trace_span!("inference").entered();
+        let model = match mode {
+            FusionMode::AviHt => self.models.fused.as_mut(),
+            FusionMode::Vision | FusionMode::Ekf => self.models.vision.as_mut(),
+            FusionMode::Imu => self.models.imu.as_mut(),
+        }
+        .ok_or(TrackError::NoModel(mode.name()))?;
+        self.inferences += 1;
+        model.run(&self.inputs, &mut self.outputs)?;
+        Ok(())
+    }
+
+    fn model_state_reset(&mut self, mode: FusionMode) {
+        let model = match mode {
+            FusionMode::AviHt => self.models.fused.as_mut(),
+            FusionMode::Vision | FusionMode::Ekf => self.models.vision.as_mut(),
+            FusionMode::Imu => self.models.imu.as_mut(),
+        };
+        if let Some(m) = model {
+            m.reset_state();
+        }
+    }
+
+    /// The model's answer as a prior for the next crop.
+    fn output_prior(&self) -> Prior {
+        let mut angles = [0.0; NUM_DOFS];
+        for (a, o) in angles.iter_mut().zip(&self.outputs.joint_angles) {
+            *a = *o as f64;
+        }
+        self.calibration.hand.clamp_to_limits(&mut angles);
+        Prior { rig_from_wrist: orthonormalised(affine_from_row_major(&self.outputs.rig_from_wrist)), angles }
+    }
+
+    /// Re-acquisition: the candidate whose crops the model is most sure about, refined.
+    fn acquire(&mut self, mode: FusionMode, frame: &FrameInput) -> Result<u32, TrackError> {
+        let _s = tracing::trace_span!("acquire").entered();
+        self.acquisitions += 1;
+        let mut best: Option<(f32, Prior)> = None;
+        for k in 0..self.candidates.len() {
+            let candidate = self.candidates[k];
+            if self.fill_crops(frame, &candidate) == 0 {
+                continue;
+            }
+            self.model_state_reset(mode);
+            self.run_model(mode)?;
+            let score = self.outputs.hand_present;
+            if best.as_ref().is_none_or(|(s, _)| score > *s) {
+                best = Some((score, self.output_prior()));
+            }
+        }
+        let Some((_, mut prior)) = best else {
+            self.fill_crops(frame, &self.candidates[0].clone());
+            self.run_model(mode)?;
+            return Ok(0);
+        };
+        let mut used = 0;
+        for _ in 0..self.settings.acquisition.refine_iterations.max(1) {
+            used = self.fill_crops(frame, &prior);
+            self.model_state_reset(mode);
+            self.run_model(mode)?;
+            prior = self.output_prior();
+        }
+        Ok(used)
+    }
+
+    fn track_vision(&mut self, mode: FusionMode, frame: &FrameInput, out: &mut HandPose) -> Result<(), TrackError> {
+        let used = match self.prior {
+            Some(prior) => self.fill_crops(frame, &prior),
+            None => 0,
+        };
+        let used = if used == 0 {
+            // No pose to crop from, or it left every view: search.
+            out.status |= status::REACQUIRING;
+            self.acquire(mode, frame)?
+        } else {
+            self.run_model(mode)?;
+            used
+        };
+        out.cameras_used_mask = used;
+        let present = used != 0 && self.outputs.hand_present >= self.settings.presence_threshold;
+        let mut pose = self.output_prior();
+        if mode == FusionMode::Ekf {
+            pose.angles = self.ekf_step(frame.capture_ns, &pose.angles);
+        }
+        if present {
+            self.prior = Some(pose);
+            self.lost_frames = 0;
+            self.held_wrist = pose.rig_from_wrist;
+            out.status |= status::HAND_PRESENT | status::WRIST_VALID | status::FINGERS_VALID;
+        } else {
+            self.lost_frames += 1;
+            if self.lost_frames >= self.settings.lost_after_frames {
+                self.reset();
+            }
+        }
+        self.write_pose(&pose, mode, out);
+        Ok(())
+    }
+
+    fn ekf_step(&mut self, capture_ns: u64, vision: &[f64; NUM_DOFS]) -> [f64; NUM_DOFS] {
+        if self.last_ekf_time_ns.is_some_and(|t| capture_ns < t || capture_ns - t > 1_000_000_000) {
+            self.ekf.reset(); // a gap: the old state says nothing about now
+        }
+        self.last_ekf_time_ns = Some(capture_ns);
+        let valid: [bool; NUM_SENSORS] = std::array::from_fn(|i| self.window.sensor_valid[i] > 0.5);
+        self.ekf.step(&EkfFrame {
+            time_s: capture_ns as f64 * 1e-9,
+            vision_angles: vision,
+            vision_var: &self.settings.ekf_vision_var,
+            imu_window: &self.window.features,
+            imu_valid: &valid,
+        })
+    }
+
+    fn track_imu(&mut self, out: &mut HandPose) -> Result<(), TrackError> {
+        // The IMU-only model ignores the crops; zero them so nothing stale reaches it.
+        self.inputs.crops.fill(0.0);
+        self.inputs.crop_valid.fill(0.0);
+        self.run_model(FusionMode::Imu)?;
+        let mut pose = self.output_prior();
+        pose.rig_from_wrist = self.held_wrist;
+        if let Some(prior) = self.prior.as_mut() {
+            prior.angles = pose.angles;
+        }
+        out.status |= status::FINGERS_VALID;
+        self.write_pose(&pose, FusionMode::Imu, out);
+        out.hand_present = 0.0;
+        Ok(())
+    }
+
+    fn write_pose(&self, pose: &Prior, mode: FusionMode, out: &mut HandPose) {
+        let c = &self.calibration;
+        let q = DQuat::from_mat3(&pose.rig_from_wrist.matrix3).normalize();
+        out.wrist_rotation_xyzw = [q.x as f32, q.y as f32, q.z as f32, q.w as f32];
+        out.wrist_position_mm = pose.rig_from_wrist.translation.as_vec3().to_array();
+        for (dst, a) in out.joint_angles_rad.iter_mut().zip(&pose.angles) {
+            *dst = *a as f32;
+        }
+        let landmarks = c.hand.landmarks(&pose.angles, pose.rig_from_wrist, c.side);
+        for (dst, p) in out.landmarks_mm.iter_mut().zip(&landmarks) {
+            *dst = p.as_vec3().to_array();
+        }
+        out.landmark_sigma_mm = self.outputs.landmark_sigma;
+        out.imu_importance = if mode == FusionMode::AviHt { self.outputs.imu_attention } else { [0.0; NUM_SENSORS] };
+        out.hand_present = self.outputs.hand_present;
+    }
+}
+
+/// The nearest rotation (the model's 4x4 is orthonormal only to float precision).
+fn orthonormalised(a: DAffine3) -> DAffine3 {
+    let q = DQuat::from_mat3(&a.matrix3).normalize();
+    DAffine3 { matrix3: DMat3::from_quat(q), translation: a.translation }
+}
