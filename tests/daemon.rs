@@ -22,9 +22,16 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-/// A simulated recording (made once per test binary run and name).
+/// A simulated recording (made once per test binary run and name; tests run in parallel, so
+/// the lock keeps one test from rewriting a file another daemon is replaying).
 fn recording(name: &str, extra: &[&str]) -> PathBuf {
+    static MADE: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
+    let mut made = MADE.lock().unwrap_or_else(|e| e.into_inner());
     let path = scratch("recordings").join(format!("{name}.mcap"));
+    if made.iter().any(|m| m == name) {
+        return path;
+    }
+    made.push(name.to_string());
     let status = Command::new(env!("CARGO_BIN_EXE_avi-ht"))
         .args(["sim", "--activity", "pouring_from_bottle", "--subject", "5", "--duration", "3", "--hand", "right", "-o"])
         .arg(&path)
@@ -70,6 +77,13 @@ fn section(extra: &str, name: &str) -> String {
         }
     }
     out
+}
+
+/// Every test holds this: one daemon at a time keeps the 2-core machine from falling behind the
+/// recorded rate (the daemon would then, correctly, drop stale frames and break exact counts).
+fn one_daemon_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static ONE_DAEMON: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    ONE_DAEMON.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 fn start_daemon(config: &Path, prefix: &str, extra: &[&str]) -> Child {
@@ -163,6 +177,7 @@ fn assert_in_order(poses: &[HandPose]) {
 
 #[test]
 fn a_replayed_session_reaches_a_subscriber_in_another_process_every_frame_in_order() {
+    let _serial = one_daemon_at_a_time();
     let dir = scratch("realtime");
     let rec = recording("plain", &[]);
     let cfg = config(&dir, &rec, "realtime", "");
@@ -174,12 +189,17 @@ fn a_replayed_session_reaches_a_subscriber_in_another_process_every_frame_in_ord
     let published = report["fusion"]["published"].as_u64().unwrap();
     let recorded_frames = report["camera_frames"][0].as_u64().unwrap();
     assert!(recorded_frames >= 170, "{report}");
-    assert_eq!(report["fusion"]["stale_frames_dropped"], 0, "{report}");
-    assert_eq!(frames, recorded_frames, "every stereo pair tracked once: {report}");
+    // Real time: the first frame's re-acquisition search takes a few frame periods, so the pairs
+    // that arrive meanwhile are dropped as stale (never queued); every frame is accounted for.
+    let stale = report["fusion"]["stale_frames_dropped"].as_u64().unwrap();
+    assert!(stale <= 8, "{report}");
+    assert_eq!(frames + stale / 2, recorded_frames, "every stereo pair tracked once or dropped: {report}");
     assert_eq!(published, frames, "a pose for every frame: {report}\n{log}");
     assert_eq!(poses.len() as u64, published, "the subscriber got every pose");
     assert_in_order(&poses);
     assert_eq!(poses[0].sequence, 0);
+    let told: u64 = poses.iter().map(|p| p.dropped_frames as u64).sum();
+    assert_eq!(told, stale, "each pose says how many camera frames were dropped before it");
     let truth = ground_truth(&rec);
     let (wrist, landmarks, n) = accuracy(&poses, &truth);
     eprintln!("real-time replay: {n} tracked poses, median wrist error {wrist:.1} mm, median landmark error {landmarks:.1} mm");
@@ -193,4 +213,258 @@ fn a_replayed_session_reaches_a_subscriber_in_another_process_every_frame_in_ord
     let fused: Vec<_> = poses.iter().filter(|p| p.mode() == Some(FusionMode::AviHt)).collect();
     assert!(fused.len() > poses.len() * 9 / 10, "AVI-HT mode ran");
     assert!(fused.iter().any(|p| p.imu_importance.iter().sum::<f32>() > 0.0), "IMU importance published");
+}
+
+/// Runs a real-time replay with `extra` config and returns the poses and the report.
+fn run_with(name: &str, rec: &Path, extra: &str, suffix: &str) -> (Vec<HandPose>, serde_json::Value) {
+    let dir = scratch(name);
+    let cfg = config(&dir, rec, "realtime", extra);
+    let prefix = format!("t{}{suffix}", std::process::id());
+    let subscriber = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
+    let daemon = start_daemon(&cfg, &prefix, &[]);
+    let (poses, report, _) = collect(&subscriber, daemon, &dir);
+    assert_in_order(&poses);
+    assert_eq!(poses.len() as u64, report["fusion"]["published"].as_u64().unwrap());
+    (poses, report)
+}
+
+/// Seconds of the pose after the first pose.
+fn t_of(p: &HandPose, first: &HandPose) -> f64 {
+    (p.capture_time_ns - first.capture_time_ns) as f64 * 1e-9
+}
+
+#[test]
+fn an_unplugged_glove_degrades_to_vision_only_and_recovers_on_replug() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", &[]);
+    let (poses, report) = run_with("unplug", &rec, "# source\nglove_unplugged_s = [[1.2, 2.0]]\n", "b");
+    assert_eq!(report["glove_connects"], 2, "{report}");
+    let first = poses[0];
+    let during: Vec<_> = poses.iter().filter(|p| (1.4..1.9).contains(&t_of(p, &first))).collect();
+    let after: Vec<_> = poses.iter().filter(|p| t_of(p, &first) > 2.4).collect();
+    assert!(!during.is_empty() && !after.is_empty());
+    for p in &during {
+        assert!(p.has(status::GLOVE_MISSING | status::DEGRADED), "status {:#x}", p.status);
+        assert_eq!(p.mode(), Some(FusionMode::Vision));
+        assert!(p.has(status::WRIST_VALID), "vision still tracks the hand");
+    }
+    for p in &after {
+        assert!(!p.has(status::GLOVE_MISSING) && !p.has(status::DEGRADED), "status {:#x}", p.status);
+        assert_eq!(p.mode(), Some(FusionMode::AviHt));
+    }
+}
+
+#[test]
+fn a_missing_camera_tracks_on_one_view_and_says_so() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", &[]);
+    let (poses, report) = run_with("one-camera", &rec, "# source\ncameras_missing = [1]\n", "c");
+    assert_eq!(report["camera_frames"][1], 0, "{report}");
+    let f = &report["fusion"];
+    let dropped = f["stale_frames_dropped"].as_u64().unwrap() + report["camera_dropped_frames"][0].as_u64().unwrap();
+    assert_eq!(f["single_view_frames"].as_u64().unwrap() + dropped, 179, "{report}");
+    for p in &poses {
+        assert!(p.has(status::RIGHT_CAMERA_MISSING) && !p.has(status::LEFT_CAMERA_MISSING));
+        assert_eq!(p.cameras_used_mask & 2, 0);
+    }
+    // The fingers are tracked from one view; the wrist is not claimed (single_view_wrist = false).
+    let tracked = poses.iter().filter(|p| p.has(status::FINGERS_VALID)).count();
+    assert!(tracked > poses.len() / 2, "one view still tracks most frames: {tracked} of {}", poses.len());
+    assert!(poses.iter().all(|p| !p.has(status::WRIST_VALID)));
+    for p in &poses {
+        assert!(p.landmarks_mm.iter().flatten().chain(&p.joint_angles_rad).all(|v| v.is_finite()), "no NaN published");
+    }
+}
+
+#[test]
+fn with_both_cameras_dark_the_glove_alone_keeps_the_fingers_and_vision_reacquires_after() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", &[]);
+    let (poses, report) = run_with("dark", &rec, "# source\ncameras_dark_s = [[1.0, 2.0]]\n", "d");
+    assert!(report["fusion"]["imu_only_poses"].as_u64().unwrap() >= 40, "{report}");
+    let first = poses[0];
+    let dark: Vec<_> = poses.iter().filter(|p| (1.3..1.9).contains(&t_of(p, &first))).collect();
+    assert!(dark.len() >= 30, "IMU-only poses at the camera rate: {}", dark.len());
+    for p in &dark {
+        assert_eq!(p.mode(), Some(FusionMode::Imu));
+        assert!(p.has(status::FINGERS_VALID | status::DEGRADED | status::LEFT_CAMERA_MISSING | status::RIGHT_CAMERA_MISSING));
+        assert!(!p.has(status::WRIST_VALID), "the wrist is held, not tracked");
+    }
+    let after: Vec<_> = poses.iter().filter(|p| t_of(p, &first) > 2.5).collect();
+    assert!(after.iter().all(|p| p.mode() == Some(FusionMode::AviHt)), "fused again when the cameras return");
+    let tracked = after.iter().filter(|p| p.has(status::WRIST_VALID)).count();
+    let flags: Vec<String> = after.iter().map(|p| format!("{:#x}", p.status)).collect();
+    assert!(tracked > after.len() / 2, "vision tracks again: {tracked} of {}: {flags:?} {report}", after.len());
+}
+
+#[test]
+fn lost_glove_reports_are_bridged_and_every_frame_is_still_tracked() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("lossy", &["--report-loss", "0.03"]);
+    let (poses, report) = run_with("lossy", &rec, "", "e");
+    assert!(report["glove_missing_samples"].as_u64().unwrap() > 0, "{report}");
+    assert_eq!(poses.len() as u64, report["fusion"]["frames"].as_u64().unwrap());
+    assert!(poses.iter().any(|p| p.has(status::IMU_GAP_BRIDGED)), "gaps are flagged");
+    assert!(poses.iter().filter(|p| p.mode() == Some(FusionMode::AviHt)).count() > poses.len() * 9 / 10);
+}
+
+#[test]
+fn a_failed_sensor_is_flagged_and_fusion_continues() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("sensor5", &["--drop-sensor", "5@1-2"]);
+    let (poses, _) = run_with("sensor", &rec, "", "f");
+    let first = poses[0];
+    let during: Vec<_> = poses.iter().filter(|p| (1.2..1.9).contains(&t_of(p, &first))).collect();
+    assert!(!during.is_empty());
+    for p in &during {
+        assert!(p.has(status::IMU_SENSOR_MISSING), "status {:#x}", p.status);
+        assert_eq!(p.imu_valid_mask & (1 << 5), 0);
+        assert_eq!(p.mode(), Some(FusionMode::AviHt), "one sensor out does not stop fusion");
+    }
+}
+
+#[test]
+fn every_fusion_mode_runs_through_the_daemon() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", &[]);
+    for (i, mode) in ["vision", "ekf", "imu"].iter().enumerate() {
+        let (poses, report) = run_with(&format!("mode-{mode}"), &rec, &format!("mode = \"{mode}\"\n"), &format!("g{i}"));
+        assert_eq!(report["mode"], *mode);
+        let expected = FusionMode::from_name(mode).unwrap();
+        let ran = poses.iter().filter(|p| p.mode() == Some(expected)).count();
+        assert!(ran > poses.len() * 9 / 10, "{mode}: {ran} of {} poses", poses.len());
+        if expected == FusionMode::Imu {
+            let imu_poses = poses.iter().filter(|p| p.mode() == Some(FusionMode::Imu));
+            assert!(imu_poses.clone().all(|p| !p.has(status::WRIST_VALID)), "IMU-only never claims the wrist");
+            assert!(poses.iter().filter(|p| p.has(status::FINGERS_VALID)).count() > poses.len() * 9 / 10);
+        } else {
+            let (wrist, landmarks, n) = accuracy(&poses, &ground_truth(&rec));
+            eprintln!("{mode}: {n} tracked, median wrist {wrist:.1} mm, landmarks {landmarks:.1} mm");
+            assert!(wrist < 15.0 && landmarks < 20.0, "{mode}: wrist {wrist:.1} landmarks {landmarks:.1}");
+        }
+    }
+}
+
+#[test]
+fn the_fast_pace_is_lossless() {
+    let _serial = one_daemon_at_a_time();
+    let dir = scratch("fast");
+    let rec = recording("plain", &[]);
+    let cfg = config(&dir, &rec, "fast", "");
+    let out = Command::new(env!("CARGO_BIN_EXE_avi-htd"))
+        .arg("--config")
+        .arg(&cfg)
+        .args(["--service-prefix", &format!("t{}h", std::process::id()), "--report"])
+        .arg(dir.join("report.json"))
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["fusion"]["frames"], report["camera_frames"][0], "{report}");
+    assert_eq!(report["fusion"]["published"], report["fusion"]["frames"], "{report}");
+    assert_eq!(report["glove_dropped_samples"], 0);
+    assert_eq!(report["camera_dropped_frames"][0], 0);
+}
+
+fn daemon_error(cfg: &Path) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_avi-htd"))
+        .arg("--config")
+        .arg(cfg)
+        .arg("--check")
+        .env("RUST_LOG", "error")
+        .output()
+        .unwrap();
+    assert!(!out.status.success(), "should fail");
+    String::from_utf8_lossy(&out.stderr).to_string()
+}
+
+#[test]
+fn a_missing_or_wrong_model_stops_the_start_with_an_error_naming_it() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", &[]);
+    let dir = scratch("missing-model");
+    let cfg = config(&dir, &rec, "fast", "# inference\n");
+    let text = std::fs::read_to_string(&cfg).unwrap().replace("avi_ht_ume.onnx", "no_such_model.onnx");
+    std::fs::write(&cfg, text).unwrap();
+    let err = daemon_error(&cfg);
+    assert!(err.contains("no_such_model.onnx") && err.contains("does not exist"), "{err}");
+
+    let wrong = root().join("tests/fixtures/onnx/wrong_crops_shape.onnx");
+    let text = std::fs::read_to_string(&cfg).unwrap().replace(
+        &format!("{:?}", root().join("models").join("no_such_model.onnx")),
+        &format!("{wrong:?}"),
+    );
+    std::fs::write(&cfg, text).unwrap();
+    let err = daemon_error(&cfg);
+    assert!(err.contains("does not match the model contract") && err.contains("`crops`"), "{err}");
+}
+
+#[test]
+fn a_missing_onnx_runtime_is_an_error_naming_where_it_looked() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", &[]);
+    let dir = scratch("missing-runtime");
+    let cfg = config(&dir, &rec, "fast", "# inference\nonnxruntime = \"/nonexistent/libonnxruntime.so.1.31.1\"\n");
+    let err = daemon_error(&cfg);
+    assert!(err.contains("ONNX Runtime library not found") && err.contains("/nonexistent/libonnxruntime.so.1.31.1"), "{err}");
+}
+
+#[test]
+fn a_bad_config_value_is_an_error_naming_the_key_and_value() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", &[]);
+    let dir = scratch("bad-config");
+    let cfg = config(&dir, &rec, "fast", "mode = \"turbo\"\n");
+    let err = daemon_error(&cfg);
+    assert!(err.contains("`mode`") && err.contains("\"turbo\""), "{err}");
+    let cfg = config(&dir, &rec, "fast", "# source\nglove_unplug = 3\n");
+    let err = daemon_error(&cfg);
+    assert!(err.contains("glove_unplug"), "unknown key named: {err}");
+}
+
+/// Run as a child process by the crash test: subscribes and waits to be killed.
+#[test]
+#[ignore = "helper process for a_crashed_subscriber_does_not_disturb_the_daemon_or_other_subscribers"]
+fn subscriber_helper_process() {
+    let Ok(prefix) = std::env::var("AVI_HT_TEST_PREFIX") else { return };
+    let subscriber = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
+    println!("subscribed");
+    loop {
+        // Take a few poses and then hold on to nothing: a crash can come at any point.
+        let _ = subscriber.wait(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn a_crashed_subscriber_does_not_disturb_the_daemon_or_other_subscribers() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", &[]);
+    let dir = scratch("crash");
+    let cfg = config(&dir, &rec, "realtime", "");
+    let prefix = format!("t{}i", std::process::id());
+    let subscriber = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
+    let mut helper = Command::new(std::env::current_exe().unwrap())
+        .args(["--ignored", "--exact", "subscriber_helper_process", "--nocapture"])
+        .env("AVI_HT_TEST_PREFIX", &prefix)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(helper.stdout.take().unwrap()), &mut line).unwrap();
+    let daemon = start_daemon(&cfg, &prefix, &[]);
+    let killer = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(1200));
+        helper.kill().unwrap(); // SIGKILL: no clean-up on its side
+        helper.wait().unwrap();
+    });
+    let (poses, report, _) = collect(&subscriber, daemon, &dir);
+    killer.join().unwrap();
+    assert_in_order(&poses);
+    assert_eq!(poses.len() as u64, report["fusion"]["published"].as_u64().unwrap(), "{report}");
+    assert_eq!(report["fusion"]["publish_errors"], 0, "{report}");
+    let f = &report["fusion"];
+    // Real time on 2 cores with a third process: a late frame may be dropped as stale, never queued.
+    assert_eq!(f["frames"].as_u64().unwrap() + f["stale_frames_dropped"].as_u64().unwrap(), report["camera_frames"][0].as_u64().unwrap());
 }

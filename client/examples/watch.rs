@@ -28,10 +28,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         };
         idle = Duration::ZERO;
         received += 1;
-        let latency_us = (p.publish_time_ns.saturating_sub(p.capture_time_ns)) as f64 / 1e3;
+        eprint!("p={:.2} a3={:.3} ", p.hand_present, p.joint_angles_rad[3]); let latency_us = (p.publish_time_ns.saturating_sub(p.capture_time_ns)) as f64 / 1e3;
         let mode = p.mode().map_or("?", FusionMode::name);
         let flags: Vec<&str> = [
             (status::HAND_PRESENT, "hand"),
+            (status::WRIST_VALID, "wrist"),
+            (status::FINGERS_VALID, "fingers"),
             (status::GLOVE_MISSING, "no-glove"),
             (status::LEFT_CAMERA_MISSING, "no-left-cam"),
             (status::RIGHT_CAMERA_MISSING, "no-right-cam"),

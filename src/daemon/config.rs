@@ -186,11 +186,14 @@ impl Default for InferenceConfig {
 pub struct TrackingConfig {
     pub presence_threshold: f32,
     pub lost_after_frames: u32,
+    /// Publish the wrist as valid when only one camera sees the hand (the committed models are
+    /// not trained for it: off by default).
+    pub single_view_wrist: bool,
 }
 
 impl Default for TrackingConfig {
     fn default() -> Self {
-        TrackingConfig { presence_threshold: 0.5, lost_after_frames: 3 }
+        TrackingConfig { presence_threshold: 0.5, lost_after_frames: 3, single_view_wrist: false }
     }
 }
 

@@ -45,6 +45,7 @@ pub struct FusionStats {
     pub imu_samples: u64,
     pub acquisitions: u64,
     pub inferences: u64,
+    pub non_finite_outputs: u64,
 }
 
 pub struct FusionLoop {
@@ -61,6 +62,8 @@ pub struct FusionLoop {
     last_frame_ns: [Option<u64>; VIEWS],
     last_imu_only_ns: u64,
     first_data_ns: Option<u64>,
+    /// Capture time of the last frame tracked.
+    last_tracked_ns: Option<u64>,
     dropped_since_publish: u32,
     pose: HandPose,
     last_error: Option<TrackError>,
@@ -89,6 +92,7 @@ impl FusionLoop {
             last_frame_ns: [None; VIEWS],
             last_imu_only_ns: 0,
             first_data_ns: None,
+            last_tracked_ns: None,
             dropped_since_publish: 0,
             pose: HandPose::empty(),
             last_error: None,
@@ -133,13 +137,14 @@ impl FusionLoop {
         any
     }
 
-    /// In real-time pacing, a frame with a newer one behind it is stale: drop it.
+    /// A frame no newer than the last tracked one (the late partner of a pair that was already
+    /// tracked on one view) is stale; in real-time pacing so is a frame with a newer one behind it.
     fn drop_stale(&mut self) {
-        if self.settings.lossless {
-            return;
-        }
+        let tracked_up_to = self.last_tracked_ns.map(|t| t + self.settings.pair_tolerance_ns);
         for c in &mut self.cameras {
-            while c.len() > 1 {
+            while c.front().is_some_and(|f| tracked_up_to.is_some_and(|t| f.exposure_mid_ns <= t))
+                || (!self.settings.lossless && c.len() > 1)
+            {
                 c.pop();
                 self.stats.stale_frames_dropped += 1;
                 self.dropped_since_publish += 1;
@@ -173,6 +178,12 @@ impl FusionLoop {
         if self.last_frame_ns[other].is_some_and(|last| last > exposure + self.settings.pair_tolerance_ns) {
             return true;
         }
+        // This camera's next frame is already here: in a replay (in time order) the partner would
+        // have come first. (Live, the wait below decides.)
+        let waiting = 1 - other.min(1);
+        if self.cameras.get(waiting).is_some_and(|c| c.len() >= 2) {
+            return true;
+        }
         // Live: wait at most 4 ms after arrival for the partner's transfer.
         !self.settings.lossless && monotonic_ns().saturating_sub(receive) > PARTNER_WAIT_NS
     }
@@ -189,8 +200,9 @@ impl FusionLoop {
     /// One step: returns false when there was nothing to do.
     pub fn step(&mut self) -> bool {
         let mut worked = self.drain_imu();
-        self.drop_stale();
+        // Note arrivals before dropping anything: a dropped frame still shows its camera is alive.
         self.note_frame_times();
+        self.drop_stale();
         if self.first_data_ns.is_none() {
             self.first_data_ns = self.data_now();
         }
@@ -216,6 +228,7 @@ impl FusionLoop {
                 if use_view[v] { self.cameras.get(v).and_then(|c| c.front()) } else { None }
             });
             let capture = fronts.iter().flatten().map(|f| f.exposure_mid_ns).min().unwrap_or(0);
+            self.last_tracked_ns = Some(capture);
             let receive = fronts.iter().flatten().map(|f| f.receive_ns).max().unwrap_or(0);
             let input = FrameInput { views: fronts, capture_ns: capture, receive_ns: receive };
             let result = self.tracker.track(&input, &self.builder, glove, &mut self.pose);
@@ -271,6 +284,7 @@ impl FusionLoop {
         }
         self.stats.acquisitions = self.tracker.acquisitions;
         self.stats.inferences = self.tracker.inferences;
+        self.stats.non_finite_outputs = self.tracker.non_finite_outputs;
     }
 
     /// Runs until `stop` or until every source has finished. `tick` runs every iteration (the

@@ -180,6 +180,7 @@ fn tracker_settings(config: &Config) -> TrackerSettings {
         imu_offset_ns: config.timing.imu_offset_us * 1000,
         ekf: EkfSettings { process_var_per_s: e.process_var_per_s, gravity_var: e.gravity_var, initial_var: 0.25 },
         ekf_vision_var: vision_var,
+        single_view_wrist: config.tracking.single_view_wrist,
         ..TrackerSettings::default()
     }
 }

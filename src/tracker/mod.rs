@@ -25,6 +25,9 @@ use crate::sources::CameraFrame;
 /// Views the model takes (the first two cameras of the rig).
 pub const VIEWS: usize = 2;
 
+/// crop_intrinsics of a view without a crop (docs/model-contract.md).
+pub const PLACEHOLDER_INTRINSICS: [f32; 3] = [100.0, 47.5, 47.5];
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrackerSettings {
     pub mode: FusionMode,
@@ -38,6 +41,8 @@ pub struct TrackerSettings {
     /// Variance of the vision model's finger angles for the EKF, rad^2, per finger DoF.
     pub ekf_vision_var: [f64; STATE],
     pub acquisition: AcquisitionGrid,
+    /// Mark the wrist valid when only one camera saw the hand.
+    pub single_view_wrist: bool,
 }
 
 impl Default for TrackerSettings {
@@ -50,6 +55,7 @@ impl Default for TrackerSettings {
             ekf: EkfSettings { process_var_per_s: 50.0, gravity_var: 0.003, initial_var: 0.25 },
             ekf_vision_var: [0.004; STATE],
             acquisition: AcquisitionGrid::default(),
+            single_view_wrist: false,
         }
     }
 }
@@ -126,6 +132,8 @@ pub struct Tracker {
     /// Statistics for the daemon's status log.
     pub acquisitions: u64,
     pub inferences: u64,
+    /// Frames whose model output had a NaN or infinity (published as not tracked).
+    pub non_finite_outputs: u64,
 }
 
 fn affine_from_row_major(m: &[f32; 16]) -> DAffine3 {
@@ -171,6 +179,7 @@ impl Tracker {
             candidates,
             acquisitions: 0,
             inferences: 0,
+            non_finite_outputs: 0,
             calibration,
             settings,
             models,
@@ -212,8 +221,8 @@ impl Tracker {
             FusionMode::Vision => &[FusionMode::Vision, FusionMode::AviHt, FusionMode::Imu],
             FusionMode::Imu => &[FusionMode::Imu, FusionMode::Vision],
         };
-        // With a camera, a vision mode beats IMU-only even when IMU-only was configured: the
-        // wrist would otherwise be unknown. Without one, IMU-only is all there is.
+        // IMU-only as configured runs IMU-only (the evaluation's "IMU-Tracker" row; the wrist is
+        // held); it falls back to vision only when the glove is gone.
         order.iter().copied().find(|&m| available(m))
     }
 
@@ -316,9 +325,13 @@ impl Tracker {
                     used |= 1 << v;
                 }
                 None => {
+                    // A missing view still gets a valid pinhole and pose (the model takes logs and
+                    // ratios of them before crop_valid masks the view out; zeros would make NaN).
                     dst.fill(0.0);
-                    self.inputs.crop_intrinsics[3 * v..3 * v + 3].fill(0.0);
-                    self.inputs.rig_from_crop[16 * v..16 * v + 16].fill(0.0);
+                    self.inputs.crop_intrinsics[3 * v..3 * v + 3].copy_from_slice(&PLACEHOLDER_INTRINSICS);
+                    let rig_from_camera = c.rig.cameras.get(v).map_or(DAffine3::IDENTITY, |cam| cam.rig_from_camera());
+                    self.inputs.rig_from_crop[16 * v..16 * v + 16]
+                        .copy_from_slice(&crate::crop::affine_to_row_major(rig_from_camera));
                     self.inputs.crop_valid[v] = 0.0;
                 }
             }
@@ -348,6 +361,13 @@ impl Tracker {
         if let Some(m) = model {
             m.reset_state();
         }
+    }
+
+    /// Whether every number the model returned is finite (a NaN must never reach a subscriber).
+    fn outputs_finite(&self) -> bool {
+        let o = &self.outputs;
+        o.joint_angles.iter().chain(&o.rig_from_wrist).chain(&o.landmark_sigma).chain(&o.imu_attention).all(|v| v.is_finite())
+            && o.hand_present.is_finite()
     }
 
     /// The model's answer as a prior for the next crop.
@@ -406,7 +426,18 @@ impl Tracker {
             used
         };
         out.cameras_used_mask = used;
-        let present = used != 0 && self.outputs.hand_present >= self.settings.presence_threshold;
+        if !self.outputs_finite() {
+            self.non_finite_outputs += 1;
+            self.reset();
+            let held = Prior { rig_from_wrist: self.held_wrist, angles: self.calibration.hand.neutral_pose() };
+            self.outputs = ModelOutputs::default();
+            self.write_pose(&held, mode, out);
+            return Ok(());
+        }
+        // Tracking holds only while the prior still puts the hand in every camera that delivered;
+        // a view lost to a stale prior means search again (a one-view wrist is not reliable).
+        let available = frame.views.iter().enumerate().filter(|(_, v)| v.is_some()).fold(0, |m, (i, _)| m | 1 << i);
+        let present = used != 0 && used == available && self.outputs.hand_present >= self.settings.presence_threshold;
         let mut pose = self.output_prior();
         if mode == FusionMode::Ekf {
             pose.angles = self.ekf_step(frame.capture_ns, &pose.angles);
@@ -415,7 +446,12 @@ impl Tracker {
             self.prior = Some(pose);
             self.lost_frames = 0;
             self.held_wrist = pose.rig_from_wrist;
-            out.status |= status::HAND_PRESENT | status::WRIST_VALID | status::FINGERS_VALID;
+            out.status |= status::HAND_PRESENT | status::FINGERS_VALID;
+            // One view gives the wrist's depth only from the crop's scale, which the current
+            // models were not trained for (docs/daemon.md): do not call it valid unless told to.
+            if used == 0b11 || self.settings.single_view_wrist {
+                out.status |= status::WRIST_VALID;
+            }
         } else {
             self.lost_frames += 1;
             if self.lost_frames >= self.settings.lost_after_frames {
@@ -446,6 +482,13 @@ impl Tracker {
         self.inputs.crops.fill(0.0);
         self.inputs.crop_valid.fill(0.0);
         self.run_model(FusionMode::Imu)?;
+        if !self.outputs_finite() {
+            self.non_finite_outputs += 1;
+            self.outputs = ModelOutputs::default();
+            let held = Prior { rig_from_wrist: self.held_wrist, angles: self.calibration.hand.neutral_pose() };
+            self.write_pose(&held, FusionMode::Imu, out);
+            return Ok(());
+        }
         let mut pose = self.output_prior();
         pose.rig_from_wrist = self.held_wrist;
         if let Some(prior) = self.prior.as_mut() {
