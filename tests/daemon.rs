@@ -465,6 +465,12 @@ fn a_crashed_subscriber_does_not_disturb_the_daemon_or_other_subscribers() {
     assert_eq!(poses.len() as u64, report["fusion"]["published"].as_u64().unwrap(), "{report}");
     assert_eq!(report["fusion"]["publish_errors"], 0, "{report}");
     let f = &report["fusion"];
-    // Real time on 2 cores with a third process: a late frame may be dropped as stale, never queued.
-    assert_eq!(f["frames"].as_u64().unwrap() + f["stale_frames_dropped"].as_u64().unwrap(), report["camera_frames"][0].as_u64().unwrap());
+    // Real time on 2 cores with a third process: a late frame may be dropped as stale, never
+    // queued. Every camera frame is tracked (a pair uses two) or dropped.
+    let n = |v: &serde_json::Value| v.as_u64().unwrap();
+    assert_eq!(
+        2 * n(&f["paired_frames"]) + n(&f["single_view_frames"]) + n(&f["stale_frames_dropped"]),
+        n(&report["camera_frames"][0]) + n(&report["camera_frames"][1]),
+        "{report}"
+    );
 }

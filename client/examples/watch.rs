@@ -6,6 +6,8 @@ use std::time::Duration;
 use avi_ht_client::{DEFAULT_PREFIX, FusionMode, Hand, PoseSubscriber, status};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // iceoryx2 logs at info to stdout; only its errors concern someone watching poses.
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     let args: Vec<String> = std::env::args().skip(1).collect();
     let hand = match args.first().map(String::as_str) {
         Some("right") => Hand::Right,
@@ -28,7 +30,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         };
         idle = Duration::ZERO;
         received += 1;
-        eprint!("p={:.2} a3={:.3} ", p.hand_present, p.joint_angles_rad[3]); let latency_us = (p.publish_time_ns.saturating_sub(p.capture_time_ns)) as f64 / 1e3;
+        let latency_us = (p.publish_time_ns.saturating_sub(p.capture_time_ns)) as f64 / 1e3;
         let mode = p.mode().map_or("?", FusionMode::name);
         let flags: Vec<&str> = [
             (status::HAND_PRESENT, "hand"),
@@ -45,7 +47,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|(_, name)| *name)
         .collect();
         let [x, y, z] = p.wrist_position_mm;
-        let index_tip = p.landmarks_mm[8];
+        let index_tip = p.landmarks_mm[1];
         println!(
             "#{:<5} {:<6} wrist ({x:7.1} {y:7.1} {z:7.1}) mm  index tip ({:7.1} {:7.1} {:7.1})  capture->publish {latency_us:6.0} us  [{}]",
             p.sequence,

@@ -1,7 +1,7 @@
 /* AVI-HT hand pose, as published by avi-htd over iceoryx2 (docs/ipc.md).
  *
  * Layout version 1. Must match `avi_ht_client::HandPose` (client/src/payload.rs) byte for byte;
- * client/tests/c_layout.rs compiles this header and checks every offset against the Rust type.
+ * client/tests/layout.rs compiles this header and checks every offset against the Rust type.
  * All times are host CLOCK_MONOTONIC nanoseconds; lengths mm; angles rad; frames per docs/calibration.md.
  */
 #ifndef AVI_HT_POSE_H

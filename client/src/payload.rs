@@ -47,7 +47,8 @@ pub struct HandPose {
     pub landmark_sigma_mm: [f32; NUM_LANDMARKS],
     /// Per-sensor importance from the model's cross-sensor attention; zeros without IMU.
     pub imu_importance: [f32; NUM_SENSORS],
-    /// Frames dropped (stale, or not trackable) since the previous published pose.
+    /// Camera frames not used (stale, or not trackable) since the previous published pose; a
+    /// dropped stereo pair counts 2.
     pub dropped_frames: u32,
     /// Bit 0 left camera, bit 1 right camera: the view was used for this pose.
     pub cameras_used_mask: u32,

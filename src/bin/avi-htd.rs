@@ -49,6 +49,8 @@ fn main() -> Result<()> {
         )
         .with_writer(std::io::stderr)
         .init();
+    // iceoryx2 has its own logger (stdout, info); its warnings and errors are what matter here.
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
     let args = Args::parse();
     let mut config = Config::load(&args.config)?;
     // Command-line overrides are applied, then the whole config is validated again.

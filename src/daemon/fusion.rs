@@ -232,7 +232,7 @@ impl FusionLoop {
             let receive = fronts.iter().flatten().map(|f| f.receive_ns).max().unwrap_or(0);
             let input = FrameInput { views: fronts, capture_ns: capture, receive_ns: receive };
             let result = self.tracker.track(&input, &self.builder, glove, &mut self.pose);
-            self.note_result(result);
+            self.note_result(result, use_view.iter().filter(|u| **u).count() as u32);
         }
         self.stats.frames += 1;
         if use_view.iter().all(|u| *u) {
@@ -252,10 +252,11 @@ impl FusionLoop {
         let input = FrameInput { views: [None, None], capture_ns: now, receive_ns: now };
         let result = self.tracker.track(&input, &self.builder, glove, &mut self.pose);
         self.stats.imu_only_poses += 1;
-        self.note_result(result);
+        self.note_result(result, 0);
     }
 
-    fn note_result(&mut self, result: Result<(), TrackError>) {
+    /// Publishes a tracked pose, or counts the `camera_frames` it was made from as dropped.
+    fn note_result(&mut self, result: Result<(), TrackError>, camera_frames: u32) {
         match result {
             Ok(()) => {
                 self.last_error = None;
@@ -274,7 +275,7 @@ impl FusionLoop {
             }
             Err(e) => {
                 self.stats.untracked_frames += 1;
-                self.dropped_since_publish += 1;
+                self.dropped_since_publish += camera_frames;
                 // Say it once per change, not per frame.
                 if self.last_error.as_ref() != Some(&e) {
                     tracing::warn!("frame not tracked: {e}");

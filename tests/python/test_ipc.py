@@ -1,0 +1,131 @@
+"""The Python subscriber example (client/python/avi_ht_pose.py) against a running avi-htd: the
+daemon replays a simulated session in real time and the example receives every pose over
+iceoryx2 shared memory. Also holds the ctypes payload to the table in docs/ipc.md."""
+
+import ctypes
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(os.environ.get("AVI_HT_BIN", str(ROOT / "target" / "release" / "avi-ht")))
+DAEMON = BIN.parent / "avi-htd"
+sys.path.insert(0, str(ROOT / "client" / "python"))
+
+import avi_ht_pose  # noqa: E402
+from avi_ht_pose import HandPose, PoseSubscriber, Status  # noqa: E402
+
+
+def docs_payload_table():
+    """(field, offset, size) rows of the payload table in docs/ipc.md."""
+    text = (ROOT / "docs" / "ipc.md").read_text()
+    rows = re.findall(r"^\| `(\w+)` \| (\d+) \| (\d+) \|", text, flags=re.M)
+    return [(name, int(off), int(size)) for name, off, size in rows]
+
+
+def test_ctypes_payload_matches_docs():
+    rows = docs_payload_table()
+    assert [r[0] for r in rows] == [f[0] for f in HandPose._fields_]
+    for name, offset, size in rows:
+        field = getattr(HandPose, name)
+        assert (field.offset, field.size) == (offset, size), name
+    assert ctypes.sizeof(HandPose) == 560
+    assert ctypes.alignment(HandPose) == 8
+
+
+def test_service_name_rejects_unknown_hand():
+    with pytest.raises(ValueError, match="hand must be"):
+        avi_ht_pose.pose_service_name("headset", "middle")
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    path = tmp_path_factory.mktemp("ipc") / "session.mcap"
+    subprocess.run(
+        [str(BIN), "sim", "--activity", "using_screwdriver", "--subject", "5", "--duration", "3",
+         "--hand", "right", "-o", str(path)],
+        check=True, stdout=subprocess.DEVNULL)
+    return path
+
+
+def write_config(directory: Path, recording: Path) -> Path:
+    models = ROOT / "models"
+    config = directory / "avi-htd.toml"
+    config.write_text(
+        'hand = "right"\n'
+        "[source]\n"
+        f'kind = "replay"\nrecording = "{recording}"\npace = "realtime"\n'
+        "[inference]\n"
+        f'fused_model = "{models / "avi_ht_ume.onnx"}"\n'
+        f'vision_model = "{models / "umetrack_vision.onnx"}"\n'
+        f'imu_model = "{models / "imu_tracker.onnx"}"\n')
+    return config
+
+
+def test_python_subscriber_receives_every_pose_in_order(recording, tmp_path):
+    prefix = f"py{os.getpid()}"
+    report_path = tmp_path / "report.json"
+    # Subscribe first, so that no pose is published before anyone listens.
+    with PoseSubscriber("right", prefix) as poses:
+        daemon = subprocess.Popen(
+            [str(DAEMON), "--config", str(write_config(tmp_path, recording)),
+             "--service-prefix", prefix, "--report", str(report_path)],
+            env={**os.environ, "RUST_LOG": "warn"},
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        received = []
+        deadline = time.monotonic() + 120
+        exited_at = None
+        while time.monotonic() < deadline:
+            pose = poses.wait(0.05)
+            while pose is not None:
+                received.append(pose)
+                pose = poses.try_receive()
+            if exited_at is None and daemon.poll() is not None:
+                exited_at = time.monotonic()
+            if exited_at is not None and time.monotonic() - exited_at > 0.3:
+                break
+        _, stderr = daemon.communicate(timeout=10)
+    assert daemon.returncode == 0, stderr.decode()
+    report = json.loads(report_path.read_text())
+    fusion = report["fusion"]
+    assert report["service"] == f"avi-ht/{prefix}/right/pose"
+
+    # Every published pose arrived, in order, with no gaps the daemon did not account for.
+    assert fusion["published"] > 150, fusion  # 3 s at 60 Hz, less at most a few stale frames
+    assert len(received) == fusion["published"]
+    assert [p.sequence for p in received] == list(range(len(received)))
+    assert fusion["untracked_frames"] == 0, fusion
+    # Each pose says how many camera frames were dropped (as stale) since the one before.
+    assert sum(p.dropped_frames for p in received) == fusion["stale_frames_dropped"]
+    times = [p.capture_time_ns for p in received]
+    assert all(b > a for a, b in zip(times, times[1:]))
+
+    for p in received:
+        assert p.layout_version == avi_ht_pose.LAYOUT_VERSION
+        assert p.hand_side == 1
+        if p.status & Status.GLOVE_MISSING:
+            # Only while the first IMU window fills (70 ms): vision-only, and the pose says so.
+            assert p.sequence < 6 and p.mode_name() == "vision" and p.status & Status.DEGRADED
+        else:
+            assert p.mode_name() == "avi-ht" and not p.status & Status.DEGRADED
+        assert p.capture_time_ns <= p.receive_time_ns <= p.publish_time_ns
+        assert p.reserved == 0
+    tracked = [p for p in received if p.status & Status.WRIST_VALID]
+    assert len(tracked) > 0.9 * len(received)
+    for p in tracked:
+        assert abs(math.sqrt(sum(q * q for q in p.wrist_rotation_xyzw)) - 1) < 1e-3
+        # Landmark 5 is the wrist (docs/hand-model.md): the landmarks follow the published wrist.
+        assert math.dist(p.landmarks_mm[5], p.wrist_position_mm) < 1.0
+        assert all(s > 0 for s in p.landmark_sigma_mm)
+        assert p.cameras_used_mask == 0b11
+        assert p.imu_valid_mask == (0 if p.status & Status.GLOVE_MISSING else 0xFFF)
+        assert all(math.isfinite(a) for a in p.joint_angles_rad)
+    # Some poses leave the printer (the example's own output path).
+    assert "wrist" in avi_ht_pose.format_pose(tracked[-1])
