@@ -116,3 +116,45 @@ fn recording_channels_match_the_document() {
         assert_eq!((&row[0], row[1].as_str()), (topic, *encoding));
     }
 }
+
+#[test]
+fn daemon_config_keys_and_defaults_match_the_document() {
+    use avi_ht::daemon::Config;
+    let rows = table(&doc("daemon.md"), "## Config (TOML)");
+    let config = Config::from_toml("hand = \"left\"", "defaults", std::path::Path::new("")).unwrap();
+    // Every key the code has (unset options are not serialised), with its default as TOML.
+    let value = toml::Value::try_from(&config).unwrap();
+    let mut keys = BTreeMap::new();
+    for (k, v) in value.as_table().unwrap() {
+        match v.as_table() {
+            Some(section) => {
+                for (k2, v2) in section {
+                    keys.insert(format!("{k}.{k2}"), v2.to_string());
+                }
+            }
+            None => {
+                keys.insert(k.clone(), v.to_string());
+            }
+        }
+    }
+    for (key, default) in &keys {
+        let row = rows.get(key).unwrap_or_else(|| panic!("docs/daemon.md does not list `{key}`"));
+        let documented = row[0].trim_matches('`');
+        if key == "hand" {
+            assert_eq!(documented, "(required)");
+        } else {
+            assert_eq!(documented, default, "default of `{key}`");
+        }
+    }
+    // Every documented key is one the parser accepts (it rejects unknown keys); the ones without
+    // a default are options.
+    for (key, row) in &rows {
+        if keys.contains_key(key) {
+            continue;
+        }
+        assert_eq!(row[0], "(none)", "`{key}` is documented with a default but the code has no such key");
+        let (section, name) = key.split_once('.').unwrap();
+        let text = format!("hand = \"left\"\n[{section}]\n{name} = \"x\"\n");
+        Config::from_toml(&text, "doc", std::path::Path::new("")).unwrap_or_else(|e| panic!("`{key}`: {e}"));
+    }
+}

@@ -98,14 +98,17 @@ fn main() -> Result<()> {
     }
     let mut notify = daemon::systemd::Notify::from_env();
     let ready = std::cell::Cell::new(false);
+    let service = avi_ht_client::pose_service_name(&config.publish.service_prefix, config.hand());
     let report = daemon::run(&config, stop.clone(), || {
         if !ready.get() {
             ready.set(true);
             notify.ready();
+            notify.status(&format!("tracking the {} hand ({} mode) on {service}", config.hand, config.mode));
         }
         notify.watchdog();
-    })
-    .context("avi-htd stopped")?;
+    });
+    notify.stopping();
+    let report = report.context("avi-htd stopped")?;
     stop.store(true, Ordering::Relaxed);
     let json = serde_json::to_string_pretty(&report)?;
     eprintln!("{json}");
