@@ -94,3 +94,54 @@ fn invalid_calibration_names_the_problem() {
     let missing = CameraRig::load(Path::new("/nonexistent/rig.json")).unwrap_err().to_string();
     assert!(missing.contains("/nonexistent/rig.json"), "{missing}");
 }
+
+mod gyro_bias {
+    use avi_ht::calibrate::{CalibrateError, estimate_gyro_bias};
+    use avi_ht::camera::CameraRig;
+    use avi_ht::glove::GloveCalibration;
+    use avi_ht::hand::default_left_hand;
+    use avi_ht::recording::Recording;
+    use avi_ht::sim::export::write_recording;
+    use avi_ht::sim::session::{SessionConfig, SimSession};
+    use std::path::PathBuf;
+
+    fn recorded(name: &str, config: SessionConfig) -> (SimSession, PathBuf) {
+        let glove = GloveCalibration::default_for(&default_left_hand());
+        let session = SimSession::new(config, &CameraRig::default_rig(), &glove).unwrap();
+        let path = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("gyro-bias-{name}.mcap"));
+        write_recording(&session, &path).unwrap();
+        (session, path)
+    }
+
+    #[test]
+    fn a_still_recording_gives_the_simulated_biases() {
+        let mut config = SessionConfig::new(3, 1, 0, 5.0);
+        config.still = true;
+        let (session, path) = recorded("still", config);
+        let truth = session.glove_reports().1.gyro_biases();
+        let estimate = estimate_gyro_bias(&Recording::open(&path).unwrap(), &session.glove).unwrap();
+        assert!(estimate.still_s > 4.5, "{} s still", estimate.still_s);
+        let mut worst: f64 = 0.0;
+        for (i, (b, t)) in estimate.bias_radps.iter().zip(&truth).enumerate() {
+            let err = (glam::DVec3::from_array(*b) - *t).length().to_degrees();
+            // The turn-on biases are 0.5 deg/s (1 sigma); noise averages down to ~0.002 deg/s and the
+            // bias random walk adds ~0.01 deg/s over the recording.
+            assert!(err < 0.05, "sensor {i}: estimate {b:?} truth {t:?} ({err:.3} deg/s)");
+            assert!(t.length().to_degrees() > 0.05, "sensor {i}: the simulated bias is too small to test");
+            worst = worst.max(err);
+        }
+        println!("gyro bias from a 5 s still recording: worst error {worst:.4} deg/s");
+    }
+
+    #[test]
+    fn a_moving_recording_is_refused_naming_the_sensor() {
+        let (session, path) = recorded("moving", SessionConfig::new(3, 1, 0, 3.0));
+        match estimate_gyro_bias(&Recording::open(&path).unwrap(), &session.glove) {
+            Err(e @ CalibrateError::NotStill { .. }) => {
+                let text = e.to_string();
+                assert!(text.contains("is still (need 2 s)") && text.contains("record with the glove lying still"), "{text}");
+            }
+            other => panic!("expected NotStill, got {other:?}"),
+        }
+    }
+}

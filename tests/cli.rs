@@ -149,3 +149,24 @@ fn noise_scaled_test_split_and_ekf_over_it() {
     assert!(!ok && err.contains("unknown split 'tset'"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn gyro_bias_writes_a_glove_calibration_from_a_still_recording() {
+    let dir = std::env::temp_dir().join(format!("avi-ht-cli-bias-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let still = dir.join("still.mcap");
+    let (ok, _, err) = avi_ht(&["sim", "--still", "--duration", "3", "-o", still.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    let out_path = dir.join("glove.json");
+    let (ok, out, err) = avi_ht(&["gyro-bias", still.to_str().unwrap(), "-o", out_path.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(out.contains("hand_back") && out.contains("wrote"), "{out}");
+    let glove = avi_ht::glove::GloveCalibration::load(&out_path).unwrap();
+    assert!(glove.gyro_bias_radps.iter().all(|b| b.iter().any(|v| *v != 0.0)), "{:?}", glove.gyro_bias_radps);
+    // The sites come from the recording's calibration, unchanged.
+    assert_eq!(glove.sites.len(), avi_ht::glove::NUM_SENSORS);
+    // A file that is not a recording is named.
+    let (ok, _, err) = avi_ht(&["gyro-bias", out_path.to_str().unwrap(), "-o", dir.join("x.json").to_str().unwrap()]);
+    assert!(!ok && err.contains("glove.json"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -52,6 +52,9 @@ enum Command {
         /// Share of glove reports lost on the wire.
         #[arg(long)]
         report_loss: Option<f64>,
+        /// The hand holds perfectly still (a recording for `avi-ht gyro-bias`).
+        #[arg(long)]
+        still: bool,
         /// Camera rig calibration (default: the built-in rig, as in calib/camera_rig_default.json).
         #[arg(long)]
         rig: Option<PathBuf>,
@@ -132,6 +135,17 @@ enum Command {
         #[arg(long)]
         max_shards: Option<usize>,
     },
+    /// Estimate the glove's gyro biases from a recording of the glove lying still (10 s is
+    /// plenty) and write the glove calibration with them.
+    GyroBias {
+        recording: PathBuf,
+        /// Glove calibration to update (default: the recording's, else the built-in one).
+        #[arg(long)]
+        glove: Option<PathBuf>,
+        /// Where to write the updated glove calibration (may be the --glove file).
+        #[arg(short, long)]
+        output: PathBuf,
+    },
     /// Print a recording's channels, rates, gaps and duration.
     Inspect {
         recording: PathBuf,
@@ -201,6 +215,7 @@ fn main() -> Result<()> {
             seed,
             drop_sensor,
             report_loss,
+            still,
             rig,
             glove,
             hand_model,
@@ -221,6 +236,7 @@ fn main() -> Result<()> {
                 }
                 config.clock.report_loss = loss;
             }
+            config.still = still;
             config.sensor_dropouts = drop_sensor.iter().map(|s| parse_dropout(s)).collect::<Result<_>>()?;
             if let Some(path) = &hand_model {
                 config.hand_model =
@@ -349,6 +365,40 @@ fn main() -> Result<()> {
                 manifest.wall_s,
                 manifest.frames_per_s
             );
+        }
+        Command::GyroBias { recording, glove, output } => {
+            let rec = Recording::open(&recording)?;
+            let mut calibration = match glove {
+                Some(p) => load_glove(Some(p))?,
+                None => match avi_ht::sources::replay::recorded_calibration(&rec)? {
+                    Some(c) => c.glove,
+                    None => load_glove(None)?,
+                },
+            };
+            let estimate = avi_ht::calibrate::estimate_gyro_bias(&rec, &calibration)?;
+            println!(
+                "{}: {:.1} s of {:.1} s still, {} samples per sensor",
+                recording.display(),
+                estimate.still_s,
+                estimate.total_s,
+                estimate.samples
+            );
+            println!("sensor              bias x/y/z (deg/s)          +- (deg/s)");
+            for (i, (b, se)) in estimate.bias_radps.iter().zip(&estimate.standard_error_radps).enumerate() {
+                let d = b.map(f64::to_degrees);
+                println!(
+                    "{i:>2} {:<16} {:>8.3} {:>8.3} {:>8.3}   {:.4}",
+                    avi_ht::glove::SENSOR_NAMES[i],
+                    d[0],
+                    d[1],
+                    d[2],
+                    se.to_degrees()
+                );
+            }
+            calibration.gyro_bias_radps = estimate.bias_radps.to_vec();
+            std::fs::write(&output, calibration.to_json_string())
+                .with_context(|| format!("writing {}", output.display()))?;
+            println!("wrote {}", output.display());
         }
         Command::Inspect { recording, json } => {
             let rec = Recording::open(&recording)?;

@@ -93,6 +93,8 @@ pub struct Motion {
     wrist_noise: [SmoothNoise; 6],
     head_noise: [SmoothNoise; 5],
     subject: Subject,
+    /// Some(t): every instant shows the state at t (a glove lying still, for bias calibration).
+    frozen_at: Option<f64>,
 }
 
 /// Activities are scripted for the right hand. A left-handed session is the exact mirror
@@ -264,7 +266,14 @@ impl Motion {
                 if i < 3 { SmoothNoise::new(n, 8.0, 0.05, 0.4) } else { SmoothNoise::new(n, 0.05, 0.05, 0.3) }
             }),
             subject: subject.clone(),
+            frozen_at: None,
         }
+    }
+
+    /// The same motion held still at `t`: the hand (and the head) do not move at all.
+    pub fn frozen_at(mut self, t: f64) -> Self {
+        self.frozen_at = Some(t);
+        self
     }
 
     pub fn model(&self) -> &HandModel {
@@ -353,6 +362,7 @@ impl Motion {
     }
 
     pub fn state_at(&self, t: f64) -> MotionState {
+        let t = self.frozen_at.unwrap_or(t);
         let cycle = self.cycle_at(t);
         let u = t - cycle.start;
         let end = cycle.duration;

@@ -31,6 +31,8 @@ pub struct SessionConfig {
     /// The subject's own hand model (used as is, its `hand_scale` included); None: our
     /// default hand scaled to the subject.
     pub hand_model: Option<HandModel>,
+    /// The hand holds still for the whole session (a still recording for gyro-bias calibration).
+    pub still: bool,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -58,6 +60,7 @@ impl SessionConfig {
             clock: ClockSpec::default(),
             sensor_dropouts: Vec::new(),
             hand_model: None,
+            still: false,
         }
     }
 }
@@ -139,7 +142,10 @@ impl SimSession {
         let subject = Subject::new(config.subject);
         let model = config.hand_model.clone().unwrap_or_else(|| default_left_hand().scaled(subject.hand_scale));
         let rng = Rng::new(config.seed);
-        let motion = Motion::new(&activity, &subject, config.side, &model, config.seed, config.duration_s);
+        let mut motion = Motion::new(&activity, &subject, config.side, &model, config.seed, config.duration_s);
+        if config.still {
+            motion = motion.frozen_at(0.0);
+        }
         let clock = DeviceClock::new(&config.clock, &rng);
         Ok(SimSession {
             activity,
