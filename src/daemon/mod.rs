@@ -233,7 +233,7 @@ pub fn run(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -> Result
     Ok(report(config, &fusion, stats, Some(ReplayReport::from(&replayed)), &glove, &cameras))
 }
 
-fn report(
+pub(crate) fn report(
     config: &Config,
     fusion: &FusionLoop,
     stats: FusionStats,

@@ -59,18 +59,27 @@ pub fn runtime_candidates(configured: Option<&Path>) -> Vec<PathBuf> {
     out
 }
 
-/// Loads ONNX Runtime (once per process) and returns its environment.
+/// Loads ONNX Runtime (once per process) and returns its environment. ONNX Runtime allows one
+/// environment per process, so it is kept for the process's life and later calls share it
+/// (a second daemon run in one process, or several tests).
 pub fn load_runtime(configured: Option<&Path>) -> Result<ort::environment::Environment, InferenceError> {
+    static LOADED: std::sync::Mutex<Option<(PathBuf, ort::environment::Environment)>> = std::sync::Mutex::new(None);
     let tried = runtime_candidates(configured);
     let Some(path) = tried.iter().find(|p| p.is_file()).cloned() else {
         return Err(InferenceError::RuntimeMissing { tried });
     };
+    let mut loaded = LOADED.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((_, env)) = loaded.as_ref() {
+        return Ok(env.clone());
+    }
     let reason = |e: &dyn std::fmt::Display| e.to_string();
-    ort::init_from(&path)
+    let env = ort::init_from(&path)
         .map_err(|e| InferenceError::RuntimeLoad { path: path.clone(), reason: reason(&e) })?
         .with_name("avi-ht")
         .build()
-        .map_err(|e| InferenceError::RuntimeLoad { path, reason: reason(&e) })
+        .map_err(|e| InferenceError::RuntimeLoad { path: path.clone(), reason: reason(&e) })?;
+    *loaded = Some((path, env.clone()));
+    Ok(env)
 }
 
 /// How ONNX Runtime runs a small model on few cores.

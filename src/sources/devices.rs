@@ -13,6 +13,7 @@ use avi_ht_drivers::link::{CameraConnector, GloveConnector, LinkError};
 use super::camera_ingest::FrameMeta;
 use super::{CameraIngest, GloveIngest, monotonic_ns};
 use crate::daemon::{Config, DaemonError, Pipeline, RunReport};
+use crate::tracker::TrackerCalibration;
 
 /// Back-off between reconnect attempts: doubles from 50 ms to 1 s.
 const BACKOFF_MIN: Duration = Duration::from_millis(50);
@@ -142,6 +143,23 @@ pub fn run_devices(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -
             calibration.rig.frame_rate_hz,
         )));
     }
+    run_links(config, calibration, glove_connector, camera_connectors, stop, tick)
+}
+
+/// Runs the daemon on whatever sits behind the hardware traits: one thread for the glove and one
+/// per camera, each reconnecting on its own, and the fusion loop on the caller's thread.
+pub fn run_links(
+    config: &Config,
+    calibration: TrackerCalibration,
+    glove_connector: Box<dyn GloveConnector>,
+    camera_connectors: Vec<Box<dyn CameraConnector>>,
+    stop: Arc<AtomicBool>,
+    tick: impl FnMut(),
+) -> Result<RunReport, DaemonError> {
+    let views = calibration.rig.cameras.len().min(crate::tracker::VIEWS);
+    if camera_connectors.len() != views {
+        return Err(DaemonError::Source(format!("{} camera drivers for {views} rig cameras", camera_connectors.len())));
+    }
     let device_config = DeviceConfig {
         streaming: true,
         sample_rate_hz: config.glove.sample_rate_hz,
@@ -149,25 +167,27 @@ pub fn run_devices(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -
         gyro_range_dps: config.glove.gyro_range_dps,
     };
     let Pipeline { mut fusion, glove, cameras } = Pipeline::build(config, calibration, false)?;
-    let mut threads: Vec<JoinHandle<()>> = Vec::new();
-    let glove_status = glove.status.clone();
-    let camera_status: Vec<_> = cameras.iter().map(|c| c.status.clone()).collect();
-    {
+    let glove_thread_handle = {
         let stop = stop.clone();
         let mut glove = glove;
-        threads.push(
-            std::thread::Builder::new()
-                .name("avi-htd-glove".into())
-                .spawn(move || glove_thread(glove_connector, &mut glove, device_config, &stop))
-                .map_err(|e| DaemonError::Source(format!("cannot start the glove thread: {e}")))?,
-        );
-    }
+        std::thread::Builder::new()
+            .name("avi-htd-glove".into())
+            .spawn(move || {
+                glove_thread(glove_connector, &mut glove, device_config, &stop);
+                glove
+            })
+            .map_err(|e| DaemonError::Source(format!("cannot start the glove thread: {e}")))?
+    };
+    let mut camera_handles: Vec<JoinHandle<CameraIngest>> = Vec::new();
     for (i, (connector, mut ingest)) in camera_connectors.into_iter().zip(cameras).enumerate() {
         let stop = stop.clone();
-        threads.push(
+        camera_handles.push(
             std::thread::Builder::new()
                 .name(format!("avi-htd-camera{i}"))
-                .spawn(move || camera_thread(connector, &mut ingest, &stop))
+                .spawn(move || {
+                    camera_thread(connector, &mut ingest, &stop);
+                    ingest
+                })
                 .map_err(|e| DaemonError::Source(format!("cannot start camera thread {i}: {e}")))?,
         );
     }
@@ -175,21 +195,10 @@ pub fn run_devices(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -
         tracing::info!(frames = s.frames, published = s.published, dropped = s.stale_frames_dropped, "running");
     });
     stop.store(true, Ordering::Relaxed);
-    for t in threads {
-        let _ = t.join();
+    let glove = glove_thread_handle.join().map_err(|_| DaemonError::Source("the glove thread panicked".into()))?;
+    let mut cameras = Vec::new();
+    for (i, h) in camera_handles.into_iter().enumerate() {
+        cameras.push(h.join().map_err(|_| DaemonError::Source(format!("camera thread {i} panicked")))?);
     }
-    use std::sync::atomic::Ordering::Relaxed;
-    Ok(RunReport {
-        service: fusion.publisher.service_name().to_string(),
-        mode: config.mode.clone(),
-        fusion: stats,
-        replay: None,
-        glove_connects: glove_status.connects.load(Relaxed),
-        glove_malformed_reports: glove_status.malformed_reports.load(Relaxed),
-        glove_missing_samples: glove_status.missing_samples.load(Relaxed),
-        glove_dropped_samples: glove_status.dropped_samples.load(Relaxed),
-        camera_frames: camera_status.iter().map(|c| c.frames.load(Relaxed)).collect(),
-        camera_dropped_frames: camera_status.iter().map(|c| c.dropped_frames.load(Relaxed)).collect(),
-        camera_malformed_frames: camera_status.iter().map(|c| c.malformed_frames.load(Relaxed)).collect(),
-    })
+    Ok(crate::daemon::report(config, &fusion, stats, None, &glove, &cameras))
 }

@@ -1,0 +1,406 @@
+//! The live-device path (`sources::devices::run_links`: glove thread, camera threads, fusion,
+//! publishing) with the hardware replaced at the `drivers::link` traits only. The fake glove
+//! answers the real feature reports and streams a simulated session's real HID input reports at
+//! their recorded times; the fake cameras lend the recorded frames the way V4L2 lends its
+//! buffers. Faults are the ones hardware has: an unplug mid-stream, corrupt reports, a camera
+//! that is not there.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use avi_ht::daemon::Config;
+use avi_ht::recording::ImageHeader;
+use avi_ht::recording::{Recording, topics};
+use avi_ht::sources::monotonic_ns;
+use avi_ht::sources::replay::recorded_calibration;
+use avi_ht::tracker::TrackerCalibration;
+use avi_ht_client::{Hand, HandPose, PoseSubscriber, status};
+use avi_ht_drivers::glove::protocol::{CONFIG_FEATURE_ID, DeviceConfig, INFO_FEATURE_ID};
+use avi_ht_drivers::link::{CameraConnector, CameraLink, FrameInfo, GloveConnector, GloveLink, LinkError};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+struct Session {
+    calibration: TrackerCalibration,
+    info_report: Vec<u8>,
+    /// (log time ns, bytes).
+    reports: Vec<(u64, Vec<u8>)>,
+    /// Per camera: (log time ns, header, pixels).
+    frames: Vec<Vec<(u64, ImageHeader, Vec<u8>)>>,
+    t0: u64,
+}
+
+fn session() -> Session {
+    let path = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("devices-session.mcap");
+    static MADE: Mutex<bool> = Mutex::new(false);
+    {
+        let mut made = MADE.lock().unwrap_or_else(|e| e.into_inner());
+        if !*made {
+            let status = std::process::Command::new(env!("CARGO_BIN_EXE_avi-ht"))
+                .args(["sim", "--activity", "pouring_from_bottle", "--subject", "5", "--duration", "3", "--hand", "right", "-o"])
+                .arg(&path)
+                .stdout(std::process::Stdio::null())
+                .status()
+                .unwrap();
+            assert!(status.success());
+            *made = true;
+        }
+    }
+    let rec = Recording::open(&path).unwrap();
+    let c = recorded_calibration(&rec).unwrap().unwrap();
+    let names: Vec<String> = c.camera_rig.cameras.iter().map(|c| topics::camera_image(&c.name)).collect();
+    let mut s = Session {
+        calibration: TrackerCalibration { rig: c.camera_rig, glove: c.glove, hand: c.hand_model, side: c.hand_side },
+        info_report: Vec::new(),
+        reports: Vec::new(),
+        frames: vec![Vec::new(); names.len()],
+        t0: u64::MAX,
+    };
+    for m in rec.messages().unwrap() {
+        let m = m.unwrap();
+        let topic = m.channel.topic.as_str();
+        if topic == topics::GLOVE_INFO {
+            s.info_report = m.data.to_vec();
+        } else if topic == topics::GLOVE_HID {
+            s.t0 = s.t0.min(m.log_time);
+            s.reports.push((m.log_time, m.data.to_vec()));
+        } else if let Some(v) = names.iter().position(|n| n == topic) {
+            s.t0 = s.t0.min(m.log_time);
+            let (header, pixels) = ImageHeader::decode(&m.data).unwrap();
+            s.frames[v].push((m.log_time, header, pixels.to_vec()));
+        }
+    }
+    s
+}
+
+/// Maps recording time onto this run's CLOCK_MONOTONIC and sleeps until a moment comes.
+#[derive(Clone, Copy)]
+struct Clock {
+    start_ns: u64,
+    t0: u64,
+}
+
+impl Clock {
+    fn host(&self, log_ns: u64) -> u64 {
+        self.start_ns + (log_ns - self.t0)
+    }
+    fn sleep_until(&self, host_ns: u64) {
+        let now = monotonic_ns();
+        if host_ns > now {
+            std::thread::sleep(Duration::from_nanos(host_ns - now));
+        }
+    }
+}
+
+/// What the fake glove does, shared by its connector and its open link.
+struct GloveScript {
+    clock: Clock,
+    info_report: Vec<u8>,
+    reports: Vec<(u64, Vec<u8>)>,
+    next: usize,
+    /// Unplugged over these host times (ns): reads fail with Lost, connects with NotFound.
+    unplugged: Option<(u64, u64)>,
+    /// Every Nth report has a flipped payload byte (its CRC then fails).
+    corrupt_every: usize,
+    corrupted: u64,
+    configured: Vec<DeviceConfig>,
+    connects: u64,
+}
+
+struct FakeGloveConnector(Arc<Mutex<GloveScript>>);
+struct FakeGlove(Arc<Mutex<GloveScript>>);
+
+impl GloveConnector for FakeGloveConnector {
+    fn connect(&mut self) -> Result<Box<dyn GloveLink>, LinkError> {
+        let mut s = self.0.lock().unwrap();
+        let now = monotonic_ns();
+        if s.unplugged.is_some_and(|(a, b)| now >= a && now < b) {
+            return Err(LinkError::NotFound("no glove 1209:a71e".into()));
+        }
+        // Whatever the glove sampled while unplugged is gone.
+        let clock = s.clock;
+        while s.next < s.reports.len() && clock.host(s.reports[s.next].0) < now {
+            s.next += 1;
+        }
+        s.connects += 1;
+        Ok(Box::new(FakeGlove(self.0.clone())))
+    }
+}
+
+impl GloveLink for FakeGlove {
+    fn get_feature_report(&mut self, buf: &mut [u8]) -> Result<usize, LinkError> {
+        let s = self.0.lock().unwrap();
+        assert_eq!(buf[0], INFO_FEATURE_ID, "the daemon asks for the device information first");
+        buf[..s.info_report.len()].copy_from_slice(&s.info_report);
+        Ok(s.info_report.len())
+    }
+
+    fn send_feature_report(&mut self, data: &[u8]) -> Result<(), LinkError> {
+        assert_eq!(data[0], CONFIG_FEATURE_ID);
+        let config = DeviceConfig::decode(data).map_err(|e| LinkError::Unusable(e.to_string()))?;
+        self.0.lock().unwrap().configured.push(config);
+        Ok(())
+    }
+
+    fn read_report(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize, LinkError> {
+        let (due, bytes) = {
+            let mut s = self.0.lock().unwrap();
+            if s.next >= s.reports.len() {
+                return Err(LinkError::EndOfStream);
+            }
+            let due = s.clock.host(s.reports[s.next].0);
+            if s.unplugged.is_some_and(|(a, b)| due >= a && due < b) {
+                return Err(LinkError::Lost("hid_read: No such device".into()));
+            }
+            if due > monotonic_ns() + timeout.as_nanos() as u64 {
+                drop(s);
+                std::thread::sleep(timeout);
+                return Ok(0);
+            }
+            let mut bytes = s.reports[s.next].1.clone();
+            s.next += 1;
+            if s.next % s.corrupt_every == 0 {
+                bytes[20] ^= 0x40;
+                s.corrupted += 1;
+            }
+            (due, bytes)
+        };
+        self.0.lock().unwrap().clock.sleep_until(due);
+        buf[..bytes.len()].copy_from_slice(&bytes);
+        Ok(bytes.len())
+    }
+}
+
+struct FakeCameraConnector {
+    clock: Clock,
+    frames: Option<Arc<Vec<(u64, ImageHeader, Vec<u8>)>>>,
+    name: &'static str,
+    /// When the session is over (host ns): a camera that is not there stops being retried then.
+    end_ns: u64,
+}
+
+struct FakeCamera {
+    clock: Clock,
+    frames: Arc<Vec<(u64, ImageHeader, Vec<u8>)>>,
+    next: usize,
+}
+
+impl CameraConnector for FakeCameraConnector {
+    fn connect(&mut self) -> Result<Box<dyn CameraLink>, LinkError> {
+        match &self.frames {
+            Some(frames) => Ok(Box::new(FakeCamera { clock: self.clock, frames: frames.clone(), next: 0 })),
+            None if monotonic_ns() > self.end_ns => Err(LinkError::EndOfStream),
+            None => Err(LinkError::NotFound(format!("{}: No such file or directory", self.name))),
+        }
+    }
+    fn describe(&self) -> String {
+        self.name.into()
+    }
+}
+
+impl CameraLink for FakeCamera {
+    fn next_frame(&mut self, timeout: Duration, f: &mut dyn FnMut(&FrameInfo, &[u8])) -> Result<bool, LinkError> {
+        let Some((log, header, pixels)) = self.frames.get(self.next) else { return Err(LinkError::EndOfStream) };
+        let due = self.clock.host(*log);
+        if due > monotonic_ns() + timeout.as_nanos() as u64 {
+            std::thread::sleep(timeout);
+            return Ok(false);
+        }
+        self.clock.sleep_until(due);
+        self.next += 1;
+        // V4L2 stamps the start of exposure on this (simulated) sensor.
+        let start = self.clock.host(header.exposure_mid_ns) - header.exposure_us as u64 * 500;
+        let info = FrameInfo {
+            sequence: header.sequence,
+            monotonic_timestamp_ns: Some(start),
+            timestamp_is_start_of_exposure: true,
+            width: header.width,
+            height: header.height,
+            stride: header.stride,
+        };
+        f(&info, pixels);
+        Ok(true)
+    }
+}
+
+struct Run {
+    poses: Vec<HandPose>,
+    report: avi_ht::daemon::RunReport,
+    glove: Arc<Mutex<GloveScript>>,
+    clock: Clock,
+    /// Frames each camera recorded.
+    recorded_frames: Vec<u64>,
+    /// Session time of the last camera exposure: after it only the glove is left (IMU-only poses).
+    cameras_end_s: f64,
+}
+
+fn run(name: &str, unplug_s: Option<(f64, f64)>, corrupt_every: usize, right_camera_present: bool) -> Run {
+    static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+    let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let s = session();
+    let models = root().join("models");
+    let prefix = format!("dev{}{name}", std::process::id());
+    let text = format!(
+        "hand = \"right\"\n[inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\n[publish]\nservice_prefix = \"{prefix}\"\n",
+        models.join("avi_ht_ume.onnx"),
+        models.join("umetrack_vision.onnx"),
+        models.join("imu_tracker.onnx"),
+    );
+    let config = Config::from_toml(&text, "test", &root()).unwrap();
+    // Model loading takes a moment; start the fake devices' clock well after it.
+    let clock = Clock { start_ns: monotonic_ns() + 1_500_000_000, t0: s.t0 };
+    let at = |t: f64| clock.start_ns + (t * 1e9) as u64;
+    let glove = Arc::new(Mutex::new(GloveScript {
+        clock,
+        info_report: s.info_report.clone(),
+        reports: s.reports.clone(),
+        next: 0,
+        unplugged: unplug_s.map(|(a, b)| (at(a), at(b))),
+        corrupt_every,
+        corrupted: 0,
+        configured: Vec::new(),
+        connects: 0,
+    }));
+    let end_ns = clock.host(s.reports.last().unwrap().0);
+    let recorded_frames: Vec<u64> = s.frames.iter().map(|f| f.len() as u64).collect();
+    let last_exposure = s.frames.iter().filter_map(|f| f.last()).map(|f| f.1.exposure_mid_ns).max().unwrap();
+    let cameras_end_s = (clock.host(last_exposure) - clock.start_ns) as f64 * 1e-9;
+    let mut frames = s.frames.into_iter().map(Arc::new);
+    let cameras: Vec<Box<dyn CameraConnector>> = vec![
+        Box::new(FakeCameraConnector { clock, frames: frames.next(), name: "/dev/video0", end_ns }),
+        Box::new(FakeCameraConnector {
+            clock,
+            frames: frames.next().filter(|_| right_camera_present),
+            name: "/dev/video1",
+            end_ns,
+        }),
+    ];
+    let stop = Arc::new(AtomicBool::new(false));
+    let done = Arc::new(AtomicBool::new(false));
+    let (subscribed_tx, subscribed) = std::sync::mpsc::channel();
+    let collector = {
+        let done = done.clone();
+        let prefix = prefix.clone();
+        std::thread::spawn(move || {
+            // iceoryx2 ports stay on the thread that made them.
+            let subscriber = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
+            subscribed_tx.send(()).unwrap();
+            let mut poses = Vec::new();
+            loop {
+                let finished = done.load(Ordering::Acquire);
+                while let Some(p) = subscriber.try_receive().unwrap() {
+                    poses.push(p);
+                }
+                if finished {
+                    return poses;
+                }
+                std::thread::sleep(Duration::from_micros(500));
+            }
+        })
+    };
+    subscribed.recv().unwrap();
+    let report = avi_ht::sources::devices::run_links(
+        &config,
+        s.calibration,
+        Box::new(FakeGloveConnector(glove.clone())),
+        cameras,
+        stop,
+        || {},
+    )
+    .unwrap();
+    std::thread::sleep(Duration::from_millis(50));
+    done.store(true, Ordering::Release);
+    Run { poses: collector.join().unwrap(), report, glove, clock, recorded_frames, cameras_end_s }
+}
+
+fn session_time(run: &Run, p: &HandPose) -> f64 {
+    (p.capture_time_ns as f64 - run.clock.start_ns as f64) * 1e-9
+}
+
+#[test]
+fn live_threads_track_every_frame_and_count_corrupt_reports() {
+    let r = run("a", None, 29, true);
+    let f = &r.report.fusion;
+    let glove = r.glove.lock().unwrap();
+    // The daemon configured the glove once, as the config says.
+    assert_eq!(glove.configured, vec![DeviceConfig { streaming: true, sample_rate_hz: 200, accel_range_g: 16, gyro_range_dps: 2000 }]);
+    assert_eq!(r.report.glove_connects, 1);
+    assert!(glove.corrupted > 40, "{}", glove.corrupted);
+    assert_eq!(r.report.glove_malformed_reports, glove.corrupted, "every corrupt report is counted");
+    // A corrupt report loses one part of one sample: the sample is missing, the rest are not.
+    assert_eq!(r.report.glove_missing_samples, glove.corrupted, "{:?}", r.report);
+    assert_eq!(r.report.camera_frames, r.recorded_frames);
+    assert_eq!(f.published, r.poses.len() as u64);
+    // Every frame is tracked (a pair uses two), dropped as stale, or refused by a full ring.
+    let all: u64 = r.recorded_frames.iter().sum();
+    let refused: u64 = r.report.camera_dropped_frames.iter().sum();
+    assert_eq!(2 * f.paired_frames + f.single_view_frames + f.stale_frames_dropped + refused, all, "{:?}", r.report);
+    assert!(f.paired_frames >= 170, "{f:?}");
+    for w in r.poses.windows(2) {
+        assert_eq!(w[1].sequence, w[0].sequence + 1);
+        assert!(w[1].capture_time_ns > w[0].capture_time_ns);
+    }
+    // After the first IMU window: fused, with every sensor (gaps from corrupt reports bridged).
+    let settled: Vec<&HandPose> =
+        r.poses.iter().filter(|p| (0.2..=r.cameras_end_s).contains(&session_time(&r, p))).collect();
+    let odd: Vec<_> = settled
+        .iter()
+        .filter(|p| p.status & status::GLOVE_MISSING != 0 || p.fusion_mode != 0)
+        .map(|p| (session_time(&r, p), p.status, p.fusion_mode))
+        .collect();
+    assert!(odd.is_empty(), "{odd:?}");
+    assert!(settled.iter().any(|p| p.status & status::IMU_GAP_BRIDGED != 0));
+    let tracked = settled.iter().filter(|p| p.status & status::WRIST_VALID != 0).count();
+    assert!(tracked > settled.len() * 9 / 10, "{tracked} of {}", settled.len());
+}
+
+#[test]
+fn an_unplugged_glove_reconnects_and_fusion_resumes() {
+    let r = run("b", Some((1.0, 1.6)), usize::MAX, true);
+    let glove = r.glove.lock().unwrap();
+    assert_eq!(glove.connects, 2, "connected, lost, reconnected");
+    assert_eq!(glove.configured.len(), 2, "configured again after the reconnect");
+    assert_eq!(r.report.glove_connects, 2);
+    assert_eq!(r.report.glove_malformed_reports, 0);
+    let in_window = |a: f64, b: f64| -> Vec<&HandPose> {
+        r.poses.iter().filter(|p| (a..b).contains(&session_time(&r, p))).collect()
+    };
+    // Unplugged (plus the glove timeout): vision only, and the poses say so.
+    let unplugged = in_window(1.2, 1.55);
+    assert!(unplugged.len() >= 15, "{}", unplugged.len());
+    let degraded = status::GLOVE_MISSING | status::DEGRADED;
+    assert!(unplugged.iter().all(|p| p.status & degraded == degraded && p.fusion_mode == 1));
+    // Replugged: fused again once a window of new samples exists (the back-off is at most 1 s).
+    // (Up to the last frame: after it the glove is alone and the poses are IMU-only.)
+    let back = in_window(2.6, r.cameras_end_s + 1e-6);
+    let summary: Vec<_> = back.iter().map(|p| (p.sequence, p.status, p.fusion_mode)).collect();
+    assert!(!back.is_empty() && back.iter().all(|p| p.status & status::GLOVE_MISSING == 0 && p.fusion_mode == 0), "{summary:?}");
+}
+
+#[test]
+fn a_camera_that_is_not_there_degrades_to_one_view() {
+    let r = run("c", None, usize::MAX, false);
+    let f = &r.report.fusion;
+    assert_eq!(r.report.camera_frames, vec![r.recorded_frames[0], 0]);
+    assert_eq!(f.paired_frames, 0);
+    let refused = r.report.camera_dropped_frames[0];
+    assert_eq!(f.single_view_frames + f.stale_frames_dropped + refused, r.recorded_frames[0], "{:?}", r.report);
+    let late: Vec<&HandPose> =
+        r.poses.iter().filter(|p| (0.3..=r.cameras_end_s).contains(&session_time(&r, p))).collect();
+    assert!(late.len() > 100);
+    for p in late {
+        assert!(
+            p.status & status::RIGHT_CAMERA_MISSING != 0 && p.status & status::LEFT_CAMERA_MISSING == 0,
+            "{} s: {:#x}",
+            session_time(&r, p),
+            p.status
+        );
+        assert_eq!(p.cameras_used_mask, 0b01);
+        // The committed models are not trained on single views: fingers yes, wrist not claimed.
+        assert_eq!(p.status & status::WRIST_VALID, 0);
+    }
+}
