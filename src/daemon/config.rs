@@ -362,3 +362,62 @@ impl Config {
         if self.hand == "right" { avi_ht_client::Hand::Right } else { avi_ht_client::Hand::Left }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Config, ConfigError> {
+        Config::from_toml(text, "t.toml", Path::new("/etc/avi-ht"))
+    }
+
+    #[test]
+    fn defaults_fill_everything_but_the_hand() {
+        let c = parse("hand = \"left\"").unwrap();
+        assert_eq!(c.fusion_mode(), FusionMode::AviHt);
+        assert_eq!(c.source.kind, "devices");
+        assert_eq!(c.glove.sample_rate_hz, 200);
+        assert_eq!(c.resolve(Path::new("models/x.onnx")), Path::new("/etc/avi-ht/models/x.onnx"));
+        assert_eq!(c.resolve(Path::new("/abs/x.onnx")), Path::new("/abs/x.onnx"));
+        let e = parse("mode = \"vision\"").unwrap_err().to_string();
+        assert!(e.contains("t.toml") && e.contains("hand"), "{e}");
+    }
+
+    #[test]
+    fn every_bad_value_is_named_with_its_key_and_value() {
+        for (text, key, value) in [
+            ("hand = \"middle\"", "`hand`", "\"middle\""),
+            ("hand = \"left\"\nmode = \"fast\"", "`mode`", "\"fast\""),
+            ("hand = \"left\"\n[source]\nkind = \"usb\"", "`source.kind`", "\"usb\""),
+            ("hand = \"left\"\n[source]\nkind = \"replay\"", "`source.recording`", "(missing)"),
+            ("hand = \"left\"\n[source]\npace = \"slow\"", "`source.pace`", "\"slow\""),
+            ("hand = \"left\"\n[source]\nglove_unplugged_s = [[2.0, 1.0]]", "`source.glove_unplugged_s`", "[2.0, 1.0]"),
+            ("hand = \"left\"\n[glove]\nsample_rate_hz = 150", "`glove.sample_rate_hz`", "150"),
+            ("hand = \"left\"\n[glove]\naccel_range_g = 3", "`glove.accel_range_g`", "3"),
+            ("hand = \"left\"\n[glove]\ngyro_range_dps = 4000", "`glove.gyro_range_dps`", "4000"),
+            ("hand = \"left\"\n[glove]\ntimeout_ms = 1", "`glove.timeout_ms`", "1"),
+            ("hand = \"left\"\n[cameras]\npair_tolerance_us = 9000", "`cameras.pair_tolerance_us`", "9000"),
+            ("hand = \"left\"\n[cameras]\nring_frames = 1", "`cameras.ring_frames`", "1"),
+            ("hand = \"left\"\n[timing]\nimu_offset_us = 600000", "`timing.imu_offset_us`", "600000"),
+            ("hand = \"left\"\n[inference]\nintra_threads = 0", "`inference.intra_threads`", "0"),
+            ("hand = \"left\"\n[tracking]\npresence_threshold = 1.5", "`tracking.presence_threshold`", "1.5"),
+            ("hand = \"left\"\n[ekf]\nvision_var = [0.1, 0.2]", "`ekf.vision_var`", "[0.1, 0.2]"),
+            ("hand = \"left\"\n[ekf]\ngravity_var = -1.0", "`ekf.gravity_var`", "-1"),
+            ("hand = \"left\"\n[publish]\nservice_prefix = \"a/b\"", "`publish.service_prefix`", "\"a/b\""),
+        ] {
+            let e = parse(text).unwrap_err().to_string();
+            assert!(e.starts_with("config t.toml: "), "{e}");
+            assert!(e.contains(&format!("{key} = {value}:")), "{text:?} gave {e}");
+        }
+    }
+
+    #[test]
+    fn unknown_keys_and_wrong_types_are_named_by_the_parser() {
+        let e = parse("hand = \"left\"\n[glove]\nsample_rate = 200").unwrap_err().to_string();
+        assert!(e.contains("sample_rate") && e.contains("unknown field"), "{e}");
+        let e = parse("hand = \"left\"\n[glove]\ntimeout_ms = \"100\"").unwrap_err().to_string();
+        assert!(e.contains("timeout_ms") || e.contains("invalid type"), "{e}");
+        let e = parse("hand = \"left\"\n[gloves]\n").unwrap_err().to_string();
+        assert!(e.contains("gloves"), "{e}");
+    }
+}

@@ -53,3 +53,72 @@ impl ImuStream {
         self.reassembler.stats()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::glove::GloveCalibration;
+    use crate::hand::default_left_hand;
+    use avi_ht_drivers::glove::protocol::{PROTOCOL_VERSION, SENSOR_COUNT};
+    use avi_ht_drivers::glove::{DeviceInfo, DeviceSample, GloveSide, RawSensor, encode_sample};
+
+    fn stream() -> ImuStream {
+        let info = DeviceInfo {
+            protocol_version: PROTOCOL_VERSION,
+            firmware_version: 0x0100,
+            serial: "TEST".into(),
+            sensor_count: SENSOR_COUNT as u8,
+            side: GloveSide::Left,
+            sample_rate_hz: 200,
+            accel_range_g: 16,
+            gyro_range_dps: 2000,
+            device_time_us: 0,
+        };
+        ImuStream::new(ImuScales::new(&info, &GloveCalibration::default_for(&default_left_hand())), 1_000_000)
+    }
+
+    /// Feeds sample `k` stamped `device_us`, received 1 ms (plus a little jitter) after `host_ns`.
+    fn feed(s: &mut ImuStream, k: u16, device_us: u32, host_ns: u64) -> ImuSample {
+        let sample = DeviceSample {
+            sequence: k,
+            device_time_us: device_us,
+            sensors: [RawSensor { accel: [0, 0, 2048], gyro: [0; 3] }; SENSOR_COUNT],
+            fault_mask: 0,
+            accel_saturation_mask: 0,
+            gyro_saturation_mask: 0,
+        };
+        let jitter = (k as u64 * 7919 % 300) * 1000;
+        let mut out = None;
+        for r in encode_sample(&sample) {
+            out = out.or(s.push_report(&r, host_ns + 1_000_000 + jitter));
+        }
+        out.expect("three parts make a sample")
+    }
+
+    #[test]
+    fn a_device_clock_jump_restarts_the_mapping_instead_of_shifting_samples() {
+        let mut s = stream();
+        let host0 = 50_000_000_000u64;
+        let mut k = 0u16;
+        // 3 s at 200 Hz: the mapping settles and puts samples at their instants.
+        for i in 0..600u64 {
+            let got = feed(&mut s, k, 1_000_000 + (i * 5000) as u32, host0 + i * 5_000_000);
+            if i > 250 {
+                assert!((got.host_time_ns as i64 - (host0 + i * 5_000_000) as i64).abs() < 400_000, "{i}");
+            }
+            k = k.wrapping_add(1);
+        }
+        assert!(s.clock_settled());
+        assert_eq!(s.clock_resets(), 0);
+        // The firmware restarts: its clock starts again near zero (the sequence goes on).
+        for i in 600..900u64 {
+            let host = host0 + i * 5_000_000;
+            let got = feed(&mut s, k, ((i - 600) * 5000) as u32 + 20, host);
+            // Never a sample far from when it was received, not even the first after the jump.
+            let lead = got.host_time_ns as i64 - (host + 1_000_000) as i64;
+            assert!((-250_000_000..=5_000_000).contains(&lead), "sample {i}: {lead} ns from its arrival");
+            k = k.wrapping_add(1);
+        }
+        assert_eq!(s.clock_resets(), 1);
+    }
+}

@@ -166,3 +166,67 @@ impl CameraIngest {
         self.producer.close();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ring::{Consumer, ring};
+
+    fn ingest(slots: usize) -> (CameraIngest, Consumer<CameraFrame>) {
+        let (tx, rx) = ring(slots, || CameraFrame::with_capacity(4, 2));
+        // 7 ms from mid-exposure to arrival when the device's stamp is unusable.
+        (CameraIngest::new(4, 2, 7_000_000, tx, false), rx)
+    }
+
+    fn meta(device: Option<u64>, receive_ns: u64) -> FrameMeta {
+        FrameMeta { sequence: 0, device_exposure_mid_ns: device, receive_ns, width: 4, height: 2, stride: 4 }
+    }
+
+    #[test]
+    fn device_timestamps_are_used_only_while_monotonic_and_not_in_the_future() {
+        let (mut c, _rx) = ingest(4);
+        assert_eq!(c.exposure_time(Some(100_000_000), 108_000_000), (100_000_000, true));
+        assert_eq!(c.exposure_time(Some(116_000_000), 124_000_000), (116_000_000, true));
+        // Went backwards (driver reset its clock): the arrival time minus the delay.
+        assert_eq!(c.exposure_time(Some(90_000_000), 141_000_000), (134_000_000, false));
+        // After the arrival: impossible, not trusted.
+        assert_eq!(c.exposure_time(Some(200_000_000), 158_000_000), (151_000_000, false));
+        // No stamp at all.
+        assert_eq!(c.exposure_time(None, 175_000_000), (168_000_000, false));
+        // A good stamp after bad ones is used again.
+        assert_eq!(c.exposure_time(Some(183_000_000), 191_000_000), (183_000_000, true));
+        assert_eq!(c.status.rejected_timestamps.load(Ordering::Relaxed), 2);
+    }
+
+    #[test]
+    fn strided_rows_are_packed_and_wrong_sizes_counted() {
+        let (mut c, rx) = ingest(4);
+        // Stride 6: two bytes of padding per row that must not reach the slot.
+        let pixels = [1, 2, 3, 4, 0xEE, 0xEE, 5, 6, 7, 8, 0xEE, 0xEE];
+        assert!(c.push_frame(FrameMeta { stride: 6, ..meta(None, 10_000_000) }, &pixels));
+        let f = rx.front().unwrap();
+        assert_eq!(&f.pixels[..], &[1, 2, 3, 4, 5, 6, 7, 8]);
+        assert_eq!((f.exposure_mid_ns, f.receive_ns, f.device_timestamp), (3_000_000, 10_000_000, false));
+        // Another size, a stride shorter than a row, too few bytes: refused and counted.
+        assert!(!c.push_frame(FrameMeta { width: 5, ..meta(None, 1) }, &[0; 10]));
+        assert!(!c.push_frame(FrameMeta { stride: 3, ..meta(None, 1) }, &[0; 8]));
+        assert!(!c.push_frame(meta(None, 1), &[0; 7]));
+        assert_eq!(c.status.malformed_frames.load(Ordering::Relaxed), 3);
+        assert_eq!(c.status.frames.load(Ordering::Relaxed), 1);
+        // A recorded message that is not an image.
+        assert!(!c.push_message(b"not an image", 1, 0));
+        assert_eq!(c.status.malformed_frames.load(Ordering::Relaxed), 4);
+    }
+
+    #[test]
+    fn a_full_ring_refuses_the_newest_frame_and_counts_it() {
+        let (mut c, rx) = ingest(2);
+        for k in 0..5u64 {
+            c.push_frame(FrameMeta { sequence: k as u32, ..meta(None, 10_000_000 * (k + 1)) }, &[0; 8]);
+        }
+        // Live: the driver never waits; the two oldest are queued, the rest refused.
+        assert_eq!(c.status.dropped_frames.load(Ordering::Relaxed), 3);
+        assert_eq!(rx.front().unwrap().sequence, 0);
+        assert_eq!(rx.len(), 2);
+    }
+}

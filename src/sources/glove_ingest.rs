@@ -149,3 +149,93 @@ impl GloveIngest {
         self.producer.close();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hand::default_left_hand;
+    use crate::ring::{Consumer, ring};
+    use avi_ht_drivers::glove::protocol::{PROTOCOL_VERSION, SENSOR_COUNT};
+    use avi_ht_drivers::glove::{DeviceSample, RawSensor, encode_sample};
+
+    fn info(side: GloveSide, sensors: u8) -> Vec<u8> {
+        DeviceInfo {
+            protocol_version: PROTOCOL_VERSION,
+            firmware_version: 0x0100,
+            serial: "TEST".into(),
+            sensor_count: sensors,
+            side,
+            sample_rate_hz: 200,
+            accel_range_g: 16,
+            gyro_range_dps: 2000,
+            device_time_us: 0,
+        }
+        .encode()
+        .to_vec()
+    }
+
+    fn ingest(slots: usize) -> (GloveIngest, Consumer<ImuSample>) {
+        let (tx, rx) = ring(slots, || ImuSample {
+            sequence: 0,
+            device_time_us: 0,
+            host_time_ns: 0,
+            accel: Default::default(),
+            gyro: Default::default(),
+            valid_mask: 0,
+        });
+        (GloveIngest::new(GloveCalibration::default_for(&default_left_hand()), HandSide::Left, 0, tx, false), rx)
+    }
+
+    fn reports(k: u16) -> [[u8; 64]; 3] {
+        encode_sample(&DeviceSample {
+            sequence: k,
+            device_time_us: 10_000 + k as u32 * 5000,
+            sensors: [RawSensor { accel: [0, 0, 2048], gyro: [0; 3] }; SENSOR_COUNT],
+            fault_mask: 0,
+            accel_saturation_mask: 0,
+            gyro_saturation_mask: 0,
+        })
+    }
+
+    #[test]
+    fn a_glove_for_the_other_hand_or_with_other_sensors_is_refused() {
+        let (mut g, _rx) = ingest(8);
+        let e = g.connect(&info(GloveSide::Right, 12)).unwrap_err().to_string();
+        assert!(e.contains("Right glove") && e.contains("Left hand"), "{e}");
+        let e = g.connect(&info(GloveSide::Left, 10)).unwrap_err().to_string();
+        assert!(e.contains("sensor_count") && e.contains("10"), "{e}");
+        assert!(g.connect(&info(GloveSide::Left, 12)[..20]).is_err(), "a truncated feature report");
+        assert!(!g.status.connected.load(Ordering::Relaxed));
+        // Reports before a successful connect go nowhere (no units to convert them with).
+        assert!(matches!(g.push_report(&reports(0)[0], 1), Pushed::Nothing));
+        g.connect(&info(GloveSide::Left, 12)).unwrap();
+        assert!(g.status.connected.load(Ordering::Relaxed));
+    }
+
+    #[test]
+    fn malformed_reports_are_counted_across_reconnects_and_a_full_ring_drops() {
+        let (mut g, rx) = ingest(2);
+        g.connect(&info(GloveSide::Left, 12)).unwrap();
+        let mut t = 1_000_000u64;
+        for k in 0..4u16 {
+            for (p, mut r) in reports(k).into_iter().enumerate() {
+                if k == 1 && p == 2 {
+                    r[30] ^= 1; // CRC now fails
+                }
+                g.push_report(&r, t);
+                t += 1_600_000;
+            }
+        }
+        g.push_report(&[0x01, 0x30], t); // truncated
+        assert_eq!(g.parser_counts().0, 2);
+        // Samples 0, 2 and 3 complete; the ring holds two, the third is dropped (live).
+        assert_eq!(rx.len(), 2);
+        assert_eq!(g.status.dropped_samples.load(Ordering::Relaxed), 1);
+        // Unplug and replug: the counts carry over the new connection.
+        g.disconnect();
+        g.connect(&info(GloveSide::Left, 12)).unwrap();
+        g.push_report(&[0xFF; 64], t);
+        assert_eq!(g.parser_counts().0, 3);
+        assert_eq!(g.status.connects.load(Ordering::Relaxed), 2);
+    }
+}
