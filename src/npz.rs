@@ -43,6 +43,7 @@ element!(u8, "|u1");
 element!(u16, "<u2");
 element!(u32, "<u4");
 element!(u64, "<u8");
+element!(f64, "<f8");
 element!(f32, "<f4");
 
 /// The bytes of one `.npy` file.

@@ -126,6 +126,12 @@ impl ImuFeatureBuilder {
         self.len = (self.len + 1).min(HISTORY);
     }
 
+    /// The filters' gravity directions after the newest sample, sensor axes (zero for a sensor
+    /// that is not initialised). For comparisons with other filters; the window reads history.
+    pub fn newest_gravity_in_sensors(&self) -> [Vec3; NUM_SENSORS] {
+        self.at(0).gravity
+    }
+
     fn at(&self, age: usize) -> &Processed {
         &self.history[(self.newest + HISTORY - age) % HISTORY]
     }
