@@ -1,5 +1,7 @@
-//! Per-stage costs of what exists so far: glove report parsing, IMU features, crops, the EKF
-//! fusion baseline, and the simulator's frame rendering. Run: `cargo bench --bench stages`.
+//! Per-stage costs of the per-frame path: glove report parsing, IMU features, the ring hand-off,
+//! the camera frame copy, crops, the EKF, one whole tracked frame (crops, ONNX Runtime, forward
+//! kinematics), publishing over iceoryx2, and the simulator's frame rendering.
+//! Run: `cargo bench --bench stages`.
 
 use std::hint::black_box;
 
@@ -11,6 +13,14 @@ use avi_ht::fusion::ekf::{EkfFrame, EkfSettings, FingerEkf, STATE};
 use avi_ht::glove::GloveCalibration;
 use avi_ht::hand::default_left_hand;
 use avi_ht::sim::session::{SessionConfig, SimSession};
+use avi_ht::daemon::publish::PosePublisher;
+use avi_ht::features::ImuSample;
+use avi_ht::inference::{ContractModel, InferenceSettings, load_runtime};
+use avi_ht::ring::ring;
+use avi_ht::sources::camera_ingest::FrameMeta;
+use avi_ht::sources::{CameraFrame, CameraIngest};
+use avi_ht::tracker::{FrameInput, Models, Tracker, TrackerCalibration, TrackerSettings};
+use avi_ht_client::{Hand, HandPose};
 use avi_ht_drivers::glove::Reassembler;
 use criterion::{Criterion, criterion_group, criterion_main};
 
@@ -105,11 +115,79 @@ fn stages(c: &mut Criterion) {
         })
     });
 
+    daemon_stages(c, &s, &samples, &frame.images, timing.exposure_ns);
+
     let mut group = c.benchmark_group("simulator");
     group.sample_size(20);
     group
         .bench_function("render one stereo frame with ground truth", |b| b.iter(|| s.render_frame(black_box(&timing))));
     group.finish();
+}
+
+/// The daemon's own stages, on one rendered stereo frame and the session's IMU samples.
+fn daemon_stages(c: &mut Criterion, s: &SimSession, samples: &[ImuSample], images: &[Vec<u8>], exposure_ns: u64) {
+    let (mut tx, mut rx) = ring(512, || samples[0]);
+    c.bench_function("ring: hand one IMU sample from the glove thread to the fusion thread", |b| {
+        let mut i = 0;
+        b.iter(|| {
+            tx.try_push_with(|slot| *slot = samples[i % samples.len()]);
+            i += 1;
+            let got = rx.front().map(|x| x.sequence);
+            rx.pop();
+            got
+        })
+    });
+
+    let camera = &s.cameras.rig.cameras[0];
+    let (w, h) = (camera.width, camera.height);
+    let (ctx, mut crx) = ring(4, || CameraFrame::with_capacity(w, h));
+    let mut ingest = CameraIngest::new(w, h, 7_000_000, ctx, false);
+    c.bench_function("camera: copy one 640x512 frame into its ring slot (and release it)", |b| {
+        b.iter(|| {
+            let meta = FrameMeta { sequence: 0, device_exposure_mid_ns: None, receive_ns: 1, width: w, height: h, stride: w };
+            ingest.push_frame(meta, black_box(&images[0]));
+            crx.pop();
+        })
+    });
+
+    let env = load_runtime(None).expect("ONNX Runtime (run scripts/fetch-onnxruntime)");
+    let models_dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    let load = |name: &str| ContractModel::load(&env, &models_dir.join(name), InferenceSettings::default()).expect(name);
+    let models = Models {
+        fused: Some(load("avi_ht_ume.onnx")),
+        vision: Some(load("umetrack_vision.onnx")),
+        imu: Some(load("imu_tracker.onnx")),
+    };
+    let calibration =
+        TrackerCalibration { rig: s.cameras.rig.clone(), glove: s.glove.clone(), hand: s.model.clone(), side: s.config.side };
+    let mut tracker = Tracker::new(calibration, models, TrackerSettings::default()).expect("tracker");
+    let mut builder = ImuFeatureBuilder::new(&s.glove, s.config.side);
+    // Samples up to the frame, so its IMU window exists.
+    for x in samples.iter().take_while(|x| x.host_time_ns <= exposure_ns + 5_000_000) {
+        builder.push(x);
+    }
+    let frames: Vec<CameraFrame> = images
+        .iter()
+        .map(|img| {
+            let mut f = CameraFrame::with_capacity(w, h);
+            f.pixels.copy_from_slice(img);
+            f.exposure_mid_ns = exposure_ns;
+            f.receive_ns = exposure_ns + 7_000_000;
+            f
+        })
+        .collect();
+    let input = FrameInput { views: [Some(&frames[0]), Some(&frames[1])], capture_ns: exposure_ns, receive_ns: exposure_ns };
+    let mut pose = HandPose::empty();
+    // The first call searches for the hand (re-acquisition); later ones track from the prior.
+    tracker.track(&input, &builder, true, &mut pose).expect("tracks");
+    c.bench_function("tracker: one stereo frame, AVI-HT mode (window, 2 crops, ONNX Runtime, FK)", |b| {
+        b.iter(|| tracker.track(black_box(&input), &builder, true, &mut pose))
+    });
+
+    let mut publisher = PosePublisher::new(&format!("bench{}", std::process::id()), Hand::Right).expect("publisher");
+    c.bench_function("publish: one pose over iceoryx2 (loan, write, send, notify)", |b| {
+        b.iter(|| publisher.publish(black_box(&mut pose)))
+    });
 }
 
 criterion_group!(benches, stages);

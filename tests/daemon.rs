@@ -474,3 +474,51 @@ fn a_crashed_subscriber_does_not_disturb_the_daemon_or_other_subscribers() {
         "{report}"
     );
 }
+
+#[test]
+fn under_systemd_the_daemon_notifies_ready_status_watchdog_and_stopping() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", &[]);
+    let dir = scratch("notify");
+    let cfg = config(&dir, &rec, "realtime", "");
+    // Play the service manager: a datagram socket in $NOTIFY_SOCKET, a 200-ms watchdog.
+    let socket_path = dir.join("notify.sock");
+    std::fs::remove_file(&socket_path).ok();
+    let socket = std::os::unix::net::UnixDatagram::bind(&socket_path).unwrap();
+    socket.set_read_timeout(Some(Duration::from_millis(200))).unwrap();
+    let daemon = Command::new(env!("CARGO_BIN_EXE_avi-htd"))
+        .arg("--config")
+        .arg(&cfg)
+        .args(["--service-prefix", &format!("t{}n", std::process::id())])
+        .env("NOTIFY_SOCKET", &socket_path)
+        .env("WATCHDOG_USEC", "200000")
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut messages = Vec::new();
+    let mut buf = [0u8; 512];
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while Instant::now() < deadline {
+        match socket.recv(&mut buf) {
+            Ok(n) => {
+                let m = String::from_utf8_lossy(&buf[..n]).to_string();
+                let stopping = m == "STOPPING=1";
+                messages.push(m);
+                if stopping {
+                    break;
+                }
+            }
+            Err(_) => continue,
+        }
+    }
+    let out = daemon.wait_with_output().unwrap();
+    assert!(out.status.success());
+    assert_eq!(messages.first().map(String::as_str), Some("READY=1"), "{messages:?}");
+    assert!(messages[1].starts_with("STATUS=tracking the right hand (avi-ht mode) on avi-ht/"), "{messages:?}");
+    // A 3-s replay with a 200-ms watchdog: petted every 100 ms.
+    let pets = messages.iter().filter(|m| *m == "WATCHDOG=1").count();
+    assert!(pets >= 20, "{pets} watchdog messages: {messages:?}");
+    assert_eq!(messages.last().map(String::as_str), Some("STOPPING=1"));
+}
