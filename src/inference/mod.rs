@@ -7,9 +7,9 @@
 
 use std::path::{Path, PathBuf};
 
-use ort::session::Session;
 use ort::session::builder::GraphOptimizationLevel;
-use ort::value::{TensorElementType, TensorRef, ValueType};
+use ort::session::{IoBinding, Session};
+use ort::value::{Tensor, TensorElementType, ValueType};
 
 use crate::contract::{CONTRACT_METADATA_KEY, CONTRACT_VERSION, Dim, INPUTS, OUTPUTS, TensorSpec};
 use crate::crop::CROP_SIZE;
@@ -149,12 +149,20 @@ impl Default for ModelOutputs {
 /// A loaded model that satisfies the contract.
 pub struct ContractModel {
     session: Session,
+    /// Every input and output bound once, at load, to a tensor allocated then: a run writes the
+    /// frame into the input tensors and ONNX Runtime writes into the output tensors.
+    binding: IoBinding,
+    /// Bound input tensors, by index into `INPUTS` (`state_in` holds the recurrent state).
+    inputs: Vec<Tensor<f32>>,
+    /// Bound output tensors, by index into `OUTPUTS`.
+    outputs: Vec<Tensor<f32>>,
     path: PathBuf,
-    /// For each of the session's inputs (in its order), the index into `INPUTS`.
-    input_order: Vec<usize>,
     state_shape: [usize; 4],
-    state: Vec<f32>,
     pub kind: Option<String>,
+}
+
+fn index_of(specs: &[TensorSpec], name: &str) -> usize {
+    specs.iter().position(|s| s.name == name).unwrap_or_else(|| unreachable!("`{name}` is in the contract"))
 }
 
 fn dims_of(spec: &TensorSpec) -> Vec<Option<usize>> {
@@ -218,40 +226,48 @@ impl ContractModel {
         }
         let kind = session.metadata().ok().and_then(|m| m.custom("avi_ht_kind"));
 
-        let mut input_order = Vec::new();
-        let mut state_in = None;
+        let mut input_shapes: Vec<Option<Vec<usize>>> = vec![None; INPUTS.len()];
         for outlet in session.inputs() {
             let Some(i) = INPUTS.iter().position(|s| s.name == outlet.name()) else {
                 return Err(contract(format!("unexpected input `{}`", outlet.name())));
             };
-            let shape = check_tensor(&INPUTS[i], outlet.dtype()).map_err(contract)?;
-            if INPUTS[i].name == "state_in" {
-                state_in = Some(shape);
-            }
-            input_order.push(i);
+            input_shapes[i] = Some(check_tensor(&INPUTS[i], outlet.dtype()).map_err(contract)?);
         }
-        for spec in &INPUTS {
-            if !session.inputs().iter().any(|o| o.name() == spec.name) {
-                return Err(contract(format!("missing input `{}`", spec.name)));
-            }
-        }
-        let mut state_out = None;
+        let mut output_shapes = Vec::new();
         for spec in &OUTPUTS {
             let Some(outlet) = session.outputs().iter().find(|o| o.name() == spec.name) else {
                 return Err(contract(format!("missing output `{}`", spec.name)));
             };
-            let shape = check_tensor(spec, outlet.dtype()).map_err(contract)?;
-            if spec.name == "state_out" {
-                state_out = Some(shape);
-            }
+            output_shapes.push(check_tensor(spec, outlet.dtype()).map_err(contract)?);
         }
-        let (Some(state_in), Some(state_out)) = (state_in, state_out) else { unreachable!("checked above") };
+        let mut shapes = Vec::new();
+        for (spec, shape) in INPUTS.iter().zip(input_shapes) {
+            shapes.push(shape.ok_or_else(|| contract(format!("missing input `{}`", spec.name)))?);
+        }
+        let state_in = &shapes[index_of(&INPUTS, "state_in")];
+        let state_out = &output_shapes[index_of(&OUTPUTS, "state_out")];
         if state_in != state_out {
             return Err(contract(format!("state_in {state_in:?} and state_out {state_out:?} differ")));
         }
         let state_shape = [state_in[0], state_in[1], state_in[2], state_in[3]];
-        let state = vec![0.0; state_shape.iter().product()];
-        Ok(ContractModel { session, path: path.to_path_buf(), input_order, state_shape, state, kind })
+
+        // Allocate and bind every tensor once; zeroed (a zero state is the start state).
+        let bind_err = |e: ort::Error| load_err(&format!("binding tensors: {e}"));
+        let zeroed = |shape: &Vec<usize>| -> Result<Tensor<f32>, ort::Error> {
+            let mut t = Tensor::<f32>::new(session.allocator(), shape.clone())?;
+            t.extract_tensor_mut().1.fill(0.0);
+            Ok(t)
+        };
+        let inputs: Vec<Tensor<f32>> = shapes.iter().map(zeroed).collect::<Result<_, _>>().map_err(bind_err)?;
+        let mut outputs: Vec<Tensor<f32>> = output_shapes.iter().map(zeroed).collect::<Result<_, _>>().map_err(bind_err)?;
+        let mut binding = session.create_binding().map_err(bind_err)?;
+        for (spec, t) in INPUTS.iter().zip(&inputs) {
+            binding.bind_input(spec.name, t).map_err(bind_err)?;
+        }
+        for (spec, t) in OUTPUTS.iter().zip(outputs.iter_mut()) {
+            binding.bind_output(spec.name, t).map_err(bind_err)?;
+        }
+        Ok(ContractModel { session, binding, inputs, outputs, path: path.to_path_buf(), state_shape, kind })
     }
 
     pub fn path(&self) -> &Path {
@@ -264,32 +280,31 @@ impl ContractModel {
 
     /// Zero the recurrent state (start, and after tracking loss).
     pub fn reset_state(&mut self) {
-        self.state.fill(0.0);
+        self.inputs[index_of(&INPUTS, "state_in")].extract_tensor_mut().1.fill(0.0);
     }
 
-    /// Runs one frame and carries the recurrent state to the next.
+    /// Runs one frame and carries the recurrent state to the next. The frame is copied into the
+    /// bound input tensors (about 80 kB, a few microseconds) and the outputs out of the bound
+    /// output tensors; ONNX Runtime allocates no tensors per run.
     pub fn run(&mut self, inputs: &ModelInputs, out: &mut ModelOutputs) -> Result<(), InferenceError> {
-        let run_err = |e: ort::Error| InferenceError::Run(e.to_string());
-        let v = 2usize;
-        let tensor = |i: usize| -> Result<TensorRef<'_, f32>, ort::Error> {
-            match INPUTS[i].name {
-                "crops" => TensorRef::from_array_view(([1, v, CROP_SIZE, CROP_SIZE], &inputs.crops[..])),
-                "crop_intrinsics" => TensorRef::from_array_view(([1, v, 3], &inputs.crop_intrinsics[..])),
-                "rig_from_crop" => TensorRef::from_array_view(([1, v, 4, 4], &inputs.rig_from_crop[..])),
-                "crop_valid" => TensorRef::from_array_view(([1, v], &inputs.crop_valid[..])),
-                "imu_window" => TensorRef::from_array_view(([1, WINDOW_LEN, FEATURES, 3], &inputs.imu_window[..])),
-                "imu_valid" => TensorRef::from_array_view(([1, NUM_SENSORS], &inputs.imu_valid[..])),
-                _ => TensorRef::from_array_view((self.state_shape, &self.state[..])),
-            }
-        };
-        // Inputs in the session's order. (The ort crate builds its name list and output map per
-        // run; the zero-allocation path is the latency issue's work.)
-        let values: Vec<TensorRef<'_, f32>> =
-            self.input_order.iter().map(|&i| tensor(i)).collect::<Result<_, _>>().map_err(run_err)?;
-        let values: Vec<ort::session::SessionInputValue<'_>> = values.into_iter().map(Into::into).collect();
-        let outputs = self.session.run(values.as_slice()).map_err(run_err)?;
+        for (spec, tensor) in INPUTS.iter().zip(self.inputs.iter_mut()) {
+            let dst = tensor.extract_tensor_mut().1;
+            let src: &[f32] = match spec.name {
+                "crops" => &inputs.crops,
+                "crop_intrinsics" => &inputs.crop_intrinsics,
+                "rig_from_crop" => &inputs.rig_from_crop,
+                "crop_valid" => &inputs.crop_valid,
+                "imu_window" => &inputs.imu_window,
+                "imu_valid" => &inputs.imu_valid,
+                _ => continue, // state_in: already holds the state
+            };
+            dst.copy_from_slice(src);
+        }
+        // The returned outputs are the bound tensors; everything is read from `self.outputs`.
+        // (The ort crate still builds a small list of them per run: the latency issue's work.)
+        drop(self.session.run_binding(&self.binding).map_err(|e| InferenceError::Run(e.to_string()))?);
         let read = |name: &str, dst: &mut [f32]| -> Result<(), InferenceError> {
-            let (_, data) = outputs[name].try_extract_tensor::<f32>().map_err(run_err)?;
+            let data = self.outputs[index_of(&OUTPUTS, name)].extract_tensor().1;
             if data.len() != dst.len() {
                 return Err(InferenceError::Run(format!(
                     "output `{name}` has {} values, expected {}",
@@ -307,10 +322,9 @@ impl ContractModel {
         let mut present = [0.0f32];
         read("hand_present", &mut present)?;
         out.hand_present = present[0];
-        let mut state = std::mem::take(&mut self.state);
-        let result = read("state_out", &mut state);
-        drop(outputs);
-        self.state = state;
-        result
+        // The next frame's state_in is this frame's state_out.
+        let state = self.outputs[index_of(&OUTPUTS, "state_out")].extract_tensor().1;
+        self.inputs[index_of(&INPUTS, "state_in")].extract_tensor_mut().1.copy_from_slice(state);
+        Ok(())
     }
 }
