@@ -18,6 +18,7 @@ use avi_ht::sources::replay::recorded_calibration;
 use avi_ht::tracker::TrackerCalibration;
 use avi_ht_client::{Hand, HandPose, PoseSubscriber, status};
 use avi_ht_drivers::glove::protocol::{CONFIG_FEATURE_ID, DeviceConfig, INFO_FEATURE_ID};
+use avi_ht_drivers::glove::usb::HotplugCounters;
 use avi_ht_drivers::link::{CameraConnector, CameraLink, FrameInfo, GloveConnector, GloveLink, LinkError};
 
 fn root() -> PathBuf {
@@ -303,15 +304,28 @@ fn run(name: &str, unplug_s: Option<(f64, f64)>, corrupt_every: usize, right_cam
         })
     };
     subscribed.recv().unwrap();
+    // The USB hotplug event of the replug, as rusb would deliver it.
+    let hotplug = Arc::new(HotplugCounters::default());
+    let plugged_back = unplug_s.map(|(_, b)| {
+        let (hotplug, when) = (hotplug.clone(), at(b));
+        std::thread::spawn(move || {
+            clock.sleep_until(when);
+            hotplug.arrivals.fetch_add(1, Ordering::Release);
+        })
+    });
     let report = avi_ht::sources::devices::run_links(
         &config,
         s.calibration,
         Box::new(FakeGloveConnector(glove.clone())),
         cameras,
+        hotplug,
         stop,
         || {},
     )
     .unwrap();
+    if let Some(t) = plugged_back {
+        t.join().unwrap();
+    }
     std::thread::sleep(Duration::from_millis(50));
     done.store(true, Ordering::Release);
     Run { poses: collector.join().unwrap(), report, glove, clock, recorded_frames, cameras_end_s }
@@ -360,7 +374,7 @@ fn live_threads_track_every_frame_and_count_corrupt_reports() {
 
 #[test]
 fn an_unplugged_glove_reconnects_and_fusion_resumes() {
-    let r = run("b", Some((1.0, 1.6)), usize::MAX, true);
+    let r = run("b", Some((1.0, 1.45)), usize::MAX, true);
     let glove = r.glove.lock().unwrap();
     assert_eq!(glove.connects, 2, "connected, lost, reconnected");
     assert_eq!(glove.configured.len(), 2, "configured again after the reconnect");
@@ -369,11 +383,16 @@ fn an_unplugged_glove_reconnects_and_fusion_resumes() {
     let in_window = |a: f64, b: f64| -> Vec<&HandPose> {
         r.poses.iter().filter(|p| (a..b).contains(&session_time(&r, p))).collect()
     };
-    // Unplugged (plus the glove timeout): vision only, and the poses say so.
-    let unplugged = in_window(1.2, 1.55);
+    // Unplugged (after the 100-ms glove timeout): vision only, and the poses say so.
+    let unplugged = in_window(1.12, 1.42);
     assert!(unplugged.len() >= 15, "{}", unplugged.len());
     let degraded = status::GLOVE_MISSING | status::DEGRADED;
     assert!(unplugged.iter().all(|p| p.status & degraded == degraded && p.fusion_mode == 1));
+    // The hotplug arrival cuts the reconnect back-off short: fused again within a window (70 ms)
+    // and a little of the replug, not at the next back-off tick (1.75 s).
+    let first_fused = r.poses.iter().map(|p| (session_time(&r, p), p)).find(|(t, p)| *t > 1.45 && p.fusion_mode == 0);
+    let (t, _) = first_fused.expect("fused again after the replug");
+    assert!(t < 1.65, "first fused pose after the replug at {t:.3} s");
     // Replugged: fused again once a window of new samples exists (the back-off is at most 1 s).
     // (Up to the last frame: after it the glove is alone and the poses are IMU-only.)
     let back = in_window(2.6, r.cameras_end_s + 1e-6);

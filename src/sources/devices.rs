@@ -3,11 +3,12 @@
 //! reopened with back-off; the fusion thread sees it missing meanwhile and degrades.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
 use avi_ht_drivers::glove::protocol::{DeviceConfig, INFO_FEATURE_ID, REPORT_LEN};
+use avi_ht_drivers::glove::usb::{self, HotplugCounters};
 use avi_ht_drivers::link::{CameraConnector, GloveConnector, LinkError};
 
 use super::camera_ingest::FrameMeta;
@@ -19,10 +20,13 @@ use crate::tracker::TrackerCalibration;
 const BACKOFF_MIN: Duration = Duration::from_millis(50);
 const BACKOFF_MAX: Duration = Duration::from_secs(1);
 
-fn sleep_unless_stopped(stop: &AtomicBool, d: Duration) {
+/// Sleeps `d` in small steps; returns early on `stop` or when `arrivals` moves (a USB hotplug
+/// arrival: the device is back, so try now rather than at the end of the back-off).
+fn sleep_unless_stopped(stop: &AtomicBool, d: Duration, arrivals: &AtomicU64) {
     let step = Duration::from_millis(10);
     let mut left = d;
-    while !left.is_zero() && !stop.load(Ordering::Relaxed) {
+    let seen = arrivals.load(Ordering::Acquire);
+    while !left.is_zero() && !stop.load(Ordering::Relaxed) && arrivals.load(Ordering::Acquire) == seen {
         let s = left.min(step);
         std::thread::sleep(s);
         left -= s;
@@ -31,11 +35,13 @@ fn sleep_unless_stopped(stop: &AtomicBool, d: Duration) {
 
 /// The glove thread: connect, read the device information, configure, stream; on loss, again.
 /// Returns when `stop` is set or the connector reports the end of a recorded stream.
+/// `hotplug.arrivals` cuts a back-off short when the glove is plugged back in.
 pub fn glove_thread(
     mut connector: Box<dyn GloveConnector>,
     ingest: &mut GloveIngest,
     device_config: DeviceConfig,
     stop: &AtomicBool,
+    hotplug: &HotplugCounters,
 ) {
     let mut backoff = BACKOFF_MIN;
     let mut last_error: Option<LinkError> = None;
@@ -67,7 +73,7 @@ pub fn glove_thread(
                     tracing::warn!("glove: {e}; reconnecting");
                     last_error = Some(e);
                 }
-                sleep_unless_stopped(stop, backoff);
+                sleep_unless_stopped(stop, backoff, &hotplug.arrivals);
                 backoff = (backoff * 2).min(BACKOFF_MAX);
             }
         }
@@ -114,7 +120,7 @@ pub fn camera_thread(mut connector: Box<dyn CameraConnector>, ingest: &mut Camer
                     tracing::warn!("camera {name}: {e}; reconnecting");
                     last_error = Some(e);
                 }
-                sleep_unless_stopped(stop, backoff);
+                sleep_unless_stopped(stop, backoff, &AtomicU64::new(0));
                 backoff = (backoff * 2).min(BACKOFF_MAX);
             }
         }
@@ -143,7 +149,30 @@ pub fn run_devices(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -
             calibration.rig.frame_rate_hz,
         )));
     }
-    run_links(config, calibration, glove_connector, camera_connectors, stop, tick)
+    let hotplug = Arc::new(HotplugCounters::default());
+    let usb_thread = {
+        let (hotplug, stop) = (hotplug.clone(), stop.clone());
+        std::thread::Builder::new()
+            .name("avi-htd-usb".into())
+            .spawn(move || {
+                let on_event = |arrived: bool, id: Option<usb::UsbIdentity>| {
+                    let id = id.map_or_else(|| "(descriptor unreadable)".to_string(), |i| i.to_string());
+                    if arrived {
+                        tracing::info!("USB: glove {id} arrived");
+                    } else {
+                        tracing::warn!("USB: glove {id} removed");
+                    }
+                };
+                if let Err(e) = usb::watch(hotplug, on_event, || !stop.load(Ordering::Relaxed)) {
+                    tracing::warn!("USB hotplug unavailable ({e}): the glove is retried on its back-off timer");
+                }
+            })
+            .map_err(|e| DaemonError::Source(format!("cannot start the USB hotplug thread: {e}")))?
+    };
+    let report = run_links(config, calibration, glove_connector, camera_connectors, hotplug, stop.clone(), tick);
+    stop.store(true, Ordering::Relaxed);
+    let _ = usb_thread.join();
+    report
 }
 
 /// Runs the daemon on whatever sits behind the hardware traits: one thread for the glove and one
@@ -153,6 +182,7 @@ pub fn run_links(
     calibration: TrackerCalibration,
     glove_connector: Box<dyn GloveConnector>,
     camera_connectors: Vec<Box<dyn CameraConnector>>,
+    hotplug: Arc<HotplugCounters>,
     stop: Arc<AtomicBool>,
     tick: impl FnMut(),
 ) -> Result<RunReport, DaemonError> {
@@ -173,7 +203,7 @@ pub fn run_links(
         std::thread::Builder::new()
             .name("avi-htd-glove".into())
             .spawn(move || {
-                glove_thread(glove_connector, &mut glove, device_config, &stop);
+                glove_thread(glove_connector, &mut glove, device_config, &stop, &hotplug);
                 glove
             })
             .map_err(|e| DaemonError::Source(format!("cannot start the glove thread: {e}")))?
