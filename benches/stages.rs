@@ -7,16 +7,16 @@ use std::hint::black_box;
 
 use avi_ht::camera::CameraRig;
 use avi_ht::crop::{CROP_PIXELS, CropCamera, hand_points};
+use avi_ht::daemon::publish::PosePublisher;
 use avi_ht::dataset::SIM_GLOVE_FIXED_LATENCY_NS;
+use avi_ht::features::ImuSample;
 use avi_ht::features::{ImuFeatureBuilder, ImuScales, ImuStream, ImuWindow};
 use avi_ht::fusion::ekf::{EkfFrame, EkfSettings, FingerEkf, STATE};
 use avi_ht::glove::GloveCalibration;
 use avi_ht::hand::default_left_hand;
-use avi_ht::sim::session::{SessionConfig, SimSession};
-use avi_ht::daemon::publish::PosePublisher;
-use avi_ht::features::ImuSample;
 use avi_ht::inference::{ContractModel, InferenceSettings, load_runtime};
 use avi_ht::ring::ring;
+use avi_ht::sim::session::{SessionConfig, SimSession};
 use avi_ht::sources::camera_ingest::FrameMeta;
 use avi_ht::sources::{CameraFrame, CameraIngest};
 use avi_ht::tracker::{FrameInput, Models, Tracker, TrackerCalibration, TrackerSettings};
@@ -144,7 +144,8 @@ fn daemon_stages(c: &mut Criterion, s: &SimSession, samples: &[ImuSample], image
     let mut ingest = CameraIngest::new(w, h, 7_000_000, ctx, false);
     c.bench_function("camera: copy one 640x512 frame into its ring slot (and release it)", |b| {
         b.iter(|| {
-            let meta = FrameMeta { sequence: 0, device_exposure_mid_ns: None, receive_ns: 1, width: w, height: h, stride: w };
+            let meta =
+                FrameMeta { sequence: 0, device_exposure_mid_ns: None, receive_ns: 1, width: w, height: h, stride: w };
             ingest.push_frame(meta, black_box(&images[0]));
             crx.pop();
         })
@@ -152,14 +153,19 @@ fn daemon_stages(c: &mut Criterion, s: &SimSession, samples: &[ImuSample], image
 
     let env = load_runtime(None).expect("ONNX Runtime (run scripts/fetch-onnxruntime)");
     let models_dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
-    let load = |name: &str| ContractModel::load(&env, &models_dir.join(name), InferenceSettings::default()).expect(name);
+    let load =
+        |name: &str| ContractModel::load(&env, &models_dir.join(name), InferenceSettings::default()).expect(name);
     let models = Models {
         fused: Some(load("avi_ht_ume.onnx")),
         vision: Some(load("umetrack_vision.onnx")),
         imu: Some(load("imu_tracker.onnx")),
     };
-    let calibration =
-        TrackerCalibration { rig: s.cameras.rig.clone(), glove: s.glove.clone(), hand: s.model.clone(), side: s.config.side };
+    let calibration = TrackerCalibration {
+        rig: s.cameras.rig.clone(),
+        glove: s.glove.clone(),
+        hand: s.model.clone(),
+        side: s.config.side,
+    };
     let mut tracker = Tracker::new(calibration, models, TrackerSettings::default()).expect("tracker");
     let mut builder = ImuFeatureBuilder::new(&s.glove, s.config.side);
     // Samples up to the frame, so its IMU window exists.
@@ -176,7 +182,8 @@ fn daemon_stages(c: &mut Criterion, s: &SimSession, samples: &[ImuSample], image
             f
         })
         .collect();
-    let input = FrameInput { views: [Some(&frames[0]), Some(&frames[1])], capture_ns: exposure_ns, receive_ns: exposure_ns };
+    let input =
+        FrameInput { views: [Some(&frames[0]), Some(&frames[1])], capture_ns: exposure_ns, receive_ns: exposure_ns };
     let mut pose = HandPose::empty();
     // The first call searches for the hand (re-acquisition); later ones track from the prior.
     tracker.track(&input, &builder, true, &mut pose).expect("tracks");

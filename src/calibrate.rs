@@ -7,8 +7,8 @@ use avi_ht_drivers::glove::DeviceInfo;
 use glam::DVec3;
 
 use crate::features::{ImuScales, ImuStream};
-use crate::glove::NUM_SENSORS;
 use crate::glove::GloveCalibration;
+use crate::glove::NUM_SENSORS;
 use crate::recording::{Recording, RecordingError, topics};
 
 /// Length of one stillness test block, device time.

@@ -139,7 +139,10 @@ mod gyro_bias {
         match estimate_gyro_bias(&Recording::open(&path).unwrap(), &session.glove) {
             Err(e @ CalibrateError::NotStill { .. }) => {
                 let text = e.to_string();
-                assert!(text.contains("is still (need 2 s)") && text.contains("record with the glove lying still"), "{text}");
+                assert!(
+                    text.contains("is still (need 2 s)") && text.contains("record with the glove lying still"),
+                    "{text}"
+                );
             }
             other => panic!("expected NotStill, got {other:?}"),
         }

@@ -33,7 +33,18 @@ fn recording(name: &str, extra: &[&str]) -> PathBuf {
     }
     made.push(name.to_string());
     let status = Command::new(env!("CARGO_BIN_EXE_avi-ht"))
-        .args(["sim", "--activity", "pouring_from_bottle", "--subject", "5", "--duration", "3", "--hand", "right", "-o"])
+        .args([
+            "sim",
+            "--activity",
+            "pouring_from_bottle",
+            "--subject",
+            "5",
+            "--duration",
+            "3",
+            "--hand",
+            "right",
+            "-o",
+        ])
         .arg(&path)
         .args(extra)
         .stdout(Stdio::null())
@@ -202,7 +213,9 @@ fn a_replayed_session_reaches_a_subscriber_in_another_process_every_frame_in_ord
     assert_eq!(told, stale, "each pose says how many camera frames were dropped before it");
     let truth = ground_truth(&rec);
     let (wrist, landmarks, n) = accuracy(&poses, &truth);
-    eprintln!("real-time replay: {n} tracked poses, median wrist error {wrist:.1} mm, median landmark error {landmarks:.1} mm");
+    eprintln!(
+        "real-time replay: {n} tracked poses, median wrist error {wrist:.1} mm, median landmark error {landmarks:.1} mm"
+    );
     assert!(n as u64 > frames * 8 / 10, "tracked {n} of {frames}");
     assert!(wrist < 12.0 && landmarks < 15.0, "wrist {wrist:.1} mm, landmarks {landmarks:.1} mm");
     for p in &poses {
@@ -287,7 +300,9 @@ fn with_both_cameras_dark_the_glove_alone_keeps_the_fingers_and_vision_reacquire
     assert!(dark.len() >= 30, "IMU-only poses at the camera rate: {}", dark.len());
     for p in &dark {
         assert_eq!(p.mode(), Some(FusionMode::Imu));
-        assert!(p.has(status::FINGERS_VALID | status::DEGRADED | status::LEFT_CAMERA_MISSING | status::RIGHT_CAMERA_MISSING));
+        assert!(p.has(
+            status::FINGERS_VALID | status::DEGRADED | status::LEFT_CAMERA_MISSING | status::RIGHT_CAMERA_MISSING
+        ));
         assert!(!p.has(status::WRIST_VALID), "the wrist is held, not tracked");
     }
     let after: Vec<_> = poses.iter().filter(|p| t_of(p, &first) > 2.5).collect();
@@ -328,7 +343,8 @@ fn every_fusion_mode_runs_through_the_daemon() {
     let _serial = one_daemon_at_a_time();
     let rec = recording("plain", &[]);
     for (i, mode) in ["vision", "ekf", "imu"].iter().enumerate() {
-        let (poses, report) = run_with(&format!("mode-{mode}"), &rec, &format!("mode = \"{mode}\"\n"), &format!("g{i}"));
+        let (poses, report) =
+            run_with(&format!("mode-{mode}"), &rec, &format!("mode = \"{mode}\"\n"), &format!("g{i}"));
         assert_eq!(report["mode"], *mode);
         let expected = FusionMode::from_name(mode).unwrap();
         let ran = poses.iter().filter(|p| p.mode() == Some(expected)).count();
@@ -360,7 +376,8 @@ fn the_fast_pace_is_lossless() {
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
     assert_eq!(report["fusion"]["frames"], report["camera_frames"][0], "{report}");
     assert_eq!(report["fusion"]["published"], report["fusion"]["frames"], "{report}");
     assert_eq!(report["glove_dropped_samples"], 0);
@@ -391,10 +408,9 @@ fn a_missing_or_wrong_model_stops_the_start_with_an_error_naming_it() {
     assert!(err.contains("no_such_model.onnx") && err.contains("does not exist"), "{err}");
 
     let wrong = root().join("tests/fixtures/onnx/wrong_crops_shape.onnx");
-    let text = std::fs::read_to_string(&cfg).unwrap().replace(
-        &format!("{:?}", root().join("models").join("no_such_model.onnx")),
-        &format!("{wrong:?}"),
-    );
+    let text = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace(&format!("{:?}", root().join("models").join("no_such_model.onnx")), &format!("{wrong:?}"));
     std::fs::write(&cfg, text).unwrap();
     let err = daemon_error(&cfg);
     assert!(err.contains("does not match the model contract") && err.contains("`crops`"), "{err}");
@@ -407,7 +423,10 @@ fn a_missing_onnx_runtime_is_an_error_naming_where_it_looked() {
     let dir = scratch("missing-runtime");
     let cfg = config(&dir, &rec, "fast", "# inference\nonnxruntime = \"/nonexistent/libonnxruntime.so.1.31.1\"\n");
     let err = daemon_error(&cfg);
-    assert!(err.contains("ONNX Runtime library not found") && err.contains("/nonexistent/libonnxruntime.so.1.31.1"), "{err}");
+    assert!(
+        err.contains("ONNX Runtime library not found") && err.contains("/nonexistent/libonnxruntime.so.1.31.1"),
+        "{err}"
+    );
 }
 
 #[test]

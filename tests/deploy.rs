@@ -45,7 +45,8 @@ fn the_unit_passes_systemd_analyze_where_systemd_is_installed() {
         .unwrap()
         .replace("%h/.local/bin/avi-htd", env!("CARGO_BIN_EXE_avi-htd"));
     std::fs::write(dir.join("avi-htd.service"), unit).unwrap();
-    let out = std::process::Command::new("systemd-analyze").arg("verify").arg(dir.join("avi-htd.service")).output().unwrap();
+    let out =
+        std::process::Command::new("systemd-analyze").arg("verify").arg(dir.join("avi-htd.service")).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 }
 

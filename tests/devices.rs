@@ -42,7 +42,18 @@ fn session() -> Session {
         let mut made = MADE.lock().unwrap_or_else(|e| e.into_inner());
         if !*made {
             let status = std::process::Command::new(env!("CARGO_BIN_EXE_avi-ht"))
-                .args(["sim", "--activity", "pouring_from_bottle", "--subject", "5", "--duration", "3", "--hand", "right", "-o"])
+                .args([
+                    "sim",
+                    "--activity",
+                    "pouring_from_bottle",
+                    "--subject",
+                    "5",
+                    "--duration",
+                    "3",
+                    "--hand",
+                    "right",
+                    "-o",
+                ])
                 .arg(&path)
                 .stdout(std::process::Stdio::null())
                 .status()
@@ -341,7 +352,10 @@ fn live_threads_track_every_frame_and_count_corrupt_reports() {
     let f = &r.report.fusion;
     let glove = r.glove.lock().unwrap();
     // The daemon configured the glove once, as the config says.
-    assert_eq!(glove.configured, vec![DeviceConfig { streaming: true, sample_rate_hz: 200, accel_range_g: 16, gyro_range_dps: 2000 }]);
+    assert_eq!(
+        glove.configured,
+        vec![DeviceConfig { streaming: true, sample_rate_hz: 200, accel_range_g: 16, gyro_range_dps: 2000 }]
+    );
     assert_eq!(r.report.glove_connects, 1);
     assert!(glove.corrupted > 40, "{}", glove.corrupted);
     assert_eq!(r.report.glove_malformed_reports, glove.corrupted, "every corrupt report is counted");
@@ -397,7 +411,10 @@ fn an_unplugged_glove_reconnects_and_fusion_resumes() {
     // (Up to the last frame: after it the glove is alone and the poses are IMU-only.)
     let back = in_window(2.6, r.cameras_end_s + 1e-6);
     let summary: Vec<_> = back.iter().map(|p| (p.sequence, p.status, p.fusion_mode)).collect();
-    assert!(!back.is_empty() && back.iter().all(|p| p.status & status::GLOVE_MISSING == 0 && p.fusion_mode == 0), "{summary:?}");
+    assert!(
+        !back.is_empty() && back.iter().all(|p| p.status & status::GLOVE_MISSING == 0 && p.fusion_mode == 0),
+        "{summary:?}"
+    );
 }
 
 #[test]

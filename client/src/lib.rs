@@ -18,7 +18,7 @@ mod subscriber;
 
 pub use payload::{FusionMode, Hand, HandPose, LAYOUT_VERSION, NUM_DOFS, NUM_LANDMARKS, NUM_SENSORS, status};
 pub use service::{
-    DEFAULT_PREFIX, EventService, POSE_EVENT, PoseService, ServiceError, create_node, open_event_service,
+    DEFAULT_PREFIX, EventService, HandServices, POSE_EVENT, PoseService, ServiceError, create_node, open_event_service,
     open_pose_service, pose_service_name, settings,
 };
 pub use subscriber::PoseSubscriber;

@@ -80,6 +80,28 @@ pub fn open_event_service(node: &Node<ipc::Service>, prefix: &str, hand: Hand) -
         .map_err(|e| ServiceError::Open { name, reason: format!("{e:?}") })
 }
 
+/// A node and both services of one hand, opened the same way by the daemon and by subscribers.
+pub struct HandServices {
+    pub name: String,
+    pub node: Node<ipc::Service>,
+    pub pose: PoseService,
+    pub event: EventService,
+}
+
+impl HandServices {
+    pub fn open(node_name: &str, prefix: &str, hand: Hand) -> Result<Self, ServiceError> {
+        let node = create_node(node_name)?;
+        let pose = open_pose_service(&node, prefix, hand)?;
+        let event = open_event_service(&node, prefix, hand)?;
+        Ok(HandServices { name: pose_service_name(prefix, hand), node, pose, event })
+    }
+
+    /// The error for a `port` (publisher, subscriber, listener, notifier) that could not be made.
+    pub fn port_error(&self, port: &'static str, e: &dyn std::fmt::Debug) -> ServiceError {
+        ServiceError::Port { name: self.name.clone(), port, reason: format!("{e:?}") }
+    }
+}
+
 /// A node that does not install signal handlers (the host application owns its signals).
 pub fn create_node(name: &str) -> Result<Node<ipc::Service>, ServiceError> {
     let node_name = NodeName::new(name).map_err(|e| ServiceError::Node(format!("{e:?}")))?;

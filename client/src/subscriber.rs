@@ -8,7 +8,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
 use crate::payload::{Hand, HandPose, LAYOUT_VERSION};
-use crate::service::{ServiceError, create_node, open_event_service, open_pose_service, pose_service_name};
+use crate::service::{HandServices, ServiceError};
 
 pub struct PoseSubscriber {
     name: String,
@@ -23,18 +23,10 @@ impl PoseSubscriber {
     /// ([`crate::DEFAULT_PREFIX`] unless the daemon's config says otherwise). Works before the
     /// daemon runs: the service is created and the daemon joins it.
     pub fn open(prefix: &str, hand: Hand) -> Result<Self, ServiceError> {
-        let name = pose_service_name(prefix, hand);
-        let node = create_node("avi-ht-subscriber")?;
-        let pose = open_pose_service(&node, prefix, hand)?;
-        let event = open_event_service(&node, prefix, hand)?;
-        let port = |port: &'static str, e: &dyn std::fmt::Debug| ServiceError::Port {
-            name: name.clone(),
-            port,
-            reason: format!("{e:?}"),
-        };
-        let subscriber = pose.subscriber_builder().create().map_err(|e| port("subscriber", &e))?;
-        let listener = event.listener_builder().create().map_err(|e| port("listener", &e))?;
-        Ok(PoseSubscriber { name, subscriber, listener, _node: node })
+        let s = HandServices::open("avi-ht-subscriber", prefix, hand)?;
+        let subscriber = s.pose.subscriber_builder().create().map_err(|e| s.port_error("subscriber", &e))?;
+        let listener = s.event.listener_builder().create().map_err(|e| s.port_error("listener", &e))?;
+        Ok(PoseSubscriber { name: s.name, subscriber, listener, _node: s.node })
     }
 
     /// The oldest unread pose, if any. Poses of another layout version are skipped.

@@ -76,7 +76,10 @@ fn docs_payload_table_matches_the_rust_payload() {
     let fields = rust_layout();
     assert_eq!(rows.len(), fields.len(), "docs/ipc.md lists {} fields, the type has {}", rows.len(), fields.len());
     for (row, (name, offset, size)) in rows.iter().zip(&fields) {
-        assert_eq!((row[0].as_str(), row[1].parse::<usize>().unwrap(), row[2].parse::<usize>().unwrap()), (*name, *offset, *size));
+        assert_eq!(
+            (row[0].as_str(), row[1].parse::<usize>().unwrap(), row[2].parse::<usize>().unwrap()),
+            (*name, *offset, *size)
+        );
     }
     let doc = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/ipc.md")).unwrap();
     assert!(doc.contains(&format!("{} bytes, alignment {}", size_of::<HandPose>(), align_of::<HandPose>())));
@@ -91,7 +94,8 @@ fn docs_status_bits_and_modes_match_the_rust_ones() {
     assert_eq!(bits, expected);
     let modes: Vec<(u8, String)> =
         docs_table("| value | name |").iter().map(|r| (r[0].parse().unwrap(), r[1].clone())).collect();
-    let expected: Vec<(u8, String)> = avi_ht_client::FusionMode::ALL.iter().map(|m| (*m as u8, m.name().to_string())).collect();
+    let expected: Vec<(u8, String)> =
+        avi_ht_client::FusionMode::ALL.iter().map(|m| (*m as u8, m.name().to_string())).collect();
     assert_eq!(modes, expected);
 }
 
@@ -159,7 +163,8 @@ fn c_header_matches_the_rust_payload() {
 fn header_constants_match_the_rust_ones() {
     let header = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("include/avi_ht_pose.h")).unwrap();
     let value = |name: &str| -> u32 {
-        let line = header.lines().find(|l| l.starts_with(&format!("#define {name} "))).unwrap_or_else(|| panic!("{name}"));
+        let line =
+            header.lines().find(|l| l.starts_with(&format!("#define {name} "))).unwrap_or_else(|| panic!("{name}"));
         let v = line.split_whitespace().nth(2).unwrap().trim_end_matches('u');
         if let Some(shift) = line.split("<<").nth(1) {
             1 << shift.trim().trim_end_matches(')').parse::<u32>().unwrap()

@@ -10,10 +10,14 @@ use avi_ht_drivers::glove::usb::{HotplugCounters, HotplugError, is_glove, watch}
 fn the_watcher_registers_sees_no_glove_and_stops_when_told() {
     let counters = Arc::new(HotplugCounters::default());
     let mut polls = 0;
-    let result = watch(counters.clone(), |_, _| panic!("no glove here"), || {
-        polls += 1;
-        polls <= 3
-    });
+    let result = watch(
+        counters.clone(),
+        |_, _| panic!("no glove here"),
+        || {
+            polls += 1;
+            polls <= 3
+        },
+    );
     match result {
         Ok(()) => assert_eq!(polls, 4, "polled until told to stop"),
         // A libusb built without udev has no hotplug: the daemon then retries on its timer.

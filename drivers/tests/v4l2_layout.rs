@@ -62,7 +62,8 @@ fn structs_ioctls_and_flags_match_the_kernel_header() {
     let values = rust_values();
     let dir = std::env::temp_dir().join(format!("avi-ht-v4l2-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let mut c = String::from("#include <stdio.h>\n#include <stddef.h>\n#include <linux/videodev2.h>\nint main(void) {\n");
+    let mut c =
+        String::from("#include <stdio.h>\n#include <stddef.h>\n#include <linux/videodev2.h>\nint main(void) {\n");
     for (expr, _) in &values {
         c.push_str(&format!("printf(\"%llu\\n\", (unsigned long long)({expr}));\n"));
     }

@@ -140,7 +140,7 @@ impl Default for CamerasConfig {
     }
 }
 
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, Default)]
 #[serde(default)]
 #[serde(deny_unknown_fields)]
 pub struct TimingConfig {
@@ -148,11 +148,6 @@ pub struct TimingConfig {
     pub imu_offset_us: i64,
 }
 
-impl Default for TimingConfig {
-    fn default() -> Self {
-        TimingConfig { imu_offset_us: 0 }
-    }
-}
 
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(default)]
@@ -269,7 +264,11 @@ impl Config {
             return Err(bad("hand", format!("{:?}", self.hand), "must be \"left\" or \"right\""));
         }
         if FusionMode::from_name(&self.mode).is_none() {
-            return Err(bad("mode", format!("{:?}", self.mode), "must be one of \"avi-ht\", \"vision\", \"imu\", \"ekf\""));
+            return Err(bad(
+                "mode",
+                format!("{:?}", self.mode),
+                "must be one of \"avi-ht\", \"vision\", \"imu\", \"ekf\"",
+            ));
         }
         let s = &self.source;
         match s.kind.as_str() {
@@ -284,10 +283,15 @@ impl Config {
         if !["realtime", "fast"].contains(&s.pace.as_str()) {
             return Err(bad("source.pace", format!("{:?}", s.pace), "must be \"realtime\" or \"fast\""));
         }
-        for key_intervals in [("source.glove_unplugged_s", &s.glove_unplugged_s), ("source.cameras_dark_s", &s.cameras_dark_s)]
+        for key_intervals in
+            [("source.glove_unplugged_s", &s.glove_unplugged_s), ("source.cameras_dark_s", &s.cameras_dark_s)]
         {
             if let Some(iv) = key_intervals.1.iter().find(|[a, b]| !(a.is_finite() && b.is_finite() && a < b)) {
-                return Err(bad(key_intervals.0, format!("{iv:?}"), "each interval must be [start, end] with start < end"));
+                return Err(bad(
+                    key_intervals.0,
+                    format!("{iv:?}"),
+                    "each interval must be [start, end] with start < end",
+                ));
             }
         }
         let g = &self.glove;
@@ -308,7 +312,11 @@ impl Config {
         }
         let c = &self.cameras;
         if !(100..=8000).contains(&c.pair_tolerance_us) {
-            return Err(bad("cameras.pair_tolerance_us", c.pair_tolerance_us.to_string(), "must be 100..=8000 (half a frame at 60 Hz)"));
+            return Err(bad(
+                "cameras.pair_tolerance_us",
+                c.pair_tolerance_us.to_string(),
+                "must be 100..=8000 (half a frame at 60 Hz)",
+            ));
         }
         if c.readout_delay_us > 100_000 {
             return Err(bad("cameras.readout_delay_us", c.readout_delay_us.to_string(), "must be at most 100000"));
@@ -320,7 +328,11 @@ impl Config {
             return Err(bad("cameras.ring_frames", c.ring_frames.to_string(), "must be 2..=64"));
         }
         if self.timing.imu_offset_us.abs() > 500_000 {
-            return Err(bad("timing.imu_offset_us", self.timing.imu_offset_us.to_string(), "must be within +-500000 (the IMU history is 0.64 s)"));
+            return Err(bad(
+                "timing.imu_offset_us",
+                self.timing.imu_offset_us.to_string(),
+                "must be within +-500000 (the IMU history is 0.64 s)",
+            ));
         }
         let i = &self.inference;
         if !(1..=16).contains(&i.intra_threads) {
@@ -345,7 +357,11 @@ impl Config {
         }
         let p = &self.publish.service_prefix;
         if p.is_empty() || !p.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_') {
-            return Err(bad("publish.service_prefix", format!("{p:?}"), "must be non-empty letters, digits, '-' or '_'"));
+            return Err(bad(
+                "publish.service_prefix",
+                format!("{p:?}"),
+                "must be non-empty letters, digits, '-' or '_'",
+            ));
         }
         Ok(())
     }

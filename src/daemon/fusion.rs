@@ -224,9 +224,8 @@ impl FusionLoop {
     fn track_frame(&mut self, use_view: [bool; VIEWS]) {
         let glove = self.glove_present();
         {
-            let fronts: [Option<&CameraFrame>; VIEWS] = std::array::from_fn(|v| {
-                if use_view[v] { self.cameras.get(v).and_then(|c| c.front()) } else { None }
-            });
+            let fronts: [Option<&CameraFrame>; VIEWS] =
+                std::array::from_fn(|v| if use_view[v] { self.cameras.get(v).and_then(|c| c.front()) } else { None });
             let capture = fronts.iter().flatten().map(|f| f.exposure_mid_ns).min().unwrap_or(0);
             self.last_tracked_ns = Some(capture);
             let receive = fronts.iter().flatten().map(|f| f.receive_ns).max().unwrap_or(0);

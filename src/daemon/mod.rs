@@ -102,7 +102,9 @@ fn load_calibration(config: &Config, recording: Option<&Recording>) -> Result<Tr
     let c = &config.calibration;
     let cal = |e: &dyn std::fmt::Display| DaemonError::Calibration(e.to_string());
     let missing = |what: &str| {
-        DaemonError::Calibration(format!("no {what}: set calibration.{what} in the config (a replay takes it from its recording)"))
+        DaemonError::Calibration(format!(
+            "no {what}: set calibration.{what} in the config (a replay takes it from its recording)"
+        ))
     };
     let rig = match (&c.camera_rig, &recorded) {
         (Some(p), _) => CameraRig::load(&config.resolve(p)).map_err(|e| cal(&e))?,
@@ -172,7 +174,8 @@ fn load_models(config: &Config) -> Result<Models, DaemonError> {
 
 fn tracker_settings(config: &Config) -> TrackerSettings {
     let e = &config.ekf;
-    let vision_var: [f64; STATE] = std::array::from_fn(|k| if e.vision_var.len() == STATE { e.vision_var[k] } else { e.vision_var[0] });
+    let vision_var: [f64; STATE] =
+        std::array::from_fn(|k| if e.vision_var.len() == STATE { e.vision_var[k] } else { e.vision_var[0] });
     TrackerSettings {
         mode: config.fusion_mode(),
         presence_threshold: config.tracking.presence_threshold,
@@ -266,7 +269,11 @@ pub(crate) struct Pipeline {
 }
 
 impl Pipeline {
-    pub(crate) fn build(config: &Config, calibration: TrackerCalibration, lossless: bool) -> Result<Pipeline, DaemonError> {
+    pub(crate) fn build(
+        config: &Config,
+        calibration: TrackerCalibration,
+        lossless: bool,
+    ) -> Result<Pipeline, DaemonError> {
         let models = load_models(config)?;
         let side = calibration.side;
         let builder = ImuFeatureBuilder::new(&calibration.glove, side);

@@ -5,9 +5,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
 
-use avi_ht_client::{
-    Hand, HandPose, POSE_EVENT, ServiceError, create_node, open_event_service, open_pose_service, pose_service_name,
-};
+use avi_ht_client::{Hand, HandPose, HandServices, POSE_EVENT, ServiceError};
 
 use crate::sources::monotonic_ns;
 
@@ -23,18 +21,10 @@ pub struct PosePublisher {
 
 impl PosePublisher {
     pub fn new(prefix: &str, hand: Hand) -> Result<Self, ServiceError> {
-        let name = pose_service_name(prefix, hand);
-        let node = create_node("avi-htd")?;
-        let pose = open_pose_service(&node, prefix, hand)?;
-        let event = open_event_service(&node, prefix, hand)?;
-        let port = |port: &'static str, e: &dyn std::fmt::Debug| ServiceError::Port {
-            name: name.clone(),
-            port,
-            reason: format!("{e:?}"),
-        };
-        let publisher = pose.publisher_builder().create().map_err(|e| port("publisher", &e))?;
-        let notifier = event.notifier_builder().create().map_err(|e| port("notifier", &e))?;
-        Ok(PosePublisher { name, publisher, notifier, sequence: 0, publish_errors: 0, _node: node })
+        let s = HandServices::open("avi-htd", prefix, hand)?;
+        let publisher = s.pose.publisher_builder().create().map_err(|e| s.port_error("publisher", &e))?;
+        let notifier = s.event.notifier_builder().create().map_err(|e| s.port_error("notifier", &e))?;
+        Ok(PosePublisher { name: s.name, publisher, notifier, sequence: 0, publish_errors: 0, _node: s.node })
     }
 
     pub fn service_name(&self) -> &str {

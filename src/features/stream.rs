@@ -21,7 +21,12 @@ const CLOCK_BEHIND_NS: i64 = 250_000_000;
 impl ImuStream {
     /// `fixed_latency_ns`: the non-jitter part of the glove's delivery latency (docs/timing).
     pub fn new(scales: ImuScales, fixed_latency_ns: i64) -> Self {
-        ImuStream { reassembler: Reassembler::new(), clock: ClockMapper::new(fixed_latency_ns), scales, clock_resets: 0 }
+        ImuStream {
+            reassembler: Reassembler::new(),
+            clock: ClockMapper::new(fixed_latency_ns),
+            scales,
+            clock_resets: 0,
+        }
     }
 
     /// Feeds one report; returns a sample when it completes one, stamped in host time.

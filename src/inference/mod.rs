@@ -259,7 +259,8 @@ impl ContractModel {
             Ok(t)
         };
         let inputs: Vec<Tensor<f32>> = shapes.iter().map(zeroed).collect::<Result<_, _>>().map_err(bind_err)?;
-        let mut outputs: Vec<Tensor<f32>> = output_shapes.iter().map(zeroed).collect::<Result<_, _>>().map_err(bind_err)?;
+        let mut outputs: Vec<Tensor<f32>> =
+            output_shapes.iter().map(zeroed).collect::<Result<_, _>>().map_err(bind_err)?;
         let mut binding = session.create_binding().map_err(bind_err)?;
         for (spec, t) in INPUTS.iter().zip(&inputs) {
             binding.bind_input(spec.name, t).map_err(bind_err)?;

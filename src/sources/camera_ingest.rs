@@ -75,7 +75,13 @@ pub struct CameraIngest {
 }
 
 impl CameraIngest {
-    pub fn new(width: u32, height: u32, nominal_delay_ns: u64, producer: Producer<CameraFrame>, lossless: bool) -> Self {
+    pub fn new(
+        width: u32,
+        height: u32,
+        nominal_delay_ns: u64,
+        producer: Producer<CameraFrame>,
+        lossless: bool,
+    ) -> Self {
         CameraIngest {
             width,
             height,

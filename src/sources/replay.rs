@@ -45,8 +45,7 @@ pub struct ReplayStats {
 /// The calibration the recording carries (`/calibration`), if any.
 pub fn recorded_calibration(recording: &Recording) -> Result<Option<CalibrationMessage>, RecordingError> {
     for message in recording.messages()? {
-        let message =
-            message.map_err(|source| RecordingError::Mcap { path: recording.path().to_string(), source })?;
+        let message = message.map_err(|source| RecordingError::Mcap { path: recording.path().to_string(), source })?;
         if message.channel.topic == topics::CALIBRATION {
             return serde_json::from_slice(&message.data).map(Some).map_err(RecordingError::Json);
         }
@@ -98,8 +97,7 @@ fn replay_inner(
         if stop.load(Ordering::Relaxed) {
             break;
         }
-        let message =
-            message.map_err(|source| RecordingError::Mcap { path: recording.path().to_string(), source })?;
+        let message = message.map_err(|source| RecordingError::Mcap { path: recording.path().to_string(), source })?;
         let log = message.log_time;
         let t0 = *first_log.get_or_insert(log);
         let since_start_ns = log.saturating_sub(t0);

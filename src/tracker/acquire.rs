@@ -58,10 +58,8 @@ impl AcquisitionGrid {
         for p in &self.positions_mm {
             for r in &self.rotations {
                 let rotation = DMat3::from_quat(DQuat::from_scaled_axis(DVec3::from_array(*r)));
-                let rig_from_wrist = DAffine3 {
-                    matrix3: mirror * rotation * mirror,
-                    translation: mirror * DVec3::from_array(*p),
-                };
+                let rig_from_wrist =
+                    DAffine3 { matrix3: mirror * rotation * mirror, translation: mirror * DVec3::from_array(*p) };
                 out.push(Prior { rig_from_wrist, angles: neutral });
             }
         }

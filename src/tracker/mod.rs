@@ -138,11 +138,8 @@ pub struct Tracker {
 
 fn affine_from_row_major(m: &[f32; 16]) -> DAffine3 {
     let c = |i: usize| m[i] as f64;
-    let rotation = DMat3::from_cols(
-        DVec3::new(c(0), c(4), c(8)),
-        DVec3::new(c(1), c(5), c(9)),
-        DVec3::new(c(2), c(6), c(10)),
-    );
+    let rotation =
+        DMat3::from_cols(DVec3::new(c(0), c(4), c(8)), DVec3::new(c(1), c(5), c(9)), DVec3::new(c(2), c(6), c(10)));
     DAffine3 { matrix3: rotation, translation: DVec3::new(c(3), c(7), c(11)) }
 }
 
@@ -366,7 +363,12 @@ impl Tracker {
     /// Whether every number the model returned is finite (a NaN must never reach a subscriber).
     fn outputs_finite(&self) -> bool {
         let o = &self.outputs;
-        o.joint_angles.iter().chain(&o.rig_from_wrist).chain(&o.landmark_sigma).chain(&o.imu_attention).all(|v| v.is_finite())
+        o.joint_angles
+            .iter()
+            .chain(&o.rig_from_wrist)
+            .chain(&o.landmark_sigma)
+            .chain(&o.imu_attention)
+            .all(|v| v.is_finite())
             && o.hand_present.is_finite()
     }
 

@@ -201,7 +201,10 @@ pub fn check_format(pix: &PixFormat, width: u32, height: u32) -> Result<(), Stri
         return Err(format!("the driver offers pixel format {:?}, not GREY", String::from_utf8_lossy(&f)));
     }
     if pix.width != width || pix.height != height {
-        return Err(format!("the driver offers {}x{}, the rig calibration says {width}x{height}", pix.width, pix.height));
+        return Err(format!(
+            "the driver offers {}x{}, the rig calibration says {width}x{height}",
+            pix.width, pix.height
+        ));
     }
     if pix.bytesperline < width {
         return Err(format!("bytes per line {} < width {width}", pix.bytesperline));
@@ -311,10 +314,18 @@ impl V4l2Camera {
         self.stride = pix.bytesperline;
         let mut parm: StreamParm = unsafe { std::mem::zeroed() };
         parm.type_ = BUF_TYPE_VIDEO_CAPTURE;
-        parm.parm.capture.timeperframe = Fract { numerator: 1000, denominator: (frame_rate_hz * 1000.0).round() as u32 };
+        parm.parm.capture.timeperframe =
+            Fract { numerator: 1000, denominator: (frame_rate_hz * 1000.0).round() as u32 };
         // Not every driver can set the rate; the frame times tell the truth either way.
         let _ = xioctl(fd, VIDIOC_S_PARM, &mut parm);
-        let mut req = RequestBuffers { count: BUFFERS, type_: BUF_TYPE_VIDEO_CAPTURE, memory: MEMORY_MMAP, capabilities: 0, flags: 0, reserved: [0; 3] };
+        let mut req = RequestBuffers {
+            count: BUFFERS,
+            type_: BUF_TYPE_VIDEO_CAPTURE,
+            memory: MEMORY_MMAP,
+            capabilities: 0,
+            flags: 0,
+            reserved: [0; 3],
+        };
         if xioctl(fd, VIDIOC_REQBUFS, &mut req) < 0 {
             return Err(errno_error(&path, "VIDIOC_REQBUFS"));
         }

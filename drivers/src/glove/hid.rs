@@ -67,6 +67,8 @@ impl GloveLink for HidGlove {
 
     fn read_report(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize, LinkError> {
         // 0 is a timeout; an unplug is an error like any other (hidapi cannot tell them apart).
-        self.device.read_timeout(buf, timeout.as_millis().min(i32::MAX as u128) as i32).map_err(|e| classify(&e, &self.path))
+        self.device
+            .read_timeout(buf, timeout.as_millis().min(i32::MAX as u128) as i32)
+            .map_err(|e| classify(&e, &self.path))
     }
 }
