@@ -148,7 +148,6 @@ pub struct TimingConfig {
     pub imu_offset_us: i64,
 }
 
-
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(default)]
 #[serde(deny_unknown_fields)]

@@ -7,6 +7,7 @@
 
 use std::path::{Path, PathBuf};
 
+use ort::AsPointer;
 use ort::session::builder::GraphOptimizationLevel;
 use ort::session::{IoBinding, Session};
 use ort::value::{Tensor, TensorElementType, ValueType};
@@ -279,6 +280,26 @@ impl ContractModel {
         self.state_shape
     }
 
+    /// Runs the session on the bound tensors. Called through the C API directly: the ort
+    /// crate's `run_binding` collects the (already bound) outputs into new lists on every run,
+    /// and the outputs are read from `self.outputs` anyway. Allocation-free on our side.
+    fn run_bound(&mut self) -> Result<(), InferenceError> {
+        let api = ort::api();
+        // SAFETY: the session and the binding are alive for the call, and every tensor bound to
+        // the binding is owned by `self` (inputs and outputs) and outlives it.
+        let status =
+            unsafe { (api.RunWithBinding)(self.session.ptr().cast_mut(), std::ptr::null(), self.binding.ptr()) };
+        if status.0.is_null() {
+            return Ok(());
+        }
+        // SAFETY: a non-null status is a live OrtStatus with a NUL-terminated message; it is
+        // released exactly once, after the message is copied (an error path: allocation is fine).
+        let message =
+            unsafe { std::ffi::CStr::from_ptr((api.GetErrorMessage)(status.0)) }.to_string_lossy().into_owned();
+        unsafe { (api.ReleaseStatus)(status.0) };
+        Err(InferenceError::Run(message))
+    }
+
     /// Zero the recurrent state (start, and after tracking loss).
     pub fn reset_state(&mut self) {
         self.inputs[index_of(&INPUTS, "state_in")].extract_tensor_mut().1.fill(0.0);
@@ -286,7 +307,7 @@ impl ContractModel {
 
     /// Runs one frame and carries the recurrent state to the next. The frame is copied into the
     /// bound input tensors (about 80 kB, a few microseconds) and the outputs out of the bound
-    /// output tensors; ONNX Runtime allocates no tensors per run.
+    /// output tensors: no tensor is made per run, and nothing allocated on the Rust side.
     pub fn run(&mut self, inputs: &ModelInputs, out: &mut ModelOutputs) -> Result<(), InferenceError> {
         for (spec, tensor) in INPUTS.iter().zip(self.inputs.iter_mut()) {
             let dst = tensor.extract_tensor_mut().1;
@@ -301,9 +322,7 @@ impl ContractModel {
             };
             dst.copy_from_slice(src);
         }
-        // The returned outputs are the bound tensors; everything is read from `self.outputs`.
-        // (The ort crate still builds a small list of them per run: the latency issue's work.)
-        drop(self.session.run_binding(&self.binding).map_err(|e| InferenceError::Run(e.to_string()))?);
+        self.run_bound()?;
         let read = |name: &str, dst: &mut [f32]| -> Result<(), InferenceError> {
             let data = self.outputs[index_of(&OUTPUTS, name)].extract_tensor().1;
             if data.len() != dst.len() {
