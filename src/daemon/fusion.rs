@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 use avi_ht_client::HandPose;
 
 use super::publish::PosePublisher;
+use super::timings::StageHistograms;
 use crate::features::{ImuFeatureBuilder, ImuSample};
 use crate::ring::Consumer;
 use crate::sources::glove_ingest::GloveStatus;
@@ -57,6 +58,8 @@ pub struct FusionLoop {
     pub glove: Arc<GloveStatus>,
     pub settings: FusionSettings,
     pub stats: FusionStats,
+    /// Per-stage latencies of tracked frames.
+    pub timings: StageHistograms,
     /// Newest data time seen on the glove and on each camera (host ns).
     last_imu_ns: Option<u64>,
     last_frame_ns: [Option<u64>; VIEWS],
@@ -88,6 +91,7 @@ impl FusionLoop {
             glove,
             settings,
             stats: FusionStats::default(),
+            timings: StageHistograms::default(),
             last_imu_ns: None,
             last_frame_ns: [None; VIEWS],
             last_imu_only_ns: 0,
@@ -230,8 +234,25 @@ impl FusionLoop {
             self.last_tracked_ns = Some(capture);
             let receive = fronts.iter().flatten().map(|f| f.receive_ns).max().unwrap_or(0);
             let input = FrameInput { views: fronts, capture_ns: capture, receive_ns: receive };
+            let start = monotonic_ns();
             let result = self.tracker.track(&input, &self.builder, glove, &mut self.pose);
-            self.note_result(result, use_view.iter().filter(|u| **u).count() as u32);
+            let t = &mut self.timings;
+            let stages = self.tracker.last_stages;
+            t.queue.saturating_record(start.saturating_sub(receive));
+            t.track.saturating_record(monotonic_ns() - start);
+            t.imu_window.saturating_record(stages.imu_window_ns);
+            if stages.crop_ns > 0 {
+                t.crop.saturating_record(stages.crop_ns);
+            }
+            if stages.inference_ns > 0 {
+                t.inference.saturating_record(stages.inference_ns);
+            }
+            let published = self.note_result(result, use_view.iter().filter(|u| **u).count() as u32);
+            if published {
+                let p = &self.pose;
+                self.timings.receive_to_publish.saturating_record(p.publish_time_ns.saturating_sub(p.receive_time_ns));
+                self.timings.capture_to_publish.saturating_record(p.publish_time_ns.saturating_sub(p.capture_time_ns));
+            }
         }
         self.stats.frames += 1;
         if use_view.iter().all(|u| *u) {
@@ -255,16 +276,22 @@ impl FusionLoop {
     }
 
     /// Publishes a tracked pose, or counts the `camera_frames` it was made from as dropped.
-    fn note_result(&mut self, result: Result<(), TrackError>, camera_frames: u32) {
+    /// Returns whether a pose was published.
+    fn note_result(&mut self, result: Result<(), TrackError>, camera_frames: u32) -> bool {
+        let mut published = false;
         match result {
             Ok(()) => {
                 self.last_error = None;
                 self.pose.dropped_frames = self.dropped_since_publish;
                 let _s = tracing::trace_span!("publish").entered();
-                match self.publisher.publish(&mut self.pose) {
+                let start = monotonic_ns();
+                let sent = self.publisher.publish(&mut self.pose);
+                self.timings.publish.saturating_record(monotonic_ns() - start);
+                match sent {
                     Ok(()) => {
                         self.stats.published += 1;
                         self.dropped_since_publish = 0;
+                        published = true;
                     }
                     Err(e) => {
                         self.stats.publish_errors += 1;
@@ -285,6 +312,7 @@ impl FusionLoop {
         self.stats.acquisitions = self.tracker.acquisitions;
         self.stats.inferences = self.tracker.inferences;
         self.stats.non_finite_outputs = self.tracker.non_finite_outputs;
+        published
     }
 
     /// Runs until `stop` or until every source has finished. `tick` runs every iteration (the

@@ -7,6 +7,7 @@ pub mod config;
 pub mod fusion;
 pub mod publish;
 pub mod systemd;
+pub mod timings;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -66,6 +67,8 @@ pub struct RunReport {
     pub camera_frames: Vec<u64>,
     pub camera_dropped_frames: Vec<u64>,
     pub camera_malformed_frames: Vec<u64>,
+    /// Per-stage latencies of the fusion thread (microseconds).
+    pub timings: timings::StageSummaries,
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -258,6 +261,7 @@ pub(crate) fn report(
         camera_frames: cameras.iter().map(|c| c.status.frames.load(Relaxed)).collect(),
         camera_dropped_frames: cameras.iter().map(|c| c.status.dropped_frames.load(Relaxed)).collect(),
         camera_malformed_frames: cameras.iter().map(|c| c.status.malformed_frames.load(Relaxed)).collect(),
+        timings: fusion.timings.summaries(),
     }
 }
 

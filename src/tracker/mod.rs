@@ -20,7 +20,7 @@ use crate::fusion::ekf::{EkfFrame, EkfSettings, FingerEkf, STATE};
 use crate::glove::{GloveCalibration, HAND_BACK, NUM_SENSORS};
 use crate::hand::{HandModel, HandSide, NUM_DOFS};
 use crate::inference::{ContractModel, InferenceError, ModelInputs, ModelOutputs};
-use crate::sources::CameraFrame;
+use crate::sources::{CameraFrame, monotonic_ns};
 
 /// Views the model takes (the first two cameras of the rig).
 pub const VIEWS: usize = 2;
@@ -134,6 +134,16 @@ pub struct Tracker {
     pub inferences: u64,
     /// Frames whose model output had a NaN or infinity (published as not tracked).
     pub non_finite_outputs: u64,
+    /// Where the last `track` call spent its time.
+    pub last_stages: StageTimes,
+}
+
+/// Time spent in the stages of one `track` call, ns (sums over a re-acquisition's candidates).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimes {
+    pub imu_window_ns: u64,
+    pub crop_ns: u64,
+    pub inference_ns: u64,
 }
 
 fn affine_from_row_major(m: &[f32; 16]) -> DAffine3 {
@@ -177,6 +187,7 @@ impl Tracker {
             acquisitions: 0,
             inferences: 0,
             non_finite_outputs: 0,
+            last_stages: StageTimes::default(),
             calibration,
             settings,
             models,
@@ -233,6 +244,7 @@ impl Tracker {
         out: &mut HandPose,
     ) -> Result<(), TrackError> {
         let _span = tracing::trace_span!("track").entered();
+        self.last_stages = StageTimes::default();
         *out = HandPose::empty();
         out.capture_time_ns = frame.capture_ns;
         out.receive_time_ns = frame.receive_ns;
@@ -242,7 +254,10 @@ impl Tracker {
         };
         let window = {
             let _s = tracing::trace_span!("imu_window").entered();
-            imu.window(frame.capture_ns, self.settings.imu_offset_ns, &mut self.window)
+            let t0 = monotonic_ns();
+            let w = imu.window(frame.capture_ns, self.settings.imu_offset_ns, &mut self.window);
+            self.last_stages.imu_window_ns = monotonic_ns() - t0;
+            w
         };
         let glove_ok = glove_connected && window.is_ok() && self.window.sensor_valid[HAND_BACK] > 0.5;
         if !glove_ok {
@@ -300,6 +315,13 @@ impl Tracker {
     /// Crops every view from `prior` into the inputs; returns the mask of views cropped.
     fn fill_crops(&mut self, frame: &FrameInput, prior: &Prior) -> u32 {
         let _s = tracing::trace_span!("crop").entered();
+        let t0 = monotonic_ns();
+        let used = self.crop_views(frame, prior);
+        self.last_stages.crop_ns += monotonic_ns() - t0;
+        used
+    }
+
+    fn crop_views(&mut self, frame: &FrameInput, prior: &Prior) -> u32 {
         let c = &self.calibration;
         let points = hand_points(&c.hand, &prior.angles, prior.rig_from_wrist, c.side);
         let mut used = 0;
@@ -345,7 +367,10 @@ impl Tracker {
         }
         .ok_or(TrackError::NoModel(mode.name()))?;
         self.inferences += 1;
-        model.run(&self.inputs, &mut self.outputs)?;
+        let t0 = monotonic_ns();
+        let result = model.run(&self.inputs, &mut self.outputs);
+        self.last_stages.inference_ns += monotonic_ns() - t0;
+        result?;
         Ok(())
     }
 
