@@ -5,6 +5,7 @@
 //! `crop` (perspective crops), `recording` (MCAP channels), `dataset` (training shards),
 //! `render` (pictures for people).
 
+pub mod bench;
 pub mod calibrate;
 pub mod camera;
 pub mod contract;

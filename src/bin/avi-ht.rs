@@ -27,6 +27,21 @@ enum Side {
     Right,
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+enum WaitArg {
+    Busy,
+    Event,
+}
+
+impl From<WaitArg> for avi_ht::bench::Wait {
+    fn from(w: WaitArg) -> Self {
+        match w {
+            WaitArg::Busy => avi_ht::bench::Wait::Busy,
+            WaitArg::Event => avi_ht::bench::Wait::Event,
+        }
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Simulate a capture session (glove HID reports, camera frames, ground truth) into an MCAP file.
@@ -143,6 +158,39 @@ enum Command {
         #[arg(long)]
         glove: Option<PathBuf>,
         /// Where to write the updated glove calibration (may be the --glove file).
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// The latency harness: run avi-htd on a recording replayed in real time with subscribers
+    /// in other processes; end-to-end and per-stage latency, lost poses, CPU and memory.
+    Bench {
+        /// Recording to replay (default: simulate one of --duration seconds).
+        #[arg(long)]
+        recording: Option<PathBuf>,
+        /// Seconds to simulate when no recording is given.
+        #[arg(long, default_value_t = 20.0)]
+        duration: f64,
+        #[arg(long, default_value = "cutting_with_knife")]
+        activity: String,
+        /// One subscriber process per value: busy (polling) or event (sleeping).
+        #[arg(long = "subscriber", value_enum, default_values_t = [WaitArg::Busy, WaitArg::Event])]
+        subscribers: Vec<WaitArg>,
+        /// Fusion mode of the daemon.
+        #[arg(long, default_value = "avi-ht")]
+        mode: String,
+        /// Folder with the committed models.
+        #[arg(long, default_value = "models")]
+        models: PathBuf,
+        #[arg(short, long, default_value = "out/bench")]
+        output: PathBuf,
+    },
+    /// One bench subscriber (started by `avi-ht bench`): receives poses, writes what it measured.
+    #[command(hide = true)]
+    BenchSubscriber {
+        #[arg(long)]
+        prefix: String,
+        #[arg(long, value_enum)]
+        wait: WaitArg,
         #[arg(short, long)]
         output: PathBuf,
     },
@@ -400,6 +448,22 @@ fn main() -> Result<()> {
                 .with_context(|| format!("writing {}", output.display()))?;
             println!("wrote {}", output.display());
         }
+        Command::Bench { recording, duration, activity, subscribers, mode, models, output } => {
+            run_bench(recording, duration, &activity, &subscribers, &mode, &models, &output)?;
+        }
+        Command::BenchSubscriber { prefix, wait, output } => {
+            iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+            let report = avi_ht::bench::run_subscriber(
+                &prefix,
+                avi_ht_client::Hand::Right,
+                wait.into(),
+                std::time::Duration::from_millis(1500),
+                std::time::Duration::from_secs(120),
+                || println!("ready"),
+            )?;
+            std::fs::write(&output, serde_json::to_string_pretty(&report)?)
+                .with_context(|| format!("writing {}", output.display()))?;
+        }
         Command::Inspect { recording, json } => {
             let rec = Recording::open(&recording)?;
             let report = avi_ht::inspect::inspect(&rec)?;
@@ -421,4 +485,142 @@ fn parse_split(name: &str) -> Result<avi_ht::dataset::Split> {
         "test" => Ok(Split::Test),
         other => bail!("unknown split '{other}' in --splits (expected train, val or test)"),
     }
+}
+
+/// `avi-ht bench`: see `avi_ht::bench`.
+fn run_bench(
+    recording: Option<PathBuf>,
+    duration: f64,
+    activity: &str,
+    subscribers: &[WaitArg],
+    mode: &str,
+    models: &std::path::Path,
+    output: &std::path::Path,
+) -> Result<()> {
+    use std::io::BufRead;
+    use std::process::{Command as Process, Stdio};
+    std::fs::create_dir_all(output).with_context(|| format!("creating {}", output.display()))?;
+    let recording = match recording {
+        Some(r) => r,
+        None => {
+            let path = output.join("bench-session.mcap");
+            let mut config = SessionConfig::new(parse_activity(activity)?, 5, 0, duration);
+            config.side = HandSide::Right;
+            let sim = SimSession::new(config, &CameraRig::default_rig(), &load_glove(None)?)?;
+            eprintln!("simulating {duration} s of {activity} into {}", path.display());
+            avi_ht::sim::export::write_recording(&sim, &path)?;
+            path
+        }
+    };
+    let recording = std::fs::canonicalize(&recording).with_context(|| format!("recording {}", recording.display()))?;
+    let models = std::fs::canonicalize(models).with_context(|| format!("models folder {}", models.display()))?;
+    let config_path = output.join("avi-htd.toml");
+    std::fs::write(&config_path, avi_ht::bench::daemon_config(&recording, &models, avi_ht_client::Hand::Right, mode))?;
+    let exe = std::env::current_exe()?;
+    let daemon_exe = exe.with_file_name("avi-htd");
+    if !daemon_exe.is_file() {
+        bail!("avi-htd not found next to {} (cargo build --release --bin avi-htd)", exe.display());
+    }
+    let prefix = format!("bench{}", std::process::id());
+
+    // Subscribers first, so that every pose has someone to go to.
+    let mut subs = Vec::new();
+    for (i, wait) in subscribers.iter().enumerate() {
+        let out = output.join(format!("subscriber-{i}.json"));
+        std::fs::remove_file(&out).ok();
+        let wait_name = match wait {
+            WaitArg::Busy => "busy",
+            WaitArg::Event => "event",
+        };
+        let mut child = Process::new(&exe)
+            .args(["bench-subscriber", "--prefix", &prefix, "--wait", wait_name, "-o"])
+            .arg(&out)
+            .stdout(Stdio::piped())
+            .spawn()
+            .context("starting a bench subscriber")?;
+        let mut line = String::new();
+        std::io::BufReader::new(child.stdout.take().expect("piped")).read_line(&mut line)?;
+        if line.trim() != "ready" {
+            bail!("bench subscriber {i} did not start: {line:?}");
+        }
+        subs.push((child, out));
+    }
+    let report_path = output.join("daemon-report.json");
+    std::fs::remove_file(&report_path).ok();
+    let log = std::fs::File::create(output.join("daemon.log"))?;
+    let mut daemon = Process::new(&daemon_exe)
+        .arg("--config")
+        .arg(&config_path)
+        .args(["--service-prefix", &prefix, "--report"])
+        .arg(&report_path)
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(log)
+        .spawn()
+        .context("starting avi-htd")?;
+    let started = Instant::now();
+    let pid = daemon.id();
+    let mut status = None;
+    let process = avi_ht::bench::watch_process(pid, std::time::Duration::from_secs(3), || {
+        status = daemon.try_wait().ok().flatten();
+        status.is_some()
+    });
+    let status = match status {
+        Some(s) => s,
+        None => daemon.wait()?,
+    };
+    if !status.success() {
+        bail!("avi-htd failed ({status}); its log: {}", output.join("daemon.log").display());
+    }
+    let wall_s = started.elapsed().as_secs_f64();
+    let mut subscriber_reports = Vec::new();
+    for (mut child, out) in subs {
+        child.wait()?;
+        let text = std::fs::read_to_string(&out).with_context(|| format!("reading {}", out.display()))?;
+        subscriber_reports.push(serde_json::from_str::<avi_ht::bench::SubscriberReport>(&text)?);
+    }
+    let daemon_report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report_path)?)?;
+    let published = daemon_report["fusion"]["published"].as_u64().unwrap_or(0);
+    let frames: u64 = daemon_report["camera_frames"].as_array().map_or(0, |c| c.iter().filter_map(|v| v.as_u64()).max().unwrap_or(0));
+    let bench = serde_json::json!({
+        "recording": recording,
+        "mode": mode,
+        "wall_s": wall_s,
+        "camera_frames": frames,
+        "published": published,
+        "stale_frames_dropped": daemon_report["fusion"]["stale_frames_dropped"],
+        "daemon_process": process,
+        "stages": daemon_report["timings"],
+        "subscribers": subscriber_reports,
+        "daemon_report": daemon_report,
+    });
+    let json_path = output.join("bench.json");
+    std::fs::write(&json_path, serde_json::to_string_pretty(&bench)?)?;
+
+    println!("avi-ht bench: {} camera frames replayed in real time, {published} poses published", frames);
+    println!("daemon: {:.1}% of one core (steady, after {:.0} s), peak RSS {:.1} MiB", process.cpu_percent_of_one_core, process.steady_from_s, process.peak_rss_mib);
+    println!("{:<28} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}", "latency (us)", "count", "p50", "p90", "p99", "p99.9", "max");
+    let row = |name: &str, s: &avi_ht::daemon::timings::LatencySummary| {
+        println!("{name:<28} {:>7} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}", s.count, s.p50_us, s.p90_us, s.p99_us, s.p99_9_us, s.max_us);
+    };
+    let stages: avi_ht::daemon::timings::StageSummaries = serde_json::from_value(daemon_report["timings"].clone())?;
+    row("stage: queue", &stages.queue);
+    row("stage: imu_window", &stages.imu_window);
+    row("stage: crop", &stages.crop);
+    row("stage: inference", &stages.inference);
+    row("stage: track", &stages.track);
+    row("stage: publish", &stages.publish);
+    row("daemon: receive->publish", &stages.receive_to_publish);
+    row("daemon: capture->publish", &stages.capture_to_publish);
+    for (i, s) in subscriber_reports.iter().enumerate() {
+        let wait = match s.wait {
+            avi_ht::bench::Wait::Busy => "busy",
+            avi_ht::bench::Wait::Event => "event",
+        };
+        row(&format!("sub {i} ({wait}): publish->recv"), &s.publish_to_receive);
+        row(&format!("sub {i} ({wait}): capture->recv"), &s.capture_to_receive);
+        println!("sub {i} ({wait}): received {} of {published}, {} sequence gaps", s.received, s.sequence_gaps);
+    }
+    println!("wrote {}", json_path.display());
+    Ok(())
 }

@@ -1,0 +1,179 @@
+//! `avi-ht bench`: the latency harness. It runs the real daemon (`avi-htd`, another process) on
+//! a recording replayed at the recorded 60 Hz / 200 Hz, with subscribers in further processes
+//! (`avi-ht bench-subscriber`), and gathers: end-to-end latency from mid-exposure to a
+//! subscriber holding the pose, publish-to-receive latency, each stage of the daemon (from its
+//! run report), poses lost, and the daemon's CPU and memory.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use hdrhistogram::Histogram;
+use serde::{Deserialize, Serialize};
+
+use avi_ht_client::{Hand, PoseSubscriber, ServiceError};
+
+use crate::daemon::timings::LatencySummary;
+use crate::sources::monotonic_ns;
+
+/// How a bench subscriber waits for poses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Wait {
+    /// Spins on `try_receive` (a game loop polling each frame, at its lowest latency; a core).
+    Busy,
+    /// Sleeps on the daemon's event between poses (no busy CPU; adds an OS wake-up).
+    Event,
+}
+
+/// What one subscriber measured.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SubscriberReport {
+    pub wait: Wait,
+    pub received: u64,
+    /// Poses missing between received ones (sequence jumps: this subscriber's buffer overflowed).
+    pub sequence_gaps: u64,
+    /// Camera frames the daemon said it dropped (sum of `dropped_frames`).
+    pub daemon_dropped_frames: u64,
+    /// Mid-exposure to this process holding the pose.
+    pub capture_to_receive: LatencySummary,
+    /// The daemon's publish to this process holding the pose (the IPC itself).
+    pub publish_to_receive: LatencySummary,
+}
+
+fn histogram() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("valid histogram bounds")
+}
+
+/// Receives poses until none has come for `idle` after the first one (or `give_up` passes
+/// without any). Records the latencies of every pose.
+pub fn run_subscriber(
+    prefix: &str,
+    hand: Hand,
+    wait: Wait,
+    idle: Duration,
+    give_up: Duration,
+    ready: impl FnOnce(),
+) -> Result<SubscriberReport, ServiceError> {
+    let poses = PoseSubscriber::open(prefix, hand)?;
+    ready();
+    let (mut capture, mut ipc) = (histogram(), histogram());
+    let (mut received, mut gaps, mut dropped) = (0u64, 0u64, 0u64);
+    let mut last_sequence: Option<u64> = None;
+    let started = Instant::now();
+    let mut last_pose = Instant::now();
+    loop {
+        let pose = match wait {
+            Wait::Busy => poses.try_receive()?,
+            Wait::Event => poses.wait(Duration::from_millis(50))?,
+        };
+        let Some(p) = pose else {
+            let quiet = if received > 0 { last_pose.elapsed() > idle } else { started.elapsed() > give_up };
+            if quiet {
+                break;
+            }
+            if wait == Wait::Busy {
+                std::hint::spin_loop();
+            }
+            continue;
+        };
+        let now = monotonic_ns();
+        last_pose = Instant::now();
+        received += 1;
+        capture.saturating_record(now.saturating_sub(p.capture_time_ns));
+        ipc.saturating_record(now.saturating_sub(p.publish_time_ns));
+        dropped += p.dropped_frames as u64;
+        if let Some(last) = last_sequence {
+            gaps += p.sequence.saturating_sub(last + 1);
+        }
+        last_sequence = Some(p.sequence);
+    }
+    Ok(SubscriberReport {
+        wait,
+        received,
+        sequence_gaps: gaps,
+        daemon_dropped_frames: dropped,
+        capture_to_receive: LatencySummary::of(&capture),
+        publish_to_receive: LatencySummary::of(&ipc),
+    })
+}
+
+/// CPU time and memory of a process, from `/proc`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ProcessSample {
+    /// User + system CPU time, seconds.
+    pub cpu_s: f64,
+    /// Resident set size, bytes.
+    pub rss_bytes: u64,
+}
+
+pub fn sample_process(pid: u32) -> Option<ProcessSample> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let after = &stat[stat.rfind(')')? + 2..];
+    let fields: Vec<&str> = after.split_whitespace().collect();
+    // SAFETY: sysconf is always safe to call.
+    let ticks = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+    let utime: f64 = fields.get(11)?.parse().ok()?;
+    let stime: f64 = fields.get(12)?.parse().ok()?;
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let rss_kb: u64 = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    Some(ProcessSample { cpu_s: (utime + stime) / ticks, rss_bytes: rss_kb * 1024 })
+}
+
+/// The daemon's CPU use over a steady stretch and its peak memory.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct ProcessReport {
+    /// Share of one core used between `steady_from_s` and the end of the replay.
+    pub cpu_percent_of_one_core: f64,
+    pub steady_from_s: f64,
+    pub steady_s: f64,
+    pub peak_rss_mib: f64,
+}
+
+/// Samples `pid` every 100 ms until it exits; CPU is measured from `steady_after` on (the start
+/// loads the models and searches for the hand).
+pub fn watch_process(pid: u32, steady_after: Duration, mut exited: impl FnMut() -> bool) -> ProcessReport {
+    let started = Instant::now();
+    let mut first: Option<(Instant, ProcessSample)> = None;
+    let mut last: Option<(Instant, ProcessSample)> = None;
+    let mut peak = 0u64;
+    while !exited() {
+        if let Some(s) = sample_process(pid) {
+            peak = peak.max(s.rss_bytes);
+            let now = Instant::now();
+            if now.duration_since(started) >= steady_after && first.is_none() {
+                first = Some((now, s));
+            }
+            last = Some((now, s));
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let mut report = ProcessReport { peak_rss_mib: peak as f64 / (1024.0 * 1024.0), ..Default::default() };
+    if let (Some((t0, a)), Some((t1, b))) = (first, last) {
+        let wall = t1.duration_since(t0).as_secs_f64();
+        if wall > 0.0 {
+            report.cpu_percent_of_one_core = 100.0 * (b.cpu_s - a.cpu_s) / wall;
+            report.steady_from_s = t0.duration_since(started).as_secs_f64();
+            report.steady_s = wall;
+        }
+    }
+    report
+}
+
+/// The daemon config for a bench run: real-time replay of `recording`, the committed models.
+pub fn daemon_config(recording: &Path, models: &Path, hand: Hand, mode: &str) -> String {
+    format!(
+        "hand = \"{}\"\nmode = \"{mode}\"\n[source]\nkind = \"replay\"\nrecording = {:?}\npace = \"realtime\"\n\
+         [inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\n",
+        hand.name(),
+        recording,
+        models.join("avi_ht_ume.onnx"),
+        models.join("umetrack_vision.onnx"),
+        models.join("imu_tracker.onnx"),
+    )
+}

@@ -1,0 +1,40 @@
+//! `avi-ht bench` runs end to end on a short simulated session: the daemon and the subscribers
+//! are real processes; this checks that it measures (every pose received, every stage counted),
+//! not how fast (speed is for BENCHMARKS.md).
+
+use std::process::Command;
+
+#[test]
+fn the_harness_measures_a_short_real_time_run() {
+    let out = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("bench");
+    std::fs::remove_dir_all(&out).ok();
+    let models = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    let run = Command::new(env!("CARGO_BIN_EXE_avi-ht"))
+        .args(["bench", "--duration", "2", "--subscriber", "busy", "--subscriber", "event", "--models"])
+        .arg(&models)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(run.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&run.stderr));
+    let bench: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+    let published = bench["published"].as_u64().unwrap();
+    assert!(published >= 100, "{bench}");
+    for s in bench["subscribers"].as_array().unwrap() {
+        assert_eq!(s["received"].as_u64(), Some(published), "every pose reached every subscriber: {s}");
+        assert_eq!(s["sequence_gaps"], 0);
+        let ipc = &s["publish_to_receive"];
+        assert_eq!(ipc["count"].as_u64(), Some(published));
+        assert!(ipc["p50_us"].as_f64().unwrap() > 0.0);
+        assert!(s["capture_to_receive"]["p50_us"].as_f64().unwrap() > ipc["p50_us"].as_f64().unwrap());
+    }
+    let stages = &bench["stages"];
+    for stage in ["queue", "imu_window", "crop", "inference", "track", "publish", "receive_to_publish"] {
+        assert!(stages[stage]["count"].as_u64().unwrap() >= published, "{stage}: {stages}");
+    }
+    let process = &bench["daemon_process"];
+    assert!(process["peak_rss_mib"].as_f64().unwrap() > 10.0, "{process}");
+    assert!(process["cpu_percent_of_one_core"].as_f64().unwrap() > 0.0, "{process}");
+    assert!(stdout.contains("sub 0 (busy): publish->recv") && stdout.contains("wrote"), "{stdout}");
+}
