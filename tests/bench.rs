@@ -10,7 +10,18 @@ fn the_harness_measures_a_short_real_time_run() {
     std::fs::remove_dir_all(&out).ok();
     let models = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
     let run = Command::new(env!("CARGO_BIN_EXE_avi-ht"))
-        .args(["bench", "--duration", "2", "--subscriber", "busy", "--subscriber", "event", "--models"])
+        .args([
+            "bench",
+            "--duration",
+            "4",
+            "--steady-after",
+            "1.5",
+            "--subscriber",
+            "busy",
+            "--subscriber",
+            "event",
+            "--models",
+        ])
         .arg(&models)
         .arg("-o")
         .arg(&out)
@@ -18,9 +29,10 @@ fn the_harness_measures_a_short_real_time_run() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(run.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&run.stderr));
-    let bench: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+    let bench: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
     let published = bench["published"].as_u64().unwrap();
-    assert!(published >= 100, "{bench}");
+    assert!(published >= 200, "{bench}");
     for s in bench["subscribers"].as_array().unwrap() {
         assert_eq!(s["received"].as_u64(), Some(published), "every pose reached every subscriber: {s}");
         assert_eq!(s["sequence_gaps"], 0);

@@ -208,11 +208,16 @@ fn a_replayed_session_reaches_a_subscriber_in_another_process_every_frame_in_ord
     assert_eq!(published, frames, "a pose for every frame: {report}\n{log}");
     // Every tracked frame's stages are in the report's histograms, in a sensible order.
     let t = &report["timings"];
-    for stage in ["queue", "imu_window", "crop", "inference", "track", "publish", "receive_to_publish", "capture_to_publish"] {
+    for stage in
+        ["queue", "imu_window", "crop", "inference", "track", "publish", "receive_to_publish", "capture_to_publish"]
+    {
         assert_eq!(t[stage]["count"].as_u64(), Some(frames), "{stage}: {t}");
     }
     let p50 = |stage: &str| t[stage]["p50_us"].as_f64().unwrap();
-    assert!(p50("inference") > 0.0 && p50("inference") < p50("track") && p50("track") <= p50("receive_to_publish"), "{t}");
+    assert!(
+        p50("inference") > 0.0 && p50("inference") < p50("track") && p50("track") <= p50("receive_to_publish"),
+        "{t}"
+    );
     assert!(p50("receive_to_publish") < p50("capture_to_publish"), "{t}");
     assert_eq!(poses.len() as u64, published, "the subscriber got every pose");
     assert_in_order(&poses);

@@ -181,6 +181,10 @@ enum Command {
         /// Folder with the committed models.
         #[arg(long, default_value = "models")]
         models: PathBuf,
+        /// The daemon's CPU use is measured from this many seconds after its start (model
+        /// loading and the first hand search are left out).
+        #[arg(long, default_value_t = 3.0)]
+        steady_after: f64,
         #[arg(short, long, default_value = "out/bench")]
         output: PathBuf,
     },
@@ -448,8 +452,9 @@ fn main() -> Result<()> {
                 .with_context(|| format!("writing {}", output.display()))?;
             println!("wrote {}", output.display());
         }
-        Command::Bench { recording, duration, activity, subscribers, mode, models, output } => {
-            run_bench(recording, duration, &activity, &subscribers, &mode, &models, &output)?;
+        Command::Bench { recording, duration, activity, subscribers, mode, models, steady_after, output } => {
+            let steady = std::time::Duration::from_secs_f64(steady_after.max(0.0));
+            run_bench(recording, duration, &activity, &subscribers, &mode, &models, steady, &output)?;
         }
         Command::BenchSubscriber { prefix, wait, output } => {
             iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
@@ -488,6 +493,7 @@ fn parse_split(name: &str) -> Result<avi_ht::dataset::Split> {
 }
 
 /// `avi-ht bench`: see `avi_ht::bench`.
+#[allow(clippy::too_many_arguments)]
 fn run_bench(
     recording: Option<PathBuf>,
     duration: f64,
@@ -495,6 +501,7 @@ fn run_bench(
     subscribers: &[WaitArg],
     mode: &str,
     models: &std::path::Path,
+    steady_after: std::time::Duration,
     output: &std::path::Path,
 ) -> Result<()> {
     use std::io::BufRead;
@@ -561,7 +568,7 @@ fn run_bench(
     let started = Instant::now();
     let pid = daemon.id();
     let mut status = None;
-    let process = avi_ht::bench::watch_process(pid, std::time::Duration::from_secs(3), || {
+    let process = avi_ht::bench::watch_process(pid, steady_after, || {
         status = daemon.try_wait().ok().flatten();
         status.is_some()
     });
@@ -581,7 +588,8 @@ fn run_bench(
     }
     let daemon_report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report_path)?)?;
     let published = daemon_report["fusion"]["published"].as_u64().unwrap_or(0);
-    let frames: u64 = daemon_report["camera_frames"].as_array().map_or(0, |c| c.iter().filter_map(|v| v.as_u64()).max().unwrap_or(0));
+    let frames: u64 =
+        daemon_report["camera_frames"].as_array().map_or(0, |c| c.iter().filter_map(|v| v.as_u64()).max().unwrap_or(0));
     let bench = serde_json::json!({
         "recording": recording,
         "mode": mode,
@@ -598,10 +606,19 @@ fn run_bench(
     std::fs::write(&json_path, serde_json::to_string_pretty(&bench)?)?;
 
     println!("avi-ht bench: {} camera frames replayed in real time, {published} poses published", frames);
-    println!("daemon: {:.1}% of one core (steady, after {:.0} s), peak RSS {:.1} MiB", process.cpu_percent_of_one_core, process.steady_from_s, process.peak_rss_mib);
-    println!("{:<28} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}", "latency (us)", "count", "p50", "p90", "p99", "p99.9", "max");
+    println!(
+        "daemon: {:.1}% of one core (steady, after {:.0} s), peak RSS {:.1} MiB",
+        process.cpu_percent_of_one_core, process.steady_from_s, process.peak_rss_mib
+    );
+    println!(
+        "{:<28} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "latency (us)", "count", "p50", "p90", "p99", "p99.9", "max"
+    );
     let row = |name: &str, s: &avi_ht::daemon::timings::LatencySummary| {
-        println!("{name:<28} {:>7} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}", s.count, s.p50_us, s.p90_us, s.p99_us, s.p99_9_us, s.max_us);
+        println!(
+            "{name:<28} {:>7} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
+            s.count, s.p50_us, s.p90_us, s.p99_us, s.p99_9_us, s.max_us
+        );
     };
     let stages: avi_ht::daemon::timings::StageSummaries = serde_json::from_value(daemon_report["timings"].clone())?;
     row("stage: queue", &stages.queue);
