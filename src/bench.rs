@@ -102,8 +102,11 @@ pub fn run_subscriber(
 pub struct ProcessSample {
     /// User + system CPU time, seconds.
     pub cpu_s: f64,
-    /// Resident set size, bytes.
+    /// Resident set size, bytes (includes touched pages of memory-mapped files: a replay's
+    /// recording).
     pub rss_bytes: u64,
+    /// Resident anonymous memory (heap, stacks): the process's own memory, bytes.
+    pub rss_anon_bytes: u64,
 }
 
 pub fn sample_process(pid: u32) -> Option<ProcessSample> {
@@ -116,13 +119,19 @@ pub fn sample_process(pid: u32) -> Option<ProcessSample> {
     let utime: f64 = fields.get(11)?.parse().ok()?;
     let stime: f64 = fields.get(12)?.parse().ok()?;
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let rss_kb: u64 = status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmRSS:"))
-        .and_then(|v| v.split_whitespace().next())
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0);
-    Some(ProcessSample { cpu_s: (utime + stime) / ticks, rss_bytes: rss_kb * 1024 })
+    let kib = |key: &str| -> u64 {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(key))
+            .and_then(|v| v.split_whitespace().next())
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0)
+    };
+    Some(ProcessSample {
+        cpu_s: (utime + stime) / ticks,
+        rss_bytes: kib("VmRSS:") * 1024,
+        rss_anon_bytes: kib("RssAnon:") * 1024,
+    })
 }
 
 /// The daemon's CPU use over a steady stretch and its peak memory.
@@ -132,7 +141,10 @@ pub struct ProcessReport {
     pub cpu_percent_of_one_core: f64,
     pub steady_from_s: f64,
     pub steady_s: f64,
+    /// Peak resident memory, including the memory-mapped recording a replay reads.
     pub peak_rss_mib: f64,
+    /// Peak resident anonymous memory: what the daemon itself holds.
+    pub peak_rss_anon_mib: f64,
 }
 
 /// Samples `pid` every 100 ms until it exits; CPU is measured from `steady_after` on (the start
@@ -141,10 +153,11 @@ pub fn watch_process(pid: u32, steady_after: Duration, mut exited: impl FnMut() 
     let started = Instant::now();
     let mut first: Option<(Instant, ProcessSample)> = None;
     let mut last: Option<(Instant, ProcessSample)> = None;
-    let mut peak = 0u64;
+    let (mut peak, mut peak_anon) = (0u64, 0u64);
     while !exited() {
         if let Some(s) = sample_process(pid) {
             peak = peak.max(s.rss_bytes);
+            peak_anon = peak_anon.max(s.rss_anon_bytes);
             let now = Instant::now();
             if now.duration_since(started) >= steady_after && first.is_none() {
                 first = Some((now, s));
@@ -153,7 +166,8 @@ pub fn watch_process(pid: u32, steady_after: Duration, mut exited: impl FnMut() 
         }
         std::thread::sleep(Duration::from_millis(100));
     }
-    let mut report = ProcessReport { peak_rss_mib: peak as f64 / (1024.0 * 1024.0), ..Default::default() };
+    let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
+    let mut report = ProcessReport { peak_rss_mib: mib(peak), peak_rss_anon_mib: mib(peak_anon), ..Default::default() };
     if let (Some((t0, a)), Some((t1, b))) = (first, last) {
         let wall = t1.duration_since(t0).as_secs_f64();
         if wall > 0.0 {
@@ -176,4 +190,99 @@ pub fn daemon_config(recording: &Path, models: &Path, hand: Hand, mode: &str) ->
         models.join("umetrack_vision.onnx"),
         models.join("imu_tracker.onnx"),
     )
+}
+
+/// What the IPC comparison measured: the same 560-byte pose over iceoryx2 and over a Unix-domain
+/// datagram socket, sent alternately by one process and polled by another.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct IpcComparison {
+    pub messages: u64,
+    pub rate_hz: f64,
+    pub iceoryx2: LatencySummary,
+    pub unix_socket: LatencySummary,
+    pub iceoryx2_received: u64,
+    pub unix_socket_received: u64,
+}
+
+/// The pose's bytes, as they travel over the socket (the payload has no padding: `docs/ipc.md`).
+fn pose_bytes(p: &avi_ht_client::HandPose) -> &[u8] {
+    // SAFETY: HandPose is repr(C), Copy, with no implicit padding (client/tests/layout.rs), so
+    // every byte is initialised; the slice lives no longer than the borrow of `p`.
+    unsafe { std::slice::from_raw_parts((p as *const avi_ht_client::HandPose).cast::<u8>(), size_of_val(p)) }
+}
+
+/// Sender side: `messages` poses at `rate_hz`, each over both transports (alternating which goes
+/// first), stamped just before each send.
+pub fn ipc_send(prefix: &str, socket: &Path, messages: u64, rate_hz: f64) -> Result<(), String> {
+    let mut publisher = crate::daemon::publish::PosePublisher::new(prefix, Hand::Right).map_err(|e| e.to_string())?;
+    let uds = std::os::unix::net::UnixDatagram::unbound().map_err(|e| e.to_string())?;
+    let mut pose = avi_ht_client::HandPose::empty();
+    let period = Duration::from_secs_f64(1.0 / rate_hz);
+    let start = Instant::now();
+    for k in 0..messages {
+        let due = start + period * k as u32;
+        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        let send_uds = |pose: &mut avi_ht_client::HandPose| -> Result<(), String> {
+            pose.sequence = k;
+            pose.publish_time_ns = monotonic_ns();
+            uds.send_to(pose_bytes(pose), socket).map(|_| ()).map_err(|e| format!("unix socket: {e}"))
+        };
+        if k % 2 == 0 {
+            publisher.publish(&mut pose)?;
+            send_uds(&mut pose)?;
+        } else {
+            send_uds(&mut pose)?;
+            publisher.publish(&mut pose)?;
+        }
+    }
+    Ok(())
+}
+
+/// Receiver side: polls both transports in one loop until `messages` came on each or `give_up`.
+pub fn ipc_receive(
+    prefix: &str,
+    socket: &Path,
+    messages: u64,
+    rate_hz: f64,
+    give_up: Duration,
+    ready: impl FnOnce(),
+) -> Result<IpcComparison, String> {
+    let poses = PoseSubscriber::open(prefix, Hand::Right).map_err(|e| e.to_string())?;
+    std::fs::remove_file(socket).ok();
+    let uds = std::os::unix::net::UnixDatagram::bind(socket).map_err(|e| format!("{}: {e}", socket.display()))?;
+    uds.set_nonblocking(true).map_err(|e| e.to_string())?;
+    ready();
+    let (mut h_iox, mut h_uds) = (histogram(), histogram());
+    let (mut n_iox, mut n_uds) = (0u64, 0u64);
+    let mut buf = [0u8; 1024];
+    let started = Instant::now();
+    while (n_iox < messages || n_uds < messages) && started.elapsed() < give_up {
+        if let Some(p) = poses.try_receive().map_err(|e| e.to_string())? {
+            h_iox.saturating_record(monotonic_ns().saturating_sub(p.publish_time_ns));
+            n_iox += 1;
+        }
+        match uds.recv(&mut buf) {
+            Ok(n) if n == size_of::<avi_ht_client::HandPose>() => {
+                let now = monotonic_ns();
+                let at = std::mem::offset_of!(avi_ht_client::HandPose, publish_time_ns);
+                let sent = u64::from_ne_bytes(buf[at..at + 8].try_into().expect("8 bytes"));
+                h_uds.saturating_record(now.saturating_sub(sent));
+                n_uds += 1;
+            }
+            Ok(n) => return Err(format!("unix socket: a {n}-byte datagram")),
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => std::hint::spin_loop(),
+            Err(e) => return Err(format!("unix socket: {e}")),
+        }
+    }
+    std::fs::remove_file(socket).ok();
+    Ok(IpcComparison {
+        messages,
+        rate_hz,
+        iceoryx2: LatencySummary::of(&h_iox),
+        unix_socket: LatencySummary::of(&h_uds),
+        iceoryx2_received: n_iox,
+        unix_socket_received: n_uds,
+    })
 }

@@ -16,6 +16,8 @@ fn the_harness_measures_a_short_real_time_run() {
             "4",
             "--steady-after",
             "1.5",
+            "--ipc-messages",
+            "60",
             "--subscriber",
             "busy",
             "--subscriber",
@@ -46,7 +48,14 @@ fn the_harness_measures_a_short_real_time_run() {
         assert!(stages[stage]["count"].as_u64().unwrap() >= published, "{stage}: {stages}");
     }
     let process = &bench["daemon_process"];
-    assert!(process["peak_rss_mib"].as_f64().unwrap() > 10.0, "{process}");
+    let (rss, anon) = (process["peak_rss_mib"].as_f64().unwrap(), process["peak_rss_anon_mib"].as_f64().unwrap());
+    assert!(anon > 10.0 && rss >= anon, "{process}");
     assert!(process["cpu_percent_of_one_core"].as_f64().unwrap() > 0.0, "{process}");
     assert!(stdout.contains("sub 0 (busy): publish->recv") && stdout.contains("wrote"), "{stdout}");
+    // The side-by-side IPC comparison: every message over both transports.
+    let ipc = &bench["ipc_comparison"];
+    assert_eq!(ipc["iceoryx2_received"], 60, "{ipc}");
+    assert_eq!(ipc["unix_socket_received"], 60, "{ipc}");
+    assert_eq!(ipc["iceoryx2"]["count"], 60);
+    assert!(ipc["unix_socket"]["p50_us"].as_f64().unwrap() > 0.0);
 }

@@ -185,6 +185,10 @@ enum Command {
         /// loading and the first hand search are left out).
         #[arg(long, default_value_t = 3.0)]
         steady_after: f64,
+        /// Poses for the side-by-side IPC comparison (iceoryx2 vs a Unix-domain socket, 60 Hz;
+        /// 0 skips it).
+        #[arg(long, default_value_t = 600)]
+        ipc_messages: u64,
         #[arg(short, long, default_value = "out/bench")]
         output: PathBuf,
     },
@@ -195,6 +199,18 @@ enum Command {
         prefix: String,
         #[arg(long, value_enum)]
         wait: WaitArg,
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// The receiving end of the IPC comparison (started by `avi-ht bench`).
+    #[command(hide = true)]
+    BenchIpcPeer {
+        #[arg(long)]
+        prefix: String,
+        #[arg(long)]
+        socket: PathBuf,
+        #[arg(long)]
+        messages: u64,
         #[arg(short, long)]
         output: PathBuf,
     },
@@ -452,9 +468,27 @@ fn main() -> Result<()> {
                 .with_context(|| format!("writing {}", output.display()))?;
             println!("wrote {}", output.display());
         }
-        Command::Bench { recording, duration, activity, subscribers, mode, models, steady_after, output } => {
+        Command::Bench {
+            recording,
+            duration,
+            activity,
+            subscribers,
+            mode,
+            models,
+            steady_after,
+            ipc_messages,
+            output,
+        } => {
             let steady = std::time::Duration::from_secs_f64(steady_after.max(0.0));
-            run_bench(recording, duration, &activity, &subscribers, &mode, &models, steady, &output)?;
+            run_bench(recording, duration, &activity, &subscribers, &mode, &models, steady, ipc_messages, &output)?;
+        }
+        Command::BenchIpcPeer { prefix, socket, messages, output } => {
+            iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+            let give_up = std::time::Duration::from_secs_f64(messages as f64 / IPC_RATE_HZ + 30.0);
+            let report =
+                avi_ht::bench::ipc_receive(&prefix, &socket, messages, IPC_RATE_HZ, give_up, || println!("ready"))
+                    .map_err(anyhow::Error::msg)?;
+            std::fs::write(&output, serde_json::to_string_pretty(&report)?)?;
         }
         Command::BenchSubscriber { prefix, wait, output } => {
             iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
@@ -502,6 +536,7 @@ fn run_bench(
     mode: &str,
     models: &std::path::Path,
     steady_after: std::time::Duration,
+    ipc_messages: u64,
     output: &std::path::Path,
 ) -> Result<()> {
     use std::io::BufRead;
@@ -602,6 +637,34 @@ fn run_bench(
         "subscribers": subscriber_reports,
         "daemon_report": daemon_report,
     });
+    // The same payload over iceoryx2 and a Unix-domain socket, side by side, between two processes.
+    let ipc = if ipc_messages > 0 {
+        let socket = output.join(format!("ipc-{}.sock", std::process::id()));
+        let ipc_out = output.join("ipc.json");
+        let ipc_prefix = format!("{prefix}ipc");
+        let mut peer = Process::new(&exe)
+            .args(["bench-ipc-peer", "--prefix", &ipc_prefix, "--socket"])
+            .arg(&socket)
+            .args(["--messages", &ipc_messages.to_string(), "-o"])
+            .arg(&ipc_out)
+            .stdout(Stdio::piped())
+            .spawn()
+            .context("starting the IPC peer")?;
+        let mut line = String::new();
+        std::io::BufReader::new(peer.stdout.take().expect("piped")).read_line(&mut line)?;
+        if line.trim() != "ready" {
+            bail!("the IPC peer did not start: {line:?}");
+        }
+        avi_ht::bench::ipc_send(&ipc_prefix, &socket, ipc_messages, IPC_RATE_HZ).map_err(anyhow::Error::msg)?;
+        if !peer.wait()?.success() {
+            bail!("the IPC peer failed");
+        }
+        Some(serde_json::from_str::<avi_ht::bench::IpcComparison>(&std::fs::read_to_string(&ipc_out)?)?)
+    } else {
+        None
+    };
+    let mut bench = bench;
+    bench["ipc_comparison"] = serde_json::to_value(&ipc)?;
     let json_path = output.join("bench.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&bench)?)?;
 
@@ -638,6 +701,17 @@ fn run_bench(
         row(&format!("sub {i} ({wait}): capture->recv"), &s.capture_to_receive);
         println!("sub {i} ({wait}): received {} of {published}, {} sequence gaps", s.received, s.sequence_gaps);
     }
+    if let Some(c) = &ipc {
+        println!(
+            "IPC side by side, {} poses at {} Hz, busy-polling receiver in another process:",
+            c.messages, c.rate_hz
+        );
+        row("iceoryx2: publish->recv", &c.iceoryx2);
+        row("unix socket: send->recv", &c.unix_socket);
+    }
     println!("wrote {}", json_path.display());
     Ok(())
 }
+
+/// Rate of the IPC comparison: the camera rate.
+const IPC_RATE_HZ: f64 = 60.0;
