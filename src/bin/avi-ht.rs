@@ -670,8 +670,8 @@ fn run_bench(
 
     println!("avi-ht bench: {} camera frames replayed in real time, {published} poses published", frames);
     println!(
-        "daemon: {:.1}% of one core (steady, after {:.0} s), peak RSS {:.1} MiB",
-        process.cpu_percent_of_one_core, process.steady_from_s, process.peak_rss_mib
+        "daemon: {:.1}% of one core (steady, after {:.0} s), peak RSS {:.1} MiB ({:.1} MiB its own; the rest is the memory-mapped recording)",
+        process.cpu_percent_of_one_core, process.steady_from_s, process.peak_rss_mib, process.peak_rss_anon_mib
     );
     println!(
         "{:<28} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
