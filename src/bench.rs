@@ -179,16 +179,25 @@ pub fn watch_process(pid: u32, steady_after: Duration, mut exited: impl FnMut() 
     report
 }
 
+/// ONNX Runtime settings a bench run tries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BenchInference {
+    pub intra_threads: usize,
+    pub spinning: bool,
+}
+
 /// The daemon config for a bench run: real-time replay of `recording`, the committed models.
-pub fn daemon_config(recording: &Path, models: &Path, hand: Hand, mode: &str) -> String {
+pub fn daemon_config(recording: &Path, models: &Path, hand: Hand, mode: &str, inference: BenchInference) -> String {
     format!(
         "hand = \"{}\"\nmode = \"{mode}\"\n[source]\nkind = \"replay\"\nrecording = {:?}\npace = \"realtime\"\n\
-         [inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\n",
+         [inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\nintra_threads = {}\nspinning = {}\n",
         hand.name(),
         recording,
         models.join("avi_ht_ume.onnx"),
         models.join("umetrack_vision.onnx"),
         models.join("imu_tracker.onnx"),
+        inference.intra_threads,
+        inference.spinning,
     )
 }
 

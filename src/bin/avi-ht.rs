@@ -27,6 +27,43 @@ enum Side {
     Right,
 }
 
+#[derive(clap::Args)]
+struct BenchArgs {
+    /// Recording to replay (default: simulate one of --duration seconds).
+    #[arg(long)]
+    recording: Option<PathBuf>,
+    /// Seconds to simulate when no recording is given.
+    #[arg(long, default_value_t = 20.0)]
+    duration: f64,
+    #[arg(long, default_value = "cutting_with_knife")]
+    activity: String,
+    /// One subscriber process per value: busy (polling) or event (sleeping).
+    #[arg(long = "subscriber", value_enum, default_values_t = [WaitArg::Busy, WaitArg::Event])]
+    subscribers: Vec<WaitArg>,
+    /// Fusion mode of the daemon.
+    #[arg(long, default_value = "avi-ht")]
+    mode: String,
+    /// Folder with the committed models.
+    #[arg(long, default_value = "models")]
+    models: PathBuf,
+    /// The daemon's CPU use is measured from this many seconds after its start (model
+    /// loading and the first hand search are left out).
+    #[arg(long, default_value_t = 3.0)]
+    steady_after: f64,
+    /// Poses for the side-by-side IPC comparison (iceoryx2 vs a Unix-domain socket, 60 Hz;
+    /// 0 skips it).
+    #[arg(long, default_value_t = 600)]
+    ipc_messages: u64,
+    /// The daemon's ONNX Runtime intra-op threads.
+    #[arg(long, default_value_t = 1)]
+    intra_threads: usize,
+    /// Let ONNX Runtime's threads spin between runs.
+    #[arg(long)]
+    spinning: bool,
+    #[arg(short, long, default_value = "out/bench")]
+    output: PathBuf,
+}
+
 #[derive(Clone, Copy, ValueEnum)]
 enum WaitArg {
     Busy,
@@ -163,35 +200,7 @@ enum Command {
     },
     /// The latency harness: run avi-htd on a recording replayed in real time with subscribers
     /// in other processes; end-to-end and per-stage latency, lost poses, CPU and memory.
-    Bench {
-        /// Recording to replay (default: simulate one of --duration seconds).
-        #[arg(long)]
-        recording: Option<PathBuf>,
-        /// Seconds to simulate when no recording is given.
-        #[arg(long, default_value_t = 20.0)]
-        duration: f64,
-        #[arg(long, default_value = "cutting_with_knife")]
-        activity: String,
-        /// One subscriber process per value: busy (polling) or event (sleeping).
-        #[arg(long = "subscriber", value_enum, default_values_t = [WaitArg::Busy, WaitArg::Event])]
-        subscribers: Vec<WaitArg>,
-        /// Fusion mode of the daemon.
-        #[arg(long, default_value = "avi-ht")]
-        mode: String,
-        /// Folder with the committed models.
-        #[arg(long, default_value = "models")]
-        models: PathBuf,
-        /// The daemon's CPU use is measured from this many seconds after its start (model
-        /// loading and the first hand search are left out).
-        #[arg(long, default_value_t = 3.0)]
-        steady_after: f64,
-        /// Poses for the side-by-side IPC comparison (iceoryx2 vs a Unix-domain socket, 60 Hz;
-        /// 0 skips it).
-        #[arg(long, default_value_t = 600)]
-        ipc_messages: u64,
-        #[arg(short, long, default_value = "out/bench")]
-        output: PathBuf,
-    },
+    Bench(BenchArgs),
     /// One bench subscriber (started by `avi-ht bench`): receives poses, writes what it measured.
     #[command(hide = true)]
     BenchSubscriber {
@@ -468,20 +477,7 @@ fn main() -> Result<()> {
                 .with_context(|| format!("writing {}", output.display()))?;
             println!("wrote {}", output.display());
         }
-        Command::Bench {
-            recording,
-            duration,
-            activity,
-            subscribers,
-            mode,
-            models,
-            steady_after,
-            ipc_messages,
-            output,
-        } => {
-            let steady = std::time::Duration::from_secs_f64(steady_after.max(0.0));
-            run_bench(recording, duration, &activity, &subscribers, &mode, &models, steady, ipc_messages, &output)?;
-        }
+        Command::Bench(args) => run_bench(&args)?,
         Command::BenchIpcPeer { prefix, socket, messages, output } => {
             iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
             let give_up = std::time::Duration::from_secs_f64(messages as f64 / IPC_RATE_HZ + 30.0);
@@ -527,22 +523,17 @@ fn parse_split(name: &str) -> Result<avi_ht::dataset::Split> {
 }
 
 /// `avi-ht bench`: see `avi_ht::bench`.
-#[allow(clippy::too_many_arguments)]
-fn run_bench(
-    recording: Option<PathBuf>,
-    duration: f64,
-    activity: &str,
-    subscribers: &[WaitArg],
-    mode: &str,
-    models: &std::path::Path,
-    steady_after: std::time::Duration,
-    ipc_messages: u64,
-    output: &std::path::Path,
-) -> Result<()> {
+fn run_bench(args: &BenchArgs) -> Result<()> {
+    let BenchArgs { duration, subscribers, models, output, .. } = args;
+    let (duration, output) = (*duration, output.as_path());
+    let (activity, mode) = (args.activity.as_str(), args.mode.as_str());
+    let steady_after = std::time::Duration::from_secs_f64(args.steady_after.max(0.0));
+    let ipc_messages = args.ipc_messages;
+    let inference = avi_ht::bench::BenchInference { intra_threads: args.intra_threads, spinning: args.spinning };
     use std::io::BufRead;
     use std::process::{Command as Process, Stdio};
     std::fs::create_dir_all(output).with_context(|| format!("creating {}", output.display()))?;
-    let recording = match recording {
+    let recording = match args.recording.clone() {
         Some(r) => r,
         None => {
             let path = output.join("bench-session.mcap");
@@ -557,7 +548,10 @@ fn run_bench(
     let recording = std::fs::canonicalize(&recording).with_context(|| format!("recording {}", recording.display()))?;
     let models = std::fs::canonicalize(models).with_context(|| format!("models folder {}", models.display()))?;
     let config_path = output.join("avi-htd.toml");
-    std::fs::write(&config_path, avi_ht::bench::daemon_config(&recording, &models, avi_ht_client::Hand::Right, mode))?;
+    std::fs::write(
+        &config_path,
+        avi_ht::bench::daemon_config(&recording, &models, avi_ht_client::Hand::Right, mode, inference),
+    )?;
     let exe = std::env::current_exe()?;
     let daemon_exe = exe.with_file_name("avi-htd");
     if !daemon_exe.is_file() {
