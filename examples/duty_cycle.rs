@@ -40,6 +40,12 @@ fn main() {
         }
         times.sort_by(f64::total_cmp);
         let q = |p: f64| times[((times.len() - 1) as f64 * p) as usize];
-        println!("| {pause_ms} ms | {spin_ms} ms | {} | {:.3} ms | {:.3} ms | {:.3} ms |", times.len(), q(0.5), q(0.9), q(0.99));
+        println!(
+            "| {pause_ms} ms | {spin_ms} ms | {} | {:.3} ms | {:.3} ms | {:.3} ms |",
+            times.len(),
+            q(0.5),
+            q(0.9),
+            q(0.99)
+        );
     }
 }

@@ -19,6 +19,7 @@ pub mod hand;
 pub mod inference;
 pub mod inspect;
 pub mod npz;
+pub mod plot;
 pub mod recording;
 pub mod ring;
 pub mod rng;

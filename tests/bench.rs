@@ -52,6 +52,8 @@ fn the_harness_measures_a_short_real_time_run() {
     assert!(anon > 10.0 && rss >= anon, "{process}");
     assert!(process["cpu_percent_of_one_core"].as_f64().unwrap() > 0.0, "{process}");
     assert!(stdout.contains("sub 0 (busy): publish->recv") && stdout.contains("wrote"), "{stdout}");
+    let png = std::fs::read(out.join("bench.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
     // The side-by-side IPC comparison: every message over both transports.
     let ipc = &bench["ipc_comparison"];
     assert_eq!(ipc["iceoryx2_received"], 60, "{ipc}");

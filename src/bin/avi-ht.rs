@@ -703,7 +703,31 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
         row("iceoryx2: publish->recv", &c.iceoryx2);
         row("unix socket: send->recv", &c.unix_socket);
     }
+    let curve = |label: String, l: &avi_ht::daemon::timings::LatencySummary| avi_ht::plot::Series {
+        label,
+        values_us: vec![l.p50_us, l.p90_us, l.p99_us, l.p99_9_us, l.max_us],
+    };
+    let mut series = vec![
+        curve("daemon: frame arrival -> published".into(), &stages.receive_to_publish),
+        curve("daemon: inference".into(), &stages.inference),
+        curve("daemon: mid-exposure -> published".into(), &stages.capture_to_publish),
+    ];
+    for (i, s) in subscriber_reports.iter().enumerate() {
+        let wait = if s.wait == avi_ht::bench::Wait::Busy { "busy" } else { "event" };
+        series.push(curve(format!("subscriber {i} ({wait}): publish -> holding it"), &s.publish_to_receive));
+    }
+    if let Some(c) = &ipc {
+        series.push(curve("ipc comparison: iceoryx2".into(), &c.iceoryx2));
+        series.push(curve("ipc comparison: unix socket".into(), &c.unix_socket));
+    }
+    let png = output.join("bench.png");
+    avi_ht::plot::percentile_chart(
+        &png,
+        &format!("avi-ht bench: {published} poses, mode {mode}, latency percentiles"),
+        &series,
+    )?;
     println!("wrote {}", json_path.display());
+    println!("wrote {}", png.display());
     Ok(())
 }
 
