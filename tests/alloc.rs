@@ -84,15 +84,7 @@ fn steady_state_frames_allocate_nothing_but_the_iceoryx2_sample_handle() {
         side: s.config.side,
     };
     let tracker = Tracker::new(calibration, models, TrackerSettings::default()).unwrap();
-    let empty = ImuSample {
-        sequence: 0,
-        device_time_us: 0,
-        host_time_ns: 0,
-        accel: Default::default(),
-        gyro: Default::default(),
-        valid_mask: 0,
-    };
-    let (imu_tx, imu_rx) = ring(512, move || empty);
+    let (imu_tx, imu_rx) = ring(512, ImuSample::zeroed);
     let mut glove_in = GloveIngest::new(s.glove.clone(), s.config.side, 930_000, imu_tx, true);
     glove_in.connect(&s.device_info().encode()).unwrap();
     let camera = &s.cameras.rig.cameras[0];

@@ -3,6 +3,8 @@
 //! process. Also every degraded path: glove unplugged and back, a camera missing, both cameras
 //! dark, a missing or wrong model, a bad config, a subscriber that crashes.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -32,25 +34,7 @@ fn recording(name: &str, extra: &[&str]) -> PathBuf {
         return path;
     }
     made.push(name.to_string());
-    let status = Command::new(env!("CARGO_BIN_EXE_avi-ht"))
-        .args([
-            "sim",
-            "--activity",
-            "pouring_from_bottle",
-            "--subject",
-            "5",
-            "--duration",
-            "3",
-            "--hand",
-            "right",
-            "-o",
-        ])
-        .arg(&path)
-        .args(extra)
-        .stdout(Stdio::null())
-        .status()
-        .unwrap();
-    assert!(status.success());
+    common::simulate_session(&path, extra);
     path
 }
 

@@ -5,6 +5,8 @@
 //! buffers. Faults are the ones hardware has: an unplug mid-stream, corrupt reports, a camera
 //! that is not there.
 
+mod common;
+
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -41,24 +43,7 @@ fn session() -> Session {
     {
         let mut made = MADE.lock().unwrap_or_else(|e| e.into_inner());
         if !*made {
-            let status = std::process::Command::new(env!("CARGO_BIN_EXE_avi-ht"))
-                .args([
-                    "sim",
-                    "--activity",
-                    "pouring_from_bottle",
-                    "--subject",
-                    "5",
-                    "--duration",
-                    "3",
-                    "--hand",
-                    "right",
-                    "-o",
-                ])
-                .arg(&path)
-                .stdout(std::process::Stdio::null())
-                .status()
-                .unwrap();
-            assert!(status.success());
+            common::simulate_session(&path, &[]);
             *made = true;
         }
     }

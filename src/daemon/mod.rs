@@ -281,7 +281,7 @@ impl Pipeline {
         let models = load_models(config)?;
         let side = calibration.side;
         let builder = ImuFeatureBuilder::new(&calibration.glove, side);
-        let (imu_tx, imu_rx) = ring(IMU_RING, empty_sample);
+        let (imu_tx, imu_rx) = ring(IMU_RING, ImuSample::zeroed);
         let glove = GloveIngest::new(
             calibration.glove.clone(),
             side,
@@ -312,16 +312,5 @@ impl Pipeline {
         };
         let fusion = FusionLoop::new(imu_rx, consumers, builder, tracker, publisher, glove.status.clone(), settings);
         Ok(Pipeline { fusion, glove, cameras })
-    }
-}
-
-fn empty_sample() -> ImuSample {
-    ImuSample {
-        sequence: 0,
-        device_time_us: 0,
-        host_time_ns: 0,
-        accel: [glam::Vec3::ZERO; crate::glove::NUM_SENSORS],
-        gyro: [glam::Vec3::ZERO; crate::glove::NUM_SENSORS],
-        valid_mask: 0,
     }
 }

@@ -20,6 +20,20 @@ pub struct ImuSample {
     pub valid_mask: u16,
 }
 
+impl ImuSample {
+    /// All zeros: what a ring slot holds before its first sample.
+    pub fn zeroed() -> Self {
+        ImuSample {
+            sequence: 0,
+            device_time_us: 0,
+            host_time_ns: 0,
+            accel: [Vec3::ZERO; NUM_SENSORS],
+            gyro: [Vec3::ZERO; NUM_SENSORS],
+            valid_mask: 0,
+        }
+    }
+}
+
 /// Conversion from device units, from the device's feature report and the glove calibration.
 #[derive(Debug, Clone, Copy)]
 pub struct ImuScales {

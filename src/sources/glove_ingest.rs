@@ -175,14 +175,7 @@ mod tests {
     }
 
     fn ingest(slots: usize) -> (GloveIngest, Consumer<ImuSample>) {
-        let (tx, rx) = ring(slots, || ImuSample {
-            sequence: 0,
-            device_time_us: 0,
-            host_time_ns: 0,
-            accel: Default::default(),
-            gyro: Default::default(),
-            valid_mask: 0,
-        });
+        let (tx, rx) = ring(slots, ImuSample::zeroed);
         (GloveIngest::new(GloveCalibration::default_for(&default_left_hand()), HandSide::Left, 0, tx, false), rx)
     }
 
