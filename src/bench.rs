@@ -186,13 +186,28 @@ pub struct BenchInference {
     pub spinning: bool,
 }
 
+/// Replay settings of a bench run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BenchReplay {
+    /// The recording played this many times over (a long soak from a short recording).
+    pub loops: u32,
+}
+
 /// The daemon config for a bench run: real-time replay of `recording`, the committed models.
-pub fn daemon_config(recording: &Path, models: &Path, hand: Hand, mode: &str, inference: BenchInference) -> String {
+pub fn daemon_config(
+    recording: &Path,
+    models: &Path,
+    hand: Hand,
+    mode: &str,
+    replay: BenchReplay,
+    inference: BenchInference,
+) -> String {
     format!(
-        "hand = \"{}\"\nmode = \"{mode}\"\n[source]\nkind = \"replay\"\nrecording = {:?}\npace = \"realtime\"\n\
+        "hand = \"{}\"\nmode = \"{mode}\"\n[source]\nkind = \"replay\"\nrecording = {:?}\npace = \"realtime\"\nloops = {}\n\
          [inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\nintra_threads = {}\nspinning = {}\n",
         hand.name(),
         recording,
+        replay.loops,
         models.join("avi_ht_ume.onnx"),
         models.join("umetrack_vision.onnx"),
         models.join("imu_tracker.onnx"),

@@ -538,3 +538,30 @@ fn under_systemd_the_daemon_notifies_ready_status_watchdog_and_stopping() {
     assert!(pets >= 20, "{pets} watchdog messages: {messages:?}");
     assert_eq!(messages.last().map(String::as_str), Some("STOPPING=1"));
 }
+
+#[test]
+fn a_looped_replay_plays_every_pass_and_reconnects_the_glove_each_time() {
+    let _serial = one_daemon_at_a_time();
+    let dir = scratch("loops");
+    let rec = recording("plain", &[]);
+    let cfg = config(&dir, &rec, "fast", "# source\nloops = 3\n");
+    let out = Command::new(env!("CARGO_BIN_EXE_avi-htd"))
+        .arg("--config")
+        .arg(&cfg)
+        .args(["--service-prefix", &format!("t{}l", std::process::id()), "--report"])
+        .arg(dir.join("report.json"))
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    let per_pass = report["replay"]["camera_frames"].as_u64().unwrap() / 2 / 3;
+    assert!(per_pass >= 170, "{report}");
+    // Three passes of every frame, each tracked and published (fast pace is lossless).
+    assert_eq!(report["camera_frames"][0].as_u64(), Some(3 * per_pass), "{report}");
+    assert_eq!(report["fusion"]["published"], report["fusion"]["frames"], "{report}");
+    assert_eq!(report["fusion"]["frames"].as_u64(), Some(3 * per_pass), "{report}");
+    assert_eq!(report["glove_connects"], 3, "{report}");
+    assert!(report["replay"]["duration_s"].as_f64().unwrap() > 8.5, "{report}");
+}

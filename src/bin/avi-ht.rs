@@ -54,6 +54,9 @@ struct BenchArgs {
     /// 0 skips it).
     #[arg(long, default_value_t = 600)]
     ipc_messages: u64,
+    /// Play the recording this many times over (a long soak run from a short recording).
+    #[arg(long, default_value_t = 1)]
+    loops: u32,
     /// The daemon's ONNX Runtime intra-op threads.
     #[arg(long, default_value_t = 1)]
     intra_threads: usize,
@@ -550,7 +553,14 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
     let config_path = output.join("avi-htd.toml");
     std::fs::write(
         &config_path,
-        avi_ht::bench::daemon_config(&recording, &models, avi_ht_client::Hand::Right, mode, inference),
+        avi_ht::bench::daemon_config(
+            &recording,
+            &models,
+            avi_ht_client::Hand::Right,
+            mode,
+            avi_ht::bench::BenchReplay { loops: args.loops },
+            inference,
+        ),
     )?;
     let exe = std::env::current_exe()?;
     let daemon_exe = exe.with_file_name("avi-htd");

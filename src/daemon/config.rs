@@ -53,6 +53,8 @@ pub struct SourceConfig {
     pub recording: Option<PathBuf>,
     /// Replay: "realtime" or "fast".
     pub pace: String,
+    /// Replay: play the recording this many times over, back to back (a long soak run).
+    pub loops: u32,
     /// Replay: glove unplugged over these recording-time intervals [[start_s, end_s], ...].
     pub glove_unplugged_s: Vec<[f64; 2]>,
     /// Replay: these cameras (rig index) send nothing.
@@ -67,6 +69,7 @@ impl Default for SourceConfig {
             kind: "devices".into(),
             recording: None,
             pace: "realtime".into(),
+            loops: 1,
             glove_unplugged_s: Vec::new(),
             cameras_missing: Vec::new(),
             cameras_dark_s: Vec::new(),
@@ -281,6 +284,9 @@ impl Config {
         }
         if !["realtime", "fast"].contains(&s.pace.as_str()) {
             return Err(bad("source.pace", format!("{:?}", s.pace), "must be \"realtime\" or \"fast\""));
+        }
+        if !(1..=10_000).contains(&s.loops) {
+            return Err(bad("source.loops", s.loops.to_string(), "must be 1..=10000"));
         }
         for key_intervals in
             [("source.glove_unplugged_s", &s.glove_unplugged_s), ("source.cameras_dark_s", &s.cameras_dark_s)]

@@ -211,6 +211,7 @@ pub fn run(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -> Result
     let calibration = load_calibration(config, Some(&recording))?;
     let pace = if config.source.pace == "fast" { Pace::Fast } else { Pace::RealTime };
     let lossless = pace == Pace::Fast;
+    let loops = config.source.loops;
     let faults = ReplayFaults {
         glove_unplugged_s: intervals(&config.source.glove_unplugged_s),
         cameras_missing: config.source.cameras_missing.clone(),
@@ -223,7 +224,8 @@ pub fn run(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -> Result
     let source = std::thread::Builder::new()
         .name("avi-htd-replay".into())
         .spawn(move || {
-            let stats = replay(&recording, pace, &faults, &mut glove, &mut cameras, &camera_topics, &replay_stop);
+            let stats =
+                replay(&recording, pace, loops, &faults, &mut glove, &mut cameras, &camera_topics, &replay_stop);
             (stats, glove, cameras)
         })
         .map_err(|e| DaemonError::Source(format!("cannot start the replay thread: {e}")))?;

@@ -57,11 +57,14 @@ fn within(intervals: &[(f64, f64)], t: f64) -> bool {
     intervals.iter().any(|&(a, b)| t >= a && t < b)
 }
 
-/// Replays `recording` into the ingests until its end or `stop`. `camera_topics[i]` is the
-/// topic of camera `i` of the rig. Returns when done; closes every ring.
+/// Replays `recording` into the ingests `loops` times over (back to back, times moving on; a
+/// long soak from a short recording) until the end or `stop`. `camera_topics[i]` is the topic of
+/// camera `i` of the rig. Returns when done; closes every ring.
+#[allow(clippy::too_many_arguments)]
 pub fn replay(
     recording: &Recording,
     pace: Pace,
+    loops: u32,
     faults: &ReplayFaults,
     glove: &mut GloveIngest,
     cameras: &mut [CameraIngest],
@@ -69,7 +72,29 @@ pub fn replay(
     stop: &AtomicBool,
 ) -> Result<ReplayStats, RecordingError> {
     let mut stats = ReplayStats::default();
-    let result = replay_inner(recording, pace, faults, glove, cameras, camera_topics, stop, &mut stats);
+    let mut start_ns = monotonic_ns() + 20_000_000;
+    let mut total_s = 0.0;
+    let mut result = Ok(());
+    for _ in 0..loops.max(1) {
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        result = replay_inner(recording, pace, start_ns, faults, glove, cameras, camera_topics, stop, &mut stats);
+        if result.is_err() {
+            break;
+        }
+        // The next pass starts a camera frame period after this one ended; each pass begins
+        // with the glove's device-information report, so the glove reconnects (its clock and
+        // sequence start over, as after a replug).
+        let pass_ns = (stats.duration_s * 1e9) as u64 + 16_666_667;
+        start_ns += pass_ns;
+        total_s += stats.duration_s;
+        if pace == Pace::RealTime {
+            let now = monotonic_ns();
+            start_ns = start_ns.max(now);
+        }
+    }
+    stats.duration_s = total_s.max(stats.duration_s);
     glove.disconnect();
     glove.close();
     for c in cameras.iter() {
@@ -82,6 +107,7 @@ pub fn replay(
 fn replay_inner(
     recording: &Recording,
     pace: Pace,
+    start_ns: u64,
     faults: &ReplayFaults,
     glove: &mut GloveIngest,
     cameras: &mut [CameraIngest],
@@ -89,7 +115,6 @@ fn replay_inner(
     stop: &AtomicBool,
     stats: &mut ReplayStats,
 ) -> Result<(), RecordingError> {
-    let start_ns = monotonic_ns() + 20_000_000;
     let mut first_log: Option<u64> = None;
     let mut info_report: Option<Vec<u8>> = None;
     let mut unplugged = false;
