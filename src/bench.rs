@@ -109,8 +109,9 @@ pub struct ProcessSample {
     pub rss_anon_bytes: u64,
 }
 
-pub fn sample_process(pid: u32) -> Option<ProcessSample> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+/// User + system CPU seconds from a `/proc/.../stat` file.
+fn cpu_seconds(stat_path: &str) -> Option<f64> {
+    let stat = std::fs::read_to_string(stat_path).ok()?;
     // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
     let after = &stat[stat.rfind(')')? + 2..];
     let fields: Vec<&str> = after.split_whitespace().collect();
@@ -118,6 +119,25 @@ pub fn sample_process(pid: u32) -> Option<ProcessSample> {
     let ticks = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
     let utime: f64 = fields.get(11)?.parse().ok()?;
     let stime: f64 = fields.get(12)?.parse().ok()?;
+    Some((utime + stime) / ticks)
+}
+
+/// CPU seconds of each thread of `pid`, by thread name (threads of one name are added up).
+pub fn thread_cpu(pid: u32) -> std::collections::BTreeMap<String, f64> {
+    let mut out = std::collections::BTreeMap::new();
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else { return out };
+    for task in tasks.flatten() {
+        let dir = task.path();
+        let name = std::fs::read_to_string(dir.join("comm")).unwrap_or_default().trim().to_string();
+        if let Some(cpu) = cpu_seconds(&dir.join("stat").display().to_string()) {
+            *out.entry(name).or_insert(0.0) += cpu;
+        }
+    }
+    out
+}
+
+pub fn sample_process(pid: u32) -> Option<ProcessSample> {
+    let cpu_s = cpu_seconds(&format!("/proc/{pid}/stat"))?;
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     let kib = |key: &str| -> u64 {
         status
@@ -127,11 +147,7 @@ pub fn sample_process(pid: u32) -> Option<ProcessSample> {
             .and_then(|v| v.parse().ok())
             .unwrap_or(0)
     };
-    Some(ProcessSample {
-        cpu_s: (utime + stime) / ticks,
-        rss_bytes: kib("VmRSS:") * 1024,
-        rss_anon_bytes: kib("RssAnon:") * 1024,
-    })
+    Some(ProcessSample { cpu_s, rss_bytes: kib("VmRSS:") * 1024, rss_anon_bytes: kib("RssAnon:") * 1024 })
 }
 
 /// The daemon's CPU use over a steady stretch and its peak memory.
@@ -145,33 +161,44 @@ pub struct ProcessReport {
     pub peak_rss_mib: f64,
     /// Peak resident anonymous memory: what the daemon itself holds.
     pub peak_rss_anon_mib: f64,
+    /// Share of one core per thread name over the same stretch (the replay thread's MCAP
+    /// decoding is work a live daemon does not have).
+    pub cpu_percent_by_thread: std::collections::BTreeMap<String, f64>,
 }
 
 /// Samples `pid` every 100 ms until it exits; CPU is measured from `steady_after` on (the start
 /// loads the models and searches for the hand).
 pub fn watch_process(pid: u32, steady_after: Duration, mut exited: impl FnMut() -> bool) -> ProcessReport {
     let started = Instant::now();
-    let mut first: Option<(Instant, ProcessSample)> = None;
-    let mut last: Option<(Instant, ProcessSample)> = None;
+    let mut first: Option<(Instant, ProcessSample, std::collections::BTreeMap<String, f64>)> = None;
+    let mut last: Option<(Instant, ProcessSample, std::collections::BTreeMap<String, f64>)> = None;
     let (mut peak, mut peak_anon) = (0u64, 0u64);
     while !exited() {
         if let Some(s) = sample_process(pid) {
             peak = peak.max(s.rss_bytes);
             peak_anon = peak_anon.max(s.rss_anon_bytes);
             let now = Instant::now();
+            let threads = thread_cpu(pid);
             if now.duration_since(started) >= steady_after && first.is_none() {
-                first = Some((now, s));
+                first = Some((now, s, threads.clone()));
             }
-            last = Some((now, s));
+            // A thread that ended (the replay) keeps its last reading.
+            let mut seen = last.map(|l| l.2).unwrap_or_default();
+            seen.extend(threads);
+            last = Some((now, s, seen));
         }
         std::thread::sleep(Duration::from_millis(100));
     }
     let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
     let mut report = ProcessReport { peak_rss_mib: mib(peak), peak_rss_anon_mib: mib(peak_anon), ..Default::default() };
-    if let (Some((t0, a)), Some((t1, b))) = (first, last) {
+    if let (Some((t0, a, ta)), Some((t1, b, tb))) = (first, last) {
         let wall = t1.duration_since(t0).as_secs_f64();
         if wall > 0.0 {
             report.cpu_percent_of_one_core = 100.0 * (b.cpu_s - a.cpu_s) / wall;
+            for (name, end) in &tb {
+                let begin = ta.get(name).copied().unwrap_or(0.0);
+                report.cpu_percent_by_thread.insert(name.clone(), 100.0 * (end - begin) / wall);
+            }
             report.steady_from_s = t0.duration_since(started).as_secs_f64();
             report.steady_s = wall;
         }

@@ -51,6 +51,9 @@ fn the_harness_measures_a_short_real_time_run() {
     let (rss, anon) = (process["peak_rss_mib"].as_f64().unwrap(), process["peak_rss_anon_mib"].as_f64().unwrap());
     assert!(anon > 10.0 && rss >= anon, "{process}");
     assert!(process["cpu_percent_of_one_core"].as_f64().unwrap() > 0.0, "{process}");
+    // Per thread: the fusion thread (the daemon's main thread) and the replay thread.
+    let threads = process["cpu_percent_by_thread"].as_object().unwrap();
+    assert!(threads["avi-htd"].as_f64().unwrap() > 0.0 && threads.contains_key("avi-htd-replay"), "{process}");
     assert!(stdout.contains("sub 0 (busy): publish->recv") && stdout.contains("wrote"), "{stdout}");
     let png = std::fs::read(out.join("bench.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");

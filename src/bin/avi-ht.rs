@@ -677,6 +677,13 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
         "daemon: {:.1}% of one core (steady, after {:.0} s), peak RSS {:.1} MiB ({:.1} MiB its own; the rest is the memory-mapped recording)",
         process.cpu_percent_of_one_core, process.steady_from_s, process.peak_rss_mib, process.peak_rss_anon_mib
     );
+    let threads: Vec<String> = process
+        .cpu_percent_by_thread
+        .iter()
+        .filter(|(_, p)| **p >= 0.05)
+        .map(|(name, p)| format!("{name} {p:.1}%"))
+        .collect();
+    println!("daemon threads: {}", threads.join(", "));
     println!(
         "{:<28} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "latency (us)", "count", "p50", "p90", "p99", "p99.9", "max"
