@@ -25,6 +25,16 @@ pub enum Wait {
     Event,
 }
 
+impl Wait {
+    /// The name `avi-ht bench --subscriber` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Wait::Busy => "busy",
+            Wait::Event => "event",
+        }
+    }
+}
+
 /// What one subscriber measured.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SubscriberReport {

@@ -358,23 +358,27 @@ fn every_fusion_mode_runs_through_the_daemon() {
     }
 }
 
+/// Runs the daemon on `cfg` with no subscriber until it exits; returns its run report.
+fn run_to_report(cfg: &Path, dir: &Path, prefix_suffix: &str) -> serde_json::Value {
+    let out = Command::new(env!("CARGO_BIN_EXE_avi-htd"))
+        .arg("--config")
+        .arg(cfg)
+        .args(["--service-prefix", &format!("t{}{prefix_suffix}", std::process::id()), "--report"])
+        .arg(dir.join("report.json"))
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
+}
+
 #[test]
 fn the_fast_pace_is_lossless() {
     let _serial = one_daemon_at_a_time();
     let dir = scratch("fast");
     let rec = recording("plain", &[]);
     let cfg = config(&dir, &rec, "fast", "");
-    let out = Command::new(env!("CARGO_BIN_EXE_avi-htd"))
-        .arg("--config")
-        .arg(&cfg)
-        .args(["--service-prefix", &format!("t{}h", std::process::id()), "--report"])
-        .arg(dir.join("report.json"))
-        .env("RUST_LOG", "warn")
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    let report = run_to_report(&cfg, &dir, "h");
     assert_eq!(report["fusion"]["frames"], report["camera_frames"][0], "{report}");
     assert_eq!(report["fusion"]["published"], report["fusion"]["frames"], "{report}");
     assert_eq!(report["glove_dropped_samples"], 0);
@@ -545,17 +549,7 @@ fn a_looped_replay_plays_every_pass_and_reconnects_the_glove_each_time() {
     let dir = scratch("loops");
     let rec = recording("plain", &[]);
     let cfg = config(&dir, &rec, "fast", "# source\nloops = 3\n");
-    let out = Command::new(env!("CARGO_BIN_EXE_avi-htd"))
-        .arg("--config")
-        .arg(&cfg)
-        .args(["--service-prefix", &format!("t{}l", std::process::id()), "--report"])
-        .arg(dir.join("report.json"))
-        .env("RUST_LOG", "warn")
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    let report = run_to_report(&cfg, &dir, "l");
     let per_pass = report["replay"]["camera_frames"].as_u64().unwrap() / 2 / 3;
     assert!(per_pass >= 170, "{report}");
     // Three passes of every frame, each tracked and published (fast pace is lossless).

@@ -533,7 +533,6 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
     let steady_after = std::time::Duration::from_secs_f64(args.steady_after.max(0.0));
     let ipc_messages = args.ipc_messages;
     let inference = avi_ht::bench::BenchInference { intra_threads: args.intra_threads, spinning: args.spinning };
-    use std::io::BufRead;
     use std::process::{Command as Process, Stdio};
     std::fs::create_dir_all(output).with_context(|| format!("creating {}", output.display()))?;
     let recording = match args.recording.clone() {
@@ -574,21 +573,11 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
     for (i, wait) in subscribers.iter().enumerate() {
         let out = output.join(format!("subscriber-{i}.json"));
         std::fs::remove_file(&out).ok();
-        let wait_name = match wait {
-            WaitArg::Busy => "busy",
-            WaitArg::Event => "event",
-        };
-        let mut child = Process::new(&exe)
-            .args(["bench-subscriber", "--prefix", &prefix, "--wait", wait_name, "-o"])
-            .arg(&out)
-            .stdout(Stdio::piped())
-            .spawn()
-            .context("starting a bench subscriber")?;
-        let mut line = String::new();
-        std::io::BufReader::new(child.stdout.take().expect("piped")).read_line(&mut line)?;
-        if line.trim() != "ready" {
-            bail!("bench subscriber {i} did not start: {line:?}");
-        }
+        let wait_name = avi_ht::bench::Wait::from(*wait).name();
+        let child = spawn_ready(
+            Process::new(&exe).args(["bench-subscriber", "--prefix", &prefix, "--wait", wait_name, "-o"]).arg(&out),
+            &format!("bench subscriber {i}"),
+        )?;
         subs.push((child, out));
     }
     let report_path = output.join("daemon-report.json");
@@ -646,19 +635,14 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
         let socket = output.join(format!("ipc-{}.sock", std::process::id()));
         let ipc_out = output.join("ipc.json");
         let ipc_prefix = format!("{prefix}ipc");
-        let mut peer = Process::new(&exe)
-            .args(["bench-ipc-peer", "--prefix", &ipc_prefix, "--socket"])
-            .arg(&socket)
-            .args(["--messages", &ipc_messages.to_string(), "-o"])
-            .arg(&ipc_out)
-            .stdout(Stdio::piped())
-            .spawn()
-            .context("starting the IPC peer")?;
-        let mut line = String::new();
-        std::io::BufReader::new(peer.stdout.take().expect("piped")).read_line(&mut line)?;
-        if line.trim() != "ready" {
-            bail!("the IPC peer did not start: {line:?}");
-        }
+        let mut peer = spawn_ready(
+            Process::new(&exe)
+                .args(["bench-ipc-peer", "--prefix", &ipc_prefix, "--socket"])
+                .arg(&socket)
+                .args(["--messages", &ipc_messages.to_string(), "-o"])
+                .arg(&ipc_out),
+            "the IPC peer",
+        )?;
         avi_ht::bench::ipc_send(&ipc_prefix, &socket, ipc_messages, IPC_RATE_HZ).map_err(anyhow::Error::msg)?;
         if !peer.wait()?.success() {
             bail!("the IPC peer failed");
@@ -704,10 +688,7 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
     row("daemon: receive->publish", &stages.receive_to_publish);
     row("daemon: capture->publish", &stages.capture_to_publish);
     for (i, s) in subscriber_reports.iter().enumerate() {
-        let wait = match s.wait {
-            avi_ht::bench::Wait::Busy => "busy",
-            avi_ht::bench::Wait::Event => "event",
-        };
+        let wait = s.wait.name();
         row(&format!("sub {i} ({wait}): publish->recv"), &s.publish_to_receive);
         row(&format!("sub {i} ({wait}): capture->recv"), &s.capture_to_receive);
         println!("sub {i} ({wait}): received {} of {published}, {} sequence gaps", s.received, s.sequence_gaps);
@@ -730,7 +711,7 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
         curve("daemon: mid-exposure -> published".into(), &stages.capture_to_publish),
     ];
     for (i, s) in subscriber_reports.iter().enumerate() {
-        let wait = if s.wait == avi_ht::bench::Wait::Busy { "busy" } else { "event" };
+        let wait = s.wait.name();
         series.push(curve(format!("subscriber {i} ({wait}): publish -> holding it"), &s.publish_to_receive));
     }
     if let Some(c) = &ipc {
@@ -746,6 +727,18 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
     println!("wrote {}", json_path.display());
     println!("wrote {}", png.display());
     Ok(())
+}
+
+/// Starts a helper process of the bench and waits for its "ready" line (it has subscribed).
+fn spawn_ready(command: &mut std::process::Command, what: &str) -> Result<std::process::Child> {
+    use std::io::BufRead;
+    let mut child = command.stdout(std::process::Stdio::piped()).spawn().with_context(|| format!("starting {what}"))?;
+    let mut line = String::new();
+    std::io::BufReader::new(child.stdout.take().expect("stdout is piped")).read_line(&mut line)?;
+    if line.trim() != "ready" {
+        bail!("{what} did not start: {line:?}");
+    }
+    Ok(child)
 }
 
 /// Rate of the IPC comparison: the camera rate.
