@@ -230,17 +230,19 @@ pub struct BenchReplay {
     pub loops: u32,
 }
 
-/// The daemon config for a bench run: real-time replay of `recording`, the committed models.
+/// The daemon config for a harness run: `recording` replayed at `pace` ("realtime" for the
+/// bench, "fast" for `avi-ht eval`), the models in `models`.
 pub fn daemon_config(
     recording: &Path,
     models: &Path,
     hand: Hand,
     mode: &str,
+    pace: &str,
     replay: BenchReplay,
     inference: BenchInference,
 ) -> String {
     format!(
-        "hand = \"{}\"\nmode = \"{mode}\"\n[source]\nkind = \"replay\"\nrecording = {:?}\npace = \"realtime\"\nloops = {}\n\
+        "hand = \"{}\"\nmode = \"{mode}\"\n[source]\nkind = \"replay\"\nrecording = {:?}\npace = \"{pace}\"\nloops = {}\n\
          [inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\nintra_threads = {}\nspinning = {}\n",
         hand.name(),
         recording,

@@ -20,8 +20,9 @@ use crate::sim::session::{FrameTiming, SessionConfig, SessionError, SimSession};
 /// the host, and the mean (0.5 ms) of the wait for the next USB frame, whose phase against the
 /// glove's sampling is constant within a session but unknown.
 pub const SIM_GLOVE_FIXED_LATENCY_NS: i64 = 930_000;
-/// Frames before this session time are skipped: the IMU filters are still settling.
-const WARMUP_S: f64 = 1.0;
+/// Frames before this session time (s) are left out of shards and evaluations: the IMU filters
+/// are still settling.
+pub const WARMUP_S: f64 = 1.0;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -99,6 +100,14 @@ fn frame_record(session: &SimSession, timing: &FrameTiming, previous: &FrameTimi
     record
 }
 
+/// The frames of a session that go into its shard (positions in `timings`): every
+/// `frame_stride`-th camera frame after the warm-up, never the first (its crops need a previous
+/// frame).
+pub fn shard_frames(timings: &[FrameTiming], frame_stride: u32) -> Vec<usize> {
+    let stride = frame_stride.max(1);
+    (1..timings.len()).filter(|&i| timings[i].index % stride == 0 && timings[i].exposure_s >= WARMUP_S).collect()
+}
+
 /// Simulates one session and writes its shard. Returns its summary.
 pub fn export_session(
     config: SessionConfig,
@@ -112,9 +121,7 @@ pub fn export_session(
     let c = session.config.clone();
     let (reports, _) = session.glove_reports();
     let timings = session.frame_timings();
-    let stride = frame_stride.max(1);
-    let chosen: Vec<usize> =
-        (1..timings.len()).filter(|&i| timings[i].index % stride == 0 && timings[i].exposure_s >= WARMUP_S).collect();
+    let chosen = shard_frames(&timings, frame_stride);
 
     // IMU windows: causal, in host-time order, exactly as a tracker would build them.
     let mut stream = ImuStream::new(ImuScales::new(&session.device_info(), &session.glove), SIM_GLOVE_FIXED_LATENCY_NS);

@@ -12,6 +12,7 @@ pub mod contract;
 pub mod crop;
 pub mod daemon;
 pub mod dataset;
+pub mod eval;
 pub mod features;
 pub mod fusion;
 pub mod glove;

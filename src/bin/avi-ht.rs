@@ -226,6 +226,36 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// Accuracy through the daemon: the test split's sessions replayed through the daemon in
+    /// each fusion mode, the published poses scored with the paper's Table 1.
+    Eval {
+        /// Test subjects (comma separated; the dataset's test split is subject 5).
+        #[arg(long, value_delimiter = ',', default_value = "5")]
+        subjects: Vec<u32>,
+        /// Only these activities (names or indices, comma separated; default all 18).
+        #[arg(long, value_delimiter = ',')]
+        activities: Vec<String>,
+        /// Seconds per session (the dataset's is 30).
+        #[arg(long, default_value_t = 30.0)]
+        seconds: f64,
+        /// Fusion modes to evaluate (comma separated).
+        #[arg(long, value_delimiter = ',', default_value = "vision,ekf,imu,avi-ht")]
+        modes: Vec<String>,
+        /// Folder with the models.
+        #[arg(long, default_value = "models")]
+        models: PathBuf,
+        /// Where the simulated recordings are kept and reused.
+        #[arg(long, default_value = "out/eval/recordings")]
+        recordings: PathBuf,
+        /// Override the daemon's inference.state_rate_hz (60: carry the recurrent state frame to frame).
+        #[arg(long)]
+        state_rate_hz: Option<f64>,
+        /// `models/evaluate`'s results, for the side-by-side table (skipped if missing).
+        #[arg(long, default_value = "models/eval/results.json")]
+        python_results: PathBuf,
+        #[arg(short, long, default_value = "out/eval-daemon")]
+        output: PathBuf,
+    },
     /// Print a recording's channels, rates, gaps and duration.
     Inspect {
         recording: PathBuf,
@@ -502,6 +532,37 @@ fn main() -> Result<()> {
             std::fs::write(&output, serde_json::to_string_pretty(&report)?)
                 .with_context(|| format!("writing {}", output.display()))?;
         }
+        Command::Eval { subjects, activities, seconds, modes, models, recordings, state_rate_hz, python_results, output } => {
+            iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+            if !(seconds > 2.0 && seconds <= 3600.0) {
+                bail!("--seconds must be more than 2 (the first second is warm-up) and at most 3600, got {seconds}");
+            }
+            let config = avi_ht::eval::EvalConfig {
+                subjects,
+                activities: activities.iter().map(|a| parse_activity(a)).collect::<Result<_>>()?,
+                seconds,
+                modes,
+                models,
+                recordings,
+                state_rate_hz,
+                ..Default::default()
+            };
+            let started = Instant::now();
+            let report = avi_ht::eval::evaluate(&config, &load_rig(None)?, &load_glove(None)?, |line| {
+                eprintln!("{:>7.1} s  {line}", started.elapsed().as_secs_f64())
+            })?;
+            let python = std::fs::read_to_string(&python_results)
+                .ok()
+                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+                .and_then(|v| avi_ht::eval::report::PythonTables::from_json(&python_results.display().to_string(), &v));
+            let command = format!("avi-ht {}", std::env::args().skip(1).collect::<Vec<_>>().join(" "));
+            let md = avi_ht::eval::report::markdown(&report, python.as_ref(), &command);
+            std::fs::create_dir_all(&output).with_context(|| format!("creating {}", output.display()))?;
+            std::fs::write(output.join("results.md"), &md)?;
+            std::fs::write(output.join("results.json"), serde_json::to_string_pretty(&report)?)?;
+            print!("{md}");
+            println!("wrote {} and results.json", output.join("results.md").display());
+        }
         Command::Inspect { recording, json } => {
             let rec = Recording::open(&recording)?;
             let report = avi_ht::inspect::inspect(&rec)?;
@@ -557,6 +618,7 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
             &models,
             avi_ht_client::Hand::Right,
             mode,
+            "realtime",
             avi_ht::bench::BenchReplay { loops: args.loops },
             inference,
         ),

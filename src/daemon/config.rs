@@ -162,6 +162,9 @@ pub struct InferenceConfig {
     pub imu_model: Option<PathBuf>,
     pub intra_threads: usize,
     pub spinning: bool,
+    /// The rate the models' recurrent state was trained at (Hz): the state is carried from the
+    /// frame camera_rate / state_rate_hz frames back (the committed models: 10-Hz clips).
+    pub state_rate_hz: f64,
 }
 
 impl Default for InferenceConfig {
@@ -173,6 +176,7 @@ impl Default for InferenceConfig {
             imu_model: Some("models/imu_tracker.onnx".into()),
             intra_threads: 1,
             spinning: false,
+            state_rate_hz: 10.0,
         }
     }
 }
@@ -343,6 +347,9 @@ impl Config {
         if !(1..=16).contains(&i.intra_threads) {
             return Err(bad("inference.intra_threads", i.intra_threads.to_string(), "must be 1..=16"));
         }
+        if !(i.state_rate_hz.is_finite() && i.state_rate_hz > 0.0 && i.state_rate_hz <= 1000.0) {
+            return Err(bad("inference.state_rate_hz", i.state_rate_hz.to_string(), "must be in (0, 1000]"));
+        }
         let t = &self.tracking;
         if !(t.presence_threshold > 0.0 && t.presence_threshold < 1.0) {
             return Err(bad("tracking.presence_threshold", t.presence_threshold.to_string(), "must be in (0, 1)"));
@@ -421,6 +428,7 @@ mod tests {
             ("hand = \"left\"\n[cameras]\nring_frames = 1", "`cameras.ring_frames`", "1"),
             ("hand = \"left\"\n[timing]\nimu_offset_us = 600000", "`timing.imu_offset_us`", "600000"),
             ("hand = \"left\"\n[inference]\nintra_threads = 0", "`inference.intra_threads`", "0"),
+            ("hand = \"left\"\n[inference]\nstate_rate_hz = 0.0", "`inference.state_rate_hz`", "0"),
             ("hand = \"left\"\n[tracking]\npresence_threshold = 1.5", "`tracking.presence_threshold`", "1.5"),
             ("hand = \"left\"\n[ekf]\nvision_var = [0.1, 0.2]", "`ekf.vision_var`", "[0.1, 0.2]"),
             ("hand = \"left\"\n[ekf]\ngravity_var = -1.0", "`ekf.gravity_var`", "-1"),

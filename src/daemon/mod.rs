@@ -78,6 +78,9 @@ pub struct ReplayReport {
     pub withheld_reports: u64,
     pub withheld_frames: u64,
     pub duration_s: f64,
+    /// Replay clock minus recorded host time (last pass): a pose's `capture_time_ns` minus this
+    /// is the recorded exposure time of its frame (how `avi-ht eval` finds the ground truth).
+    pub shift_ns: i64,
 }
 
 impl From<&ReplayStats> for ReplayReport {
@@ -88,6 +91,7 @@ impl From<&ReplayStats> for ReplayReport {
             withheld_reports: s.withheld_reports,
             withheld_frames: s.withheld_frames,
             duration_s: s.duration_s,
+            shift_ns: s.shift_ns,
         }
     }
 }
@@ -187,6 +191,7 @@ fn tracker_settings(config: &Config) -> TrackerSettings {
         ekf: EkfSettings { process_var_per_s: e.process_var_per_s, gravity_var: e.gravity_var, initial_var: 0.25 },
         ekf_vision_var: vision_var,
         single_view_wrist: config.tracking.single_view_wrist,
+        state_rate_hz: config.inference.state_rate_hz,
         ..TrackerSettings::default()
     }
 }

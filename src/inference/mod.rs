@@ -159,6 +159,11 @@ pub struct ContractModel {
     outputs: Vec<Tensor<f32>>,
     path: PathBuf,
     state_shape: [usize; 4],
+    /// The recurrent state of the last `state_ring.len()` frames: frame k continues from the
+    /// state of frame k - len (its slot), so the state steps at the rate the model was trained
+    /// at while every frame is still inferred. Empty: frame k continues from frame k - 1.
+    state_ring: Vec<Vec<f32>>,
+    frames_run: usize,
     pub kind: Option<String>,
 }
 
@@ -269,7 +274,17 @@ impl ContractModel {
         for (spec, t) in OUTPUTS.iter().zip(outputs.iter_mut()) {
             binding.bind_output(spec.name, t).map_err(bind_err)?;
         }
-        Ok(ContractModel { session, binding, inputs, outputs, path: path.to_path_buf(), state_shape, kind })
+        Ok(ContractModel {
+            session,
+            binding,
+            inputs,
+            outputs,
+            path: path.to_path_buf(),
+            state_shape,
+            state_ring: Vec::new(),
+            frames_run: 0,
+            kind,
+        })
     }
 
     pub fn path(&self) -> &Path {
@@ -300,9 +315,27 @@ impl ContractModel {
         Err(InferenceError::Run(message))
     }
 
+    /// Carry the recurrent state `stride` frames forward instead of one: with 60-Hz frames and
+    /// a model trained on 10-Hz clips, stride 6 makes each state step span the 100 ms it was
+    /// trained for (six interleaved chains). Allocates the ring (at start, not per frame) and
+    /// resets the state.
+    pub fn set_state_stride(&mut self, stride: usize) {
+        let len: usize = self.state_shape.iter().product();
+        self.state_ring = if stride > 1 { vec![vec![0.0; len]; stride] } else { Vec::new() };
+        self.reset_state();
+    }
+
+    pub fn state_stride(&self) -> usize {
+        self.state_ring.len().max(1)
+    }
+
     /// Zero the recurrent state (start, and after tracking loss).
     pub fn reset_state(&mut self) {
         self.inputs[index_of(&INPUTS, "state_in")].extract_tensor_mut().1.fill(0.0);
+        for slot in &mut self.state_ring {
+            slot.fill(0.0);
+        }
+        self.frames_run = 0;
     }
 
     /// Runs one frame and carries the recurrent state to the next. The frame is copied into the
@@ -318,10 +351,15 @@ impl ContractModel {
                 "crop_valid" => &inputs.crop_valid,
                 "imu_window" => &inputs.imu_window,
                 "imu_valid" => &inputs.imu_valid,
-                _ => continue, // state_in: already holds the state
+                _ => continue, // state_in: below
             };
             dst.copy_from_slice(src);
         }
+        let slot = if self.state_ring.is_empty() { None } else { Some(self.frames_run % self.state_ring.len()) };
+        if let Some(k) = slot {
+            self.inputs[index_of(&INPUTS, "state_in")].extract_tensor_mut().1.copy_from_slice(&self.state_ring[k]);
+        }
+        self.frames_run = self.frames_run.wrapping_add(1);
         self.run_bound()?;
         let read = |name: &str, dst: &mut [f32]| -> Result<(), InferenceError> {
             let data = self.outputs[index_of(&OUTPUTS, name)].extract_tensor().1;
@@ -342,9 +380,12 @@ impl ContractModel {
         let mut present = [0.0f32];
         read("hand_present", &mut present)?;
         out.hand_present = present[0];
-        // The next frame's state_in is this frame's state_out.
+        // This frame's state_out is where the frame `stride` later continues from.
         let state = self.outputs[index_of(&OUTPUTS, "state_out")].extract_tensor().1;
-        self.inputs[index_of(&INPUTS, "state_in")].extract_tensor_mut().1.copy_from_slice(state);
+        match slot {
+            Some(k) => self.state_ring[k].copy_from_slice(state),
+            None => self.inputs[index_of(&INPUTS, "state_in")].extract_tensor_mut().1.copy_from_slice(state),
+        }
         Ok(())
     }
 }

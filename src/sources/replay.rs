@@ -38,7 +38,7 @@ pub struct ReplayStats {
     pub withheld_reports: u64,
     pub withheld_frames: u64,
     pub duration_s: f64,
-    /// Recorded time minus replay clock: add to a recorded host time to get the replay's.
+    /// Replay clock minus recorded time: add to a recorded host time to get the replay's.
     pub shift_ns: i64,
 }
 

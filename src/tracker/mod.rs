@@ -43,6 +43,8 @@ pub struct TrackerSettings {
     pub acquisition: AcquisitionGrid,
     /// Mark the wrist valid when only one camera saw the hand.
     pub single_view_wrist: bool,
+    /// Rate the models' recurrent state steps at (what they were trained at), Hz.
+    pub state_rate_hz: f64,
 }
 
 impl Default for TrackerSettings {
@@ -56,6 +58,7 @@ impl Default for TrackerSettings {
             ekf_vision_var: [0.004; STATE],
             acquisition: AcquisitionGrid::default(),
             single_view_wrist: false,
+            state_rate_hz: 10.0,
         }
     }
 }
@@ -153,6 +156,13 @@ fn affine_from_row_major(m: &[f32; 16]) -> DAffine3 {
     DAffine3 { matrix3: rotation, translation: DVec3::new(c(3), c(7), c(11)) }
 }
 
+/// Frames between the frame a recurrent state comes from and the frame it goes into, so that
+/// the state steps at `state_rate_hz` with frames at `frame_rate_hz` (at least 1).
+pub fn state_stride(frame_rate_hz: f64, state_rate_hz: f64) -> usize {
+    let ratio = frame_rate_hz / state_rate_hz;
+    if ratio.is_finite() { ratio.round().max(1.0) as usize } else { 1 }
+}
+
 impl Tracker {
     pub fn new(
         calibration: TrackerCalibration,
@@ -172,6 +182,11 @@ impl Tracker {
             return Err(TrackerError::Cameras(0));
         }
         let ekf = FingerEkf::new(&calibration.hand, &calibration.glove, settings.ekf);
+        let mut models = models;
+        let stride = state_stride(calibration.rig.frame_rate_hz, settings.state_rate_hz);
+        for m in [&mut models.fused, &mut models.vision, &mut models.imu].into_iter().flatten() {
+            m.set_state_stride(stride);
+        }
         let candidates = settings.acquisition.candidates(calibration.side, calibration.hand.neutral_pose());
         Ok(Tracker {
             ekf,

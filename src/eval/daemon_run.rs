@@ -1,0 +1,101 @@
+//! One recording through the daemon: `daemon::run` (what `avi-htd` runs: replay source ->
+//! parsers -> rings -> features -> crops -> ONNX Runtime -> iceoryx2 publisher) at the fast,
+//! lossless pace, and a subscriber on the caller's thread that keeps every pose it receives.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+use avi_ht_client::{Hand, HandPose, PoseSubscriber};
+
+use crate::bench::{BenchInference, BenchReplay, daemon_config};
+use crate::daemon::{Config, RunReport};
+
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonRunError {
+    #[error("daemon config: {0}")]
+    Config(String),
+    #[error("subscriber: {0}")]
+    Subscribe(#[from] avi_ht_client::ServiceError),
+    #[error("the daemon stopped: {0}")]
+    Daemon(#[from] crate::daemon::DaemonError),
+    #[error("the daemon thread panicked")]
+    Panicked,
+    #[error("the replay report is missing (not a replay run)")]
+    NoReplay,
+}
+
+/// What one replay through the daemon gave.
+pub struct DaemonRun {
+    /// Every pose the subscriber received, in order.
+    pub poses: Vec<HandPose>,
+    pub report: RunReport,
+    /// Poses the subscriber missed (sequence jumps: its buffer overflowed).
+    pub sequence_gaps: u64,
+    /// Start of the daemon (model loading included) to its last pose.
+    pub wall_s: f64,
+}
+
+/// Replays `recording` through the daemon in `mode` with the models in `models`, publishing on
+/// `avi-ht/<prefix>/right/pose`; `state_rate_hz` overrides the config's.
+pub fn replay_through_daemon(
+    recording: &Path,
+    models: &Path,
+    mode: &str,
+    prefix: &str,
+    state_rate_hz: Option<f64>,
+) -> Result<DaemonRun, DaemonRunError> {
+    let text = daemon_config(
+        recording,
+        models,
+        Hand::Right,
+        mode,
+        "fast",
+        BenchReplay { loops: 1 },
+        BenchInference { intra_threads: 1, spinning: false },
+    );
+    let mut config = Config::from_toml(&text, "avi-ht eval", Path::new("."))
+        .map_err(|e| DaemonRunError::Config(e.to_string()))?;
+    config.publish.service_prefix = prefix.to_string();
+    if let Some(rate) = state_rate_hz {
+        config.inference.state_rate_hz = rate;
+    }
+    config.revalidate("avi-ht eval").map_err(|e| DaemonRunError::Config(e.to_string()))?;
+
+    // Subscribed before the daemon starts, so that no pose goes unseen.
+    let subscriber = PoseSubscriber::open(prefix, Hand::Right)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let started = Instant::now();
+    let daemon = {
+        let stop = stop.clone();
+        std::thread::Builder::new()
+            .name("avi-ht-eval-daemon".into())
+            .spawn(move || crate::daemon::run(&config, stop, || {}))
+            .map_err(|_| DaemonRunError::Panicked)?
+    };
+    let mut poses: Vec<HandPose> = Vec::with_capacity(4096);
+    let mut gaps = 0u64;
+    let mut keep = |p: HandPose, poses: &mut Vec<HandPose>| {
+        if let Some(last) = poses.last() {
+            gaps += p.sequence.saturating_sub(last.sequence + 1);
+        }
+        poses.push(p);
+    };
+    // Sleeping on the daemon's event leaves both cores to the daemon; the subscriber's buffer
+    // (8 poses) is far more than the wake-up takes.
+    while !daemon.is_finished() {
+        if let Some(p) = subscriber.wait(Duration::from_millis(20))? {
+            keep(p, &mut poses);
+        }
+    }
+    let wall_s = started.elapsed().as_secs_f64();
+    while let Some(p) = subscriber.try_receive()? {
+        keep(p, &mut poses);
+    }
+    let report = daemon.join().map_err(|_| DaemonRunError::Panicked)??;
+    if report.replay.is_none() {
+        return Err(DaemonRunError::NoReplay);
+    }
+    Ok(DaemonRun { poses, report, sequence_gaps: gaps, wall_s })
+}

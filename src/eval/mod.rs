@@ -1,0 +1,279 @@
+//! `avi-ht eval`: accuracy through the real daemon path. The test split's sessions (the same
+//! seeds as `avi-ht dataset`'s test shards) are simulated into recordings, each is replayed
+//! through the daemon in every fusion mode (fast, lossless pace), and the poses a subscriber
+//! receives over iceoryx2 are scored against the recording's ground truth with the paper's
+//! Table 1 metrics. The frames of the training shards (every 6th, 10 Hz) are scored apart, so
+//! the table compares one to one with `models/evaluate`.
+
+pub mod daemon_run;
+pub mod metrics;
+pub mod report;
+pub mod truth;
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::camera::CameraRig;
+use crate::dataset::{WARMUP_S, shard_frames};
+use crate::glove::GloveCalibration;
+use crate::recording::Recording;
+use crate::sim::activities::activity_names;
+use crate::sim::session::{SessionConfig, SimSession};
+use daemon_run::{DaemonRunError, replay_through_daemon};
+use metrics::{FrameErrors, TableRow, table_row};
+use truth::{SessionTruth, TruthError};
+
+/// Frames at least this occluded (mean over cameras of the share of hidden landmarks) are
+/// "heavily occluded", as in `models/avi_ht/evaluate.py`.
+pub const HEAVY_OCCLUSION: f64 = 0.6;
+
+/// The fusion modes and their Table 1 row names (`models/eval/results.json`'s keys).
+pub const MODES: [(&str, &str); 4] = [
+    ("vision", "UMETrack (vision only)"),
+    ("ekf", "UMETrack + EKF"),
+    ("imu", "IMU-Tracker (IMU only)"),
+    ("avi-ht", "AVI-HT-UME (ours)"),
+];
+
+pub fn row_name(mode: &str) -> &'static str {
+    MODES.iter().find(|(m, _)| *m == mode).map_or("?", |(_, r)| r)
+}
+
+#[derive(Debug, Clone)]
+pub struct EvalConfig {
+    /// Test subjects (the dataset's default test split: subject 5).
+    pub subjects: Vec<u32>,
+    /// Activity indices; all when empty.
+    pub activities: Vec<usize>,
+    pub seconds: f64,
+    pub modes: Vec<String>,
+    /// Folder with the three .onnx models.
+    pub models: PathBuf,
+    /// Where the simulated recordings are kept (and reused when their seed and length match).
+    pub recordings: PathBuf,
+    /// The training shards' stride (every 6th frame): those frames are scored apart.
+    pub shard_stride: u32,
+    /// Overrides the daemon's `inference.state_rate_hz` (to see what the state rate does).
+    pub state_rate_hz: Option<f64>,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        EvalConfig {
+            subjects: vec![5],
+            activities: Vec::new(),
+            seconds: 30.0,
+            modes: MODES.iter().map(|(m, _)| m.to_string()).collect(),
+            models: PathBuf::from("models"),
+            recordings: PathBuf::from("out/eval/recordings"),
+            shard_stride: 6,
+            state_rate_hz: None,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error("unknown fusion mode {0:?} (expected vision, ekf, imu or avi-ht)")]
+    UnknownMode(String),
+    #[error(transparent)]
+    Session(#[from] crate::sim::session::SessionError),
+    #[error("{path}: {source}")]
+    Recording { path: String, source: crate::recording::RecordingError },
+    #[error(transparent)]
+    Truth(#[from] TruthError),
+    #[error("{path} in {mode} mode: {source}")]
+    Daemon { path: String, mode: String, source: DaemonRunError },
+    #[error("{0}: {1}")]
+    Io(String, std::io::Error),
+}
+
+/// One scored frame.
+#[derive(Debug, Clone, Copy)]
+struct Scored {
+    errors: FrameErrors,
+    heavy: bool,
+    shard_frame: bool,
+}
+
+/// What one mode did over all sessions.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModeResult {
+    pub mode: String,
+    pub row: String,
+    /// Frames scored (after the warm-up), and those of them that got no pose.
+    pub frames: usize,
+    pub frames_without_pose: usize,
+    pub poses: u64,
+    /// Poses a subscriber missed (should be 0 at the lossless pace).
+    pub sequence_gaps: u64,
+    /// Poses per mode that produced them (a degraded frame falls back).
+    pub poses_by_fusion_mode: BTreeMap<String, u64>,
+    /// Poses whose wrist came from vision this frame.
+    pub wrist_valid_poses: u64,
+    /// Camera frames the daemon tracked per second of wall time (model loading included).
+    pub frames_per_s: f64,
+    pub wall_s: f64,
+    /// Table 1: the shard frames (10 Hz, what `models/evaluate` scores), all 60-Hz frames, and
+    /// the heavily occluded frames of each.
+    pub shard_frames: TableRow,
+    pub all_frames: TableRow,
+    pub heavy_shard_frames: TableRow,
+    pub heavy_all_frames: TableRow,
+}
+
+#[derive(Default)]
+struct ModeTotals {
+    scored: Vec<Scored>,
+    frames: usize,
+    poses: u64,
+    gaps: u64,
+    by_mode: BTreeMap<String, u64>,
+    wrist_valid: u64,
+    daemon_frames: u64,
+    wall_s: f64,
+}
+
+impl ModeTotals {
+    fn result(&self, mode: &str) -> ModeResult {
+        let pick = |f: &dyn Fn(&Scored) -> bool| -> TableRow {
+            let frames: Vec<&FrameErrors> = self.scored.iter().filter(|s| f(s)).map(|s| &s.errors).collect();
+            table_row(&frames)
+        };
+        ModeResult {
+            mode: mode.to_string(),
+            row: row_name(mode).to_string(),
+            frames: self.frames,
+            frames_without_pose: self.frames - self.scored.len(),
+            poses: self.poses,
+            sequence_gaps: self.gaps,
+            poses_by_fusion_mode: self.by_mode.clone(),
+            wrist_valid_poses: self.wrist_valid,
+            frames_per_s: self.daemon_frames as f64 / self.wall_s.max(1e-9),
+            wall_s: self.wall_s,
+            shard_frames: pick(&|s| s.shard_frame),
+            all_frames: pick(&|_| true),
+            heavy_shard_frames: pick(&|s| s.shard_frame && s.heavy),
+            heavy_all_frames: pick(&|s| s.heavy),
+        }
+    }
+}
+
+/// The whole evaluation.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalReport {
+    pub sessions: Vec<String>,
+    pub seconds_per_session: f64,
+    pub warmup_s: f64,
+    pub heavy_occlusion: f64,
+    pub modes: Vec<ModeResult>,
+    pub wall_s: f64,
+}
+
+/// A recording simulated earlier with this seed and length is reused.
+fn cached(path: &Path, config: &SessionConfig) -> bool {
+    let Ok(recording) = Recording::open(path) else { return false };
+    let Ok(meta) = recording.session_metadata() else { return false };
+    meta.get("seed") == Some(&config.seed.to_string()) && meta.get("duration_s") == Some(&config.duration_s.to_string())
+}
+
+/// Runs the evaluation; `progress` gets a line per step.
+pub fn evaluate(
+    config: &EvalConfig,
+    rig: &CameraRig,
+    glove: &GloveCalibration,
+    mut progress: impl FnMut(&str),
+) -> Result<EvalReport, EvalError> {
+    for m in &config.modes {
+        if !MODES.iter().any(|(name, _)| name == m) {
+            return Err(EvalError::UnknownMode(m.clone()));
+        }
+    }
+    let started = std::time::Instant::now();
+    let io = |p: &Path| {
+        let p = p.display().to_string();
+        move |e| EvalError::Io(p, e)
+    };
+    std::fs::create_dir_all(&config.recordings).map_err(io(&config.recordings))?;
+    let models = std::fs::canonicalize(&config.models).map_err(io(&config.models))?;
+    let names = activity_names();
+    let activities: Vec<usize> =
+        if config.activities.is_empty() { (0..names.len()).collect() } else { config.activities.clone() };
+    let mut totals: HashMap<String, ModeTotals> = HashMap::new();
+    let mut sessions = Vec::new();
+    let mut run = 0u32;
+    for &subject in &config.subjects {
+        for &activity in &activities {
+            let session_config = SessionConfig::new(activity, subject, 0, config.seconds);
+            let sim = SimSession::new(session_config.clone(), rig, glove)?;
+            let name = format!("{}_s{subject:02}_n00", sim.activity.name);
+            let path = config.recordings.join(format!("{name}.mcap"));
+            if !cached(&path, &session_config) {
+                progress(&format!("simulating {}", path.display()));
+                crate::sim::export::write_recording(&sim, &path)
+                    .map_err(|source| EvalError::Recording { path: path.display().to_string(), source })?;
+            }
+            let path = std::fs::canonicalize(&path).map_err(io(&path))?;
+            let recording = Recording::open(&path)
+                .map_err(|source| EvalError::Recording { path: path.display().to_string(), source })?;
+            let truth = SessionTruth::load(&recording)?;
+            // The scored frames: after the warm-up; the shard frames are those `avi-ht dataset` keeps.
+            let timings = sim.frame_timings();
+            let mut scored_frames: HashMap<u32, bool> =
+                timings.iter().filter(|t| t.exposure_s >= WARMUP_S).map(|t| (t.index, false)).collect();
+            for i in shard_frames(&timings, config.shard_stride) {
+                scored_frames.insert(timings[i].index, true);
+            }
+            for mode in &config.modes {
+                run += 1;
+                let prefix = format!("eval{}x{run}", std::process::id());
+                let daemon = replay_through_daemon(&path, &models, mode, &prefix, config.state_rate_hz).map_err(|source| {
+                    EvalError::Daemon { path: path.display().to_string(), mode: mode.clone(), source }
+                })?;
+                let t = totals.entry(mode.clone()).or_default();
+                let shift = daemon.report.replay.as_ref().map_or(0, |r| r.shift_ns);
+                let before = t.scored.len();
+                for pose in &daemon.poses {
+                    let recorded = (pose.capture_time_ns as i64 - shift) as u64;
+                    let Some(frame) = truth.by_exposure_ns.get(&recorded) else { continue };
+                    let Some(&shard_frame) = scored_frames.get(&frame.frame_index) else { continue };
+                    let errors = truth.errors(frame, &pose.joint_angles_rad, &pose.landmarks_mm, mode != "imu");
+                    if std::env::var("EVAL_DEBUG").is_ok() && frame.frame_index % 30 == 0 {
+                        let w = glam::DVec3::from_array(pose.wrist_position_mm.map(f64::from));
+                        eprintln!("DBG {mode} f{} occ {:.2} wrist_err {:.1} status {:#x} mode {} cams {:#x} mkpe {:.1} mkpe_t {:.1}", frame.frame_index, frame.occlusion_ratio, (w - frame.rig_from_wrist.translation).length(), pose.status, pose.fusion_mode, pose.cameras_used_mask, errors.full.map_or(f32::NAN, |e| e.iter().sum::<f32>() / 21.0), errors.aligned.iter().sum::<f32>() / 21.0);
+                    }
+                    t.scored.push(Scored { errors, heavy: frame.occlusion_ratio >= HEAVY_OCCLUSION, shard_frame });
+                }
+                for pose in &daemon.poses {
+                    let m = pose.mode().map_or("unknown", |m| m.name());
+                    *t.by_mode.entry(m.to_string()).or_default() += 1;
+                    t.wrist_valid += u64::from(pose.has(avi_ht_client::status::WRIST_VALID));
+                }
+                t.frames += scored_frames.len();
+                t.poses += daemon.poses.len() as u64;
+                t.gaps += daemon.sequence_gaps;
+                t.daemon_frames += daemon.report.fusion.frames;
+                t.wall_s += daemon.wall_s;
+                progress(&format!(
+                    "{name} {mode:<6} {} poses, {} of {} frames scored, {:.0} frames/s",
+                    daemon.poses.len(),
+                    t.scored.len() - before,
+                    scored_frames.len(),
+                    daemon.report.fusion.frames as f64 / daemon.wall_s.max(1e-9)
+                ));
+            }
+            sessions.push(name);
+        }
+    }
+    let modes = config.modes.iter().map(|m| totals.get(m).map(|t| t.result(m))).collect::<Option<Vec<_>>>();
+    Ok(EvalReport {
+        sessions,
+        seconds_per_session: config.seconds,
+        warmup_s: WARMUP_S,
+        heavy_occlusion: HEAVY_OCCLUSION,
+        modes: modes.unwrap_or_default(),
+        wall_s: started.elapsed().as_secs_f64(),
+    })
+}
