@@ -247,9 +247,10 @@ enum Command {
         /// Where the simulated recordings are kept and reused.
         #[arg(long, default_value = "out/eval/recordings")]
         recordings: PathBuf,
-        /// Override the daemon's inference.state_rate_hz (60: carry the recurrent state frame to frame).
-        #[arg(long)]
-        state_rate_hz: Option<f64>,
+        /// A daemon setting for the run, section.key=value (docs/daemon.md; repeatable), e.g.
+        /// --set inference.state_rate_hz=60.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
         /// `models/evaluate`'s results, for the side-by-side table (skipped if missing).
         #[arg(long, default_value = "models/eval/results.json")]
         python_results: PathBuf,
@@ -532,7 +533,7 @@ fn main() -> Result<()> {
             std::fs::write(&output, serde_json::to_string_pretty(&report)?)
                 .with_context(|| format!("writing {}", output.display()))?;
         }
-        Command::Eval { subjects, activities, seconds, modes, models, recordings, state_rate_hz, python_results, output } => {
+        Command::Eval { subjects, activities, seconds, modes, models, recordings, set, python_results, output } => {
             iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
             if !(seconds > 2.0 && seconds <= 3600.0) {
                 bail!("--seconds must be more than 2 (the first second is warm-up) and at most 3600, got {seconds}");
@@ -544,15 +545,24 @@ fn main() -> Result<()> {
                 modes,
                 models,
                 recordings,
-                state_rate_hz,
+                overrides: set
+                    .iter()
+                    .map(|kv| match kv.split_once('=') {
+                        Some((k, v)) => Ok((k.trim().to_string(), v.trim().to_string())),
+                        None => bail!("--set {kv:?}: expected section.key=value"),
+                    })
+                    .collect::<Result<_>>()?,
                 ..Default::default()
             };
             let started = Instant::now();
             let report = avi_ht::eval::evaluate(&config, &load_rig(None)?, &load_glove(None)?, |line| {
                 eprintln!("{:>7.1} s  {line}", started.elapsed().as_secs_f64())
             })?;
+            // Python's tables score the dataset's test split: compare only on the same frames.
+            let same_frames = config.subjects == [5] && config.activities.is_empty() && config.seconds == 30.0;
             let python = std::fs::read_to_string(&python_results)
                 .ok()
+                .filter(|_| same_frames)
                 .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
                 .and_then(|v| avi_ht::eval::report::PythonTables::from_json(&python_results.display().to_string(), &v));
             let command = format!("avi-ht {}", std::env::args().skip(1).collect::<Vec<_>>().join(" "));

@@ -190,11 +190,22 @@ pub struct TrackingConfig {
     /// Publish the wrist as valid when only one camera sees the hand (the committed models are
     /// not trained for it: off by default).
     pub single_view_wrist: bool,
+    /// A wrist farther from the headset than this is not tracked (mm; 0: no limit).
+    pub max_wrist_distance_mm: f64,
+    /// Re-crop and run the frame again when the wrist moved more than this from the crops'
+    /// prior (mm; 0: never).
+    pub recrop_after_mm: f64,
 }
 
 impl Default for TrackingConfig {
     fn default() -> Self {
-        TrackingConfig { presence_threshold: 0.5, lost_after_frames: 3, single_view_wrist: false }
+        TrackingConfig {
+            presence_threshold: 0.5,
+            lost_after_frames: 3,
+            single_view_wrist: false,
+            max_wrist_distance_mm: 0.0,
+            recrop_after_mm: 0.0,
+        }
     }
 }
 
@@ -357,6 +368,14 @@ impl Config {
         if !(1..=600).contains(&t.lost_after_frames) {
             return Err(bad("tracking.lost_after_frames", t.lost_after_frames.to_string(), "must be 1..=600"));
         }
+        for (key, v) in [
+            ("tracking.max_wrist_distance_mm", t.max_wrist_distance_mm),
+            ("tracking.recrop_after_mm", t.recrop_after_mm),
+        ] {
+            if !(v.is_finite() && (0.0..=10_000.0).contains(&v)) {
+                return Err(bad(key, v.to_string(), "must be 0 (off) or a distance up to 10000 mm"));
+            }
+        }
         let e = &self.ekf;
         if !(e.process_var_per_s > 0.0 && e.process_var_per_s.is_finite()) {
             return Err(bad("ekf.process_var_per_s", e.process_var_per_s.to_string(), "must be positive"));
@@ -430,6 +449,8 @@ mod tests {
             ("hand = \"left\"\n[inference]\nintra_threads = 0", "`inference.intra_threads`", "0"),
             ("hand = \"left\"\n[inference]\nstate_rate_hz = 0.0", "`inference.state_rate_hz`", "0"),
             ("hand = \"left\"\n[tracking]\npresence_threshold = 1.5", "`tracking.presence_threshold`", "1.5"),
+            ("hand = \"left\"\n[tracking]\nmax_wrist_distance_mm = -1.0", "`tracking.max_wrist_distance_mm`", "-1"),
+            ("hand = \"left\"\n[tracking]\nrecrop_after_mm = inf", "`tracking.recrop_after_mm`", "inf"),
             ("hand = \"left\"\n[ekf]\nvision_var = [0.1, 0.2]", "`ekf.vision_var`", "[0.1, 0.2]"),
             ("hand = \"left\"\n[ekf]\ngravity_var = -1.0", "`ekf.gravity_var`", "-1"),
             ("hand = \"left\"\n[publish]\nservice_prefix = \"a/b\"", "`publish.service_prefix`", "\"a/b\""),

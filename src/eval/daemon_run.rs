@@ -37,14 +37,38 @@ pub struct DaemonRun {
     pub wall_s: f64,
 }
 
+/// `text` (a daemon config) with `section.key = value` settings replaced or added.
+pub fn with_overrides(text: &str, overrides: &[(String, String)]) -> Result<String, DaemonRunError> {
+    let bad = |m: String| DaemonRunError::Config(m);
+    let mut table: toml::Table = toml::from_str(text).map_err(|e| bad(e.to_string()))?;
+    for (key, value) in overrides {
+        let parsed: toml::Table =
+            toml::from_str(&format!("v = {value}")).map_err(|e| bad(format!("`{key}` = {value}: {e}")))?;
+        let value = parsed.get("v").cloned().ok_or_else(|| bad(format!("`{key}`: no value")))?;
+        let mut parts: Vec<&str> = key.split('.').collect();
+        let leaf = parts.pop().filter(|l| !l.is_empty()).ok_or_else(|| bad(format!("`{key}`: not a setting")))?;
+        let mut at = &mut table;
+        for part in parts {
+            at = at
+                .entry(part)
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+                .as_table_mut()
+                .ok_or_else(|| bad(format!("`{key}`: `{part}` is not a section")))?;
+        }
+        at.insert(leaf.to_string(), value);
+    }
+    toml::to_string(&table).map_err(|e| bad(e.to_string()))
+}
+
 /// Replays `recording` through the daemon in `mode` with the models in `models`, publishing on
-/// `avi-ht/<prefix>/right/pose`; `state_rate_hz` overrides the config's.
+/// `avi-ht/<prefix>/right/pose`. `overrides` are config settings `section.key = TOML value`
+/// (`docs/daemon.md`), applied on top.
 pub fn replay_through_daemon(
     recording: &Path,
     models: &Path,
     mode: &str,
     prefix: &str,
-    state_rate_hz: Option<f64>,
+    overrides: &[(String, String)],
 ) -> Result<DaemonRun, DaemonRunError> {
     let text = daemon_config(
         recording,
@@ -55,12 +79,10 @@ pub fn replay_through_daemon(
         BenchReplay { loops: 1 },
         BenchInference { intra_threads: 1, spinning: false },
     );
-    let mut config = Config::from_toml(&text, "avi-ht eval", Path::new("."))
-        .map_err(|e| DaemonRunError::Config(e.to_string()))?;
+    let text = with_overrides(&text, overrides)?;
+    let mut config =
+        Config::from_toml(&text, "avi-ht eval", Path::new(".")).map_err(|e| DaemonRunError::Config(e.to_string()))?;
     config.publish.service_prefix = prefix.to_string();
-    if let Some(rate) = state_rate_hz {
-        config.inference.state_rate_hz = rate;
-    }
     config.revalidate("avi-ht eval").map_err(|e| DaemonRunError::Config(e.to_string()))?;
 
     // Subscribed before the daemon starts, so that no pose goes unseen.
@@ -98,4 +120,26 @@ pub fn replay_through_daemon(
         return Err(DaemonRunError::NoReplay);
     }
     Ok(DaemonRun { poses, report, sequence_gaps: gaps, wall_s })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overrides_replace_and_add_settings_and_name_bad_ones() {
+        let base = "mode = \"vision\"\n[inference]\nintra_threads = 1\n";
+        let set = |k: &str, v: &str| vec![(k.to_string(), v.to_string())];
+        let text = with_overrides(base, &set("inference.intra_threads", "2")).unwrap();
+        let t: toml::Table = toml::from_str(&text).unwrap();
+        assert_eq!(t["inference"]["intra_threads"].as_integer(), Some(2));
+        let text = with_overrides(base, &set("tracking.recrop_after_mm", "40.0")).unwrap();
+        let t: toml::Table = toml::from_str(&text).unwrap();
+        assert_eq!(t["tracking"]["recrop_after_mm"].as_float(), Some(40.0));
+        assert_eq!(t["mode"].as_str(), Some("vision"));
+        let err = with_overrides(base, &set("mode.x", "1")).unwrap_err().to_string();
+        assert!(err.contains("`mode.x`") && err.contains("`mode` is not a section"), "{err}");
+        let err = with_overrides(base, &set("tracking.recrop_after_mm", "forty")).unwrap_err().to_string();
+        assert!(err.contains("`tracking.recrop_after_mm` = forty"), "{err}");
+    }
 }

@@ -55,8 +55,9 @@ pub struct EvalConfig {
     pub recordings: PathBuf,
     /// The training shards' stride (every 6th frame): those frames are scored apart.
     pub shard_stride: u32,
-    /// Overrides the daemon's `inference.state_rate_hz` (to see what the state rate does).
-    pub state_rate_hz: Option<f64>,
+    /// Daemon config settings (`section.key`, TOML value) on top of the defaults, to see what a
+    /// setting does.
+    pub overrides: Vec<(String, String)>,
 }
 
 impl Default for EvalConfig {
@@ -69,7 +70,7 @@ impl Default for EvalConfig {
             models: PathBuf::from("models"),
             recordings: PathBuf::from("out/eval/recordings"),
             shard_stride: 6,
-            state_rate_hz: None,
+            overrides: Vec::new(),
         }
     }
 }
@@ -94,6 +95,8 @@ pub enum EvalError {
 #[derive(Debug, Clone, Copy)]
 struct Scored {
     errors: FrameErrors,
+    /// Distance of the published wrist from the true one, mm (None without a wrist).
+    wrist_error_mm: Option<f64>,
     heavy: bool,
     shard_frame: bool,
 }
@@ -113,6 +116,9 @@ pub struct ModeResult {
     pub poses_by_fusion_mode: BTreeMap<String, u64>,
     /// Poses whose wrist came from vision this frame.
     pub wrist_valid_poses: u64,
+    /// Wrist position error over all scored frames (None without a wrist): the Table 1 means
+    /// hide whether a mode is a little off everywhere or far off on a few stretches.
+    pub wrist_error: Option<WristErrors>,
     /// Camera frames the daemon tracked per second of wall time (model loading included).
     pub frames_per_s: f64,
     pub wall_s: f64,
@@ -122,6 +128,33 @@ pub struct ModeResult {
     pub all_frames: TableRow,
     pub heavy_shard_frames: TableRow,
     pub heavy_all_frames: TableRow,
+}
+
+/// Percentiles of the wrist position error, mm, and the share of frames off by more than
+/// `LOST_MM` (the tracker follows something that is not the hand).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct WristErrors {
+    pub p50_mm: f64,
+    pub p90_mm: f64,
+    pub p99_mm: f64,
+    pub share_over_lost_mm: f64,
+}
+
+/// A wrist this far from the truth is tracking something else, mm.
+pub const LOST_MM: f64 = 50.0;
+
+fn wrist_errors(mut e: Vec<f64>) -> Option<WristErrors> {
+    if e.is_empty() {
+        return None;
+    }
+    e.sort_by(f64::total_cmp);
+    let at = |q: f64| e[((e.len() - 1) as f64 * q).round() as usize];
+    Some(WristErrors {
+        p50_mm: at(0.5),
+        p90_mm: at(0.9),
+        p99_mm: at(0.99),
+        share_over_lost_mm: e.iter().filter(|&&v| v > LOST_MM).count() as f64 / e.len() as f64,
+    })
 }
 
 #[derive(Default)]
@@ -151,6 +184,7 @@ impl ModeTotals {
             sequence_gaps: self.gaps,
             poses_by_fusion_mode: self.by_mode.clone(),
             wrist_valid_poses: self.wrist_valid,
+            wrist_error: wrist_errors(self.scored.iter().filter_map(|s| s.wrist_error_mm).collect()),
             frames_per_s: self.daemon_frames as f64 / self.wall_s.max(1e-9),
             wall_s: self.wall_s,
             shard_frames: pick(&|s| s.shard_frame),
@@ -165,6 +199,8 @@ impl ModeTotals {
 #[derive(Debug, Clone, Serialize)]
 pub struct EvalReport {
     pub sessions: Vec<String>,
+    /// Daemon settings changed for the run.
+    pub overrides: Vec<(String, String)>,
     pub seconds_per_session: f64,
     pub warmup_s: f64,
     pub heavy_occlusion: f64,
@@ -229,9 +265,10 @@ pub fn evaluate(
             for mode in &config.modes {
                 run += 1;
                 let prefix = format!("eval{}x{run}", std::process::id());
-                let daemon = replay_through_daemon(&path, &models, mode, &prefix, config.state_rate_hz).map_err(|source| {
-                    EvalError::Daemon { path: path.display().to_string(), mode: mode.clone(), source }
-                })?;
+                let daemon =
+                    replay_through_daemon(&path, &models, mode, &prefix, &config.overrides).map_err(|source| {
+                        EvalError::Daemon { path: path.display().to_string(), mode: mode.clone(), source }
+                    })?;
                 let t = totals.entry(mode.clone()).or_default();
                 let shift = daemon.report.replay.as_ref().map_or(0, |r| r.shift_ns);
                 let before = t.scored.len();
@@ -240,11 +277,10 @@ pub fn evaluate(
                     let Some(frame) = truth.by_exposure_ns.get(&recorded) else { continue };
                     let Some(&shard_frame) = scored_frames.get(&frame.frame_index) else { continue };
                     let errors = truth.errors(frame, &pose.joint_angles_rad, &pose.landmarks_mm, mode != "imu");
-                    if std::env::var("EVAL_DEBUG").is_ok() && frame.frame_index % 30 == 0 {
-                        let w = glam::DVec3::from_array(pose.wrist_position_mm.map(f64::from));
-                        eprintln!("DBG {mode} f{} occ {:.2} wrist_err {:.1} status {:#x} mode {} cams {:#x} mkpe {:.1} mkpe_t {:.1}", frame.frame_index, frame.occlusion_ratio, (w - frame.rig_from_wrist.translation).length(), pose.status, pose.fusion_mode, pose.cameras_used_mask, errors.full.map_or(f32::NAN, |e| e.iter().sum::<f32>() / 21.0), errors.aligned.iter().sum::<f32>() / 21.0);
-                    }
-                    t.scored.push(Scored { errors, heavy: frame.occlusion_ratio >= HEAVY_OCCLUSION, shard_frame });
+                    let wrist = glam::DVec3::from_array(pose.wrist_position_mm.map(f64::from));
+                    let wrist_error_mm = (mode != "imu").then(|| (wrist - frame.rig_from_wrist.translation).length());
+                    let heavy = frame.occlusion_ratio >= HEAVY_OCCLUSION;
+                    t.scored.push(Scored { errors, wrist_error_mm, heavy, shard_frame });
                 }
                 for pose in &daemon.poses {
                     let m = pose.mode().map_or("unknown", |m| m.name());
@@ -270,6 +306,7 @@ pub fn evaluate(
     let modes = config.modes.iter().map(|m| totals.get(m).map(|t| t.result(m))).collect::<Option<Vec<_>>>();
     Ok(EvalReport {
         sessions,
+        overrides: config.overrides.clone(),
         seconds_per_session: config.seconds,
         warmup_s: WARMUP_S,
         heavy_occlusion: HEAVY_OCCLUSION,

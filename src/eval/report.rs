@@ -89,6 +89,17 @@ pub fn markdown(report: &EvalReport, python: Option<&PythonTables>, command: &st
     table(&mut out, &rows(|m| &m.all_frames));
     let _ = writeln!(out, "\n## Table 1, heavily occluded frames (60 Hz)\n");
     table(&mut out, &rows(|m| &m.heavy_all_frames));
+    if !report.overrides.is_empty() {
+        let set: Vec<String> = report.overrides.iter().map(|(k, v)| format!("`{k} = {v}`")).collect();
+        let _ = writeln!(out, "\nDaemon settings changed for this run: {}.", set.join(", "));
+    }
+    if python.is_none() {
+        let _ = writeln!(
+            out,
+            "\n`models/evaluate`'s tables are compared only on the full test split (subject 5, 18 activities, 30 s: \
+             the frames it scores)."
+        );
+    }
     if let Some(p) = python {
         let _ = writeln!(
             out,
@@ -103,14 +114,15 @@ pub fn markdown(report: &EvalReport, python: Option<&PythonTables>, command: &st
     let _ = writeln!(out, "\n## Runs\n");
     let _ = writeln!(
         out,
-        "| mode | poses | frames without a pose | subscriber gaps | poses by fusion mode | wrist from vision | frames/s |"
+        "| mode | poses | frames without a pose | subscriber gaps | poses by fusion mode | wrist from vision | wrist error p50 / p90 / p99 (mm) | frames with the wrist > {} mm off | frames/s |",
+        super::LOST_MM
     );
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
     for m in &report.modes {
         let by: Vec<String> = m.poses_by_fusion_mode.iter().map(|(k, v)| format!("{k} {v}")).collect();
         let _ = writeln!(
             out,
-            "| {} | {} | {} of {} | {} | {} | {} | {:.0} |",
+            "| {} | {} | {} of {} | {} | {} | {} | {} | {} | {:.0} |",
             m.mode,
             m.poses,
             m.frames_without_pose,
@@ -118,6 +130,8 @@ pub fn markdown(report: &EvalReport, python: Option<&PythonTables>, command: &st
             m.sequence_gaps,
             by.join(", "),
             m.wrist_valid_poses,
+            m.wrist_error.map_or("-".into(), |w| format!("{:.1} / {:.1} / {:.1}", w.p50_mm, w.p90_mm, w.p99_mm)),
+            m.wrist_error.map_or("-".into(), |w| format!("{:.1}%", 100.0 * w.share_over_lost_mm)),
             m.frames_per_s
         );
     }

@@ -14,6 +14,7 @@ use crate::sources::replay::recorded_calibration;
 #[derive(Debug, Clone)]
 pub struct TruthFrame {
     pub frame_index: u32,
+    pub angles: [f64; NUM_DOFS],
     pub rig_from_wrist: DAffine3,
     pub landmarks_in_rig: [DVec3; NUM_LANDMARKS],
     pub occlusion_ratio: f64,
@@ -24,6 +25,7 @@ impl TruthFrame {
         let rig_from_world = DAffine3::from(m.world_from_rig).inverse();
         TruthFrame {
             frame_index: m.frame_index,
+            angles: m.joint_angles_rad,
             rig_from_wrist: m.rig_from_wrist.into(),
             landmarks_in_rig: m.landmarks_world_mm.map(|p| rig_from_world.transform_point3(DVec3::from_array(p))),
             occlusion_ratio: m.occlusion_ratio,
@@ -68,7 +70,13 @@ impl SessionTruth {
 
     /// Errors of a pose: its published landmarks, and the landmarks of its joint angles on the
     /// true wrist (the `.T` metrics). `with_wrist` is false for a mode that has no wrist.
-    pub fn errors(&self, truth: &TruthFrame, angles: &[f32; NUM_DOFS], landmarks_mm: &[[f32; 3]; NUM_LANDMARKS], with_wrist: bool) -> FrameErrors {
+    pub fn errors(
+        &self,
+        truth: &TruthFrame,
+        angles: &[f32; NUM_DOFS],
+        landmarks_mm: &[[f32; 3]; NUM_LANDMARKS],
+        with_wrist: bool,
+    ) -> FrameErrors {
         let angles: [f64; NUM_DOFS] = angles.map(f64::from);
         let aligned_landmarks = self.hand.landmarks(&angles, truth.rig_from_wrist, self.side);
         let aligned = std::array::from_fn(|l| (aligned_landmarks[l] - truth.landmarks_in_rig[l]).length() as f32);
