@@ -75,37 +75,33 @@ fn the_state_is_carried_and_reset() {
 }
 
 #[test]
-fn a_state_stride_steps_the_state_once_per_stride_and_a_rerun_does_not_step_it() {
+fn a_state_stride_steps_each_frame_from_the_state_of_the_frame_a_stride_back() {
     // valid_tiny's state goes 0 -> 1 -> 1.5 -> 1.75 per step; hand_present = sigmoid(sum of the
     // 16 state values going in): 0.5, sigmoid(16), sigmoid(24), sigmoid(28).
     let sigmoid = |x: f32| 1.0 / (1.0 + (-x).exp());
     let mut model = load(&fixture("valid_tiny")).unwrap();
     let (inputs, mut out) = (ModelInputs::default(), ModelOutputs::default());
-    let mut present = |model: &mut ContractModel, again: bool| {
-        if again { model.rerun(&inputs, &mut out) } else { model.run(&inputs, &mut out) }.unwrap();
+    let mut present = |model: &mut ContractModel| {
+        model.run(&inputs, &mut out).unwrap();
         out.hand_present
     };
     model.set_state_stride(3);
     assert_eq!(model.state_stride(), 3);
-    // Frames 0-2 start three chains from zero; frame 3 continues frame 0, frame 4 frame 1.
-    let first: Vec<f32> = (0..5).map(|_| present(&mut model, false)).collect();
-    assert_eq!(&first[..3], &[0.5, 0.5, 0.5]);
-    assert!((first[3] - sigmoid(16.0)).abs() < 1e-6 && (first[4] - sigmoid(16.0)).abs() < 1e-6, "{first:?}");
-    // Frame 4 again (new crops): from the same state, and its chain steps once, not twice.
-    assert!((present(&mut model, true) - sigmoid(16.0)).abs() < 1e-6);
-    assert!((present(&mut model, false) - sigmoid(16.0)).abs() < 1e-6, "frame 5 continues frame 2");
-    assert!((present(&mut model, false) - sigmoid(24.0)).abs() < 1e-6, "frame 6 continues frame 3");
-    assert!((present(&mut model, false) - sigmoid(24.0)).abs() < 1e-6, "frame 7 continues frame 4 (rerun once)");
+    // Frames 0-2 start three chains from zero; frame 3 continues frame 0, frame 6 frame 3.
+    let seen: Vec<f32> = (0..8).map(|_| present(&mut model)).collect();
+    let expected = [0.5, 0.5, 0.5, sigmoid(16.0), sigmoid(16.0), sigmoid(16.0), sigmoid(24.0), sigmoid(24.0)];
+    for (k, (s, e)) in seen.iter().zip(expected).enumerate() {
+        assert!((s - e).abs() < 1e-6, "frame {k}: {seen:?}");
+    }
     model.reset_state();
-    assert_eq!(present(&mut model, false), 0.5, "reset clears every chain");
-    assert_eq!(present(&mut model, false), 0.5);
+    assert_eq!(present(&mut model), 0.5, "reset clears every chain");
+    assert_eq!(present(&mut model), 0.5);
 
-    // Stride 1: frame to frame; a rerun starts from the state the frame started from.
+    // Stride 1: frame to frame.
     model.set_state_stride(1);
-    assert_eq!(present(&mut model, false), 0.5);
-    assert!((present(&mut model, false) - sigmoid(16.0)).abs() < 1e-6);
-    assert!((present(&mut model, true) - sigmoid(16.0)).abs() < 1e-6);
-    assert!((present(&mut model, false) - sigmoid(24.0)).abs() < 1e-6);
+    assert_eq!(present(&mut model), 0.5);
+    assert!((present(&mut model) - sigmoid(16.0)).abs() < 1e-6);
+    assert!((present(&mut model) - sigmoid(24.0)).abs() < 1e-6);
 }
 
 #[test]

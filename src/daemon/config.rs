@@ -190,11 +190,9 @@ pub struct TrackingConfig {
     /// Publish the wrist as valid when only one camera sees the hand (the committed models are
     /// not trained for it: off by default).
     pub single_view_wrist: bool,
-    /// A wrist farther from the headset than this is not tracked (mm; 0: no limit).
+    /// A wrist farther from the headset than this is not tracked (mm; 0: no limit). 900 mm is
+    /// beyond an outstretched arm from the eyes; chosen on the validation subject (`BENCHMARKS.md`).
     pub max_wrist_distance_mm: f64,
-    /// Re-crop and run the frame again when the wrist moved more than this from the crops'
-    /// prior (mm; 0: never).
-    pub recrop_after_mm: f64,
 }
 
 impl Default for TrackingConfig {
@@ -203,8 +201,7 @@ impl Default for TrackingConfig {
             presence_threshold: 0.5,
             lost_after_frames: 3,
             single_view_wrist: false,
-            max_wrist_distance_mm: 0.0,
-            recrop_after_mm: 0.0,
+            max_wrist_distance_mm: 900.0,
         }
     }
 }
@@ -368,13 +365,9 @@ impl Config {
         if !(1..=600).contains(&t.lost_after_frames) {
             return Err(bad("tracking.lost_after_frames", t.lost_after_frames.to_string(), "must be 1..=600"));
         }
-        for (key, v) in [
-            ("tracking.max_wrist_distance_mm", t.max_wrist_distance_mm),
-            ("tracking.recrop_after_mm", t.recrop_after_mm),
-        ] {
-            if !(v.is_finite() && (0.0..=10_000.0).contains(&v)) {
-                return Err(bad(key, v.to_string(), "must be 0 (off) or a distance up to 10000 mm"));
-            }
+        let reach = t.max_wrist_distance_mm;
+        if !(reach.is_finite() && (0.0..=10_000.0).contains(&reach)) {
+            return Err(bad("tracking.max_wrist_distance_mm", reach.to_string(), "must be 0 (off) or up to 10000 mm"));
         }
         let e = &self.ekf;
         if !(e.process_var_per_s > 0.0 && e.process_var_per_s.is_finite()) {
@@ -450,7 +443,7 @@ mod tests {
             ("hand = \"left\"\n[inference]\nstate_rate_hz = 0.0", "`inference.state_rate_hz`", "0"),
             ("hand = \"left\"\n[tracking]\npresence_threshold = 1.5", "`tracking.presence_threshold`", "1.5"),
             ("hand = \"left\"\n[tracking]\nmax_wrist_distance_mm = -1.0", "`tracking.max_wrist_distance_mm`", "-1"),
-            ("hand = \"left\"\n[tracking]\nrecrop_after_mm = inf", "`tracking.recrop_after_mm`", "inf"),
+            ("hand = \"left\"\n[tracking]\nmax_wrist_distance_mm = inf", "`tracking.max_wrist_distance_mm`", "inf"),
             ("hand = \"left\"\n[ekf]\nvision_var = [0.1, 0.2]", "`ekf.vision_var`", "[0.1, 0.2]"),
             ("hand = \"left\"\n[ekf]\ngravity_var = -1.0", "`ekf.gravity_var`", "-1"),
             ("hand = \"left\"\n[publish]\nservice_prefix = \"a/b\"", "`publish.service_prefix`", "\"a/b\""),

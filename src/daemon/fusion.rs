@@ -45,7 +45,6 @@ pub struct FusionStats {
     pub publish_errors: u64,
     pub imu_samples: u64,
     pub acquisitions: u64,
-    pub recrops: u64,
     pub inferences: u64,
     pub non_finite_outputs: u64,
 }
@@ -312,7 +311,6 @@ impl FusionLoop {
         }
         self.stats.acquisitions = self.tracker.acquisitions;
         self.stats.inferences = self.tracker.inferences;
-        self.stats.recrops = self.tracker.recrops;
         self.stats.non_finite_outputs = self.tracker.non_finite_outputs;
         published
     }

@@ -193,7 +193,6 @@ fn tracker_settings(config: &Config) -> TrackerSettings {
         single_view_wrist: config.tracking.single_view_wrist,
         state_rate_hz: config.inference.state_rate_hz,
         max_wrist_distance_mm: config.tracking.max_wrist_distance_mm,
-        recrop_after_mm: config.tracking.recrop_after_mm,
         ..TrackerSettings::default()
     }
 }

@@ -133,13 +133,13 @@ mod tests {
         let text = with_overrides(base, &set("inference.intra_threads", "2")).unwrap();
         let t: toml::Table = toml::from_str(&text).unwrap();
         assert_eq!(t["inference"]["intra_threads"].as_integer(), Some(2));
-        let text = with_overrides(base, &set("tracking.recrop_after_mm", "40.0")).unwrap();
+        let text = with_overrides(base, &set("tracking.max_wrist_distance_mm", "900.0")).unwrap();
         let t: toml::Table = toml::from_str(&text).unwrap();
-        assert_eq!(t["tracking"]["recrop_after_mm"].as_float(), Some(40.0));
+        assert_eq!(t["tracking"]["max_wrist_distance_mm"].as_float(), Some(900.0));
         assert_eq!(t["mode"].as_str(), Some("vision"));
         let err = with_overrides(base, &set("mode.x", "1")).unwrap_err().to_string();
         assert!(err.contains("`mode.x`") && err.contains("`mode` is not a section"), "{err}");
-        let err = with_overrides(base, &set("tracking.recrop_after_mm", "forty")).unwrap_err().to_string();
-        assert!(err.contains("`tracking.recrop_after_mm` = forty"), "{err}");
+        let err = with_overrides(base, &set("tracking.max_wrist_distance_mm", "forty")).unwrap_err().to_string();
+        assert!(err.contains("`tracking.max_wrist_distance_mm` = forty"), "{err}");
     }
 }

@@ -164,8 +164,6 @@ pub struct ContractModel {
     /// at while every frame is still inferred. Empty: frame k continues from frame k - 1.
     state_ring: Vec<Vec<f32>>,
     frames_run: usize,
-    /// The state the last run started from (for [`ContractModel::rerun`]).
-    state_before: Vec<f32>,
     pub kind: Option<String>,
 }
 
@@ -285,7 +283,6 @@ impl ContractModel {
             state_shape,
             state_ring: Vec::new(),
             frames_run: 0,
-            state_before: vec![0.0; state_shape.iter().product()],
             kind,
         })
     }
@@ -338,7 +335,6 @@ impl ContractModel {
         for slot in &mut self.state_ring {
             slot.fill(0.0);
         }
-        self.state_before.fill(0.0);
         self.frames_run = 0;
     }
 
@@ -346,16 +342,6 @@ impl ContractModel {
     /// bound input tensors (about 80 kB, a few microseconds) and the outputs out of the bound
     /// output tensors: no tensor is made per run, and nothing allocated on the Rust side.
     pub fn run(&mut self, inputs: &ModelInputs, out: &mut ModelOutputs) -> Result<(), InferenceError> {
-        self.run_frame(inputs, out, false)
-    }
-
-    /// Runs the last frame again on new inputs (crops re-planned around the first answer), from
-    /// the state that frame started from: the state steps once per frame however often it runs.
-    pub fn rerun(&mut self, inputs: &ModelInputs, out: &mut ModelOutputs) -> Result<(), InferenceError> {
-        self.run_frame(inputs, out, true)
-    }
-
-    fn run_frame(&mut self, inputs: &ModelInputs, out: &mut ModelOutputs, again: bool) -> Result<(), InferenceError> {
         for (spec, tensor) in INPUTS.iter().zip(self.inputs.iter_mut()) {
             let dst = tensor.extract_tensor_mut().1;
             let src: &[f32] = match spec.name {
@@ -369,18 +355,9 @@ impl ContractModel {
             };
             dst.copy_from_slice(src);
         }
-        if again {
-            self.frames_run = self.frames_run.wrapping_sub(1);
-        }
         let slot = if self.state_ring.is_empty() { None } else { Some(self.frames_run % self.state_ring.len()) };
-        let state_in = self.inputs[index_of(&INPUTS, "state_in")].extract_tensor_mut().1;
-        match (again, slot) {
-            (true, _) => state_in.copy_from_slice(&self.state_before),
-            (false, Some(k)) => state_in.copy_from_slice(&self.state_ring[k]),
-            (false, None) => {} // already holds the last frame's state_out
-        }
-        if !again {
-            self.state_before.copy_from_slice(state_in);
+        if let Some(k) = slot {
+            self.inputs[index_of(&INPUTS, "state_in")].extract_tensor_mut().1.copy_from_slice(&self.state_ring[k]);
         }
         self.frames_run = self.frames_run.wrapping_add(1);
         self.run_bound()?;

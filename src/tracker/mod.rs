@@ -48,10 +48,6 @@ pub struct TrackerSettings {
     /// A wrist farther than this from the rig origin is not a hand the headset's wearer holds
     /// (tracking something else): counted as lost, mm. 0: no limit.
     pub max_wrist_distance_mm: f64,
-    /// When the model's wrist lands farther than this from the prior it cropped around, the
-    /// crops are re-planned around its answer and the frame runs again (crops far off the
-    /// hand are outside what the models were trained on), mm. 0: never.
-    pub recrop_after_mm: f64,
 }
 
 impl Default for TrackerSettings {
@@ -66,8 +62,7 @@ impl Default for TrackerSettings {
             acquisition: AcquisitionGrid::default(),
             single_view_wrist: false,
             state_rate_hz: 10.0,
-            max_wrist_distance_mm: 0.0,
-            recrop_after_mm: 0.0,
+            max_wrist_distance_mm: 900.0,
         }
     }
 }
@@ -144,8 +139,6 @@ pub struct Tracker {
     /// Statistics for the daemon's status log.
     pub acquisitions: u64,
     pub inferences: u64,
-    /// Frames run a second time on crops re-planned around the first answer.
-    pub recrops: u64,
     /// Frames whose model output had a NaN or infinity (published as not tracked).
     pub non_finite_outputs: u64,
     /// Where the last `track` call spent its time.
@@ -211,7 +204,6 @@ impl Tracker {
             held_wrist: DAffine3::IDENTITY,
             candidates,
             acquisitions: 0,
-            recrops: 0,
             inferences: 0,
             non_finite_outputs: 0,
             last_stages: StageTimes::default(),
@@ -401,37 +393,6 @@ impl Tracker {
         Ok(())
     }
 
-    /// Re-crops around the model's answer and runs the frame again when that answer is far from
-    /// the prior the crops were planned from. Returns the views used.
-    fn recrop_if_far(&mut self, mode: FusionMode, frame: &FrameInput, used: u32) -> Result<u32, TrackError> {
-        let limit = self.settings.recrop_after_mm;
-        let Some(prior) = self.prior else { return Ok(used) };
-        if limit <= 0.0 || !self.outputs_finite() {
-            return Ok(used);
-        }
-        let answer = self.output_prior();
-        if (answer.rig_from_wrist.translation - prior.rig_from_wrist.translation).length() <= limit {
-            return Ok(used);
-        }
-        let again = self.fill_crops(frame, &answer);
-        if again == 0 {
-            return Ok(0); // the answer is outside every view: not a hand to follow
-        }
-        let model = match mode {
-            FusionMode::AviHt => self.models.fused.as_mut(),
-            FusionMode::Vision | FusionMode::Ekf => self.models.vision.as_mut(),
-            FusionMode::Imu => self.models.imu.as_mut(),
-        }
-        .ok_or(TrackError::NoModel(mode.name()))?;
-        self.inferences += 1;
-        self.recrops += 1;
-        let t0 = monotonic_ns();
-        let result = model.rerun(&self.inputs, &mut self.outputs);
-        self.last_stages.inference_ns += monotonic_ns() - t0;
-        result?;
-        Ok(again)
-    }
-
     fn model_state_reset(&mut self, mode: FusionMode) {
         let model = match mode {
             FusionMode::AviHt => self.models.fused.as_mut(),
@@ -508,7 +469,7 @@ impl Tracker {
             self.acquire(mode, frame)?
         } else {
             self.run_model(mode)?;
-            self.recrop_if_far(mode, frame, used)?
+            used
         };
         out.cameras_used_mask = used;
         if !self.outputs_finite() {
