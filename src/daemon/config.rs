@@ -61,6 +61,9 @@ pub struct SourceConfig {
     pub cameras_missing: Vec<usize>,
     /// Replay: every camera is dark over these intervals.
     pub cameras_dark_s: Vec<[f64; 2]>,
+    /// Replay, evaluation only: crop every frame around the recording's true pose of the frame
+    /// before (as the training shards are), not around the tracked pose.
+    pub crops_from_ground_truth: bool,
 }
 
 impl Default for SourceConfig {
@@ -73,6 +76,7 @@ impl Default for SourceConfig {
             glove_unplugged_s: Vec::new(),
             cameras_missing: Vec::new(),
             cameras_dark_s: Vec::new(),
+            crops_from_ground_truth: false,
         }
     }
 }
@@ -300,6 +304,13 @@ impl Config {
         if !(1..=10_000).contains(&s.loops) {
             return Err(bad("source.loops", s.loops.to_string(), "must be 1..=10000"));
         }
+        if s.crops_from_ground_truth && s.kind != "replay" {
+            return Err(bad(
+                "source.crops_from_ground_truth",
+                "true".into(),
+                "only a replayed recording has a ground truth (an evaluation setting)",
+            ));
+        }
         for key_intervals in
             [("source.glove_unplugged_s", &s.glove_unplugged_s), ("source.cameras_dark_s", &s.cameras_dark_s)]
         {
@@ -429,6 +440,7 @@ mod tests {
             ("hand = \"middle\"", "`hand`", "\"middle\""),
             ("hand = \"left\"\nmode = \"fast\"", "`mode`", "\"fast\""),
             ("hand = \"left\"\n[source]\nkind = \"usb\"", "`source.kind`", "\"usb\""),
+            ("hand = \"left\"\n[source]\ncrops_from_ground_truth = true", "`source.crops_from_ground_truth`", "true"),
             ("hand = \"left\"\n[source]\nkind = \"replay\"", "`source.recording`", "(missing)"),
             ("hand = \"left\"\n[source]\npace = \"slow\"", "`source.pace`", "\"slow\""),
             ("hand = \"left\"\n[source]\nglove_unplugged_s = [[2.0, 1.0]]", "`source.glove_unplugged_s`", "[2.0, 1.0]"),

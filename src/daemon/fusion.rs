@@ -12,6 +12,7 @@ use super::timings::StageHistograms;
 use crate::features::{ImuFeatureBuilder, ImuSample};
 use crate::ring::Consumer;
 use crate::sources::glove_ingest::GloveStatus;
+use crate::sources::replay::TruthPrior;
 use crate::sources::{CameraFrame, monotonic_ns};
 use crate::tracker::{FrameInput, TrackError, Tracker, VIEWS};
 
@@ -60,6 +61,9 @@ pub struct FusionLoop {
     pub stats: FusionStats,
     /// Per-stage latencies of tracked frames.
     pub timings: StageHistograms,
+    /// Evaluation only: the recorded true pose of every frame; each frame is cropped around
+    /// the truth of the frame before it, as the training shards are.
+    pub truth_priors: Option<Consumer<TruthPrior>>,
     /// Newest data time seen on the glove and on each camera (host ns).
     last_imu_ns: Option<u64>,
     last_frame_ns: [Option<u64>; VIEWS],
@@ -92,6 +96,7 @@ impl FusionLoop {
             settings,
             stats: FusionStats::default(),
             timings: StageHistograms::default(),
+            truth_priors: None,
             last_imu_ns: None,
             last_frame_ns: [None; VIEWS],
             last_imu_only_ns: 0,
@@ -234,6 +239,17 @@ impl FusionLoop {
             self.last_tracked_ns = Some(capture);
             let receive = fronts.iter().flatten().map(|f| f.receive_ns).max().unwrap_or(0);
             let input = FrameInput { views: fronts, capture_ns: capture, receive_ns: receive };
+            if let Some(truth) = self.truth_priors.as_mut() {
+                // The truth of the newest frame before this one.
+                let mut before = None;
+                while let Some(t) = truth.front().filter(|t| t.capture_ns < capture) {
+                    before = Some(t.prior);
+                    truth.pop();
+                }
+                if let Some(prior) = before {
+                    self.tracker.set_prior(prior);
+                }
+            }
             let start = monotonic_ns();
             let result = self.tracker.track(&input, &self.builder, glove, &mut self.pose);
             let t = &mut self.timings;

@@ -28,12 +28,14 @@ use crate::hand::{HandModel, HandSide};
 use crate::inference::{ContractModel, InferenceError, InferenceSettings, load_runtime};
 use crate::recording::{Recording, topics};
 use crate::ring::ring;
-use crate::sources::replay::{Pace, ReplayFaults, ReplayStats, recorded_calibration, replay};
+use crate::sources::replay::{Pace, ReplayFaults, ReplayStats, TruthPrior, recorded_calibration, replay};
 use crate::sources::{CameraFrame, CameraIngest, GloveIngest};
 use crate::tracker::{Models, Tracker, TrackerCalibration, TrackerSettings};
 
 /// IMU samples in flight (2.5 s at 200 Hz): the glove never waits on the fusion thread.
 const IMU_RING: usize = 512;
+/// Ground-truth poses in flight from the replay to the fusion thread (evaluation only).
+const TRUTH_RING: usize = 64;
 
 #[derive(Debug, thiserror::Error)]
 pub enum DaemonError {
@@ -226,12 +228,28 @@ pub fn run(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -> Result
     let camera_topics: Vec<String> = calibration.rig.cameras.iter().map(|c| topics::camera_image(&c.name)).collect();
     let parts = Pipeline::build(config, calibration, lossless)?;
     let Pipeline { mut fusion, mut glove, mut cameras } = parts;
+    let mut truth = if config.source.crops_from_ground_truth {
+        let (tx, rx) = ring(TRUTH_RING, TruthPrior::empty);
+        fusion.truth_priors = Some(rx);
+        Some(tx)
+    } else {
+        None
+    };
     let replay_stop = stop.clone();
     let source = std::thread::Builder::new()
         .name("avi-htd-replay".into())
         .spawn(move || {
-            let stats =
-                replay(&recording, pace, loops, &faults, &mut glove, &mut cameras, &camera_topics, &replay_stop);
+            let stats = replay(
+                &recording,
+                pace,
+                loops,
+                &faults,
+                &mut glove,
+                &mut cameras,
+                &camera_topics,
+                truth.as_mut(),
+                &replay_stop,
+            );
             (stats, glove, cameras)
         })
         .map_err(|e| DaemonError::Source(format!("cannot start the replay thread: {e}")))?;

@@ -9,7 +9,27 @@ use std::time::Duration;
 use super::camera_ingest::CameraIngest;
 use super::glove_ingest::GloveIngest;
 use super::monotonic_ns;
-use crate::recording::{CalibrationMessage, Recording, RecordingError, topics};
+use crate::recording::{CalibrationMessage, GroundTruthMessage, Recording, RecordingError, topics};
+use crate::ring::Producer;
+use crate::tracker::Prior;
+
+/// The recorded ground-truth pose of a frame, for evaluation runs that crop from the truth
+/// (`source.crops_from_ground_truth`): `capture_ns` is the frame's mid-exposure on the replay
+/// clock.
+#[derive(Debug, Clone, Copy)]
+pub struct TruthPrior {
+    pub capture_ns: u64,
+    pub prior: Prior,
+}
+
+impl TruthPrior {
+    pub fn empty() -> Self {
+        TruthPrior {
+            capture_ns: 0,
+            prior: Prior { rig_from_wrist: glam::DAffine3::IDENTITY, angles: [0.0; crate::hand::NUM_DOFS] },
+        }
+    }
+}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Pace {
@@ -69,6 +89,7 @@ pub fn replay(
     glove: &mut GloveIngest,
     cameras: &mut [CameraIngest],
     camera_topics: &[String],
+    mut truth: Option<&mut Producer<TruthPrior>>,
     stop: &AtomicBool,
 ) -> Result<ReplayStats, RecordingError> {
     let mut stats = ReplayStats::default();
@@ -79,7 +100,18 @@ pub fn replay(
         if stop.load(Ordering::Relaxed) {
             break;
         }
-        result = replay_inner(recording, pace, start_ns, faults, glove, cameras, camera_topics, stop, &mut stats);
+        result = replay_inner(
+            recording,
+            pace,
+            start_ns,
+            faults,
+            glove,
+            cameras,
+            camera_topics,
+            truth.as_deref_mut(),
+            stop,
+            &mut stats,
+        );
         if result.is_err() {
             break;
         }
@@ -100,6 +132,9 @@ pub fn replay(
     for c in cameras.iter() {
         c.close();
     }
+    if let Some(t) = truth {
+        t.close();
+    }
     result.map(|_| stats)
 }
 
@@ -112,6 +147,7 @@ fn replay_inner(
     glove: &mut GloveIngest,
     cameras: &mut [CameraIngest],
     camera_topics: &[String],
+    mut truth: Option<&mut Producer<TruthPrior>>,
     stop: &AtomicBool,
     stats: &mut ReplayStats,
 ) -> Result<(), RecordingError> {
@@ -141,7 +177,22 @@ fn replay_inner(
             Pace::Fast => start_ns + since_start_ns,
         };
         let topic = message.channel.topic.as_str();
-        if topic == topics::GLOVE_INFO {
+        if topic == topics::GROUND_TRUTH {
+            if let Some(ring) = truth.as_deref_mut() {
+                let gt: GroundTruthMessage = serde_json::from_slice(&message.data).map_err(RecordingError::Json)?;
+                let item = TruthPrior {
+                    capture_ns: (gt.exposure_mid_ns as i64 + stats.shift_ns).max(0) as u64,
+                    prior: Prior { rig_from_wrist: gt.rig_from_wrist.into(), angles: gt.joint_angles_rad },
+                };
+                // Lossless: the fusion thread takes one per frame; wait for it rather than drop.
+                while !ring.try_push_with(|slot| *slot = item) {
+                    if ring.consumer_gone() || stop.load(Ordering::Relaxed) {
+                        break;
+                    }
+                    std::thread::sleep(Duration::from_micros(100));
+                }
+            }
+        } else if topic == topics::GLOVE_INFO {
             info_report = Some(message.data.to_vec());
             if let Err(e) = glove.connect(&message.data) {
                 tracing::warn!("replayed glove refused: {e}");

@@ -222,6 +222,12 @@ impl Tracker {
         self.prior.as_ref()
     }
 
+    /// Crop the next frame around `prior` (evaluation with crops from the ground truth).
+    pub fn set_prior(&mut self, prior: Prior) {
+        self.prior = Some(prior);
+        self.lost_frames = 0;
+    }
+
     /// Forget the tracked pose and every model's recurrent state (start, loss, a long gap).
     pub fn reset(&mut self) {
         self.prior = None;
