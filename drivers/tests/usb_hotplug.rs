@@ -20,8 +20,13 @@ fn the_watcher_registers_sees_no_glove_and_stops_when_told() {
     );
     match result {
         Ok(()) => assert_eq!(polls, 4, "polled until told to stop"),
-        // A libusb built without udev has no hotplug: the daemon then retries on its timer.
+        // A libusb built without udev has no hotplug, and a machine without a USB subsystem has
+        // no libusb: an error (never a panic), and the daemon retries the glove on its timer.
         Err(HotplugError::Unsupported) => eprintln!("this libusb has no hotplug support"),
+        Err(e @ HotplugError::Init(_)) if !std::path::Path::new("/dev/bus/usb").exists() => {
+            assert!(e.to_string().contains("libusb cannot start"), "{e}");
+            eprintln!("{e}");
+        }
         Err(e) => panic!("{e}"),
     }
     assert_eq!(counters.arrivals.load(Ordering::Relaxed), 0);

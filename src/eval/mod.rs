@@ -18,6 +18,7 @@ use serde::Serialize;
 use crate::camera::CameraRig;
 use crate::dataset::{WARMUP_S, shard_frames};
 use crate::glove::GloveCalibration;
+use crate::hand::NUM_DOFS;
 use crate::recording::Recording;
 use crate::sim::activities::activity_names;
 use crate::sim::session::{SessionConfig, SimSession};
@@ -97,6 +98,8 @@ struct Scored {
     errors: FrameErrors,
     /// Distance of the published wrist from the true one, mm (None without a wrist).
     wrist_error_mm: Option<f64>,
+    /// Published minus true joint angles, rad.
+    angle_error_rad: [f32; NUM_DOFS],
     heavy: bool,
     shard_frame: bool,
 }
@@ -128,6 +131,33 @@ pub struct ModeResult {
     pub all_frames: TableRow,
     pub heavy_shard_frames: TableRow,
     pub heavy_all_frames: TableRow,
+    /// Joint-angle errors per DoF over the shard frames (paper Fig. 4's quantity).
+    pub angle_errors: AngleErrors,
+}
+
+/// Per-DoF joint-angle errors (`docs/hand-model.md` order).
+#[derive(Debug, Clone, Serialize)]
+pub struct AngleErrors {
+    pub mean_abs_deg: Vec<f64>,
+    /// Mean squared error, rad^2: for the vision mode, the EKF's `ekf.vision_var` (the 20
+    /// finger DoFs), as `models/evaluate` measures it on validation.
+    pub mean_square_rad2: Vec<f64>,
+}
+
+fn angle_errors<'a>(frames: impl Iterator<Item = &'a [f32; NUM_DOFS]>) -> AngleErrors {
+    let (mut abs, mut sq, mut n) = ([0.0f64; NUM_DOFS], [0.0f64; NUM_DOFS], 0usize);
+    for e in frames {
+        for d in 0..NUM_DOFS {
+            abs[d] += (e[d] as f64).abs();
+            sq[d] += (e[d] as f64).powi(2);
+        }
+        n += 1;
+    }
+    let n = n.max(1) as f64;
+    AngleErrors {
+        mean_abs_deg: abs.iter().map(|v| (v / n).to_degrees()).collect(),
+        mean_square_rad2: sq.iter().map(|v| v / n).collect(),
+    }
 }
 
 /// Percentiles of the wrist position error, mm, and the share of frames off by more than
@@ -191,6 +221,7 @@ impl ModeTotals {
             all_frames: pick(&|_| true),
             heavy_shard_frames: pick(&|s| s.shard_frame && s.heavy),
             heavy_all_frames: pick(&|s| s.heavy),
+            angle_errors: angle_errors(self.scored.iter().filter(|s| s.shard_frame).map(|s| &s.angle_error_rad)),
         }
     }
 }
@@ -280,7 +311,8 @@ pub fn evaluate(
                     let wrist = glam::DVec3::from_array(pose.wrist_position_mm.map(f64::from));
                     let wrist_error_mm = (mode != "imu").then(|| (wrist - frame.rig_from_wrist.translation).length());
                     let heavy = frame.occlusion_ratio >= HEAVY_OCCLUSION;
-                    t.scored.push(Scored { errors, wrist_error_mm, heavy, shard_frame });
+                    let angle_error_rad = std::array::from_fn(|d| pose.joint_angles_rad[d] - frame.angles[d] as f32);
+                    t.scored.push(Scored { errors, wrist_error_mm, angle_error_rad, heavy, shard_frame });
                 }
                 for pose in &daemon.poses {
                     let m = pose.mode().map_or("unknown", |m| m.name());

@@ -135,5 +135,24 @@ pub fn markdown(report: &EvalReport, python: Option<&PythonTables>, command: &st
             m.frames_per_s
         );
     }
+    let _ = writeln!(out, "\n## Mean absolute joint-angle error per DoF, shard frames (degrees)\n");
+    let _ = writeln!(out, "| DoF | {} |", report.modes.iter().map(|m| m.mode.as_str()).collect::<Vec<_>>().join(" | "));
+    let _ = writeln!(out, "|---|{}", "---|".repeat(report.modes.len()));
+    for (d, name) in crate::hand::DOF_NAMES.iter().enumerate() {
+        let cells: Vec<String> =
+            report.modes.iter().map(|m| format!("{:.2}", m.angle_errors.mean_abs_deg[d])).collect();
+        let _ = writeln!(out, "| {name} | {} |", cells.join(" | "));
+    }
+    if let Some(vision) = report.modes.iter().find(|m| m.mode == "vision") {
+        // As models/evaluate measures it: mean squared error of the 20 finger DoFs, at least 1e-5.
+        let var: Vec<String> =
+            vision.angle_errors.mean_square_rad2[..20].iter().map(|v| format!("{:.6}", v.max(1e-5))).collect();
+        let _ = writeln!(
+            out,
+            "\nThe vision mode's angle variance, for the EKF (measure it on the validation subject, \
+             `--subjects 4`): `--set ekf.vision_var=[{}]`",
+            var.join(",")
+        );
+    }
     out
 }

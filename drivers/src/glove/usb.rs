@@ -77,6 +77,8 @@ impl<T: UsbContext> Hotplug<T> for Handler {
 pub enum HotplugError {
     #[error("libusb: {0}")]
     Usb(#[from] rusb::Error),
+    #[error("libusb cannot start ({0}): no USB subsystem here (no /dev/bus/usb?)")]
+    Init(rusb::Error),
     #[error("this libusb has no hotplug support (built without udev)")]
     Unsupported,
 }
@@ -88,10 +90,13 @@ pub fn watch(
     on_event: impl FnMut(bool, Option<UsbIdentity>) + Send + 'static,
     mut keep_running: impl FnMut() -> bool,
 ) -> Result<(), HotplugError> {
+    // The context first: `has_hotplug` initialises libusb's global context and panics where
+    // libusb cannot start (a machine or container without a USB subsystem); `Context::new`
+    // returns that as an error instead.
+    let context = rusb::Context::new().map_err(HotplugError::Init)?;
     if !rusb::has_hotplug() {
         return Err(HotplugError::Unsupported);
     }
-    let context = rusb::Context::new()?;
     let _registration: rusb::Registration<rusb::Context> = HotplugBuilder::new()
         .vendor_id(VENDOR_ID)
         .product_id(PRODUCT_ID)
