@@ -222,7 +222,15 @@ pub struct EkfConfig {
 
 impl Default for EkfConfig {
     fn default() -> Self {
-        EkfConfig { process_var_per_s: 50.0, gravity_var: 0.003, vision_var: vec![0.004] }
+        // Per finger DoF, the variance of `models/umetrack_vision.onnx`'s angles on the validation
+        // subject (`avi-ht eval --subjects 4 --modes vision --set source.crops_from_ground_truth=true`,
+        // as `models/evaluate` measures it); the best of the settings tried on validation
+        // (BENCHMARKS.md). Measure again after retraining the vision model.
+        let vision_var = vec![
+            0.00105, 0.001347, 0.002927, 0.001778, 0.000334, 0.004328, 0.006125, 0.002425, 0.00028, 0.004791, 0.007083,
+            0.003115, 0.00031, 0.005079, 0.00759, 0.003185, 0.000459, 0.004914, 0.007385, 0.002983,
+        ];
+        EkfConfig { process_var_per_s: 50.0, gravity_var: 0.003, vision_var }
     }
 }
 
