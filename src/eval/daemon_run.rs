@@ -22,6 +22,8 @@ pub enum DaemonRunError {
     Daemon(#[from] crate::daemon::DaemonError),
     #[error("the daemon thread panicked")]
     Panicked,
+    #[error("cannot start the daemon thread: {0}")]
+    Spawn(std::io::Error),
     #[error("the replay report is missing (not a replay run)")]
     NoReplay,
 }
@@ -94,7 +96,7 @@ pub fn replay_through_daemon(
         std::thread::Builder::new()
             .name("avi-ht-eval-daemon".into())
             .spawn(move || crate::daemon::run(&config, stop, || {}))
-            .map_err(|_| DaemonRunError::Panicked)?
+            .map_err(DaemonRunError::Spawn)?
     };
     let mut poses: Vec<HandPose> = Vec::with_capacity(4096);
     let mut gaps = 0u64;
