@@ -22,7 +22,7 @@ use crate::hand::NUM_DOFS;
 use crate::recording::Recording;
 use crate::sim::activities::activity_names;
 use crate::sim::session::{SessionConfig, SimSession};
-use daemon_run::{DaemonRunError, replay_through_daemon};
+use daemon_run::{DaemonRun, DaemonRunError, replay_through_daemon};
 use metrics::{FrameErrors, TableRow, table_row};
 use truth::{SessionTruth, TruthError};
 
@@ -200,6 +200,41 @@ struct ModeTotals {
 }
 
 impl ModeTotals {
+    /// Scores one run's poses against the session's truth; returns how many frames it scored.
+    fn add(
+        &mut self,
+        daemon: &DaemonRun,
+        truth: &SessionTruth,
+        scored_frames: &HashMap<u32, bool>,
+        mode: &str,
+    ) -> usize {
+        let with_wrist = mode != "imu";
+        let shift = daemon.report.replay.as_ref().map_or(0, |r| r.shift_ns);
+        let before = self.scored.len();
+        for pose in &daemon.poses {
+            *self.by_mode.entry(pose.mode().map_or("unknown", |m| m.name()).to_string()).or_default() += 1;
+            self.wrist_valid += u64::from(pose.has(avi_ht_client::status::WRIST_VALID));
+            // The replay shifted every recorded time by `shift`: undo it to find the frame.
+            let recorded = (pose.capture_time_ns as i64 - shift) as u64;
+            let Some(frame) = truth.by_exposure_ns.get(&recorded) else { continue };
+            let Some(&shard_frame) = scored_frames.get(&frame.frame_index) else { continue };
+            let wrist = glam::DVec3::from_array(pose.wrist_position_mm.map(f64::from));
+            self.scored.push(Scored {
+                errors: truth.errors(frame, &pose.joint_angles_rad, &pose.landmarks_mm, with_wrist),
+                wrist_error_mm: with_wrist.then(|| (wrist - frame.rig_from_wrist.translation).length()),
+                angle_error_rad: std::array::from_fn(|d| pose.joint_angles_rad[d] - frame.angles[d] as f32),
+                heavy: frame.occlusion_ratio >= HEAVY_OCCLUSION,
+                shard_frame,
+            });
+        }
+        self.frames += scored_frames.len();
+        self.poses += daemon.poses.len() as u64;
+        self.gaps += daemon.sequence_gaps;
+        self.daemon_frames += daemon.report.fusion.frames;
+        self.wall_s += daemon.wall_s;
+        self.scored.len() - before
+    }
+
     fn result(&self, mode: &str) -> ModeResult {
         let pick = |f: &dyn Fn(&Scored) -> bool| -> TableRow {
             let frames: Vec<&FrameErrors> = self.scored.iter().filter(|s| f(s)).map(|s| &s.errors).collect();
@@ -246,6 +281,29 @@ fn cached(path: &Path, config: &SessionConfig) -> bool {
     meta.get("seed") == Some(&config.seed.to_string()) && meta.get("duration_s") == Some(&config.duration_s.to_string())
 }
 
+/// The session's recording in `path`: reused when it was simulated with this seed and length,
+/// else simulated now.
+fn session_recording(path: &Path, sim: &SimSession, progress: &mut impl FnMut(&str)) -> Result<PathBuf, EvalError> {
+    if !cached(path, &sim.config) {
+        progress(&format!("simulating {}", path.display()));
+        crate::sim::export::write_recording(sim, path)
+            .map_err(|source| EvalError::Recording { path: path.display().to_string(), source })?;
+    }
+    std::fs::canonicalize(path).map_err(|e| EvalError::Io(path.display().to_string(), e))
+}
+
+/// The frames scored, by index: those after the warm-up; true for the shard frames (the ones
+/// `avi-ht dataset` keeps).
+fn scored_frames(sim: &SimSession, shard_stride: u32) -> HashMap<u32, bool> {
+    let timings = sim.frame_timings();
+    let mut frames: HashMap<u32, bool> =
+        timings.iter().filter(|t| t.exposure_s >= WARMUP_S).map(|t| (t.index, false)).collect();
+    for i in shard_frames(&timings, shard_stride) {
+        frames.insert(timings[i].index, true);
+    }
+    frames
+}
+
 /// Runs the evaluation; `progress` gets a line per step.
 pub fn evaluate(
     config: &EvalConfig,
@@ -273,26 +331,13 @@ pub fn evaluate(
     let mut run = 0u32;
     for &subject in &config.subjects {
         for &activity in &activities {
-            let session_config = SessionConfig::new(activity, subject, 0, config.seconds);
-            let sim = SimSession::new(session_config.clone(), rig, glove)?;
+            let sim = SimSession::new(SessionConfig::new(activity, subject, 0, config.seconds), rig, glove)?;
             let name = format!("{}_s{subject:02}_n00", sim.activity.name);
-            let path = config.recordings.join(format!("{name}.mcap"));
-            if !cached(&path, &session_config) {
-                progress(&format!("simulating {}", path.display()));
-                crate::sim::export::write_recording(&sim, &path)
-                    .map_err(|source| EvalError::Recording { path: path.display().to_string(), source })?;
-            }
-            let path = std::fs::canonicalize(&path).map_err(io(&path))?;
+            let path = session_recording(&config.recordings.join(format!("{name}.mcap")), &sim, &mut progress)?;
             let recording = Recording::open(&path)
                 .map_err(|source| EvalError::Recording { path: path.display().to_string(), source })?;
             let truth = SessionTruth::load(&recording)?;
-            // The scored frames: after the warm-up; the shard frames are those `avi-ht dataset` keeps.
-            let timings = sim.frame_timings();
-            let mut scored_frames: HashMap<u32, bool> =
-                timings.iter().filter(|t| t.exposure_s >= WARMUP_S).map(|t| (t.index, false)).collect();
-            for i in shard_frames(&timings, config.shard_stride) {
-                scored_frames.insert(timings[i].index, true);
-            }
+            let scored_frames = scored_frames(&sim, config.shard_stride);
             for mode in &config.modes {
                 run += 1;
                 let prefix = format!("eval{}x{run}", std::process::id());
@@ -300,34 +345,10 @@ pub fn evaluate(
                     replay_through_daemon(&path, &models, mode, &prefix, &config.overrides).map_err(|source| {
                         EvalError::Daemon { path: path.display().to_string(), mode: mode.clone(), source }
                     })?;
-                let t = totals.entry(mode.clone()).or_default();
-                let shift = daemon.report.replay.as_ref().map_or(0, |r| r.shift_ns);
-                let before = t.scored.len();
-                for pose in &daemon.poses {
-                    let recorded = (pose.capture_time_ns as i64 - shift) as u64;
-                    let Some(frame) = truth.by_exposure_ns.get(&recorded) else { continue };
-                    let Some(&shard_frame) = scored_frames.get(&frame.frame_index) else { continue };
-                    let errors = truth.errors(frame, &pose.joint_angles_rad, &pose.landmarks_mm, mode != "imu");
-                    let wrist = glam::DVec3::from_array(pose.wrist_position_mm.map(f64::from));
-                    let wrist_error_mm = (mode != "imu").then(|| (wrist - frame.rig_from_wrist.translation).length());
-                    let heavy = frame.occlusion_ratio >= HEAVY_OCCLUSION;
-                    let angle_error_rad = std::array::from_fn(|d| pose.joint_angles_rad[d] - frame.angles[d] as f32);
-                    t.scored.push(Scored { errors, wrist_error_mm, angle_error_rad, heavy, shard_frame });
-                }
-                for pose in &daemon.poses {
-                    let m = pose.mode().map_or("unknown", |m| m.name());
-                    *t.by_mode.entry(m.to_string()).or_default() += 1;
-                    t.wrist_valid += u64::from(pose.has(avi_ht_client::status::WRIST_VALID));
-                }
-                t.frames += scored_frames.len();
-                t.poses += daemon.poses.len() as u64;
-                t.gaps += daemon.sequence_gaps;
-                t.daemon_frames += daemon.report.fusion.frames;
-                t.wall_s += daemon.wall_s;
+                let scored = totals.entry(mode.clone()).or_default().add(&daemon, &truth, &scored_frames, mode);
                 progress(&format!(
-                    "{name} {mode:<6} {} poses, {} of {} frames scored, {:.0} frames/s",
+                    "{name} {mode:<6} {} poses, {scored} of {} frames scored, {:.0} frames/s",
                     daemon.poses.len(),
-                    t.scored.len() - before,
                     scored_frames.len(),
                     daemon.report.fusion.frames as f64 / daemon.wall_s.max(1e-9)
                 ));
