@@ -216,6 +216,10 @@ impl FusionLoop {
             self.first_data_ns = self.data_now();
         }
         if let Some(use_view) = self.ready_views() {
+            // Samples pushed before this frame was seen are in the IMU ring now, even those that
+            // came after the drain above: take them, so the window is the same however the
+            // threads interleave (a replay pushes a frame after its samples; live, it is fresher).
+            self.drain_imu();
             self.track_frame(use_view);
             worked = true;
         } else if self.cameras.iter().enumerate().all(|(v, _)| self.camera_missing(v)) && self.glove_present() {
