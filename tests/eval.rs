@@ -163,6 +163,23 @@ fn bad_arguments_are_errors_that_name_them() {
         assert!(!run.status.success(), "{args:?}");
         assert!(stderr.contains(named), "{args:?}: {stderr}");
     }
+    // A results file that is not models/evaluate's is named, and the run goes on without it.
+    let not_results = dir.join("results.json");
+    std::fs::write(&not_results, "{\"table\": 1}").unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_avi-ht"))
+        .args(["eval", "--activities", "typing_on_keyboard", "--seconds", "3", "--modes", "imu", "--models"])
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("models"))
+        .arg("--python-results")
+        .arg(&not_results)
+        .arg("--recordings")
+        .arg(&recordings)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    assert!(stderr.contains("has no models/evaluate tables") && stderr.contains("results.json"), "{stderr}");
     let missing = Command::new(env!("CARGO_BIN_EXE_avi-ht"))
         .args(["eval", "--seconds", "3", "--modes", "imu", "--models", "/nonexistent/models", "--recordings"])
         .arg(&recordings)

@@ -558,13 +558,23 @@ fn main() -> Result<()> {
             let report = avi_ht::eval::evaluate(&config, &load_rig(None)?, &load_glove(None)?, |line| {
                 eprintln!("{:>7.1} s  {line}", started.elapsed().as_secs_f64())
             })?;
-            // Python's tables score the dataset's test split: compare only on the same frames.
-            let same_frames = config.subjects == [5] && config.activities.is_empty() && config.seconds == 30.0;
-            let python = std::fs::read_to_string(&python_results)
-                .ok()
-                .filter(|_| same_frames)
-                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-                .and_then(|v| avi_ht::eval::report::PythonTables::from_json(&python_results.display().to_string(), &v));
+            // Python's tables score the dataset's test split, which the defaults are: compare only
+            // on the same frames.
+            let split = avi_ht::eval::EvalConfig::default();
+            let same_frames = (&config.subjects, &config.activities, config.seconds)
+                == (&split.subjects, &split.activities, split.seconds);
+            let python = std::fs::read_to_string(&python_results).ok().and_then(|text| {
+                let tables = serde_json::from_str::<serde_json::Value>(&text).ok().and_then(|v| {
+                    avi_ht::eval::report::PythonTables::from_json(&python_results.display().to_string(), &v)
+                });
+                if tables.is_none() {
+                    eprintln!(
+                        "warning: {} has no models/evaluate tables (test_frames, table, table_heavy): not compared",
+                        python_results.display()
+                    );
+                }
+                tables.filter(|_| same_frames)
+            });
             let command = format!("avi-ht {}", std::env::args().skip(1).collect::<Vec<_>>().join(" "));
             let md = avi_ht::eval::report::markdown(&report, python.as_ref(), &command);
             std::fs::create_dir_all(&output).with_context(|| format!("creating {}", output.display()))?;

@@ -24,8 +24,6 @@ pub enum DaemonRunError {
     Panicked,
     #[error("cannot start the daemon thread: {0}")]
     Spawn(std::io::Error),
-    #[error("the replay report is missing (not a replay run)")]
-    NoReplay,
 }
 
 /// What one replay through the daemon gave.
@@ -118,9 +116,6 @@ pub fn replay_through_daemon(
         keep(p, &mut poses);
     }
     let report = daemon.join().map_err(|_| DaemonRunError::Panicked)??;
-    if report.replay.is_none() {
-        return Err(DaemonRunError::NoReplay);
-    }
     Ok(DaemonRun { poses, report, sequence_gaps: gaps, wall_s })
 }
 

@@ -144,9 +144,11 @@ pub fn markdown(report: &EvalReport, python: Option<&PythonTables>, command: &st
         let _ = writeln!(out, "| {name} | {} |", cells.join(" | "));
     }
     if let Some(vision) = report.modes.iter().find(|m| m.mode == "vision") {
-        // As models/evaluate measures it: mean squared error of the 20 finger DoFs, at least 1e-5.
-        let var: Vec<String> =
-            vision.angle_errors.mean_square_rad2[..20].iter().map(|v| format!("{:.6}", v.max(1e-5))).collect();
+        // As models/evaluate measures it: mean squared error of the finger DoFs, at least 1e-5.
+        let var: Vec<String> = vision.angle_errors.mean_square_rad2[..crate::fusion::ekf::STATE]
+            .iter()
+            .map(|v| format!("{:.6}", v.max(1e-5)))
+            .collect();
         let _ = writeln!(
             out,
             "\nThe vision mode's angle variance, for the EKF (measure it on the validation subject, \
