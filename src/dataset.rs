@@ -105,7 +105,9 @@ fn frame_record(session: &SimSession, timing: &FrameTiming, previous: &FrameTimi
 /// frame).
 pub fn shard_frames(timings: &[FrameTiming], frame_stride: u32) -> Vec<usize> {
     let stride = frame_stride.max(1);
-    (1..timings.len()).filter(|&i| timings[i].index % stride == 0 && timings[i].exposure_s >= WARMUP_S).collect()
+    (1..timings.len())
+        .filter(|&i| timings[i].index.is_multiple_of(stride) && timings[i].exposure_s >= WARMUP_S)
+        .collect()
 }
 
 /// Simulates one session and writes its shard. Returns its summary.

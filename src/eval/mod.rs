@@ -87,7 +87,7 @@ pub enum EvalError {
     #[error(transparent)]
     Truth(#[from] TruthError),
     #[error("{path} in {mode} mode: {source}")]
-    Daemon { path: String, mode: String, source: DaemonRunError },
+    Daemon { path: String, mode: String, source: Box<DaemonRunError> },
     #[error("{0}: {1}")]
     Io(String, std::io::Error),
 }
@@ -343,7 +343,11 @@ pub fn evaluate(
                 let prefix = format!("eval{}x{run}", std::process::id());
                 let daemon =
                     replay_through_daemon(&path, &models, mode, &prefix, &config.overrides).map_err(|source| {
-                        EvalError::Daemon { path: path.display().to_string(), mode: mode.clone(), source }
+                        EvalError::Daemon {
+                            path: path.display().to_string(),
+                            mode: mode.clone(),
+                            source: Box::new(source),
+                        }
                     })?;
                 let scored = totals.entry(mode.clone()).or_default().add(&daemon, &truth, &scored_frames, mode);
                 progress(&format!(
