@@ -239,6 +239,7 @@ pub struct DatasetManifest {
     pub seconds_per_session: f64,
     pub frame_stride: u32,
     pub imu_noise_scale: f64,
+    pub imu_bias_scale: f64,
     pub frames: usize,
     pub bytes: u64,
     pub wall_s: f64,
@@ -262,6 +263,8 @@ pub struct DatasetConfig {
     pub splits: Vec<Split>,
     /// Factor on the simulated IMU white-noise densities (1 = the default glove).
     pub imu_noise_scale: f64,
+    /// Factor on the simulated IMU turn-on biases and bias random walks (1 = the default glove).
+    pub imu_bias_scale: f64,
 }
 
 impl Default for DatasetConfig {
@@ -277,6 +280,7 @@ impl Default for DatasetConfig {
             activities: Vec::new(),
             splits: Vec::new(),
             imu_noise_scale: 1.0,
+            imu_bias_scale: 1.0,
         }
     }
 }
@@ -304,7 +308,8 @@ pub fn generate(
         for &activity in &activities {
             for session in 0..config.sessions_per_activity {
                 let mut session_config = SessionConfig::new(activity, subject, session, config.seconds_per_session);
-                session_config.imu = session_config.imu.with_noise_scale(config.imu_noise_scale);
+                session_config.imu =
+                    session_config.imu.with_noise_scale(config.imu_noise_scale).with_bias_scale(config.imu_bias_scale);
                 let summary = export_session(session_config, rig, glove, config.frame_stride, split, dir)?;
                 progress(&summary);
                 shards.push(summary);
@@ -324,6 +329,7 @@ pub fn generate(
         seconds_per_session: config.seconds_per_session,
         frame_stride: config.frame_stride,
         imu_noise_scale: config.imu_noise_scale,
+        imu_bias_scale: config.imu_bias_scale,
         frames,
         bytes,
         wall_s,

@@ -79,7 +79,8 @@ fn noise_scaled_test_split_and_ekf_over_it() {
     let d = |name: &str| dir.join(name).to_str().unwrap().to_string();
     let common = ["--subjects", "2", "--val-subjects", "0", "--test-subjects", "1", "--seconds", "2.5"];
     let generate = |out: &str, scale: &str| {
-        let mut args = vec!["dataset", "-o", out, "--splits", "test", "--imu-noise-scale", scale];
+        let mut args =
+            vec!["dataset", "-o", out, "--splits", "test", "--imu-noise-scale", scale, "--imu-bias-scale", scale];
         args.extend(common);
         args.extend(["--activities", "opening_jar"]);
         avi_ht(&args)
@@ -94,6 +95,7 @@ fn noise_scaled_test_split_and_ekf_over_it() {
     assert_eq!(shards.len(), 1, "only the test subject");
     assert_eq!(shards[0]["split"], "test");
     assert_eq!(manifest["imu_noise_scale"], 0.0);
+    assert_eq!(manifest["imu_bias_scale"], 0.0);
     let file = shards[0]["file"].as_str().unwrap().to_string();
     let mut quiet = NpzReader::open(&dir.join("quiet").join(&file)).unwrap();
     let mut noisy = NpzReader::open(&dir.join("noisy").join(&file)).unwrap();
@@ -102,6 +104,21 @@ fn noise_scaled_test_split_and_ekf_over_it() {
     assert_eq!(quiet.read("joint_angles").unwrap(), noisy.read("joint_angles").unwrap());
     let (wq, wn) = (quiet.read("imu_window").unwrap(), noisy.read("imu_window").unwrap());
     assert_ne!(wq.data, wn.data);
+    // Only the bias scaled: the IMU stream differs from both (the bias is a separate knob).
+    let mut args = vec!["dataset", "-o", &dir.join("biased").to_str().unwrap().to_string(), "--splits", "test"]
+        .into_iter()
+        .map(String::from)
+        .collect::<Vec<_>>();
+    args.extend(["--imu-noise-scale", "0", "--imu-bias-scale", "3"].map(String::from));
+    args.extend(common.map(String::from));
+    args.extend(["--activities", "opening_jar"].map(String::from));
+    let (ok, _, err) = avi_ht(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(ok, "{err}");
+    let mut biased = NpzReader::open(&dir.join("biased").join(&file)).unwrap();
+    assert_eq!(quiet.read("crops").unwrap(), biased.read("crops").unwrap());
+    assert_ne!(wq.data, biased.read("imu_window").unwrap().data);
+    let (ok, _, err) = avi_ht(&["dataset", "-o", &d("bad"), "--imu-bias-scale", "200"]);
+    assert!(!ok && err.contains("--imu-bias-scale"), "{err}");
 
     // The EKF over vision "predictions" (here the truth plus an offset) writes one output per shard.
     let truth = quiet.read("joint_angles").unwrap();

@@ -9,6 +9,9 @@ import numpy as np
 import torch
 
 IMU_SENSORS = 12
+CROP_SIZE = 96
+# crop_intrinsics of a view without a crop (docs/model-contract.md; src/tracker PLACEHOLDER_INTRINSICS).
+PLACEHOLDER_INTRINSICS = [100.0, 47.5, 47.5]
 # Sensor groups for dropout and the per-finger ablation: the hand back (0) is shared, since every
 # wrist-relative gyro feature is relative to it.
 SENSOR_GROUPS = {
@@ -96,21 +99,31 @@ def batch_tensors(split: Split, idx: np.ndarray, device) -> dict:
 
 # ---------------------------------------------------------------- augmentations (training only)
 
-def fast_motion(batch: dict, gen: torch.Generator, max_angle_deg=6.0, max_roll_deg=8.0, max_zoom=0.12):
+def fast_motion(batch: dict, gen: torch.Generator, max_angle_deg=6.0, max_roll_deg=8.0, max_zoom=0.12,
+                p_wide=0.4, wide_angle_deg=16.0, wide_roll_deg=20.0, wide_zoom=0.4):
     """Fast-motion augmentation: the crop camera is aimed off the hand (as when the hand moved fast
     since the previous frame's pose was used to place it). The crop camera is turned by a random
     small rotation and its focal length scaled; the crop is re-rendered from the original by the
     exact pinhole homography and `rig_from_crop`/`crop_intrinsics` are updated to match, so labels
-    stay correct. Pixels that come from outside the original crop are black."""
+    stay correct.
+
+    A share `p_wide` of the views gets a much larger error: the tracker plans each crop from its own
+    previous answer, and when that answer is off the next crop is off too (the daemon measured the
+    wrist > 50 mm off on 8-14% of test frames with models trained on the small range only). Those
+    views teach the model to answer from a badly placed crop and to say how much of the hand it still
+    sees (`hand_in_view`). Pixels from outside the original crop take its background level (its 20th
+    percentile), not black, so "a dark border" is not a cue the live tracker never shows."""
     crops = batch["crops"]
     b, v, h, w = crops.shape
     dev = crops.device
     n = b * v
-    rand = lambda lo, hi: (torch.rand(n, generator=gen) * (hi - lo) + lo).to(dev)
-    ax = torch.deg2rad(rand(-max_angle_deg, max_angle_deg))
-    ay = torch.deg2rad(rand(-max_angle_deg, max_angle_deg))
-    az = torch.deg2rad(rand(-max_roll_deg, max_roll_deg))
-    zoom = torch.exp(rand(-max_zoom, max_zoom))
+    wide = torch.rand(n, generator=gen) < p_wide
+    unit = lambda: torch.rand(n, generator=gen) * 2.0 - 1.0
+    pick = lambda small, large: torch.where(wide, torch.full((n,), large), torch.full((n,), small))
+    ax = torch.deg2rad(unit() * pick(max_angle_deg, wide_angle_deg)).to(dev)
+    ay = torch.deg2rad(unit() * pick(max_angle_deg, wide_angle_deg)).to(dev)
+    az = torch.deg2rad(unit() * pick(max_roll_deg, wide_roll_deg)).to(dev)
+    zoom = torch.exp(unit() * pick(max_zoom, wide_zoom)).to(dev)
     r = euler_xyz(ax, ay, az)  # old_crop_from_new_crop
     intr = batch["crop_intrinsics"].reshape(n, 3)
     f_old, cx, cy = intr[:, 0], intr[:, 1], intr[:, 2]
@@ -128,11 +141,13 @@ def fast_motion(batch: dict, gen: torch.Generator, max_angle_deg=6.0, max_roll_d
     px = cx[:, None, None] + f_old[:, None, None] * old[..., 0] / z
     py = cy[:, None, None] + f_old[:, None, None] * old[..., 1] / z
     grid = torch.stack([px / (w - 1) * 2 - 1, py / (h - 1) * 2 - 1], -1)
+    flat = crops.reshape(n, 1, h, w)
+    background = torch.quantile(flat.reshape(n, -1), 0.2, dim=1)[:, None, None, None]
     warped = torch.nn.functional.grid_sample(
-        crops.reshape(n, 1, h, w), grid, mode="bilinear", padding_mode="zeros", align_corners=True
-    )
+        flat - background, grid, mode="bilinear", padding_mode="zeros", align_corners=True
+    ) + background
     valid = batch["crop_valid"].reshape(n) > 0.5
-    out = torch.where(valid[:, None, None, None], warped, crops.reshape(n, 1, h, w))
+    out = torch.where(valid[:, None, None, None], warped, flat)
     batch["crops"] = out.reshape(b, v, h, w)
     rig_from_crop = batch["rig_from_crop"].reshape(n, 4, 4).clone()
     new_rot = rig_from_crop[:, :3, :3] @ r
@@ -141,6 +156,43 @@ def fast_motion(batch: dict, gen: torch.Generator, max_angle_deg=6.0, max_roll_d
     new_intr = intr.clone()
     new_intr[:, 0] = torch.where(valid, f_new, f_old)
     batch["crop_intrinsics"] = new_intr.reshape(b, v, 3)
+
+
+def view_dropout(batch: dict, gen: torch.Generator, p_drop=0.1):
+    """One of two valid views lost (a camera that stopped, or a hand at the edge of one camera's
+    field): its crop is black and crop_valid 0, with the contract's placeholder intrinsics. Teaches
+    the one-view wrist (depth from the crop's scale), which full stereo frames never train."""
+    valid = batch["crop_valid"]
+    b = valid.shape[0]
+    both = (valid > 0.5).all(1)
+    drop = (torch.rand(b, generator=gen) < p_drop).to(valid.device) & both
+    which = torch.randint(0, 2, (b,), generator=gen).to(valid.device)
+    lost = torch.zeros_like(valid, dtype=torch.bool)
+    lost[torch.arange(b), which] = drop
+    batch["crop_valid"] = torch.where(lost, torch.zeros_like(valid), valid)
+    batch["crops"] = torch.where(lost[:, :, None, None], torch.zeros_like(batch["crops"]), batch["crops"])
+    placeholder = torch.tensor(PLACEHOLDER_INTRINSICS, device=valid.device)
+    batch["crop_intrinsics"] = torch.where(lost[:, :, None], placeholder, batch["crop_intrinsics"])
+
+
+def hand_in_view(batch: dict) -> torch.Tensor:
+    """[B] the share of the 21 landmarks that fall inside a valid crop, averaged over the valid
+    views: the target of hand_present (1: the whole hand is in the crops; 0: none of it, or no
+    view). A graded target lets the tracker's re-acquisition rank candidate crops by it."""
+    rig_from_crop = batch["rig_from_crop"]
+    r = rig_from_crop[:, :, :3, :3]
+    t = rig_from_crop[:, :, :3, 3]
+    points = batch["landmarks_rig"][:, None]  # [B,1,21,3]
+    # crop_from_rig = inverse of a (possibly reflecting) orthogonal map: R^T (p - t).
+    p = torch.einsum("bvji,bvnj->bvni", r, points - t[:, :, None])
+    f = batch["crop_intrinsics"][:, :, 0, None]
+    c = batch["crop_intrinsics"][:, :, None, 1:3]
+    z = p[..., 2]
+    uv = c + f[..., None] * p[..., :2] / z.clamp_min(1.0)[..., None]
+    inside = (z > 0) & (uv >= -0.5).all(-1) & (uv <= CROP_SIZE - 0.5).all(-1)
+    share = inside.float().mean(-1)  # [B,2]
+    valid = (batch["crop_valid"] > 0.5).float()
+    return (share * valid).sum(1) / valid.sum(1).clamp_min(1.0)
 
 
 def photometric(batch: dict, gen: torch.Generator, noise_sigma=10.0 / 255.0, gamma_range=(0.5, 1.7)):

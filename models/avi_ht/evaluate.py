@@ -28,6 +28,10 @@ EVAL_DIR = MODELS_DIR / "eval"
 HEAVY_OCCLUSION = 0.6  # heavily occluded: at least 60% of the landmarks hidden (mean of cameras); 21% of test frames
 SHIFTS = [-4, -3, -2, -1, 0, 1, 2, 3, 4]  # in shard frames = 0.1 s (10 Hz shards)
 NOISE_SCALES = [0.0, 0.5, 1.0, 1.5, 2.0]
+# (white noise, bias instability) factors of the noise study: each knob x0..x2 with the other at x1,
+# and white noise far beyond the floor, to show where it starts to matter.
+NOISE_LEVELS = ([("white", k, 1.0) for k in NOISE_SCALES] + [("white", k, 1.0) for k in (10.0, 50.0)]
+                + [("bias", 1.0, k) for k in NOISE_SCALES])
 # The noise study regenerates the test split per level; to keep that short it uses these 6 of the
 # 18 activities (all levels, x1 included, on the same subset).
 NOISE_ACTIVITIES = "cutting_with_knife,cutting_with_scissors,using_screwdriver,typing_on_keyboard,opening_jar,hammering_nail"
@@ -295,23 +299,29 @@ def main(argv=None):
         pk = pred["fused"] if k == 0 else timed(f"shift_{k}", lambda k=k: models["fused"].run_split(test, time_shift(test, k)))
         e, e_t = landmark_errors(fk, test, pk)
         shift_rows.append({"shift_s": k * 0.1, "MKPE": float(e[inner].mean()), "MKPE.T": float(e_t[inner].mean())})
-    # Sensitivity: IMU noise, test split regenerated with the white-noise densities scaled.
+    # Sensitivity: IMU noise, test split regenerated with the white-noise densities and the bias
+    # instability (turn-on bias + bias walk) scaled, one knob at a time.
     noise_rows = []
-    for scale in NOISE_SCALES if args.max_shards is None else []:
-        d = args.noise_data / f"dataset-noise-{scale:g}"
+    for knob, white, bias in NOISE_LEVELS if args.max_shards is None else []:
+        d = args.noise_data / f"dataset-noise-{white:g}-bias-{bias:g}"
         if not (d / "manifest.json").exists():
             subprocess.run([str(REPO / "target" / "release" / "avi-ht"), "dataset", "-o", str(d), "--splits", "test",
-                            "--imu-noise-scale", str(scale), "--activities", NOISE_ACTIVITIES],
-                           check=True, capture_output=True)
+                            "--imu-noise-scale", str(white), "--imu-bias-scale", str(bias),
+                            "--activities", NOISE_ACTIVITIES], check=True, capture_output=True)
         split = with_shard_index(D.load_split(d, "test", args.max_shards))
-        pn = timed(f"noise_{scale}", lambda s=split: models["fused"].run_split(s))
+        pn = timed(f"noise_{white}_{bias}", lambda s=split: models["fused"].run_split(s))
         e, e_t = landmark_errors(fk, split, pn)
-        noise_rows.append({"noise_scale": scale, "MKPE": float(e.mean()), "MKPE.T": float(e_t.mean())})
+        scale = white if knob == "white" else bias
+        noise_rows.append({"knob": knob, "noise_scale": white, "bias_scale": bias, "scale": scale,
+                           "MKPE": float(e.mean()), "MKPE.T": float(e_t.mean())})
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for knob, style in (("white", "o-"), ("bias", "s--")):
+        rows = [r for r in noise_rows if r["knob"] == knob and r["scale"] <= 2.0]
+        for key in ("MKPE", "MKPE.T"):
+            axes[0].plot([r["scale"] for r in rows], [r[key] for r in rows], style, label=f"{key}, {knob} x k")
     for key in ("MKPE", "MKPE.T"):
-        axes[0].plot([r["noise_scale"] for r in noise_rows], [r[key] for r in noise_rows], "o-", label=key)
         axes[1].plot([r["shift_s"] for r in shift_rows], [r[key] for r in shift_rows], "o-", label=key)
-    axes[0].set_xlabel("IMU white noise (x simulated floor)")
+    axes[0].set_xlabel("k (x simulated white noise / bias instability)")
     axes[1].set_xlabel("IMU window shift (s)")
     for a in axes:
         a.set_ylabel("mm")
@@ -365,10 +375,11 @@ def main(argv=None):
            "## Plots", "", "- `per_dof_error.png`, `angle_error_cdf.png` (paper Fig. 4)",
            "- `imu_contribution.png` (paper Fig. 5): the fused model trained once with random per-sensor dropout, "
            "evaluated with the hand back + one finger group at a time",
-           "- `sensitivity.png` (paper Fig. 6): noise by regenerating the test split with scaled IMU white noise; "
+           "- `sensitivity.png` (paper Fig. 6): noise by regenerating the test split (6 activities) with the IMU "
+           "white noise or its bias instability (turn-on bias + bias random walk) scaled by k, the other at x1; "
            "shift by taking the IMU window of the frame k x 0.1 s later", "",
-           "## Sensitivity", "", "| IMU noise | MKPE | MKPE.T |", "|---|---|---|"]
-    md += [f"| x{r['noise_scale']:g} | {r['MKPE']:.2f} | {r['MKPE.T']:.2f} |" for r in noise_rows]
+           "## Sensitivity", "", "| IMU white noise | bias instability | MKPE | MKPE.T |", "|---|---|---|---|"]
+    md += [f"| x{r['noise_scale']:g} | x{r['bias_scale']:g} | {r['MKPE']:.2f} | {r['MKPE.T']:.2f} |" for r in noise_rows]
     md += ["", "| shift (s) | MKPE | MKPE.T |", "|---|---|---|"]
     md += [f"| {r['shift_s']:+.1f} | {r['MKPE']:.2f} | {r['MKPE.T']:.2f} |" for r in shift_rows]
     md += ["", f"ONNX Runtime evaluation speed (2 threads, batch 1): " +

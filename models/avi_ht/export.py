@@ -24,19 +24,43 @@ MODELS_DIR = Path(__file__).resolve().parents[1]
 
 
 class ContractWrapper(torch.nn.Module):
-    def __init__(self, model):
+    """The model with the contract's inputs and outputs. `touch` names inputs the model does not
+    read (found by `export_onnx`)."""
+
+    def __init__(self, model, touch=()):
         super().__init__()
         self.model = model
+        self.touch = list(touch)
 
     def forward(self, crops, crop_intrinsics, rig_from_crop, crop_valid, imu_window, imu_valid, state_in):
-        inputs = (crops, crop_intrinsics, rig_from_crop, crop_valid, imu_window, imu_valid, state_in)
-        out = self.model(*inputs)
+        inputs = dict(zip(INPUT_NAMES, (crops, crop_intrinsics, rig_from_crop, crop_valid, imu_window, imu_valid, state_in)))
+        out = self.model(*inputs.values())
         # The contract has every model declare every input, but the exporter drops inputs a model
         # does not use (the vision model ignores the IMU). A zero-weight touch of one element of each
-        # keeps them in the graph; non-finite values are masked so they cannot leak into an output.
-        touch = sum(torch.where(torch.isfinite(x.flatten()[:1]), x.flatten()[:1], torch.zeros(1)) for x in inputs)
-        out["hand_present"] = out["hand_present"] + 0.0 * touch
+        # of those keeps them in the graph; non-finite values are masked so they cannot leak into an
+        # output. Inputs the model uses need no touch (fewer nodes on the per-frame path).
+        if self.touch:
+            touch = sum(torch.where(torch.isfinite(inputs[k].flatten()[:1]), inputs[k].flatten()[:1], torch.zeros(1))
+                        for k in self.touch)
+            out["hand_present"] = out["hand_present"] + 0.0 * touch
         return tuple(out[k] for k in OUTPUT_NAMES)
+
+
+def export_onnx(model, example: dict, path: Path) -> "ContractWrapper":
+    """Export with every contract input in the graph: a first export shows which inputs the model does
+    not read (the exporter drops them), a second touches exactly those. Returns the wrapper exported."""
+    def once(touch):
+        wrapper = ContractWrapper(model, touch).eval()
+        torch.onnx.export(
+            wrapper, tuple(torch.from_numpy(example[k]) for k in INPUT_NAMES), str(path),
+            input_names=INPUT_NAMES, output_names=OUTPUT_NAMES, opset_version=OPSET, dynamo=False,
+            do_constant_folding=True,
+        )
+        return wrapper
+    once(())
+    present = {i.name for i in onnx.load(str(path)).graph.input}
+    missing = [k for k in INPUT_NAMES if k not in present]
+    return once(missing) if missing else ContractWrapper(model).eval()
 
 
 def load_trained(weights: Path) -> TrackerModel:
@@ -72,16 +96,11 @@ def session_options(threads=1):
 def export(weights: Path, name: str, data_dir: Path, out_dir: Path = MODELS_DIR, frames=24):
     model = load_trained(weights)
     ck = torch.load(weights, map_location="cpu", weights_only=False)
-    wrapper = ContractWrapper(model).eval()
     state_shape = model.state_shape()
     test = D.load_split(data_dir, "test", max_shards=2)
     example = frame_inputs(test, 0, np.zeros(state_shape, np.float32))
     path = out_dir / f"{name}.onnx"
-    torch.onnx.export(
-        wrapper, tuple(torch.from_numpy(example[k]) for k in INPUT_NAMES), str(path),
-        input_names=INPUT_NAMES, output_names=OUTPUT_NAMES, opset_version=OPSET, dynamo=False,
-        do_constant_folding=True,
-    )
+    wrapper = export_onnx(model, example, path)
     proto = onnx.load(str(path))
     meta = {"avi_ht_contract": CONTRACT_VERSION, "avi_ht_kind": model.kind, "avi_ht_name": name,
             "avi_ht_widths": json.dumps(model.w.to_dict())}

@@ -22,15 +22,16 @@ MAP = 6  # spatial size of the encoder's feature map
 
 @dataclass
 class Widths:
+    # Sized for "well under 2 ms" per fused frame in ONNX Runtime on one core (models/README.md).
     stem: int = 16
-    stages: tuple = (24, 48, 64)
+    stages: tuple = (16, 32, 64)
     ftl_vectors: int = 16  # the FTL treats the last feature map as this many 3-vectors per cell
     fused: int = 64
     state: int = 32  # ConvGRU state channels (state_in is [1, state, 6, 6])
-    token: int = 96  # d, the shared token width
-    imu_lift: int = 32
+    token: int = 64  # d, the shared token width
+    imu_lift: int = 24
     imu_heads: int = 4
-    head_hidden: int = 192
+    head_hidden: int = 128
     attention_heads: int = 4
     alpha: float = 0.5  # kinematic prior: M_ij = -alpha * hop distance
 
@@ -114,18 +115,25 @@ class Attention(nn.Module):
         self.qkv = nn.Linear(d, 3 * d)
         self.out = nn.Linear(d, d)
 
-    def forward(self, x, bias):
+    def forward(self, x, bias=None, last_query_only=False):
         b, n, d = x.shape
         h = self.heads
         q, k, v = self.qkv(x).reshape(b, n, 3, h, d // h).permute(2, 0, 3, 1, 4)
-        logits = q @ k.transpose(-1, -2) / math.sqrt(d // h) + bias[:, None]
+        if last_query_only:
+            q = q[:, :, -1:]
+            n = 1
+        logits = q @ k.transpose(-1, -2) * (1.0 / math.sqrt(d // h))
+        if bias is not None:  # None: no mask, and no node for it in the exported graph
+            logits = logits + bias[:, None]
         p = torch.softmax(logits, -1)
         y = (p @ v).transpose(1, 2).reshape(b, n, d)
         return self.out(y), p.mean(1)
 
 
 class Block(nn.Module):
-    """Pre-norm transformer block."""
+    """Pre-norm transformer block. With last_query_only it returns only the last token's output
+    (attending over all tokens): exactly what the full block gives for that token, at a fraction of
+    the cost, for a last block whose other outputs nobody reads."""
 
     def __init__(self, d, heads, ff):
         super().__init__()
@@ -134,9 +142,9 @@ class Block(nn.Module):
         self.norm2 = nn.LayerNorm(d)
         self.ff = nn.Sequential(nn.Linear(d, ff), nn.GELU(), nn.Linear(ff, d))
 
-    def forward(self, x, bias):
-        y, p = self.attn(self.norm1(x), bias)
-        x = x + y
+    def forward(self, x, bias=None, last_query_only=False):
+        y, p = self.attn(self.norm1(x), bias, last_query_only)
+        x = (x[:, -1:] if last_query_only else x) + y
         return x + self.ff(self.norm2(x)), p
 
 
@@ -162,10 +170,13 @@ def side_sign(rig_from_crop, crop_valid):
 
 
 def mirror_rows(m, s):
-    """diag(s,1,..) @ m: the first row of each matrix of m [B,...,rows,k] times s [B]."""
+    """diag(s,1,..) @ m: the first row of each matrix of m [B,...,rows,k] times s [B] (one Mul)."""
     rows = m.shape[-2]
-    first = s.reshape([m.shape[0]] + [1] * (m.dim() - 1))
-    return torch.cat([m[..., :1, :] * first, m[..., 1:, :]], -2) if rows > 1 else m * first
+    first_row = torch.zeros(rows, 1, device=m.device)
+    first_row[0, 0] = 1.0
+    # 1 + (s - 1) on the first row, 1 elsewhere.
+    factor = 1.0 + first_row * (s - 1.0).reshape([m.shape[0]] + [1] * (m.dim() - 1))
+    return m * factor
 
 
 class VisionEncoder(nn.Module):
@@ -201,17 +212,17 @@ class VisionEncoder(nn.Module):
         w = self.w
         # channels-last is ~1.4-4x faster for these small convolutions on CPU (oneDNN).
         x = self.backbone(crops.reshape(b * 2, 1, CROP, CROP).contiguous(memory_format=torch.channels_last))
-        vec = self.to_vectors(x).reshape(b, 2, w.ftl_vectors, 3, MAP, MAP)
+        vec = self.to_vectors(x).reshape(b, 2, w.ftl_vectors, 3, MAP * MAP)
         rot = canon_from_crop[:, :, :3, :3]  # [B,2,3,3]
         # Feature transform layer: each cell's 3-vectors, expressed in the crop camera, rotated into
         # the canonical rig frame, so both views speak about the same 3D directions.
-        vec = torch.einsum("bvij,bvkjhw->bvkihw", rot, vec).reshape(b, 2, 3 * w.ftl_vectors, MAP, MAP)
+        vec = (rot[:, :, None] @ vec).reshape(b, 2, 3 * w.ftl_vectors, MAP, MAP)
         f = crop_intrinsics[:, :, 0]
         c = crop_intrinsics[:, :, 1:3]
         uv = self.cell_uv[None, None]  # [1,1,2,6,6]
         ray_crop = torch.cat([(uv - c[..., None, None]) / f[..., None, None, None],
                               torch.ones(b, 2, 1, MAP, MAP, device=crops.device)], 2)
-        ray = torch.einsum("bvij,bvjhw->bvihw", rot, ray_crop)
+        ray = (rot @ ray_crop.reshape(b, 2, 3, MAP * MAP)).reshape(b, 2, 3, MAP, MAP)
         ray = ray / ray.norm(dim=2, keepdim=True)
         centre = (canon_from_crop[:, :, :3, 3] / 1000.0)[..., None, None].expand(b, 2, 3, MAP, MAP)
         logf = torch.log(f / 150.0)[..., None, None, None].expand(b, 2, 1, MAP, MAP)
@@ -239,15 +250,14 @@ class ImuEncoder(nn.Module):
         self.layers = nn.ModuleList([Block(d, w.imu_heads, 2 * d) for _ in range(2)])
         self.mlp = nn.Sequential(nn.Linear(d, 2 * d), nn.GELU(), nn.Linear(2 * d, d))
         self.sensor = nn.Linear(2 * d, w.token)
-        self.register_buffer("no_bias", torch.zeros(1, WINDOW, WINDOW))
 
     def forward(self, imu_window):
         b = imu_window.shape[0]
-        # [B,14,23,3] -> [B,23,14,d]
-        x = torch.einsum("btfi,fid->bftd", imu_window, self.lift_w) + self.lift_b[None, :, None, :]
+        # [B,14,23,3] -> [B,23,14,3] @ [23,3,d] -> [B,23,14,d] (a MatMul: ONNX Runtime's Einsum is slow)
+        x = imu_window.transpose(1, 2) @ self.lift_w + self.lift_b[None, :, None, :]
         x = (x + self.time_code[None, None]).reshape(b * FEATURES, WINDOW, -1)
-        for layer in self.layers:
-            x, _ = layer(x, self.no_bias)
+        x, _ = self.layers[0](x)
+        x, _ = self.layers[1](x, last_query_only=True)  # only the last timestep is used
         feat = self.mlp(x[:, -1]).reshape(b, FEATURES, -1)  # F_imu [B,23,d]
         gravity = feat[:, :NUM_SENSORS]
         gyro = torch.cat([torch.zeros_like(feat[:, :1]), feat[:, NUM_SENSORS:]], 1)  # hand back: none
@@ -331,7 +341,7 @@ def wrist_position(wrist_view, crop_intrinsics, canon_from_crop, crop_valid):
     c = crop_intrinsics[:, :, 1:3]
     uv = c + 48.0 * wrist_view[..., :2]
     ray_crop = torch.cat([(uv - c) / f[..., None], torch.ones_like(f[..., None])], -1)
-    ray = torch.einsum("bvij,bvj->bvi", canon_from_crop[:, :, :3, :3], ray_crop)
+    ray = (canon_from_crop[:, :, :3, :3] @ ray_crop[..., None])[..., 0]
     ray = F.normalize(ray, dim=-1)
     centre = canon_from_crop[:, :, :3, 3]
     depth = 2.0 * f * torch.exp(wrist_view[..., 2])  # the crop is sized to the hand (~2 mm/px)

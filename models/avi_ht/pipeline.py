@@ -19,7 +19,7 @@ MODELS = REPO / "models"
 
 # Epochs per model and profile. CPU: sized for ~90 min on 2 cores (models/README.md).
 EPOCHS = {
-    "cpu": {"vision": 16, "fused": 12, "imu": 24},
+    "cpu": {"vision": 18, "fused": 12, "imu": 20},
     "gpu": {"vision": 40, "fused": 40, "imu": 40},
 }
 # Exported file name of each model.

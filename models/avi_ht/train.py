@@ -103,6 +103,7 @@ def run_clip(model, split, starts, clip_len, device, gen=None, train=False, kind
         if train:
             if kind != "imu":
                 D.fast_motion(batch, gen)
+                D.view_dropout(batch, gen)
                 D.photometric(batch, gen)
             if kind != "vision":
                 D.sensor_dropout(batch, gen)
@@ -110,8 +111,10 @@ def run_clip(model, split, starts, clip_len, device, gen=None, train=False, kind
                     batch["imu_window"], batch["imu_valid"], state)
         loss, s = training_loss(core.fk, out, batch, use_wrist=kind != "imu")
         if kind != "imu":
-            present_pos = -torch.log(out["hand_present"].clamp_min(1e-6)).mean()
-            loss = loss + present_pos
+            # hand_present learns how much of the hand the crops hold (soft target), so a crop the
+            # tracker placed off the hand says so and the tracker searches again.
+            target = D.hand_in_view(batch)[:, None]
+            loss = loss + torch.nn.functional.binary_cross_entropy(out["hand_present"].clamp(1e-6, 1 - 1e-6), target)
             if train and t == clip_len - 1:
                 negatives = batch
         total = total + loss

@@ -164,6 +164,9 @@ enum Command {
         /// Factor on the simulated IMU white-noise densities (the noise sensitivity study).
         #[arg(long, default_value_t = 1.0)]
         imu_noise_scale: f64,
+        /// Factor on the simulated IMU turn-on biases and bias random walks (the same study).
+        #[arg(long, default_value_t = 1.0)]
+        imu_bias_scale: f64,
     },
     /// Run the EKF fusion baseline over a split's shards, given the vision model's predictions.
     Ekf {
@@ -437,9 +440,13 @@ fn main() -> Result<()> {
             activities,
             splits,
             imu_noise_scale,
+            imu_bias_scale,
         } => {
             if !(0.0..=100.0).contains(&imu_noise_scale) {
                 bail!("--imu-noise-scale must be between 0 and 100, got {imu_noise_scale}");
+            }
+            if !(0.0..=100.0).contains(&imu_bias_scale) {
+                bail!("--imu-bias-scale must be between 0 and 100, got {imu_bias_scale}");
             }
             let config = avi_ht::dataset::DatasetConfig {
                 subjects,
@@ -451,6 +458,7 @@ fn main() -> Result<()> {
                 activities: activities.iter().map(|a| parse_activity(a)).collect::<Result<_>>()?,
                 splits: splits.iter().map(|s| parse_split(s)).collect::<Result<_>>()?,
                 imu_noise_scale,
+                imu_bias_scale,
             };
             let rig = load_rig(None)?;
             let glove = load_glove(None)?;

@@ -41,6 +41,19 @@ impl ImuSpec {
             ..self
         }
     }
+
+    /// The same IMU with its bias instability times `factor`: turn-on biases and bias random
+    /// walks of both sensors (the study's "noise floor" beyond white noise, which the
+    /// orientation filter averages away).
+    pub fn with_bias_scale(self, factor: f64) -> Self {
+        ImuSpec {
+            accel_bias_mg: self.accel_bias_mg * factor,
+            gyro_bias_dps: self.gyro_bias_dps * factor,
+            accel_bias_walk_mg_per_sqrt_s: self.accel_bias_walk_mg_per_sqrt_s * factor,
+            gyro_bias_walk_dps_per_sqrt_s: self.gyro_bias_walk_dps_per_sqrt_s * factor,
+            ..self
+        }
+    }
 }
 
 impl Default for ImuSpec {

@@ -1,0 +1,105 @@
+"""The crop augmentations keep labels exact, and hand_present's target follows the hand."""
+
+import math
+
+import torch
+
+from avi_ht import data as D
+from avi_ht.nets import Block
+
+
+def synthetic_batch(points_in_rig, b=4):
+    """Two identity crop cameras (f 100 px, centre 47.5) looking down +z at landmarks."""
+    crops = torch.rand(b, 2, 96, 96)
+    return {
+        "crops": crops,
+        "crop_intrinsics": torch.tensor([100.0, 47.5, 47.5]).repeat(b, 2, 1),
+        "rig_from_crop": torch.eye(4).repeat(b, 2, 1, 1),
+        "crop_valid": torch.ones(b, 2),
+        "landmarks_rig": points_in_rig.expand(b, -1, -1).clone(),
+    }
+
+
+def project(batch, point):
+    """Pixel of a rig point in each crop [B,2,2], as the model's crop camera sees it."""
+    r = batch["rig_from_crop"][:, :, :3, :3]
+    t = batch["rig_from_crop"][:, :, :3, 3]
+    p = torch.einsum("bvji,bvj->bvi", r, point[None, None] - t)
+    f = batch["crop_intrinsics"][:, :, :1]
+    return batch["crop_intrinsics"][:, :, 1:] + f * p[..., :2] / p[..., 2:]
+
+
+def test_hand_in_view_counts_landmarks_inside_valid_crops():
+    inside = torch.tensor([[0.0, 0.0, 400.0]]).repeat(21, 1)
+    half = inside.clone()
+    half[:10, 0] = 2000.0  # 10 of 21 far to the side
+    assert torch.allclose(D.hand_in_view(synthetic_batch(inside[None])), torch.ones(4))
+    assert torch.allclose(D.hand_in_view(synthetic_batch(half[None])), torch.full((4,), 11 / 21))
+    behind = inside.clone()
+    behind[:, 2] = -400.0
+    assert torch.allclose(D.hand_in_view(synthetic_batch(behind[None])), torch.zeros(4))
+    # Only the valid view counts; no valid view: 0.
+    batch = synthetic_batch(inside[None])
+    batch["rig_from_crop"][:, 1, 0, 3] = 5000.0  # the second camera looks elsewhere
+    assert torch.allclose(D.hand_in_view(batch), torch.full((4,), 0.5))
+    batch["crop_valid"][:, 1] = 0.0
+    assert torch.allclose(D.hand_in_view(batch), torch.ones(4))
+    batch["crop_valid"][:] = 0.0
+    assert torch.allclose(D.hand_in_view(batch), torch.zeros(4))
+
+
+def test_fast_motion_moves_image_and_camera_together():
+    """A bright dot at a rig point must land where the updated camera projects that point."""
+    point = torch.tensor([10.0, -5.0, 400.0])
+    batch = synthetic_batch(point.repeat(21, 1)[None], b=8)
+    uv = project(batch, point)[0, 0]
+    yy, xx = torch.meshgrid(torch.arange(96.0), torch.arange(96.0), indexing="ij")
+    dot = torch.exp(-((xx - uv[0]) ** 2 + (yy - uv[1]) ** 2) / (2 * 2.0 ** 2))
+    batch["crops"] = dot.repeat(8, 2, 1, 1)
+    D.fast_motion(batch, torch.Generator().manual_seed(3), p_wide=0.5)
+    expected = project(batch, point)  # [8,2,2] in the new crops
+    for i in range(8):
+        for v in range(2):
+            img = batch["crops"][i, v] - batch["crops"][i, v].min()
+            if expected[i, v].min() < 8 or expected[i, v].max() > 88:
+                continue  # the dot left the crop
+            w = img / img.sum()
+            centroid = torch.stack([(w * xx).sum(), (w * yy).sum()])
+            assert (centroid - expected[i, v]).norm() < 1.5, (i, v, centroid, expected[i, v])
+
+
+def test_fast_motion_wide_views_move_the_hand_off_centre():
+    point = torch.tensor([0.0, 0.0, 400.0])
+    batch = synthetic_batch(point.repeat(21, 1)[None], b=400)
+    D.fast_motion(batch, torch.Generator().manual_seed(1))
+    offset = (project(batch, point) - 47.5).norm(dim=-1).flatten()
+    # A point on the axis moves by about f zoom tan(angle) per axis (roll leaves it): at most
+    # 100 x 1.13 tan(6 deg) sqrt(2) = 16.8 px in the small range, 60.5 px in the wide one.
+    small_max = 100 * math.exp(0.12) * math.tan(math.radians(6)) * math.sqrt(2)
+    wide_max = 100 * math.exp(0.4) * math.tan(math.radians(16)) * math.sqrt(2)
+    beyond = (offset > small_max + 0.5).float().mean()
+    assert 0.2 < beyond < 0.4, beyond  # ~0.4 of the views are wide, most of them beyond the small range
+    assert offset.max() <= wide_max + 0.5
+
+
+def test_view_dropout_drops_one_view_of_stereo_frames_only():
+    batch = synthetic_batch(torch.zeros(1, 21, 3) + torch.tensor([0.0, 0.0, 400.0]), b=2000)
+    batch["crop_valid"][:100, 1] = 0.0  # already one view
+    D.view_dropout(batch, torch.Generator().manual_seed(0), p_drop=0.1)
+    valid = batch["crop_valid"]
+    assert (valid.sum(1) >= 1).all(), "never both views"
+    dropped = (valid[100:].sum(1) == 1).float().mean()
+    assert 0.07 < dropped < 0.13
+    lost = valid == 0
+    lost[:100] = False  # invalid before: left as they were
+    assert (batch["crops"][lost] == 0).all()
+    assert torch.allclose(batch["crop_intrinsics"][lost], torch.tensor(D.PLACEHOLDER_INTRINSICS))
+
+
+def test_last_query_block_equals_full_block_on_the_last_token():
+    torch.manual_seed(0)
+    block = Block(32, 4, 64).eval()
+    x = torch.randn(5, 14, 32)
+    full, _ = block(x)
+    last, _ = block(x, last_query_only=True)
+    assert torch.allclose(full[:, -1], last[:, 0], atol=1e-5)
