@@ -8,14 +8,10 @@ from .export import MODELS_DIR
 DESCRIPTIONS = {
     "avi_ht_ume": ("AVI-HT-UME (fused)", "fused",
                    "Vision encoder + IMU encoder + hierarchical cross-sensor attention with the kinematic prior; "
-                   "started from the trained vision-only model; trained with random per-sensor dropout. "
-                   "Crop augmentation as the vision model's (below).",
+                   "started from the trained vision-only model; trained with random per-sensor dropout.",
                    "AVI-HT-UME (ours)"),
     "umetrack_vision": ("UMETrack-style vision-only baseline", "vision",
-                        "The same vision encoder and heads as AVI-HT-UME, without the IMU (`imu_attention` is zeros). "
-                        "Trained on crops aimed off the hand (40% of views up to 16 deg / x1.5 zoom, the rest 6 deg / "
-                        "12%), with one view dropped in 10% of frames, and with `hand_present` learning the share of the "
-                        "hand inside the crops, so that the tracker's own crops work (models/README.md).",
+                        "The same vision encoder and heads as AVI-HT-UME, without the IMU (`imu_attention` is zeros).",
                         "UMETrack (vision only)"),
     "imu_tracker": ("IMU-only baseline (IMU-Tracker row)", "imu",
                     "The IMU encoder and level-1 attention (a learned query in place of the vision token) to the 20 "
@@ -46,6 +42,7 @@ def write_cards(runs: Path, results: dict | None):
             f"| epochs | {cfg['epochs']} (Adam lr {cfg['lr']}, weight decay {cfg['weight_decay']}, x0.1 at epoch {cfg['decay_epoch']}), "
             f"{cfg['clips_per_batch']} clips of {cfg['clip_len']} frames per step |",
         ]
+        lines.append(f"| crop augmentation | recipe `{cfg.get('crop_recipe', 'shard')}` (`models/README.md`) |")
         if cfg.get("init_from"):
             sources = ", ".join(f"`{Path(p).parent.name}/{Path(p).name}`" for p in cfg["init_from"])
             lines.append(f"| initialised from | {sources} (later ones override where tensors match) |")

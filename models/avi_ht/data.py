@@ -100,19 +100,20 @@ def batch_tensors(split: Split, idx: np.ndarray, device) -> dict:
 # ---------------------------------------------------------------- augmentations (training only)
 
 def fast_motion(batch: dict, gen: torch.Generator, max_angle_deg=6.0, max_roll_deg=8.0, max_zoom=0.12,
-                p_wide=0.4, wide_angle_deg=16.0, wide_roll_deg=20.0, wide_zoom=0.4):
+                p_wide=0.0, wide_angle_deg=16.0, wide_roll_deg=20.0, wide_zoom=0.4, fill_background=False):
     """Fast-motion augmentation: the crop camera is aimed off the hand (as when the hand moved fast
     since the previous frame's pose was used to place it). The crop camera is turned by a random
     small rotation and its focal length scaled; the crop is re-rendered from the original by the
     exact pinhole homography and `rig_from_crop`/`crop_intrinsics` are updated to match, so labels
     stay correct.
 
-    A share `p_wide` of the views gets a much larger error: the tracker plans each crop from its own
-    previous answer, and when that answer is off the next crop is off too (the daemon measured the
-    wrist > 50 mm off on 8-14% of test frames with models trained on the small range only). Those
-    views teach the model to answer from a badly placed crop and to say how much of the hand it still
-    sees (`hand_in_view`). Pixels from outside the original crop take its background level (its 20th
-    percentile), not black, so "a dark border" is not a cue the live tracker never shows."""
+    A share `p_wide` of the views gets a much larger error (the "tracker" recipe, train.py): the
+    tracker plans each crop from its own previous answer, and when that answer is off the next crop
+    is off too (the daemon measured the wrist > 50 mm off on 8-14% of test frames with models trained
+    on the small range only). Those views teach the model to answer from a badly placed crop and to
+    say how much of the hand it still sees (`hand_in_view`). Pixels from outside the original crop
+    are black, or with fill_background its background level (its 20th percentile), so that "a dark
+    border" is not a cue the live tracker never shows."""
     crops = batch["crops"]
     b, v, h, w = crops.shape
     dev = crops.device
@@ -142,7 +143,8 @@ def fast_motion(batch: dict, gen: torch.Generator, max_angle_deg=6.0, max_roll_d
     py = cy[:, None, None] + f_old[:, None, None] * old[..., 1] / z
     grid = torch.stack([px / (w - 1) * 2 - 1, py / (h - 1) * 2 - 1], -1)
     flat = crops.reshape(n, 1, h, w)
-    background = torch.quantile(flat.reshape(n, -1), 0.2, dim=1)[:, None, None, None]
+    background = (torch.quantile(flat.reshape(n, -1), 0.2, dim=1)[:, None, None, None] if fill_background
+                  else torch.zeros(n, 1, 1, 1, device=dev))
     warped = torch.nn.functional.grid_sample(
         flat - background, grid, mode="bilinear", padding_mode="zeros", align_corners=True
     ) + background

@@ -45,9 +45,11 @@ class OnnxModel:
         self.session = ort.InferenceSession(str(path), session_options(2), providers=["CPUExecutionProvider"])
         self.state_shape = [d for d in self.session.get_inputs()[INPUT_NAMES.index("state_in")].shape]
 
-    def run_split(self, split, imu_override=None):
+    def run_split(self, split, imu_override=None, only_view=None):
         """Predictions for every frame, shard by shard, the recurrent state carried within a shard
-        (one session) and reset at its start. imu_override(i) -> (window, valid) replaces the IMU."""
+        (one session) and reset at its start. imu_override(i) -> (window, valid) replaces the IMU;
+        only_view = 0 or 1 drops the other camera as the tracker sends a view it could not crop
+        (black crop, crop_valid 0, placeholder intrinsics)."""
         a = split.arrays
         n = len(split)
         angles = np.zeros((n, 22), np.float32)
@@ -67,6 +69,12 @@ class OnnxModel:
                 "imu_valid": valid[None].astype(np.float32),
                 "state_in": state,
             }
+            if only_view is not None:
+                dropped = 1 - only_view
+                feed["crops"][0, dropped] = 0.0
+                feed["crop_valid"][0, dropped] = 0.0
+                feed["crop_intrinsics"] = feed["crop_intrinsics"].copy()
+                feed["crop_intrinsics"][0, dropped] = D.PLACEHOLDER_INTRINSICS
             out = dict(zip(OUTPUT_NAMES, self.session.run(OUTPUT_NAMES, feed)))
             state = out["state_out"]
             angles[i], wrist[i], attention[i] = out["joint_angles"][0], out["rig_from_wrist"][0], out["imu_attention"][0]
@@ -148,6 +156,25 @@ def with_shard_index(split):
     return split
 
 
+def noise_study(noise_data: Path, fused, fk, timed, levels=None, activities=None):
+    """Sensitivity to IMU noise: the test split regenerated with the white-noise densities or the bias
+    instability (turn-on bias + bias walk) scaled, one knob at a time; one row per level."""
+    rows = []
+    for knob, white, bias in levels or NOISE_LEVELS:
+        d = noise_data / f"dataset-noise-{white:g}-bias-{bias:g}"
+        if not (d / "manifest.json").exists():
+            subprocess.run([str(REPO / "target" / "release" / "avi-ht"), "dataset", "-o", str(d), "--splits", "test",
+                            "--imu-noise-scale", str(white), "--imu-bias-scale", str(bias),
+                            "--activities", activities or NOISE_ACTIVITIES], check=True, capture_output=True)
+        split = with_shard_index(D.load_split(d, "test"))
+        pn = timed(f"noise_{white}_{bias}", lambda s=split: fused.run_split(s))
+        e, e_t = landmark_errors(fk, split, pn)
+        scale = white if knob == "white" else bias
+        rows.append({"knob": knob, "noise_scale": white, "bias_scale": bias, "scale": scale,
+                     "MKPE": float(e.mean()), "MKPE.T": float(e_t.mean())})
+    return rows
+
+
 def fmt_table(rows: dict, columns) -> str:
     lines = ["| method | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
     for name, row in rows.items():
@@ -218,6 +245,20 @@ def main(argv=None):
         table_all[CONTROL_ROW] = table_row(e, e_t)
         table_heavy[CONTROL_ROW] = table_row(e[heavy], e_t[heavy])
     cols = ["MKPE", "F.MKPE", "MKPE.T", "F.MKPE.T", "P.A", "P.A.T"]
+
+    # One camera: the other view dropped on every frame (the daemon's single_view_wrist question).
+    table_one_view = {}
+    for k in ("vision", "fused"):
+        for v in (0, 1):
+            pv = timed(f"{k}_view{v}", lambda k=k, v=v: models[k].run_split(test, only_view=v))
+            e, e_t = landmark_errors(fk, test, pv)
+            wrist_mm = np.linalg.norm(pv["rig_from_wrist"][:, :3, 3] - test.arrays["rig_from_wrist"][:, :3, 3], axis=1)
+            table_one_view[f"{row_keys[k]}, camera {v} only"] = {
+                **table_row(e, e_t), "wrist p50": float(np.median(wrist_mm)), "wrist > 50 mm %": float((wrist_mm > 50).mean() * 100)}
+    for k in ("vision", "fused"):
+        wrist_mm = np.linalg.norm(pred[k]["rig_from_wrist"][:, :3, 3] - test.arrays["rig_from_wrist"][:, :3, 3], axis=1)
+        table_one_view[f"{row_keys[k]}, both cameras"] = {
+            **table_all[row_keys[k]], "wrist p50": float(np.median(wrist_mm)), "wrist > 50 mm %": float((wrist_mm > 50).mean() * 100)}
 
     def gain(table, metric):
         v, f = table[ROWS[0]][metric], table[ROWS[3]][metric]
@@ -299,21 +340,7 @@ def main(argv=None):
         pk = pred["fused"] if k == 0 else timed(f"shift_{k}", lambda k=k: models["fused"].run_split(test, time_shift(test, k)))
         e, e_t = landmark_errors(fk, test, pk)
         shift_rows.append({"shift_s": k * 0.1, "MKPE": float(e[inner].mean()), "MKPE.T": float(e_t[inner].mean())})
-    # Sensitivity: IMU noise, test split regenerated with the white-noise densities and the bias
-    # instability (turn-on bias + bias walk) scaled, one knob at a time.
-    noise_rows = []
-    for knob, white, bias in NOISE_LEVELS if args.max_shards is None else []:
-        d = args.noise_data / f"dataset-noise-{white:g}-bias-{bias:g}"
-        if not (d / "manifest.json").exists():
-            subprocess.run([str(REPO / "target" / "release" / "avi-ht"), "dataset", "-o", str(d), "--splits", "test",
-                            "--imu-noise-scale", str(white), "--imu-bias-scale", str(bias),
-                            "--activities", NOISE_ACTIVITIES], check=True, capture_output=True)
-        split = with_shard_index(D.load_split(d, "test", args.max_shards))
-        pn = timed(f"noise_{white}_{bias}", lambda s=split: models["fused"].run_split(s))
-        e, e_t = landmark_errors(fk, split, pn)
-        scale = white if knob == "white" else bias
-        noise_rows.append({"knob": knob, "noise_scale": white, "bias_scale": bias, "scale": scale,
-                           "MKPE": float(e.mean()), "MKPE.T": float(e_t.mean())})
+    noise_rows = [] if args.max_shards is not None else noise_study(args.noise_data, models["fused"], fk, timed)
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     for knob, style in (("white", "o-"), ("bias", "s--")):
         rows = [r for r in noise_rows if r["knob"] == knob and r["scale"] <= 2.0]
@@ -336,7 +363,7 @@ def main(argv=None):
     attention = pred["fused"]["imu_attention"]
     results = {
         "test_frames": len(test), "heavy_frames": int(heavy.sum()), "heavy_occlusion_threshold": HEAVY_OCCLUSION,
-        "table": table_all, "table_heavy": table_heavy,
+        "table": table_all, "table_heavy": table_heavy, "table_one_view": table_one_view,
         "gains_pct": {m: gain(table_all, m) for m in ("MKPE", "F.MKPE", "MKPE.T", "F.MKPE.T")},
         "gains_heavy_pct": {m: gain(table_heavy, m) for m in ("MKPE", "F.MKPE", "MKPE.T", "F.MKPE.T")},
         "ekf_tuning_on_val": tuning, "ekf_chosen": best,
@@ -370,6 +397,10 @@ def main(argv=None):
                "| metric | all frames | heavily occluded |", "|---|---|---|"]
         for m in ("MKPE", "F.MKPE", "MKPE.T", "F.MKPE.T"):
             md.append(f"| {m} | {results['gains_vs_control_pct'][m]:.1f} | {results['gains_vs_control_heavy_pct'][m]:.1f} |")
+    md += ["", "## One camera", "", "Every frame with the other camera's view dropped (black crop, `crop_valid` 0, the "
+           "placeholder intrinsics), as the tracker sends a view it could not crop; the wrist then comes from one view's "
+           "crop scale. Wrist = wrist position error (mm).", "",
+           fmt_table(table_one_view, ["MKPE", "MKPE.T", "P.A", "wrist p50", "wrist > 50 mm %"])]
     md += ["", f"EKF settings chosen on the validation split: process variance {best['process_var']} rad^2/s, "
            f"gravity variance {best['gravity_var']}; vision variance per DoF measured on validation.", "",
            "## Plots", "", "- `per_dof_error.png`, `angle_error_cdf.png` (paper Fig. 4)",

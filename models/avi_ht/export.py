@@ -67,8 +67,12 @@ def load_trained(weights: Path) -> TrackerModel:
     ck = torch.load(weights, map_location="cpu", weights_only=False)
     config = ck["config"]
     model = TrackerModel(config["kind"], Widths(**{**config["widths"], "stages": tuple(config["widths"]["stages"])}))
-    # Older checkpoints stored the hand model's buffers; they now always come from calib/.
-    model.load_state_dict({k: v for k, v in ck["model"].items() if not k.startswith("fk.")})
+    # Older checkpoints stored the hand model's buffers (they now always come from calib/) and an
+    # all-zero IMU attention bias (no longer a tensor); every weight must still be there.
+    stale = ("fk.", "imu.no_bias")
+    missing, _ = model.load_state_dict({k: v for k, v in ck["model"].items() if not k.startswith(stale)}, strict=False)
+    if missing:
+        raise SystemExit(f"{weights}: missing weights {missing}")
     return model.eval()
 
 

@@ -22,16 +22,16 @@ MAP = 6  # spatial size of the encoder's feature map
 
 @dataclass
 class Widths:
-    # Sized for "well under 2 ms" per fused frame in ONNX Runtime on one core (models/README.md).
+    # The committed models' sizes (profile "cpu"); "cpu-small" in train.py is the faster variant.
     stem: int = 16
-    stages: tuple = (16, 32, 64)
+    stages: tuple = (24, 48, 64)
     ftl_vectors: int = 16  # the FTL treats the last feature map as this many 3-vectors per cell
     fused: int = 64
     state: int = 32  # ConvGRU state channels (state_in is [1, state, 6, 6])
-    token: int = 64  # d, the shared token width
-    imu_lift: int = 24
+    token: int = 96  # d, the shared token width
+    imu_lift: int = 32
     imu_heads: int = 4
-    head_hidden: int = 128
+    head_hidden: int = 192
     attention_heads: int = 4
     alpha: float = 0.5  # kinematic prior: M_ij = -alpha * hop distance
 

@@ -19,7 +19,8 @@ MODELS = REPO / "models"
 
 # Epochs per model and profile. CPU: sized for ~90 min on 2 cores (models/README.md).
 EPOCHS = {
-    "cpu": {"vision": 18, "fused": 12, "imu": 20},
+    "cpu": {"vision": 16, "fused": 12, "imu": 24},
+    "cpu-small": {"vision": 18, "fused": 12, "imu": 20},
     "gpu": {"vision": 40, "fused": 40, "imu": 40},
 }
 # Exported file name of each model.
@@ -48,7 +49,7 @@ def train(kind, args, runs: Path, wall: dict, run_name=None, init_from=None, epo
     cmd = [sys.executable, "-m", "avi_ht.train"] if args.gpus <= 1 else [
         sys.executable, "-m", "torch.distributed.run", f"--nproc_per_node={args.gpus}", "-m", "avi_ht.train"]
     cmd += ["--kind", kind, "--data", args.data, "--run-dir", run_dir, "--epochs", epochs, "--profile", args.profile,
-            "--threads", args.threads]
+            "--threads", args.threads, "--crop-recipe", args.crop_recipe]
     if kind == "fused":
         # As in the paper the fused model starts from the trained vision-only model; its IMU encoder
         # and attention start from the IMU-only model (vision weights override where both have them).
@@ -69,6 +70,8 @@ def main(argv=None):
     p.add_argument("--gpus", type=int, default=1, help="GPUs for DDP (torchrun); 1 = no DDP")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--epochs", type=int, help="override the profile's epochs (for quick trials)")
+    p.add_argument("--crop-recipe", choices=["shard", "tracker"], default="shard",
+                   help="crop augmentation (models/README.md); 'shard' made the committed models")
     p.add_argument("--skip-eval", action="store_true")
     args = p.parse_args(argv)
     args.data = args.data.resolve()

@@ -26,9 +26,22 @@ WEIGHT_DECAY = 1e-6
 BETAS = (0.9, 0.999)
 EPS = 1e-8
 
+# Crop augmentation recipes (models/README.md, "Augmentations").
+CROP_RECIPES = {
+    # The committed models: crop errors of up to 6 deg / 12% only, hand_present = 1 on every shard frame.
+    "shard": {"p_wide": 0.0, "fill_background": False, "view_dropout": 0.0, "graded_presence": False},
+    # Trained and measured on 2026-12-15 (BENCHMARKS.md): 40% of the views aimed far off, one view
+    # dropped in 10% of frames, hand_present = share of the hand inside the crops.
+    "tracker": {"p_wide": 0.4, "fill_background": True, "view_dropout": 0.1, "graded_presence": True},
+}
+
 PROFILES = {
     # 2 CPU cores, about 90 minutes for all three models (models/README.md).
     "cpu": {"device": "cpu", "widths": Widths(), "clips_per_batch": 16},
+    # Narrower (fused 1.17 ms p50 in ONNX Runtime on one core against 1.88 ms), measured less accurate
+    # in the one run made with it (BENCHMARKS.md).
+    "cpu-small": {"device": "cpu", "widths": Widths(stages=(16, 32, 64), token=64, imu_lift=24, head_hidden=128),
+                  "clips_per_batch": 16},
     # One or more GPUs: wider encoder, the paper's batch per GPU.
     "gpu": {"device": "cuda", "widths": Widths(stem=32, stages=(64, 128, 256), ftl_vectors=24, fused=128,
                                                state=64, token=192, imu_lift=64, head_hidden=384),
@@ -51,6 +64,9 @@ def parse_args(argv=None):
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--checkpoint-minutes", type=float, default=3.0)
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--crop-recipe", choices=list(CROP_RECIPES), default="shard",
+                   help="crop augmentation (models/README.md): 'shard' made the committed models; 'tracker' "
+                        "adds the tracker's own crop errors, view dropout and a graded hand_present")
     return p.parse_args(argv)
 
 
@@ -92,7 +108,7 @@ def patch_shuffle(crops, gen, patch=16):
     return tiles.reshape(b, v, h // patch, w // patch, patch, patch).permute(0, 1, 2, 4, 3, 5).reshape(b, v, h, w)
 
 
-def run_clip(model, split, starts, clip_len, device, gen=None, train=False, kind="vision"):
+def run_clip(model, split, starts, clip_len, device, gen=None, train=False, kind="vision", recipe=CROP_RECIPES["shard"]):
     """Forward a batch of clips, carrying the ConvGRU state; returns the summed loss and stats."""
     core = model.module if hasattr(model, "module") else model
     state = torch.zeros((len(starts),) + core.state_shape()[1:], device=device)
@@ -102,8 +118,9 @@ def run_clip(model, split, starts, clip_len, device, gen=None, train=False, kind
         batch = D.batch_tensors(split, starts + t, device)
         if train:
             if kind != "imu":
-                D.fast_motion(batch, gen)
-                D.view_dropout(batch, gen)
+                D.fast_motion(batch, gen, p_wide=recipe["p_wide"], fill_background=recipe["fill_background"])
+                if recipe["view_dropout"] > 0:
+                    D.view_dropout(batch, gen, recipe["view_dropout"])
                 D.photometric(batch, gen)
             if kind != "vision":
                 D.sensor_dropout(batch, gen)
@@ -111,10 +128,13 @@ def run_clip(model, split, starts, clip_len, device, gen=None, train=False, kind
                     batch["imu_window"], batch["imu_valid"], state)
         loss, s = training_loss(core.fk, out, batch, use_wrist=kind != "imu")
         if kind != "imu":
-            # hand_present learns how much of the hand the crops hold (soft target), so a crop the
-            # tracker placed off the hand says so and the tracker searches again.
-            target = D.hand_in_view(batch)[:, None]
-            loss = loss + torch.nn.functional.binary_cross_entropy(out["hand_present"].clamp(1e-6, 1 - 1e-6), target)
+            if recipe["graded_presence"]:
+                # hand_present learns how much of the hand the crops hold (soft target), so a crop the
+                # tracker placed off the hand says so and the tracker searches again.
+                target = D.hand_in_view(batch)[:, None]
+                loss = loss + torch.nn.functional.binary_cross_entropy(out["hand_present"].clamp(1e-6, 1 - 1e-6), target)
+            else:
+                loss = loss - torch.log(out["hand_present"].clamp_min(1e-6)).mean()
             if train and t == clip_len - 1:
                 negatives = batch
         total = total + loss
@@ -195,7 +215,7 @@ def main(argv=None):
     core = model.module if world > 1 else model
 
     config = {"kind": args.kind, "epochs": args.epochs, "profile": args.profile, "widths": widths.to_dict(),
-              "clip_len": clip_len, "clips_per_batch": cpb, "world_size": world, "train_frames": len(train),
+              "clip_len": clip_len, "crop_recipe": args.crop_recipe, "clips_per_batch": cpb, "world_size": world, "train_frames": len(train),
               "val_frames": len(val), "lr": LR, "weight_decay": WEIGHT_DECAY, "betas": BETAS, "eps": EPS,
               "decay_epoch": decay_epoch, "init_from": [str(p) for p in args.init_from] if args.init_from else None,
               "parameters": sum(p.numel() for p in core.parameters())}
@@ -222,7 +242,8 @@ def main(argv=None):
         running = []
         while step < steps_per_epoch:
             batch_starts = order[step * cpb:(step + 1) * cpb]
-            loss, stats = run_clip(model, train, batch_starts, clip_len, device, gen, train=True, kind=args.kind)
+            loss, stats = run_clip(model, train, batch_starts, clip_len, device, gen, train=True, kind=args.kind,
+                                   recipe=CROP_RECIPES[args.crop_recipe])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
