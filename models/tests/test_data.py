@@ -71,7 +71,7 @@ def test_fast_motion_moves_image_and_camera_together():
 def test_fast_motion_wide_views_move_the_hand_off_centre():
     point = torch.tensor([0.0, 0.0, 400.0])
     batch = synthetic_batch(point.repeat(21, 1)[None], b=400)
-    D.fast_motion(batch, torch.Generator().manual_seed(1))
+    D.fast_motion(batch, torch.Generator().manual_seed(1), p_wide=0.4)  # the "tracker" recipe
     offset = (project(batch, point) - 47.5).norm(dim=-1).flatten()
     # A point on the axis moves by about f zoom tan(angle) per axis (roll leaves it): at most
     # 100 x 1.13 tan(6 deg) sqrt(2) = 16.8 px in the small range, 60.5 px in the wide one.
