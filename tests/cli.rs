@@ -78,16 +78,16 @@ fn noise_scaled_test_split_and_ekf_over_it() {
     let dir = std::env::temp_dir().join(format!("avi-ht-cli-ekf-{}", std::process::id()));
     let d = |name: &str| dir.join(name).to_str().unwrap().to_string();
     let common = ["--subjects", "2", "--val-subjects", "0", "--test-subjects", "1", "--seconds", "2.5"];
-    let generate = |out: &str, scale: &str| {
+    let generate = |out: &str, noise: &str, bias: &str| {
         let mut args =
-            vec!["dataset", "-o", out, "--splits", "test", "--imu-noise-scale", scale, "--imu-bias-scale", scale];
+            vec!["dataset", "-o", out, "--splits", "test", "--imu-noise-scale", noise, "--imu-bias-scale", bias];
         args.extend(common);
         args.extend(["--activities", "opening_jar"]);
         avi_ht(&args)
     };
-    let (ok, _, err) = generate(&d("quiet"), "0");
+    let (ok, _, err) = generate(&d("quiet"), "0", "0");
     assert!(ok, "{err}");
-    let (ok, _, err) = generate(&d("noisy"), "1");
+    let (ok, _, err) = generate(&d("noisy"), "1", "1");
     assert!(ok, "{err}");
     let manifest: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("quiet/manifest.json")).unwrap()).unwrap();
@@ -105,14 +105,7 @@ fn noise_scaled_test_split_and_ekf_over_it() {
     let (wq, wn) = (quiet.read("imu_window").unwrap(), noisy.read("imu_window").unwrap());
     assert_ne!(wq.data, wn.data);
     // Only the bias scaled: the IMU stream differs from both (the bias is a separate knob).
-    let mut args = vec!["dataset", "-o", &dir.join("biased").to_str().unwrap().to_string(), "--splits", "test"]
-        .into_iter()
-        .map(String::from)
-        .collect::<Vec<_>>();
-    args.extend(["--imu-noise-scale", "0", "--imu-bias-scale", "3"].map(String::from));
-    args.extend(common.map(String::from));
-    args.extend(["--activities", "opening_jar"].map(String::from));
-    let (ok, _, err) = avi_ht(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let (ok, _, err) = generate(&d("biased"), "0", "3");
     assert!(ok, "{err}");
     let mut biased = NpzReader::open(&dir.join("biased").join(&file)).unwrap();
     assert_eq!(quiet.read("crops").unwrap(), biased.read("crops").unwrap());
