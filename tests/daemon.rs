@@ -184,11 +184,17 @@ fn a_replayed_session_reaches_a_subscriber_in_another_process_every_frame_in_ord
     let published = report["fusion"]["published"].as_u64().unwrap();
     let recorded_frames = report["camera_frames"][0].as_u64().unwrap();
     assert!(recorded_frames >= 170, "{report}");
-    // Real time: the first frame's re-acquisition search takes a few frame periods, so the pairs
-    // that arrive meanwhile are dropped as stale (never queued); every frame is accounted for.
-    let stale = report["fusion"]["stale_frames_dropped"].as_u64().unwrap();
+    // Real time: the first frame's re-acquisition search takes a few frame periods, so the camera
+    // frames that arrive meanwhile are dropped as stale (never queued). On a loaded machine one
+    // camera's frame can go stale while its partner is tracked alone (a single-view frame). Every
+    // camera frame is accounted for: in a tracked pair, tracked alone, or dropped.
+    let f = &report["fusion"];
+    let stale = f["stale_frames_dropped"].as_u64().unwrap();
+    let (paired, single) = (f["paired_frames"].as_u64().unwrap(), f["single_view_frames"].as_u64().unwrap());
     assert!(stale <= 8, "{report}");
-    assert_eq!(frames + stale / 2, recorded_frames, "every stereo pair tracked once or dropped: {report}");
+    assert_eq!(frames, paired + single, "{report}");
+    let camera_frames = recorded_frames + report["camera_frames"][1].as_u64().unwrap();
+    assert_eq!(2 * paired + single + stale, camera_frames, "every camera frame tracked once or dropped: {report}");
     assert_eq!(published, frames, "a pose for every frame: {report}\n{log}");
     // Every tracked frame's stages are in the report's histograms, in a sensible order.
     let t = &report["timings"];
@@ -256,7 +262,9 @@ fn an_unplugged_glove_degrades_to_vision_only_and_recovers_on_replug() {
     for p in &during {
         assert!(p.has(status::GLOVE_MISSING | status::DEGRADED), "status {:#x}", p.status);
         assert_eq!(p.mode(), Some(FusionMode::Vision));
-        assert!(p.has(status::WRIST_VALID), "vision still tracks the hand");
+        // A frame whose partner went stale on a loaded machine is tracked on one view, and a one-view
+        // wrist is not published as valid (tracking.single_view_wrist).
+        assert!(p.has(status::WRIST_VALID) || p.cameras_used_mask != 0b11, "vision still tracks the hand");
     }
     for p in &after {
         assert!(!p.has(status::GLOVE_MISSING) && !p.has(status::DEGRADED), "status {:#x}", p.status);
