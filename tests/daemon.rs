@@ -187,14 +187,20 @@ fn a_replayed_session_reaches_a_subscriber_in_another_process_every_frame_in_ord
     // Real time: the first frame's re-acquisition search takes a few frame periods, so the camera
     // frames that arrive meanwhile are dropped as stale (never queued). On a loaded machine one
     // camera's frame can go stale while its partner is tracked alone (a single-view frame). Every
-    // camera frame is accounted for: in a tracked pair, tracked alone, or dropped.
+    // camera frame is accounted for: in a tracked pair, tracked alone, or dropped (stale, or by the
+    // camera source when its ring was full).
     let f = &report["fusion"];
     let stale = f["stale_frames_dropped"].as_u64().unwrap();
     let (paired, single) = (f["paired_frames"].as_u64().unwrap(), f["single_view_frames"].as_u64().unwrap());
     assert!(stale <= 8, "{report}");
     assert_eq!(frames, paired + single, "{report}");
     let camera_frames = recorded_frames + report["camera_frames"][1].as_u64().unwrap();
-    assert_eq!(2 * paired + single + stale, camera_frames, "every camera frame tracked once or dropped: {report}");
+    let dropped_by_source: u64 = (0..2).map(|c| report["camera_dropped_frames"][c].as_u64().unwrap()).sum();
+    assert_eq!(
+        2 * paired + single + stale + dropped_by_source,
+        camera_frames,
+        "every camera frame tracked once or dropped: {report}"
+    );
     assert_eq!(published, frames, "a pose for every frame: {report}\n{log}");
     // Every tracked frame's stages are in the report's histograms, in a sensible order.
     let t = &report["timings"];
