@@ -38,8 +38,8 @@ CROP_RECIPES = {
 PROFILES = {
     # 2 CPU cores, about 90 minutes for all three models (models/README.md).
     "cpu": {"device": "cpu", "widths": Widths(), "clips_per_batch": 16},
-    # Narrower (fused 1.17 ms p50 in ONNX Runtime on one core against 1.88 ms), measured less accurate
-    # in the one run made with it (BENCHMARKS.md).
+    # Narrower: fused 1.17 ms p50 in ONNX Runtime on one core against 1.88 ms; its vision model matched
+    # the committed one on validation with the shard recipe (BENCHMARKS.md).
     "cpu-small": {"device": "cpu", "widths": Widths(stages=(16, 32, 64), token=64, imu_lift=24, head_hidden=128),
                   "clips_per_batch": 16},
     # One or more GPUs: wider encoder, the paper's batch per GPU.
