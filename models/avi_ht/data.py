@@ -118,7 +118,8 @@ def fast_motion(batch: dict, gen: torch.Generator, max_angle_deg=6.0, max_roll_d
     b, v, h, w = crops.shape
     dev = crops.device
     n = b * v
-    wide = torch.rand(n, generator=gen) < p_wide
+    # Drawn only when used, so that p_wide = 0 keeps the random stream of the committed models' runs.
+    wide = torch.rand(n, generator=gen) < p_wide if p_wide > 0 else torch.zeros(n, dtype=torch.bool)
     unit = lambda: torch.rand(n, generator=gen) * 2.0 - 1.0
     pick = lambda small, large: torch.where(wide, torch.full((n,), large), torch.full((n,), small))
     ax = torch.deg2rad(unit() * pick(max_angle_deg, wide_angle_deg)).to(dev)
@@ -177,20 +178,24 @@ def view_dropout(batch: dict, gen: torch.Generator, p_drop=0.1):
     batch["crop_intrinsics"] = torch.where(lost[:, :, None], placeholder, batch["crop_intrinsics"])
 
 
+def crop_pixels(batch: dict, points_rig: torch.Tensor, min_depth: float):
+    """Pixels [B,2,N,2] and depths [B,2,N] of rig points [B,N,3] in each view's crop camera (depth
+    clamped to min_depth mm for the division)."""
+    r = batch["rig_from_crop"][:, :, :3, :3]
+    t = batch["rig_from_crop"][:, :, :3, 3]
+    # crop_from_rig = inverse of a (possibly reflecting) orthogonal map: R^T (p - t).
+    p = torch.einsum("bvji,bvnj->bvni", r, points_rig[:, None] - t[:, :, None])
+    f = batch["crop_intrinsics"][:, :, 0, None, None]
+    c = batch["crop_intrinsics"][:, :, None, 1:3]
+    z = p[..., 2]
+    return c + f * p[..., :2] / z.clamp_min(min_depth)[..., None], z
+
+
 def hand_in_view(batch: dict) -> torch.Tensor:
     """[B] the share of the 21 landmarks that fall inside a valid crop, averaged over the valid
     views: the target of hand_present (1: the whole hand is in the crops; 0: none of it, or no
     view). A graded target lets the tracker's re-acquisition rank candidate crops by it."""
-    rig_from_crop = batch["rig_from_crop"]
-    r = rig_from_crop[:, :, :3, :3]
-    t = rig_from_crop[:, :, :3, 3]
-    points = batch["landmarks_rig"][:, None]  # [B,1,21,3]
-    # crop_from_rig = inverse of a (possibly reflecting) orthogonal map: R^T (p - t).
-    p = torch.einsum("bvji,bvnj->bvni", r, points - t[:, :, None])
-    f = batch["crop_intrinsics"][:, :, 0, None]
-    c = batch["crop_intrinsics"][:, :, None, 1:3]
-    z = p[..., 2]
-    uv = c + f[..., None] * p[..., :2] / z.clamp_min(1.0)[..., None]
+    uv, z = crop_pixels(batch, batch["landmarks_rig"], min_depth=1.0)
     inside = (z > 0) & (uv >= -0.5).all(-1) & (uv <= CROP_SIZE - 0.5).all(-1)
     share = inside.float().mean(-1)  # [B,2]
     valid = (batch["crop_valid"] > 0.5).float()

@@ -57,10 +57,10 @@ def export_onnx(model, example: dict, path: Path) -> "ContractWrapper":
             do_constant_folding=True,
         )
         return wrapper
-    once(())
+    first = once(())
     present = {i.name for i in onnx.load(str(path)).graph.input}
     missing = [k for k in INPUT_NAMES if k not in present]
-    return once(missing) if missing else ContractWrapper(model).eval()
+    return once(missing) if missing else first
 
 
 def load_trained(weights: Path) -> TrackerModel:

@@ -3,6 +3,7 @@
 import numpy as np
 import torch
 
+from .data import crop_pixels
 from .hand import FINGERTIPS
 
 
@@ -48,16 +49,8 @@ def training_loss(fk, out, batch, use_wrist=True, angle_weight=10.0, aligned_wei
 
 def wrist_pixel_error(wrist_uv, batch):
     """|predicted - true| wrist pixel in each valid crop, [B,2] (px)."""
-    rig_from_crop = batch["rig_from_crop"]
-    r = rig_from_crop[:, :, :3, :3]
-    t = rig_from_crop[:, :, :3, 3]
-    wrist = batch["rig_from_wrist"][:, None, :3, 3]
-    # crop_from_rig = inverse of a (possibly reflecting) orthogonal map: R^T (p - t).
-    p = torch.einsum("bvji,bvj->bvi", r, wrist - t)
-    f = batch["crop_intrinsics"][:, :, 0]
-    c = batch["crop_intrinsics"][:, :, 1:3]
-    z = p[..., 2:3].clamp_min(10.0)
-    uv = c + f[..., None] * p[..., :2] / z
+    uv, _ = crop_pixels(batch, batch["rig_from_wrist"][:, None, :3, 3], min_depth=10.0)
+    uv = uv[:, :, 0]  # [B,2,2]
     return (wrist_uv - uv).abs().sum(-1).clamp_max(200.0) * batch["crop_valid"]
 
 
