@@ -38,8 +38,9 @@ CROP_RECIPES = {
 PROFILES = {
     # 2 CPU cores, about 90 minutes for all three models (models/README.md).
     "cpu": {"device": "cpu", "widths": Widths(), "clips_per_batch": 16},
-    # Narrower: fused 1.17 ms p50 in ONNX Runtime on one core against 1.88 ms; its vision model matched
-    # the committed one on validation with the shard recipe (BENCHMARKS.md).
+    # Narrower: fused ~1.1 ms p50 in ONNX Runtime on one core against 1.88 ms. Two vision runs with the
+    # shard recipe reached val MKPE 12.18 and 14.05 (committed: 12.35); the fused model of the second
+    # was worse than the committed one (BENCHMARKS.md), so `cpu` stays the default.
     "cpu-small": {"device": "cpu", "widths": Widths(stages=(16, 32, 64), token=64, imu_lift=24, head_hidden=128),
                   "clips_per_batch": 16},
     # One or more GPUs: wider encoder, the paper's batch per GPU.
