@@ -2,7 +2,8 @@
 training-length control, ONNX export of each, evaluation. Every stage is resumable: rerunning skips finished models and
 resumes an interrupted one from its checkpoint.
 
-    models/train                      # 2 CPU cores, about 90 minutes
+    models/train                      # 2 CPU cores: the three models ~100 min, the control ~45 more
+    models/train --skip-control       # no control run (no control row in the evaluation)
     models/train --profile gpu --gpus 8
 """
 
@@ -72,6 +73,8 @@ def main(argv=None):
     p.add_argument("--epochs", type=int, help="override the profile's epochs (for quick trials)")
     p.add_argument("--crop-recipe", choices=["shard", "tracker"], default="shard",
                    help="crop augmentation (models/README.md); 'shard' made the committed models")
+    p.add_argument("--skip-control", action="store_true",
+                   help="no control run (saves about as long as the fused stage; the evaluation then has no control row)")
     p.add_argument("--skip-eval", action="store_true")
     args = p.parse_args(argv)
     args.data = args.data.resolve()
@@ -81,20 +84,23 @@ def main(argv=None):
     wall = {}
     for kind in ("vision", "imu", "fused"):
         train(kind, args, runs, wall)
-    # Control for the evaluation: the vision-only model trained on from its best checkpoint for as
-    # many epochs as the fused model got on top of it, so that "fused vs vision" is not "more
-    # training vs less". Not committed; its row is reported next to the baseline's.
-    fused_epochs = args.epochs or EPOCHS[args.profile]["fused"]
-    train("vision", args, runs, wall, run_name="vision_control", init_from=runs / "vision" / "best.pt", epochs=fused_epochs)
     from .export import export  # imported late: the training stages do not need onnx
     for kind, name in NAMES.items():
         export(runs / kind / "best.pt", name, args.data, MODELS)
-    control_dir = REPO / "out" / "models-control"
-    (control_dir / "reference").mkdir(parents=True, exist_ok=True)
-    export(runs / "vision_control" / "best.pt", CONTROL_NAME, args.data, control_dir)
+    control_args = []
+    if not args.skip_control:
+        # Control for the evaluation: the vision-only model trained on from its best checkpoint for
+        # as many epochs as the fused model got on top of it, so that "fused vs vision" is not "more
+        # training vs less". Not committed; its row is reported next to the baseline's.
+        fused_epochs = args.epochs or EPOCHS[args.profile]["fused"]
+        train("vision", args, runs, wall, run_name="vision_control", init_from=runs / "vision" / "best.pt", epochs=fused_epochs)
+        control_dir = REPO / "out" / "models-control"
+        (control_dir / "reference").mkdir(parents=True, exist_ok=True)
+        export(runs / "vision_control" / "best.pt", CONTROL_NAME, args.data, control_dir)
+        control_args = ["--control", str(control_dir / f"{CONTROL_NAME}.onnx")]
     if not args.skip_eval:
         from . import evaluate
-        evaluate.main(["--data", str(args.data), "--runs", str(runs), "--control", str(control_dir / f"{CONTROL_NAME}.onnx")])
+        evaluate.main(["--data", str(args.data), "--runs", str(runs), *control_args])
     print(f"pipeline done in {time.time() - t0:.0f} s", flush=True)
 
 
