@@ -1,5 +1,5 @@
-"""The whole training job: dataset (if missing), vision-only, IMU-only, fused (from both), a
-training-length control, ONNX export of each, evaluation. Every stage is resumable: rerunning skips finished models and
+"""The whole training job: dataset (if missing), vision-only, IMU-only, fused (from both), ONNX
+export of each, a training-length control (exported beside them, not committed), evaluation. Every stage is resumable: rerunning skips finished models and
 resumes an interrupted one from its checkpoint.
 
     models/train                      # 2 CPU cores: the three models ~100 min, the control ~45 more
@@ -18,7 +18,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 MODELS = REPO / "models"
 
-# Epochs per model and profile. CPU: sized for ~90 min on 2 cores (models/README.md).
+# Epochs per model and profile. CPU: the three `cpu` models took ~100 min on 2 cores (BENCHMARKS.md).
 EPOCHS = {
     "cpu": {"vision": 16, "fused": 12, "imu": 24},
     "cpu-small": {"vision": 18, "fused": 12, "imu": 20},

@@ -36,7 +36,7 @@ CROP_RECIPES = {
 }
 
 PROFILES = {
-    # 2 CPU cores, about 90 minutes for all three models (models/README.md).
+    # 2 CPU cores, about 100 minutes for all three models (BENCHMARKS.md).
     "cpu": {"device": "cpu", "widths": Widths(), "clips_per_batch": 16},
     # Narrower: fused ~1.1 ms p50 in ONNX Runtime on one core against 1.88 ms. Two vision runs with the
     # shard recipe reached val MKPE 12.18 and 14.05 (committed: 12.35); the fused model of the second
