@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use crate::camera::CameraRig;
 use crate::crop::{CROP_PIXELS, affine_to_row_major, crop_view, hand_points};
-use crate::features::{FEATURES, ImuFeatureBuilder, ImuScales, ImuStream, ImuWindow, WINDOW_LEN};
+use crate::features::{FEATURES, HeadPoseTrack, ImuFeatureBuilder, ImuScales, ImuStream, ImuWindow, WINDOW_LEN, model_gravity};
 use crate::glove::{GloveCalibration, NUM_SENSORS};
 use crate::hand::{NUM_DOFS, NUM_LANDMARKS};
 use crate::npz::{NpzError, NpzWriter};
@@ -129,7 +129,11 @@ pub fn export_session(
     let mut stream = ImuStream::new(ImuScales::new(&session.device_info(), &session.glove), SIM_GLOVE_FIXED_LATENCY_NS);
     let mut builder = ImuFeatureBuilder::new(&session.glove, c.side);
     let mut windows: Vec<Option<ImuWindow>> = Vec::with_capacity(chosen.len());
-    let mut next = 0;
+    // The headset's gravity, from the head poses that had arrived with the frame.
+    let head_poses = session.head_poses();
+    let mut head = HeadPoseTrack::default();
+    let mut gravity: Vec<f32> = Vec::with_capacity(3 * chosen.len());
+    let (mut next, mut next_pose) = (0, 0);
     for &i in &chosen {
         let t = &timings[i];
         while next < reports.len() && reports[next].host_receive_ns <= t.arrival_ns {
@@ -138,8 +142,13 @@ pub fn export_session(
             }
             next += 1;
         }
+        while next_pose < head_poses.len() && head_poses[next_pose].arrival_ns <= t.arrival_ns {
+            head.push(head_poses[next_pose].pose);
+            next_pose += 1;
+        }
         let mut w = ImuWindow::default();
         windows.push(builder.window(t.exposure_ns, 0, &mut w).ok().map(|_| w));
+        gravity.extend(model_gravity(head.gravity_in_rig(t.exposure_ns), c.side));
     }
 
     let records: Vec<FrameRecord> =
@@ -170,6 +179,7 @@ pub fn export_session(
         })
         .collect();
     npz.add("imu_valid", &[n, NUM_SENSORS], &imu_valid)?;
+    npz.add("gravity_in_rig", &[n, 3], &gravity)?;
     npz.add("joint_angles", &[n, NUM_DOFS], &flat(&|r| r.truth.angles.map(|a| a as f32).to_vec()))?;
     npz.add("rig_from_wrist", &[n, 4, 4], &flat(&|r| affine_to_row_major(r.truth.rig_from_wrist()).to_vec()))?;
     let rig_from_world = |r: &FrameRecord| r.truth.world_from_rig.inverse();

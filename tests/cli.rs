@@ -62,6 +62,10 @@ fn bad_arguments_are_named() {
     assert!(!ok && err.contains("--drop-sensor `3@x-2`"), "{err}");
     let (ok, _, err) = avi_ht(&["sim", "--drop-sensor", "14@1-2", "--duration", "1"]);
     assert!(!ok && err.contains("sensor 14"), "{err}");
+    let (ok, _, err) = avi_ht(&["sim", "--head-tracking-lost", "3-1"]);
+    assert!(!ok && err.contains("--head-tracking-lost `3-1`: start must be before end"), "{err}");
+    let (ok, _, err) = avi_ht(&["sim", "--head-tracking-lost", "soon"]);
+    assert!(!ok && err.contains("--head-tracking-lost `soon`"), "{err}");
     let (ok, _, err) = avi_ht(&["sim", "--report-loss", "2"]);
     assert!(!ok && err.contains("--report-loss"), "{err}");
     let (ok, _, err) = avi_ht(&["inspect", "/nonexistent/x.mcap"]);

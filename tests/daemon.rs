@@ -231,7 +231,9 @@ fn a_replayed_session_reaches_a_subscriber_in_another_process_every_frame_in_ord
         assert_eq!(p.layout_version, avi_ht_client::LAYOUT_VERSION);
         assert_eq!(p.hand_side, 1);
         assert!(p.publish_time_ns >= p.receive_time_ns && p.receive_time_ns >= p.capture_time_ns);
+        assert!(!p.has(status::HEAD_GRAVITY_MISSING), "the recording's head tracker covers every frame");
     }
+    assert!(report["replay"]["head_poses"].as_u64().unwrap() > 500, "{report}");
     let fused: Vec<_> = poses.iter().filter(|p| p.mode() == Some(FusionMode::AviHt)).collect();
     assert!(fused.len() > poses.len() * 9 / 10, "AVI-HT mode ran");
     assert!(fused.iter().any(|p| p.imu_importance.iter().sum::<f32>() > 0.0), "IMU importance published");
@@ -332,6 +334,39 @@ fn lost_glove_reports_are_bridged_and_every_frame_is_still_tracked() {
     assert_eq!(poses.len() as u64, report["fusion"]["frames"].as_u64().unwrap());
     assert!(poses.iter().any(|p| p.has(status::IMU_GAP_BRIDGED)), "gaps are flagged");
     assert!(poses.iter().filter(|p| p.mode() == Some(FusionMode::AviHt)).count() > poses.len() * 9 / 10);
+}
+
+#[test]
+fn the_headset_gravity_reaches_a_model_that_reads_it_and_its_loss_is_flagged() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("head-lost", &["--head-tracking-lost", "1.2-2.0"]);
+    let dir = scratch("head-gravity");
+    let cfg = config(&dir, &rec, "fast", "");
+    // The fused model is the contract fixture that reads gravity_in_rig (contract version 2); the
+    // committed models of version 1 are never fed it and never flag it.
+    let committed = root().join("models").join("avi_ht_ume.onnx");
+    let reads_gravity = root().join("tests/fixtures/onnx/valid_tiny_v2.onnx");
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    let text = text.replace(&format!("{committed:?}"), &format!("{reads_gravity:?}"));
+    assert!(text.contains("valid_tiny_v2"), "{text}");
+    std::fs::write(&cfg, text).unwrap();
+    let prefix = format!("t{}g", std::process::id());
+    let subscriber = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
+    let (poses, report, _) = collect(&subscriber, start_daemon(&cfg, &prefix, &[]), &dir);
+    let head_poses = report["replay"]["head_poses"].as_u64().unwrap();
+    assert!((595..=601).contains(&head_poses), "3 s of 200-Hz head poses: {report}");
+    assert_eq!(report["replay"]["malformed_head_poses"], 0);
+    let first = poses[0];
+    let during: Vec<_> = poses.iter().filter(|p| (1.3..1.9).contains(&t_of(p, &first))).collect();
+    let outside: Vec<_> = poses.iter().filter(|p| !(1.1..2.1).contains(&t_of(p, &first))).collect();
+    assert!(during.len() > 20 && outside.len() > 60, "{} and {} poses", during.len(), outside.len());
+    for p in &during {
+        assert!(p.has(status::HEAD_GRAVITY_MISSING), "tracking lost, status {:#x}", p.status);
+        assert_eq!(p.mode(), Some(FusionMode::AviHt), "the model still runs, without the gravity");
+    }
+    for p in &outside {
+        assert!(!p.has(status::HEAD_GRAVITY_MISSING), "at {:.2} s: status {:#x}", t_of(p, &first), p.status);
+    }
 }
 
 #[test]

@@ -108,6 +108,7 @@ fn recording_channels_match_the_document() {
         (topics::GLOVE_HID.to_string(), topics::GLOVE_HID_ENCODING),
         (topics::GLOVE_INFO.to_string(), topics::GLOVE_INFO_ENCODING),
         (topics::camera_image("<name>"), topics::CAMERA_IMAGE_ENCODING),
+        (topics::HEAD_POSE.to_string(), topics::HEAD_POSE_ENCODING),
         (topics::CALIBRATION.to_string(), topics::JSON),
         (topics::GROUND_TRUTH.to_string(), topics::JSON),
     ];

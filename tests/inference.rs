@@ -41,6 +41,9 @@ fn models_that_break_the_contract_are_refused_with_the_reason() {
         ("wrong_crops_shape", "`crops` has shape [1, 1, 96, 96], the contract says [1, 2, 96, 96]"),
         ("no_contract_metadata", "metadata `avi_ht_contract` is None"),
         ("missing_hand_present", "missing output `hand_present`"),
+        // Version 2 added the headset's gravity: a version-2 model must declare it, a version-1 one cannot.
+        ("v2_without_gravity", "missing input `gravity_in_rig`"),
+        ("v1_with_gravity", "unexpected input `gravity_in_rig` (contract version 1)"),
     ];
     for (name, expected) in cases {
         let err = load(&fixture(name)).err().unwrap_or_else(|| panic!("{name} was accepted")).to_string();
@@ -72,6 +75,28 @@ fn the_state_is_carried_and_reset() {
     model.reset_state();
     model.run(&inputs, &mut out).unwrap();
     assert_eq!(out.hand_present, 0.5, "reset");
+}
+
+#[test]
+fn a_version_2_model_gets_the_headset_gravity_and_a_version_1_model_runs_without_it() {
+    // valid_tiny_v2: joint_angles = the sum of gravity_in_rig (every other input is zero here).
+    let mut v2 = load(&fixture("valid_tiny_v2")).unwrap();
+    assert_eq!(v2.contract_version(), "2");
+    assert!(v2.takes_gravity());
+    let mut inputs = ModelInputs { gravity_in_rig: [0.1, -0.9, 0.3], ..ModelInputs::default() };
+    let mut out = ModelOutputs::default();
+    v2.run(&inputs, &mut out).unwrap();
+    assert!((out.joint_angles[0] - -0.5).abs() < 1e-6, "{}", out.joint_angles[0]);
+    inputs.gravity_in_rig = [0.0; 3];
+    v2.run(&inputs, &mut out).unwrap();
+    assert_eq!(out.joint_angles[0], 0.0, "unknown gravity is zeros");
+
+    let mut v1 = load(&fixture("valid_tiny")).unwrap();
+    assert_eq!(v1.contract_version(), "1");
+    assert!(!v1.takes_gravity());
+    inputs.gravity_in_rig = [0.1, -0.9, 0.3];
+    v1.run(&inputs, &mut out).unwrap();
+    assert_eq!(out.joint_angles[0], 0.0, "a version-1 model never sees it");
 }
 
 #[test]
@@ -142,6 +167,8 @@ fn committed_models_reproduce_their_reference_outputs() {
         .collect();
         let frames = r.read("in_crops").unwrap().shape[0];
         assert!(frames >= 2);
+        // Contract version 2 models also recorded the headset's gravity they were fed.
+        let gravity = if model.takes_gravity() { Some(to_f32(&r.read("in_gravity_in_rig").unwrap())) } else { None };
         let mut inputs = ModelInputs::default();
         let mut out = ModelOutputs::default();
         let (nc, nw) = (inputs.crops.len(), inputs.imu_window.len());
@@ -158,6 +185,9 @@ fn committed_models_reproduce_their_reference_outputs() {
             inputs.crop_valid.copy_from_slice(&slice(&arrays[3], 2));
             inputs.imu_window.copy_from_slice(&slice(&arrays[4], nw));
             inputs.imu_valid.copy_from_slice(&slice(&arrays[5], 12));
+            if let Some(g) = &gravity {
+                inputs.gravity_in_rig.copy_from_slice(&slice(g, 3));
+            }
             model.run(&inputs, &mut out).unwrap();
             close(&out.joint_angles, &slice(&arrays[6], 22), "joint_angles", k);
             close(&out.rig_from_wrist, &slice(&arrays[7], 16), "rig_from_wrist", k);
@@ -173,6 +203,9 @@ fn committed_models_reproduce_their_reference_outputs() {
         inputs.rig_from_crop.copy_from_slice(&arrays[2][..32]);
         inputs.crop_valid.copy_from_slice(&arrays[3][..2]);
         inputs.imu_valid.copy_from_slice(&arrays[5][..12]);
+        if let Some(g) = &gravity {
+            inputs.gravity_in_rig.copy_from_slice(&g[..3]);
+        }
         model.run(&inputs, &mut out).unwrap();
         close(&out.joint_angles, &arrays[6][..22], "joint_angles after reset", 0);
     }

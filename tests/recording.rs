@@ -6,7 +6,9 @@ use std::path::PathBuf;
 use avi_ht::camera::CameraRig;
 use avi_ht::glove::GloveCalibration;
 use avi_ht::hand::default_left_hand;
-use avi_ht::recording::{CalibrationMessage, GroundTruthMessage, ImageError, ImageHeader, Recording, topics};
+use avi_ht::recording::{
+    CalibrationMessage, GroundTruthMessage, HeadPoseError, HeadPoseMessage, ImageError, ImageHeader, Recording, topics,
+};
 use avi_ht::sim::export::write_recording;
 use avi_ht::sim::session::{SessionConfig, SimSession};
 use glam::{DAffine3, DVec3};
@@ -35,6 +37,7 @@ fn every_channel_reads_back_and_matches_its_contract() {
     let mut truths = Vec::new();
     let mut image_sequences = vec![Vec::new(); 2];
     let mut hid = 0;
+    let mut head_poses: Vec<HeadPoseMessage> = Vec::new();
     let mut last_log = 0;
     for m in rec.messages().unwrap() {
         let m = m.unwrap();
@@ -65,10 +68,32 @@ fn every_channel_reads_back_and_matches_its_contract() {
                 let info = avi_ht_drivers::glove::DeviceInfo::decode(&m.data).unwrap();
                 assert_eq!(info, session.device_info());
             }
+            topics::HEAD_POSE => {
+                assert_eq!(m.channel.message_encoding, topics::HEAD_POSE_ENCODING);
+                let pose = HeadPoseMessage::decode(&m.data).unwrap();
+                assert_eq!(m.publish_time, pose.time_ns);
+                assert!(m.log_time > pose.time_ns, "poses arrive after their instant");
+                assert!(pose.is_tracking());
+                head_poses.push(pose);
+            }
             other => panic!("undocumented channel {other}"),
         }
     }
     assert_eq!(hid, session.glove_reports().0.len());
+    // 200 Hz head poses, each near the truth: gravity in the rig within a degree, position within
+    // a centimetre (the simulated tracker's errors are a few tenths of a degree and millimetres).
+    assert_eq!(head_poses.len(), session.head_poses().len());
+    assert!((395..=401).contains(&head_poses.len()), "{} poses in 2 s", head_poses.len());
+    for gt in &truths {
+        let nearest = head_poses.iter().min_by_key(|p| p.time_ns.abs_diff(gt.exposure_mid_ns)).unwrap();
+        assert!(nearest.time_ns.abs_diff(gt.exposure_mid_ns) <= 2_600_000);
+        let truth = DAffine3::from(gt.world_from_rig);
+        let tracked = nearest.world_from_rig();
+        let down = |a: &DAffine3| a.matrix3.transpose() * DVec3::NEG_Y;
+        let tilt_error = down(&truth).angle_between(down(&tracked)).to_degrees();
+        assert!(tilt_error < 1.0, "frame {}: gravity {tilt_error:.2} degrees off", gt.frame_index);
+        assert!((truth.translation - tracked.translation).length() < 10.0);
+    }
     assert_eq!(truths.len(), 119);
     assert_eq!(image_sequences[0], (0..119).collect::<Vec<u32>>());
     assert_eq!(image_sequences[0], image_sequences[1]);
@@ -165,4 +190,36 @@ fn bad_files_and_bad_image_bytes_get_named_errors() {
     let mut magic = bytes.clone();
     magic[0] = b'X';
     assert_eq!(ImageHeader::decode(&magic), Err(ImageError::BadMagic));
+}
+
+#[test]
+fn head_pose_bytes_round_trip_and_bad_ones_get_named_errors() {
+    let world_from_rig = DAffine3::from_rotation_translation(
+        glam::DQuat::from_euler(glam::EulerRot::YXZ, -0.12, -0.38, 0.02),
+        DVec3::new(10.0, 1650.0, -40.0),
+    );
+    let pose = HeadPoseMessage::from_world_from_rig(123_456_789_012, world_from_rig, true);
+    let bytes = pose.encode();
+    assert_eq!(bytes.len(), 48);
+    assert_eq!(&bytes[..4], b"AVIH");
+    let back = HeadPoseMessage::decode(&bytes).unwrap();
+    assert_eq!(back, pose);
+    let r = back.world_from_rig();
+    assert!((r.matrix3 - world_from_rig.matrix3).abs_diff_eq(glam::DMat3::ZERO, 1e-6));
+    assert!((r.translation - world_from_rig.translation).length() < 1e-3);
+
+    assert_eq!(HeadPoseMessage::decode(&bytes[..47]), Err(HeadPoseError::Length(47)));
+    let mut bad = bytes;
+    bad[1] = b'X';
+    assert_eq!(HeadPoseMessage::decode(&bad), Err(HeadPoseError::BadMagic));
+    let mut bad = bytes;
+    bad[4] = 9;
+    assert_eq!(HeadPoseMessage::decode(&bad), Err(HeadPoseError::Version(9)));
+    let mut bad = bytes;
+    bad[16..20].copy_from_slice(&2.0f32.to_le_bytes());
+    assert!(matches!(HeadPoseMessage::decode(&bad), Err(HeadPoseError::NotUnit(_))));
+    let mut bad = bytes;
+    bad[36..40].copy_from_slice(&f32::NAN.to_le_bytes());
+    let err = HeadPoseMessage::decode(&bad).unwrap_err();
+    assert!(matches!(err, HeadPoseError::NonFinite(_)) && err.to_string().contains("non-finite"), "{err}");
 }

@@ -148,6 +148,26 @@ fn a_dropped_sensor_sets_its_fault_bit_only_during_the_dropout() {
 }
 
 #[test]
+fn the_head_tracker_reports_at_200_hz_after_a_short_latency_and_says_when_it_lost_tracking() {
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let mut config = SessionConfig::new(4, 1, 0, 3.0);
+    config.head_tracking_lost = vec![(1.0, 1.5)];
+    let s = SimSession::new(config, &CameraRig::default_rig(), &glove).unwrap();
+    let poses = s.head_poses();
+    assert!((595..=601).contains(&poses.len()), "{}", poses.len());
+    assert!(poses.windows(2).all(|w| w[0].arrival_ns <= w[1].arrival_ns), "in arrival order");
+    let start = s.clock.host_start_ns;
+    for p in &poses {
+        let latency_ms = (p.arrival_ns - p.pose.time_ns) as f64 * 1e-6;
+        assert!((2.0..6.0).contains(&latency_ms), "{latency_ms} ms");
+        let t = (p.pose.time_ns - start) as f64 * 1e-9;
+        assert_eq!(p.pose.is_tracking(), !(1.0..1.5).contains(&t), "at {t:.3} s");
+    }
+    // Deterministic: asking again gives the same poses.
+    assert_eq!(s.head_poses().iter().map(|p| p.pose).collect::<Vec<_>>(), poses.iter().map(|p| p.pose).collect::<Vec<_>>());
+}
+
+#[test]
 fn sessions_are_deterministic_in_their_seed() {
     let a = session(6, 2.0);
     let b = session(6, 2.0);

@@ -28,6 +28,7 @@
 #define AVI_HT_IMU_GAP_BRIDGED (1u << 8)
 #define AVI_HT_IMU_SENSOR_MISSING (1u << 9)
 #define AVI_HT_CLOCK_SETTLING (1u << 10)
+#define AVI_HT_HEAD_GRAVITY_MISSING (1u << 11)
 
 /* fusion_mode values */
 #define AVI_HT_MODE_AVI_HT 0

@@ -57,6 +57,7 @@ class Status:
     IMU_GAP_BRIDGED = 1 << 8
     IMU_SENSOR_MISSING = 1 << 9
     CLOCK_SETTLING = 1 << 10
+    HEAD_GRAVITY_MISSING = 1 << 11
 
     NAMES = {
         WRIST_VALID: "wrist",
@@ -70,6 +71,7 @@ class Status:
         IMU_GAP_BRIDGED: "imu-gap",
         IMU_SENSOR_MISSING: "imu-sensor-missing",
         CLOCK_SETTLING: "clock-settling",
+        HEAD_GRAVITY_MISSING: "no-head-gravity",
     }
 
 

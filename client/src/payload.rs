@@ -78,6 +78,9 @@ pub mod status {
     pub const IMU_SENSOR_MISSING: u32 = 1 << 9;
     /// The glove clock mapping is not settled yet (first second after (re)connect).
     pub const CLOCK_SETTLING: u32 = 1 << 10;
+    /// The model takes the headset's gravity and there was none this frame (no head tracker,
+    /// or it lost tracking): the wrist's tilt rests on vision alone.
+    pub const HEAD_GRAVITY_MISSING: u32 = 1 << 11;
 }
 
 /// What produced a pose ([`HandPose::fusion_mode`]).

@@ -41,7 +41,7 @@ fn rust_layout() -> Vec<(&'static str, usize, usize)> {
 }
 
 /// The status bits, by the name docs/ipc.md and the C header give them.
-fn status_bits() -> [(&'static str, u32); 11] {
+fn status_bits() -> [(&'static str, u32); 12] {
     use avi_ht_client::status::*;
     [
         ("WRIST_VALID", WRIST_VALID),
@@ -55,6 +55,7 @@ fn status_bits() -> [(&'static str, u32); 11] {
         ("IMU_GAP_BRIDGED", IMU_GAP_BRIDGED),
         ("IMU_SENSOR_MISSING", IMU_SENSOR_MISSING),
         ("CLOCK_SETTLING", CLOCK_SETTLING),
+        ("HEAD_GRAVITY_MISSING", HEAD_GRAVITY_MISSING),
     ]
 }
 

@@ -43,6 +43,10 @@ def write_cards(runs: Path, results: dict | None):
             f"{cfg['clips_per_batch']} clips of {cfg['clip_len']} frames per step |",
         ]
         lines.append(f"| crop augmentation | recipe `{cfg.get('crop_recipe', 'shard')}` (`models/README.md`) |")
+        if cfg["widths"].get("head_gravity"):
+            lines.append("| headset gravity | reads `gravity_in_rig`: the wrist's tilt is corrected towards the hand-back "
+                         "IMU's gravity (`TiltCorrection`, `models/README.md`); without a head tracker it runs on "
+                         "vision's tilt |")
         if cfg.get("init_from"):
             sources = ", ".join(f"`{Path(p).parent.name}/{Path(p).name}`" for p in cfg["init_from"])
             lines.append(f"| initialised from | {sources} (later ones override where tensors match) |")

@@ -28,6 +28,9 @@ ARRAYS = [
     "joint_angles", "rig_from_wrist", "landmarks_rig", "visibility", "occlusion_ratio",
     "activity", "subject", "session", "hand_side", "hand_scale", "frame_index",
 ]
+# Arrays that shards from before their introduction lack; load_split fills them with zeros (for
+# gravity_in_rig: "unknown", what a model gets without a head tracker).
+OPTIONAL_ARRAYS = {"gravity_in_rig": (3,)}
 
 
 @dataclass
@@ -39,6 +42,8 @@ class Split:
     shard_starts: list
     shard_names: list
     activities: list
+    # Optional arrays some shard did not have (zeros stand in for them).
+    lacking: list
 
     def __len__(self):
         return len(self.shard_of_frame)
@@ -59,7 +64,8 @@ def load_split(dataset_dir: Path, split: str, max_shards: int | None = None) -> 
         shards = shards[:max_shards]
     if not shards:
         raise ValueError(f"{dataset_dir}: no shards in split '{split}'")
-    parts = {k: [] for k in ARRAYS}
+    parts = {k: [] for k in ARRAYS + list(OPTIONAL_ARRAYS)}
+    lacking = set()
     owner, starts, names, total = [], [], [], 0
     for i, shard in enumerate(shards):
         path = dataset_dir / shard["file"]
@@ -70,12 +76,16 @@ def load_split(dataset_dir: Path, split: str, max_shards: int | None = None) -> 
             n = len(npz["frame_index"])
             for k in ARRAYS:
                 parts[k].append(npz[k])
+            for k, tail in OPTIONAL_ARRAYS.items():
+                if k not in npz:
+                    lacking.add(k)
+                parts[k].append(npz[k] if k in npz else np.zeros((n,) + tail, np.float32))
         owner.append(np.full(n, i, dtype=np.int32))
         starts.append(total)
         names.append(shard["file"])
         total += n
     arrays = {k: np.concatenate(v) for k, v in parts.items()}
-    return Split(arrays, np.concatenate(owner), starts, names, manifest["activities"])
+    return Split(arrays, np.concatenate(owner), starts, names, manifest["activities"], sorted(lacking))
 
 
 def batch_tensors(split: Split, idx: np.ndarray, device) -> dict:
@@ -89,6 +99,7 @@ def batch_tensors(split: Split, idx: np.ndarray, device) -> dict:
         "crop_valid": t(a["crop_valid"][idx]).float(),
         "imu_window": t(a["imu_window"][idx]),
         "imu_valid": t(a["imu_valid"][idx]).float(),
+        "gravity_in_rig": t(a["gravity_in_rig"][idx]),
         "joint_angles": t(a["joint_angles"][idx]),
         "rig_from_wrist": t(a["rig_from_wrist"][idx]),
         "landmarks_rig": t(a["landmarks_rig"][idx]),
@@ -234,6 +245,14 @@ def sensor_dropout(batch: dict, gen: torch.Generator, p_sensor=0.08, p_one_group
     one_group = (mode >= p_all) & (mode < p_all + p_one_group)
     keep = torch.where(one_group[:, None], groups[group_ids], keep).to(dev)
     apply_sensor_mask(batch, valid * keep)
+
+
+def head_gravity_dropout(batch: dict, gen: torch.Generator, p_drop=0.1):
+    """The headset's gravity unknown (no head tracker, or it lost tracking): zeros, as the tracker
+    sends it. The model must then fall back on vision's tilt."""
+    g = batch["gravity_in_rig"]
+    drop = (torch.rand(g.shape[0], generator=gen) < p_drop).to(g.device)
+    batch["gravity_in_rig"] = torch.where(drop[:, None], torch.zeros_like(g), g)
 
 
 def apply_sensor_mask(batch: dict, valid: torch.Tensor):

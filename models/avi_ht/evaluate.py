@@ -21,7 +21,7 @@ from . import data as D
 from .export import MODELS_DIR, session_options
 from .hand import DOF_NAMES, FINGER_LANDMARKS, HandKinematics
 from .losses import landmarks_in_rig, table_row
-from .nets import INPUT_NAMES, OUTPUT_NAMES
+from .nets import OUTPUT_NAMES
 
 REPO = MODELS_DIR.parent
 EVAL_DIR = MODELS_DIR / "eval"
@@ -43,7 +43,10 @@ class OnnxModel:
     def __init__(self, name, models_dir=MODELS_DIR):
         path = models_dir / f"{name}.onnx"
         self.session = ort.InferenceSession(str(path), session_options(2), providers=["CPUExecutionProvider"])
-        self.state_shape = [d for d in self.session.get_inputs()[INPUT_NAMES.index("state_in")].shape]
+        inputs = {i.name: i for i in self.session.get_inputs()}
+        self.state_shape = list(inputs["state_in"].shape)
+        # Contract version 1 models predate the headset's gravity input.
+        self.takes_gravity = "gravity_in_rig" in inputs
 
     def run_split(self, split, imu_override=None, only_view=None):
         """Predictions for every frame, shard by shard, the recurrent state carried within a shard
@@ -69,6 +72,8 @@ class OnnxModel:
                 "imu_valid": valid[None].astype(np.float32),
                 "state_in": state,
             }
+            if self.takes_gravity:
+                feed["gravity_in_rig"] = a["gravity_in_rig"][i:i + 1].astype(np.float32)
             if only_view is not None:
                 dropped = 1 - only_view
                 feed["crops"][0, dropped] = 0.0

@@ -18,7 +18,7 @@ import torch
 from . import data as D
 from .nets import INPUT_NAMES, OUTPUT_NAMES, TrackerModel, Widths
 
-CONTRACT_VERSION = "1"
+CONTRACT_VERSION = "2"  # version 2 added the input gravity_in_rig
 OPSET = 17
 MODELS_DIR = Path(__file__).resolve().parents[1]
 
@@ -32,8 +32,10 @@ class ContractWrapper(torch.nn.Module):
         self.model = model
         self.touch = list(touch)
 
-    def forward(self, crops, crop_intrinsics, rig_from_crop, crop_valid, imu_window, imu_valid, state_in):
-        inputs = dict(zip(INPUT_NAMES, (crops, crop_intrinsics, rig_from_crop, crop_valid, imu_window, imu_valid, state_in)))
+    def forward(self, crops, crop_intrinsics, rig_from_crop, crop_valid, imu_window, imu_valid, state_in,
+                gravity_in_rig):
+        inputs = dict(zip(INPUT_NAMES, (crops, crop_intrinsics, rig_from_crop, crop_valid, imu_window, imu_valid,
+                                        state_in, gravity_in_rig)))
         out = self.model(*inputs.values())
         # The contract has every model declare every input, but the exporter drops inputs a model
         # does not use (the vision model ignores the IMU). A zero-weight touch of one element of each
@@ -63,10 +65,15 @@ def export_onnx(model, example: dict, path: Path) -> "ContractWrapper":
     return once(missing) if missing else first
 
 
+def widths_of(config: dict) -> Widths:
+    """The Widths a training config recorded (older configs lack the newer fields: their defaults)."""
+    return Widths(**{**config["widths"], "stages": tuple(config["widths"]["stages"])})
+
+
 def load_trained(weights: Path) -> TrackerModel:
     ck = torch.load(weights, map_location="cpu", weights_only=False)
     config = ck["config"]
-    model = TrackerModel(config["kind"], Widths(**{**config["widths"], "stages": tuple(config["widths"]["stages"])}))
+    model = TrackerModel(config["kind"], widths_of(config))
     # Older checkpoints stored the hand model's buffers (they now always come from calib/) and an
     # all-zero IMU attention bias (no longer a tensor); every weight must still be there.
     stale = ("fk.", "imu.no_bias")
@@ -82,6 +89,7 @@ def frame_inputs(split, i, state):
         "crops": b["crops"].numpy(), "crop_intrinsics": b["crop_intrinsics"].numpy(),
         "rig_from_crop": b["rig_from_crop"].numpy(), "crop_valid": b["crop_valid"].numpy(),
         "imu_window": b["imu_window"].numpy(), "imu_valid": b["imu_valid"].numpy(), "state_in": state,
+        "gravity_in_rig": b["gravity_in_rig"].numpy(),
     }
 
 
@@ -107,7 +115,9 @@ def export(weights: Path, name: str, data_dir: Path, out_dir: Path = MODELS_DIR,
     wrapper = export_onnx(model, example, path)
     proto = onnx.load(str(path))
     meta = {"avi_ht_contract": CONTRACT_VERSION, "avi_ht_kind": model.kind, "avi_ht_name": name,
-            "avi_ht_widths": json.dumps(model.w.to_dict())}
+            "avi_ht_widths": json.dumps(model.w.to_dict()),
+            # Declared but not read (model-contract.md): the tracker need not say it lacks them.
+            "avi_ht_unused_inputs": ",".join(wrapper.touch)}
     for k, v in meta.items():
         entry = proto.metadata_props.add()
         entry.key, entry.value = k, v

@@ -35,6 +35,7 @@ def example_inputs(state_shape):
         "imu_window": rng.standard_normal((1, 14, 23, 3)).astype(np.float32),
         "imu_valid": np.ones((1, 12), np.float32),
         "state_in": np.zeros(state_shape, np.float32),
+        "gravity_in_rig": np.array([[0.0, -0.94, 0.34]], np.float32),
     }
 
 

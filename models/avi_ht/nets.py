@@ -4,14 +4,16 @@ All three models take the same inputs and return the same outputs, so one export
 path serve them. Sizes are chosen for the 2-core CPU budget (`Widths`); the structure is the paper's.
 """
 
+import json
 import math
 from dataclasses import dataclass, asdict
+from pathlib import Path
 
 import torch
 from torch import nn
 import torch.nn.functional as F
 
-from .hand import HandKinematics
+from .hand import REPO, HandKinematics
 
 NUM_SENSORS = 12
 WINDOW = 14
@@ -34,6 +36,9 @@ class Widths:
     head_hidden: int = 192
     attention_heads: int = 4
     alpha: float = 0.5  # kinematic prior: M_ij = -alpha * hop distance
+    # Fused model only: correct the wrist's tilt with the headset's gravity (`gravity_in_rig`,
+    # contract version 2) and the hand-back IMU's gravity (TiltCorrection). Off in the committed models.
+    head_gravity: bool = False
 
     def to_dict(self):
         return asdict(self)
@@ -291,6 +296,63 @@ class CrossSensorFusion(nn.Module):
         return pooled, imu_attention
 
 
+# ------------------------------------------------------------------------------- tilt correction
+
+DEFAULT_GLOVE = REPO / "calib" / "glove_default.json"
+
+
+def quaternion_matrix(wxyz) -> torch.Tensor:
+    w, x, y, z = (float(v) for v in wxyz)
+    return torch.tensor([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def skew(v):
+    """[...,3] -> [...,3,3] with skew(v) @ u = v x u."""
+    x, y, z = v.unbind(-1)
+    zero = torch.zeros_like(x)
+    return torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], -1).reshape(v.shape[:-1] + (3, 3))
+
+
+class TiltCorrection(nn.Module):
+    """Turns the predicted wrist rotation so that the gravity it implies in the wrist frame moves a
+    learned share of the way towards the gravity the hand-back IMU measures. Gravity in the rig comes
+    from the headset (`gravity_in_rig`); the two gravity vectors fix the wrist's tilt (2 of its 3
+    rotations), never its heading, so vision keeps the rest. The share is predicted per frame from the
+    pose features (trust the IMU more when the hand is occluded) and is 0 when either gravity is
+    missing, which leaves the vision rotation exactly as it was."""
+
+    def __init__(self, w: Widths, glove_path=DEFAULT_GLOVE):
+        super().__init__()
+        site = json.loads(Path(glove_path).read_text())["sites"][0]
+        if site["name"] != "hand_back":
+            raise ValueError(f"{glove_path}: the first site is {site['name']!r}, expected hand_back")
+        # rest_wrist_from_sensor of the hand back (canonical left hand; its frame moves with the wrist).
+        self.register_buffer("wrist_from_back", quaternion_matrix(site["rotation_wxyz"]))
+        self.trust = nn.Linear(w.head_hidden, 1)
+        nn.init.zeros_(self.trust.weight)
+        nn.init.zeros_(self.trust.bias)  # halfway at the start
+
+    def forward(self, canon_from_wrist, h, gravity_canon, imu_window, imu_valid):
+        g_rig = gravity_canon
+        known = (g_rig.norm(dim=-1) > 0.5).float() * imu_valid[:, 0]
+        share = torch.sigmoid(self.trust(h))[:, 0] * known  # [B]
+        g_pred = (canon_from_wrist.transpose(1, 2) @ g_rig[..., None])[..., 0]  # gravity in the wrist, as vision has it
+        g_meas = (self.wrist_from_back @ imu_window[:, -1, 0, :, None])[..., 0]  # ... as the glove has it
+        g_pred = F.normalize(g_pred, dim=-1)
+        target = F.normalize(g_pred + share[:, None] * (F.normalize(g_meas, dim=-1) - g_pred), dim=-1)
+        # The smallest rotation q with q g_pred = target: I + [v]x + [v]x^2 / (1 + c).
+        v = torch.cross(g_pred, target, dim=-1)
+        c = (g_pred * target).sum(-1)
+        k = skew(v)
+        q = torch.eye(3, device=v.device) + k + (k @ k) / (1.0 + c).clamp_min(1e-3)[:, None, None]
+        # canon_from_wrist' = canon_from_wrist q^T, so that its gravity in the wrist is q g_pred.
+        return canon_from_wrist @ q.transpose(1, 2), share
+
+
 # ----------------------------------------------------------------------------------------- heads
 
 def rotation_from_6d(x):
@@ -326,7 +388,7 @@ class PoseHead(nn.Module):
         angles = torch.cat([self.neutral[None] + self.angles(h), torch.zeros(b, 2, device=g.device)], 1)
         sigma = F.softplus(self.sigma(h) + 2.0) * 4.0 + 0.5
         present = torch.sigmoid(self.present(h))
-        out = {"joint_angles": angles, "landmark_sigma": sigma, "hand_present": present}
+        out = {"joint_angles": angles, "landmark_sigma": sigma, "hand_present": present, "features": h}
         if self.with_wrist:
             out["rotation6d"] = self.rotation(h)
         return out
@@ -381,11 +443,17 @@ class TrackerModel(nn.Module):
         if kind == "imu":
             self.query = nn.Parameter(torch.zeros(w.token))
         self.head = PoseHead(w, neutral, with_wrist=kind != "imu")
+        if w.head_gravity and kind != "fused":
+            raise ValueError("head_gravity is a fused-model option (it needs vision and the hand-back IMU)")
+        self.tilt = TiltCorrection(w) if w.head_gravity else None
 
     def state_shape(self):
         return (1, self.w.state, MAP, MAP)
 
-    def forward(self, crops, crop_intrinsics, rig_from_crop, crop_valid, imu_window, imu_valid, state_in):
+    def forward(self, crops, crop_intrinsics, rig_from_crop, crop_valid, imu_window, imu_valid, state_in,
+                gravity_in_rig=None):
+        """gravity_in_rig [B,3]: the headset's gravity as the tracker gives it (model-contract.md: already
+        mirrored for right hands, zeros when unknown); read only with head_gravity."""
         b = crops.shape[0]
         dev = crops.device
         s = side_sign(rig_from_crop, crop_valid)
@@ -409,6 +477,10 @@ class TrackerModel(nn.Module):
         else:
             t, wrist_uv = wrist_position(wrist_view, crop_intrinsics, canon_from_crop, crop_valid)
             r = rotation_from_6d(out["rotation6d"])
+            if self.tilt is not None:
+                if gravity_in_rig is None:
+                    gravity_in_rig = torch.zeros(b, 3, device=dev)
+                r, out["tilt_share"] = self.tilt(r, out["features"], gravity_in_rig, imu_window, imu_valid)
             # Back from the canonical (mirrored for right hands) frame: rig_from_wrist = M canon_from_wrist M.
             r = mirror_rows(mirror_rows(r.transpose(1, 2), s).transpose(1, 2), s)
             t = mirror_rows(t[..., None], s)[..., 0]
@@ -427,5 +499,6 @@ class TrackerModel(nn.Module):
         return result
 
 
-INPUT_NAMES = ["crops", "crop_intrinsics", "rig_from_crop", "crop_valid", "imu_window", "imu_valid", "state_in"]
+INPUT_NAMES = ["crops", "crop_intrinsics", "rig_from_crop", "crop_valid", "imu_window", "imu_valid", "state_in",
+               "gravity_in_rig"]
 OUTPUT_NAMES = ["joint_angles", "rig_from_wrist", "landmark_sigma", "imu_attention", "state_out", "hand_present"]

@@ -7,6 +7,7 @@ Checkpoints (model, optimiser, scheduler, position inside the epoch, RNG) are wr
 """
 
 import argparse
+import dataclasses
 import json
 import os
 import time
@@ -68,6 +69,9 @@ def parse_args(argv=None):
     p.add_argument("--crop-recipe", choices=list(CROP_RECIPES), default="shard",
                    help="crop augmentation (models/README.md): 'shard' made the committed models; 'tracker' "
                         "adds the tracker's own crop errors, view dropout and a graded hand_present")
+    p.add_argument("--head-gravity", action="store_true",
+                   help="fused only: correct the wrist's tilt with the headset's gravity (gravity_in_rig; "
+                        "needs shards that have it)")
     return p.parse_args(argv)
 
 
@@ -125,8 +129,10 @@ def run_clip(model, split, starts, clip_len, device, gen=None, train=False, kind
                 D.photometric(batch, gen)
             if kind != "vision":
                 D.sensor_dropout(batch, gen)
+            if core.w.head_gravity:  # drawn only then: other runs keep their random streams
+                D.head_gravity_dropout(batch, gen)
         out = model(batch["crops"], batch["crop_intrinsics"], batch["rig_from_crop"], batch["crop_valid"],
-                    batch["imu_window"], batch["imu_valid"], state)
+                    batch["imu_window"], batch["imu_valid"], state, batch["gravity_in_rig"])
         loss, s = training_loss(core.fk, out, batch, use_wrist=kind != "imu")
         if kind != "imu":
             if recipe["graded_presence"]:
@@ -147,7 +153,7 @@ def run_clip(model, split, starts, clip_len, device, gen=None, train=False, kind
         crops = patch_shuffle(negatives["crops"][:k], gen)
         out = model(crops, negatives["crop_intrinsics"][:k], negatives["rig_from_crop"][:k],
                     negatives["crop_valid"][:k], negatives["imu_window"][:k], negatives["imu_valid"][:k],
-                    torch.zeros((k,) + core.state_shape()[1:], device=device))
+                    torch.zeros((k,) + core.state_shape()[1:], device=device), negatives["gravity_in_rig"][:k])
         total = total + (-torch.log((1 - out["hand_present"]).clamp_min(1e-6)).mean())
     merged = {k: float(np.mean([s[k] for s in stats])) for k in stats[0]}
     return total / clip_len, merged
@@ -165,7 +171,7 @@ def validate(model, split, clip_len, device, kind, clips_per_batch=32):
         for t in range(clip_len):
             batch = D.batch_tensors(split, s + t, device)
             out = model(batch["crops"], batch["crop_intrinsics"], batch["rig_from_crop"], batch["crop_valid"],
-                        batch["imu_window"], batch["imu_valid"], state)
+                        batch["imu_window"], batch["imu_valid"], state, batch["gravity_in_rig"])
             state = out["state_out"]
             gt = batch["landmarks_rig"]
             aligned = landmarks_in_rig(core.fk, out["joint_angles"], batch["rig_from_wrist"], batch["hand_side"], batch["hand_scale"])
@@ -187,9 +193,16 @@ def main(argv=None):
     run.mkdir(parents=True, exist_ok=True)
     clip_len = args.clip_len or (1 if args.kind == "imu" else 3)
     widths = profile["widths"]
+    if args.head_gravity:
+        if args.kind != "fused":
+            raise SystemExit("--head-gravity is for the fused model (--kind fused)")
+        widths = dataclasses.replace(widths, head_gravity=True)
 
     train = D.load_split(args.data, "train", args.max_train_shards)
     val = D.load_split(args.data, "val")
+    if args.head_gravity and "gravity_in_rig" in train.lacking + val.lacking:
+        raise SystemExit(f"{args.data}: the shards have no gravity_in_rig (made before the head tracker); "
+                         "regenerate them with `avi-ht dataset` (docs/dataset.md)")
     starts_all = train.clip_starts(clip_len)
     cpb = profile["clips_per_batch"] * (3 if clip_len == 1 else 1)  # keep ~48 frames per step
     steps_per_epoch = len(starts_all) // (cpb * world)

@@ -104,6 +104,9 @@ enum Command {
         /// Make sensor N stop answering from A to B seconds: N@A-B (repeatable).
         #[arg(long = "drop-sensor", value_name = "N@A-B")]
         drop_sensor: Vec<String>,
+        /// The headset's tracking is lost from A to B seconds: its poses say "not tracking" (repeatable).
+        #[arg(long = "head-tracking-lost", value_name = "A-B")]
+        head_tracking_lost: Vec<String>,
         /// Share of glove reports lost on the wire.
         #[arg(long)]
         report_loss: Option<f64>,
@@ -285,13 +288,20 @@ fn parse_activity(name: &str) -> Result<usize> {
 fn parse_dropout(spec: &str) -> Result<(usize, f64, f64)> {
     let bad = || format!("--drop-sensor `{spec}` must look like N@A-B, e.g. 5@2.0-4.5");
     let (sensor, range) = spec.split_once('@').with_context(bad)?;
-    let (a, b) = range.split_once('-').with_context(bad)?;
-    let (sensor, a, b) =
-        (sensor.parse().with_context(bad)?, a.parse::<f64>().with_context(bad)?, b.parse::<f64>().with_context(bad)?);
-    if !(a < b) {
-        bail!("--drop-sensor `{spec}`: start must be before end");
-    }
+    let sensor = sensor.parse().with_context(bad)?;
+    let (a, b) = parse_interval(range, "--drop-sensor", spec)?;
     Ok((sensor, a, b))
+}
+
+/// "A-B" seconds, A before B; `flag` and `spec` name the argument in errors.
+fn parse_interval(range: &str, flag: &str, spec: &str) -> Result<(f64, f64)> {
+    let bad = || format!("{flag} `{spec}`: the interval must look like A-B in seconds, e.g. 2.0-4.5");
+    let (a, b) = range.split_once('-').with_context(bad)?;
+    let (a, b) = (a.parse::<f64>().with_context(bad)?, b.parse::<f64>().with_context(bad)?);
+    if !(a < b) {
+        bail!("{flag} `{spec}`: start must be before end");
+    }
+    Ok((a, b))
 }
 
 /// Calibration file given on the command line, else the committed default, else built in.
@@ -328,6 +338,7 @@ fn main() -> Result<()> {
             hand,
             seed,
             drop_sensor,
+            head_tracking_lost,
             report_loss,
             still,
             rig,
@@ -352,6 +363,10 @@ fn main() -> Result<()> {
             }
             config.still = still;
             config.sensor_dropouts = drop_sensor.iter().map(|s| parse_dropout(s)).collect::<Result<_>>()?;
+            config.head_tracking_lost = head_tracking_lost
+                .iter()
+                .map(|s| parse_interval(s, "--head-tracking-lost", s))
+                .collect::<Result<_>>()?;
             if let Some(path) = &hand_model {
                 config.hand_model =
                     Some(HandModel::load(path).with_context(|| format!("loading hand model {}", path.display()))?);

@@ -9,7 +9,7 @@ use avi_ht_client::HandPose;
 
 use super::publish::PosePublisher;
 use super::timings::StageHistograms;
-use crate::features::{ImuFeatureBuilder, ImuSample};
+use crate::features::{HeadPoseTrack, ImuFeatureBuilder, ImuSample, ReceivedHeadPose};
 use crate::ring::Consumer;
 use crate::sources::glove_ingest::GloveStatus;
 use crate::sources::replay::TruthPrior;
@@ -64,6 +64,9 @@ pub struct FusionLoop {
     /// Evaluation only: the recorded true pose of every frame; each frame is cropped around
     /// the truth of the frame before it, as the training shards are.
     pub truth_priors: Option<Consumer<TruthPrior>>,
+    /// The head tracker's poses (empty without one) and the newest few of them.
+    pub head_poses: Consumer<ReceivedHeadPose>,
+    head: HeadPoseTrack,
     /// Newest data time seen on the glove and on each camera (host ns).
     last_imu_ns: Option<u64>,
     last_frame_ns: [Option<u64>; VIEWS],
@@ -80,6 +83,7 @@ impl FusionLoop {
     pub fn new(
         imu: Consumer<ImuSample>,
         cameras: Vec<Consumer<CameraFrame>>,
+        head_poses: Consumer<ReceivedHeadPose>,
         builder: ImuFeatureBuilder,
         tracker: Tracker,
         publisher: PosePublisher,
@@ -97,6 +101,8 @@ impl FusionLoop {
             stats: FusionStats::default(),
             timings: StageHistograms::default(),
             truth_priors: None,
+            head_poses,
+            head: HeadPoseTrack::default(),
             last_imu_ns: None,
             last_frame_ns: [None; VIEWS],
             last_imu_only_ns: 0,
@@ -144,6 +150,15 @@ impl FusionLoop {
             any = true;
         }
         any
+    }
+
+    /// Takes the head poses that reached the host by `receive_ns` (a frame's arrival): the
+    /// same poses whatever the threads' interleaving, as the dataset export takes them.
+    fn drain_head_poses(&mut self, receive_ns: u64) {
+        while let Some(p) = self.head_poses.front().filter(|p| p.receive_ns <= receive_ns) {
+            self.head.push(p.pose);
+            self.head_poses.pop();
+        }
     }
 
     /// A frame no newer than the last tracked one (the late partner of a pair that was already
@@ -236,13 +251,21 @@ impl FusionLoop {
 
     fn track_frame(&mut self, use_view: [bool; VIEWS]) {
         let glove = self.glove_present();
+        let (capture, receive) = {
+            let times = (0..VIEWS)
+                .filter(|&v| use_view[v])
+                .filter_map(|v| self.cameras.get(v).and_then(|c| c.front()))
+                .map(|f| (f.exposure_mid_ns, f.receive_ns));
+            times.fold((u64::MAX, 0), |(c, r), (e, a)| (c.min(e), r.max(a)))
+        };
+        let capture = if capture == u64::MAX { 0 } else { capture };
+        self.drain_head_poses(receive);
+        let gravity_in_rig = self.head.gravity_in_rig(capture);
         {
             let fronts: [Option<&CameraFrame>; VIEWS] =
                 std::array::from_fn(|v| if use_view[v] { self.cameras.get(v).and_then(|c| c.front()) } else { None });
-            let capture = fronts.iter().flatten().map(|f| f.exposure_mid_ns).min().unwrap_or(0);
             self.last_tracked_ns = Some(capture);
-            let receive = fronts.iter().flatten().map(|f| f.receive_ns).max().unwrap_or(0);
-            let input = FrameInput { views: fronts, capture_ns: capture, receive_ns: receive };
+            let input = FrameInput { views: fronts, capture_ns: capture, receive_ns: receive, gravity_in_rig };
             if let Some(truth) = self.truth_priors.as_mut() {
                 // The truth of the newest frame before this one.
                 let mut before = None;
@@ -289,7 +312,7 @@ impl FusionLoop {
 
     fn track_imu_only(&mut self, now: u64) {
         let glove = self.glove_present();
-        let input = FrameInput { views: [None, None], capture_ns: now, receive_ns: now };
+        let input = FrameInput { views: [None, None], capture_ns: now, receive_ns: now, gravity_in_rig: None };
         let result = self.tracker.track(&input, &self.builder, glove, &mut self.pose);
         self.stats.imu_only_poses += 1;
         self.note_result(result, 0);

@@ -27,7 +27,8 @@ use crate::glove::GloveCalibration;
 use crate::hand::{HandModel, HandSide};
 use crate::inference::{ContractModel, InferenceError, InferenceSettings, load_runtime};
 use crate::recording::{Recording, topics};
-use crate::ring::ring;
+use crate::features::ReceivedHeadPose;
+use crate::ring::{Producer, ring};
 use crate::sources::replay::{Pace, ReplayFaults, ReplayStats, TruthPrior, recorded_calibration, replay};
 use crate::sources::{CameraFrame, CameraIngest, GloveIngest};
 use crate::tracker::{Models, Tracker, TrackerCalibration, TrackerSettings};
@@ -36,6 +37,8 @@ use crate::tracker::{Models, Tracker, TrackerCalibration, TrackerSettings};
 const IMU_RING: usize = 512;
 /// Ground-truth poses in flight from the replay to the fusion thread (evaluation only).
 const TRUTH_RING: usize = 64;
+/// Head-tracker poses in flight (320 ms at 200 Hz).
+const HEAD_POSE_RING: usize = 64;
 
 #[derive(Debug, thiserror::Error)]
 pub enum DaemonError {
@@ -79,6 +82,11 @@ pub struct ReplayReport {
     pub camera_frames: u64,
     pub withheld_reports: u64,
     pub withheld_frames: u64,
+    /// Head-tracker poses replayed (0 for a recording without `/headset/pose`), and those that
+    /// did not decode or found the ring full.
+    pub head_poses: u64,
+    pub malformed_head_poses: u64,
+    pub dropped_head_poses: u64,
     pub duration_s: f64,
     /// Replay clock minus recorded host time (last pass): a pose's `capture_time_ns` minus this
     /// is the recorded exposure time of its frame (how `avi-ht eval` finds the ground truth).
@@ -92,6 +100,9 @@ impl From<&ReplayStats> for ReplayReport {
             camera_frames: s.camera_frames,
             withheld_reports: s.withheld_reports,
             withheld_frames: s.withheld_frames,
+            head_poses: s.head_poses,
+            malformed_head_poses: s.malformed_head_poses,
+            dropped_head_poses: s.dropped_head_poses,
             duration_s: s.duration_s,
             shift_ns: s.shift_ns,
         }
@@ -227,7 +238,7 @@ pub fn run(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -> Result
     };
     let camera_topics: Vec<String> = calibration.rig.cameras.iter().map(|c| topics::camera_image(&c.name)).collect();
     let parts = Pipeline::build(config, calibration, lossless)?;
-    let Pipeline { mut fusion, mut glove, mut cameras } = parts;
+    let Pipeline { mut fusion, mut glove, mut cameras, mut head_poses } = parts;
     let mut truth = if config.source.crops_from_ground_truth {
         let (tx, rx) = ring(TRUTH_RING, TruthPrior::empty);
         fusion.truth_priors = Some(rx);
@@ -247,6 +258,7 @@ pub fn run(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -> Result
                 &mut glove,
                 &mut cameras,
                 &camera_topics,
+                &mut head_poses,
                 truth.as_mut(),
                 &replay_stop,
             );
@@ -296,6 +308,8 @@ pub(crate) struct Pipeline {
     pub fusion: FusionLoop,
     pub glove: GloveIngest,
     pub cameras: Vec<CameraIngest>,
+    /// Where a head tracker's poses go (a source without one drops it).
+    pub head_poses: Producer<ReceivedHeadPose>,
 }
 
 impl Pipeline {
@@ -336,7 +350,9 @@ impl Pipeline {
             glove_timeout_ns: config.glove.timeout_ms as u64 * 1_000_000,
             imu_only_period_ns: (1e9 / frame_rate) as u64,
         };
-        let fusion = FusionLoop::new(imu_rx, consumers, builder, tracker, publisher, glove.status.clone(), settings);
-        Ok(Pipeline { fusion, glove, cameras })
+        let (head_tx, head_rx) = ring(HEAD_POSE_RING, ReceivedHeadPose::empty);
+        let fusion =
+            FusionLoop::new(imu_rx, consumers, head_rx, builder, tracker, publisher, glove.status.clone(), settings);
+        Ok(Pipeline { fusion, glove, cameras, head_poses: head_tx })
     }
 }

@@ -274,11 +274,19 @@ pub struct EvalReport {
     pub wall_s: f64,
 }
 
-/// A recording simulated earlier with this seed and length is reused.
+/// A recording simulated earlier with this seed and length is reused, unless it predates a
+/// channel the simulator now writes (the head tracker's `/headset/pose`).
 fn cached(path: &Path, config: &SessionConfig) -> bool {
     let Ok(recording) = Recording::open(path) else { return false };
     let Ok(meta) = recording.session_metadata() else { return false };
-    meta.get("seed") == Some(&config.seed.to_string()) && meta.get("duration_s") == Some(&config.duration_s.to_string())
+    let has_head_poses = recording
+        .summary()
+        .ok()
+        .flatten()
+        .is_some_and(|s| s.channels.values().any(|c| c.topic == crate::recording::topics::HEAD_POSE));
+    has_head_poses
+        && meta.get("seed") == Some(&config.seed.to_string())
+        && meta.get("duration_s") == Some(&config.duration_s.to_string())
 }
 
 /// The session's recording in `path`: reused when it was simulated with this seed and length,

@@ -12,7 +12,9 @@ use ort::session::builder::GraphOptimizationLevel;
 use ort::session::{IoBinding, Session};
 use ort::value::{Tensor, TensorElementType, ValueType};
 
-use crate::contract::{CONTRACT_METADATA_KEY, CONTRACT_VERSION, Dim, INPUTS, OUTPUTS, TensorSpec};
+use crate::contract::{
+    CONTRACT_METADATA_KEY, Dim, INPUTS, OUTPUTS, SUPPORTED_VERSIONS, TensorSpec, UNUSED_INPUTS_METADATA_KEY, declares,
+};
 use crate::crop::CROP_SIZE;
 use crate::features::{FEATURES, WINDOW_LEN};
 use crate::glove::NUM_SENSORS;
@@ -109,6 +111,9 @@ pub struct ModelInputs {
     pub crop_valid: [f32; 2],
     pub imu_window: [f32; WINDOW_LEN * FEATURES * 3],
     pub imu_valid: [f32; NUM_SENSORS],
+    /// The headset's gravity direction, as the model takes it (`features::model_gravity`);
+    /// zeros when unknown. Fed only to models that declare it (contract version 2).
+    pub gravity_in_rig: [f32; 3],
 }
 
 impl Default for ModelInputs {
@@ -120,6 +125,7 @@ impl Default for ModelInputs {
             crop_valid: [0.0; 2],
             imu_window: [0.0; WINDOW_LEN * FEATURES * 3],
             imu_valid: [0.0; NUM_SENSORS],
+            gravity_in_rig: [0.0; 3],
         }
     }
 }
@@ -153,12 +159,16 @@ pub struct ContractModel {
     /// Every input and output bound once, at load, to a tensor allocated then: a run writes the
     /// frame into the input tensors and ONNX Runtime writes into the output tensors.
     binding: IoBinding,
-    /// Bound input tensors, by index into `INPUTS` (`state_in` holds the recurrent state).
-    inputs: Vec<Tensor<f32>>,
+    /// Bound input tensors, by index into `INPUTS` (`state_in` holds the recurrent state);
+    /// None for an input the model's contract version does not have.
+    inputs: Vec<Option<Tensor<f32>>>,
     /// Bound output tensors, by index into `OUTPUTS`.
     outputs: Vec<Tensor<f32>>,
     path: PathBuf,
     state_shape: [usize; 4],
+    contract_version: String,
+    /// Inputs the model declares but does not read (metadata `avi_ht_unused_inputs`).
+    unused_inputs: Vec<String>,
     /// The recurrent state of the last `state_ring.len()` frames: frame k continues from the
     /// state of frame k - len (its slot), so the state steps at the rate the model was trained
     /// at while every frame is still inferred. Empty: frame k continues from frame k - 1.
@@ -169,6 +179,12 @@ pub struct ContractModel {
 
 fn index_of(specs: &[TensorSpec], name: &str) -> usize {
     specs.iter().position(|s| s.name == name).unwrap_or_else(|| unreachable!("`{name}` is in the contract"))
+}
+
+/// The bound `state_in` tensor's values (every contract version has it).
+fn state_in_of(inputs: &mut [Option<Tensor<f32>>]) -> &mut [f32] {
+    let state = inputs[index_of(&INPUTS, "state_in")].as_mut();
+    state.unwrap_or_else(|| unreachable!("every contract version has state_in")).extract_tensor_mut().1
 }
 
 fn dims_of(spec: &TensorSpec) -> Vec<Option<usize>> {
@@ -224,18 +240,21 @@ impl ContractModel {
             .map_err(|e| load_err(&e))?;
         let contract = |problem: String| InferenceError::Contract { path: path.to_path_buf(), problem };
 
-        let version = session.metadata().ok().and_then(|m| m.custom(CONTRACT_METADATA_KEY));
-        if version.as_deref() != Some(CONTRACT_VERSION) {
+        let declared = session.metadata().ok().and_then(|m| m.custom(CONTRACT_METADATA_KEY));
+        let Some(version) = declared.clone().filter(|v| SUPPORTED_VERSIONS.contains(&v.as_str())) else {
             return Err(contract(format!(
-                "metadata `{CONTRACT_METADATA_KEY}` is {version:?}, expected \"{CONTRACT_VERSION}\""
+                "metadata `{CONTRACT_METADATA_KEY}` is {declared:?}, expected one of {SUPPORTED_VERSIONS:?}"
             )));
-        }
+        };
         let kind = session.metadata().ok().and_then(|m| m.custom("avi_ht_kind"));
+        let unused = session.metadata().ok().and_then(|m| m.custom(UNUSED_INPUTS_METADATA_KEY)).unwrap_or_default();
+        let unused_inputs: Vec<String> =
+            unused.split(',').map(str::trim).filter(|s| !s.is_empty()).map(String::from).collect();
 
         let mut input_shapes: Vec<Option<Vec<usize>>> = vec![None; INPUTS.len()];
         for outlet in session.inputs() {
-            let Some(i) = INPUTS.iter().position(|s| s.name == outlet.name()) else {
-                return Err(contract(format!("unexpected input `{}`", outlet.name())));
+            let Some(i) = INPUTS.iter().position(|s| s.name == outlet.name() && declares(&version, s)) else {
+                return Err(contract(format!("unexpected input `{}` (contract version {version})", outlet.name())));
             };
             input_shapes[i] = Some(check_tensor(&INPUTS[i], outlet.dtype()).map_err(contract)?);
         }
@@ -248,9 +267,13 @@ impl ContractModel {
         }
         let mut shapes = Vec::new();
         for (spec, shape) in INPUTS.iter().zip(input_shapes) {
-            shapes.push(shape.ok_or_else(|| contract(format!("missing input `{}`", spec.name)))?);
+            if !declares(&version, spec) {
+                shapes.push(None);
+                continue;
+            }
+            shapes.push(Some(shape.ok_or_else(|| contract(format!("missing input `{}`", spec.name)))?));
         }
-        let state_in = &shapes[index_of(&INPUTS, "state_in")];
+        let state_in = shapes[index_of(&INPUTS, "state_in")].as_ref().unwrap_or_else(|| unreachable!("every version"));
         let state_out = &output_shapes[index_of(&OUTPUTS, "state_out")];
         if state_in != state_out {
             return Err(contract(format!("state_in {state_in:?} and state_out {state_out:?} differ")));
@@ -264,12 +287,15 @@ impl ContractModel {
             t.extract_tensor_mut().1.fill(0.0);
             Ok(t)
         };
-        let inputs: Vec<Tensor<f32>> = shapes.iter().map(zeroed).collect::<Result<_, _>>().map_err(bind_err)?;
+        let inputs: Vec<Option<Tensor<f32>>> =
+            shapes.iter().map(|s| s.as_ref().map(zeroed).transpose()).collect::<Result<_, _>>().map_err(bind_err)?;
         let mut outputs: Vec<Tensor<f32>> =
             output_shapes.iter().map(zeroed).collect::<Result<_, _>>().map_err(bind_err)?;
         let mut binding = session.create_binding().map_err(bind_err)?;
         for (spec, t) in INPUTS.iter().zip(&inputs) {
-            binding.bind_input(spec.name, t).map_err(bind_err)?;
+            if let Some(t) = t {
+                binding.bind_input(spec.name, t).map_err(bind_err)?;
+            }
         }
         for (spec, t) in OUTPUTS.iter().zip(outputs.iter_mut()) {
             binding.bind_output(spec.name, t).map_err(bind_err)?;
@@ -281,6 +307,8 @@ impl ContractModel {
             outputs,
             path: path.to_path_buf(),
             state_shape,
+            contract_version: version,
+            unused_inputs,
             state_ring: Vec::new(),
             frames_run: 0,
             kind,
@@ -294,6 +322,19 @@ impl ContractModel {
     pub fn state_shape(&self) -> [usize; 4] {
         self.state_shape
     }
+
+    /// The contract version the model declares ("1" or "2").
+    pub fn contract_version(&self) -> &str {
+        &self.contract_version
+    }
+
+    /// Whether the model reads the headset's gravity (`gravity_in_rig`, contract version 2, and
+    /// not listed as unused).
+    pub fn takes_gravity(&self) -> bool {
+        self.inputs[index_of(&INPUTS, "gravity_in_rig")].is_some() && !self.unused_inputs.iter().any(|n| n == "gravity_in_rig")
+    }
+
+
 
     /// Runs the session on the bound tensors. Called through the C API directly: the ort
     /// crate's `run_binding` collects the (already bound) outputs into new lists on every run,
@@ -331,7 +372,7 @@ impl ContractModel {
 
     /// Zero the recurrent state (start, and after tracking loss).
     pub fn reset_state(&mut self) {
-        self.inputs[index_of(&INPUTS, "state_in")].extract_tensor_mut().1.fill(0.0);
+        state_in_of(&mut self.inputs).fill(0.0);
         for slot in &mut self.state_ring {
             slot.fill(0.0);
         }
@@ -343,6 +384,7 @@ impl ContractModel {
     /// output tensors: no tensor is made per run, and nothing allocated on the Rust side.
     pub fn run(&mut self, inputs: &ModelInputs, out: &mut ModelOutputs) -> Result<(), InferenceError> {
         for (spec, tensor) in INPUTS.iter().zip(self.inputs.iter_mut()) {
+            let Some(tensor) = tensor else { continue };
             let dst = tensor.extract_tensor_mut().1;
             let src: &[f32] = match spec.name {
                 "crops" => &inputs.crops,
@@ -351,13 +393,14 @@ impl ContractModel {
                 "crop_valid" => &inputs.crop_valid,
                 "imu_window" => &inputs.imu_window,
                 "imu_valid" => &inputs.imu_valid,
+                "gravity_in_rig" => &inputs.gravity_in_rig,
                 _ => continue, // state_in: below
             };
             dst.copy_from_slice(src);
         }
         let slot = if self.state_ring.is_empty() { None } else { Some(self.frames_run % self.state_ring.len()) };
         if let Some(k) = slot {
-            self.inputs[index_of(&INPUTS, "state_in")].extract_tensor_mut().1.copy_from_slice(&self.state_ring[k]);
+            state_in_of(&mut self.inputs).copy_from_slice(&self.state_ring[k]);
         }
         self.frames_run = self.frames_run.wrapping_add(1);
         self.run_bound()?;
@@ -384,7 +427,7 @@ impl ContractModel {
         let state = self.outputs[index_of(&OUTPUTS, "state_out")].extract_tensor().1;
         match slot {
             Some(k) => self.state_ring[k].copy_from_slice(state),
-            None => self.inputs[index_of(&INPUTS, "state_in")].extract_tensor_mut().1.copy_from_slice(state),
+            None => state_in_of(&mut self.inputs).copy_from_slice(state),
         }
         Ok(())
     }

@@ -92,6 +92,108 @@ impl ImageHeader {
     }
 }
 
+/// One head-tracker pose (`avi-ht.head-pose.v1`, 48 bytes, little-endian): what the
+/// headset's own tracking runtime reports, `world_from_rig` in its gravity-aligned world
+/// (+y up, heading arbitrary). The tracker uses the rotation for the headset's gravity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeadPoseMessage {
+    /// Host CLOCK_MONOTONIC instant the pose is for, ns.
+    pub time_ns: u64,
+    /// Bit 0: the runtime is tracking (the pose is valid).
+    pub flags: u16,
+    /// world_from_rig rotation, unit quaternion [w, x, y, z].
+    pub rotation_wxyz: [f32; 4],
+    pub translation_mm: [f32; 3],
+}
+
+pub const HEAD_POSE_MAGIC: [u8; 4] = *b"AVIH";
+pub const HEAD_POSE_VERSION: u16 = 1;
+pub const HEAD_POSE_LEN: usize = 48;
+/// `HeadPoseMessage::flags` bit: the runtime is tracking.
+pub const HEAD_POSE_TRACKING: u16 = 1;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum HeadPoseError {
+    #[error("head pose message is {0} bytes, expected {HEAD_POSE_LEN}")]
+    Length(usize),
+    #[error("head pose message does not start with the magic AVIH")]
+    BadMagic,
+    #[error("head pose version {0} (this build reads {HEAD_POSE_VERSION})")]
+    Version(u16),
+    #[error("head pose rotation {0:?} is not a unit quaternion")]
+    NotUnit([f32; 4]),
+    #[error("head pose has a non-finite translation {0:?}")]
+    NonFinite([f32; 3]),
+}
+
+impl HeadPoseMessage {
+    pub fn is_tracking(&self) -> bool {
+        self.flags & HEAD_POSE_TRACKING != 0
+    }
+
+    pub fn encode(&self) -> [u8; HEAD_POSE_LEN] {
+        let mut out = [0u8; HEAD_POSE_LEN];
+        out[..4].copy_from_slice(&HEAD_POSE_MAGIC);
+        out[4..6].copy_from_slice(&HEAD_POSE_VERSION.to_le_bytes());
+        out[6..8].copy_from_slice(&self.flags.to_le_bytes());
+        out[8..16].copy_from_slice(&self.time_ns.to_le_bytes());
+        for (i, v) in self.rotation_wxyz.iter().chain(&self.translation_mm).enumerate() {
+            out[16 + 4 * i..20 + 4 * i].copy_from_slice(&v.to_le_bytes());
+        }
+        out
+    }
+
+    pub fn decode(bytes: &[u8]) -> Result<Self, HeadPoseError> {
+        if bytes.len() != HEAD_POSE_LEN {
+            return Err(HeadPoseError::Length(bytes.len()));
+        }
+        if bytes[..4] != HEAD_POSE_MAGIC {
+            return Err(HeadPoseError::BadMagic);
+        }
+        let version = u16::from_le_bytes([bytes[4], bytes[5]]);
+        if version != HEAD_POSE_VERSION {
+            return Err(HeadPoseError::Version(version));
+        }
+        let f32_at = |i: usize| f32::from_le_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
+        let rotation_wxyz = [f32_at(16), f32_at(20), f32_at(24), f32_at(28)];
+        let translation_mm = [f32_at(32), f32_at(36), f32_at(40)];
+        let norm = rotation_wxyz.iter().map(|v| v * v).sum::<f32>().sqrt();
+        if !((norm - 1.0).abs() < 1e-3) {
+            return Err(HeadPoseError::NotUnit(rotation_wxyz));
+        }
+        if !translation_mm.iter().all(|v| v.is_finite()) {
+            return Err(HeadPoseError::NonFinite(translation_mm));
+        }
+        let mut time = [0u8; 8];
+        time.copy_from_slice(&bytes[8..16]);
+        Ok(HeadPoseMessage {
+            time_ns: u64::from_le_bytes(time),
+            flags: u16::from_le_bytes([bytes[6], bytes[7]]),
+            rotation_wxyz,
+            translation_mm,
+        })
+    }
+
+    /// world_from_rig as a transform (f64, mm).
+    pub fn world_from_rig(&self) -> DAffine3 {
+        let [w, x, y, z] = self.rotation_wxyz.map(f64::from);
+        DAffine3::from_rotation_translation(
+            DQuat::from_xyzw(x, y, z, w).normalize(),
+            DVec3::from_array(self.translation_mm.map(f64::from)),
+        )
+    }
+
+    pub fn from_world_from_rig(time_ns: u64, world_from_rig: DAffine3, tracking: bool) -> Self {
+        let q = DQuat::from_mat3(&world_from_rig.matrix3).normalize();
+        HeadPoseMessage {
+            time_ns,
+            flags: if tracking { HEAD_POSE_TRACKING } else { 0 },
+            rotation_wxyz: [q.w, q.x, q.y, q.z].map(|v| v as f32),
+            translation_mm: world_from_rig.translation.as_vec3().to_array(),
+        }
+    }
+}
+
 /// A rigid transform as stored in JSON: rotation quaternion [w, x, y, z] and translation (mm).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Pose {

@@ -19,6 +19,8 @@ pub mod topics {
     pub const GLOVE_INFO: &str = "/glove/device_info";
     pub const GLOVE_INFO_ENCODING: &str = "avi-ht.glove-feature-report.v1";
     pub const CAMERA_IMAGE_ENCODING: &str = "avi-ht.gray-image.v1";
+    pub const HEAD_POSE: &str = "/headset/pose";
+    pub const HEAD_POSE_ENCODING: &str = "avi-ht.head-pose.v1";
     pub const CALIBRATION: &str = "/calibration";
     pub const GROUND_TRUTH: &str = "/ground_truth";
     pub const JSON: &str = "json";

@@ -7,7 +7,7 @@ use std::path::Path;
 
 use super::reader::RecordingError;
 use super::topics;
-use super::{CalibrationMessage, GroundTruthMessage, ImageHeader, schemas};
+use super::{CalibrationMessage, GroundTruthMessage, HeadPoseMessage, ImageHeader, schemas};
 
 pub struct RecordingWriter {
     path: String,
@@ -15,6 +15,7 @@ pub struct RecordingWriter {
     glove_hid: u16,
     glove_info: u16,
     cameras: Vec<u16>,
+    head_pose: u16,
     calibration: u16,
     ground_truth: u16,
     sequence: BTreeMap<u16, u32>,
@@ -49,6 +50,7 @@ impl RecordingWriter {
                     .map_err(&err)?,
             );
         }
+        let head_pose = writer.add_channel(0, topics::HEAD_POSE, topics::HEAD_POSE_ENCODING, &none).map_err(&err)?;
         let calib_schema = writer
             .add_schema("avi_ht.Calibration", topics::JSON_SCHEMA, schemas::CALIBRATION.as_bytes())
             .map_err(&err)?;
@@ -63,6 +65,7 @@ impl RecordingWriter {
             glove_hid,
             glove_info,
             cameras,
+            head_pose,
             calibration,
             ground_truth,
             sequence: BTreeMap::new(),
@@ -103,6 +106,11 @@ impl RecordingWriter {
     ) -> Result<(), RecordingError> {
         let channel = *self.cameras.get(camera).ok_or(RecordingError::NoSuchCamera(camera))?;
         self.write(channel, arrival_ns, header.exposure_mid_ns, &header.encode(pixels))
+    }
+
+    /// A head-tracker pose, logged when it reached the host (`arrival_ns`).
+    pub fn head_pose(&mut self, arrival_ns: u64, pose: &HeadPoseMessage) -> Result<(), RecordingError> {
+        self.write(self.head_pose, arrival_ns, pose.time_ns, &pose.encode())
     }
 
     pub fn calibration(&mut self, host_ns: u64, message: &CalibrationMessage) -> Result<(), RecordingError> {

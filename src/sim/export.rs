@@ -83,14 +83,26 @@ pub fn write_recording(session: &SimSession, path: &Path) -> Result<ExportSummar
     out.glove_info(start, &session.device_info().encode())?;
 
     let (reports, _) = session.glove_reports();
+    let head_poses = session.head_poses();
     let timings = session.frame_timings();
-    let mut next_report = 0;
-    let flush_until = |out: &mut RecordingWriter, until_ns: u64, next: &mut usize| -> Result<(), RecordingError> {
-        while *next < reports.len() && reports[*next].host_receive_ns <= until_ns {
-            out.glove_report(reports[*next].host_receive_ns, &reports[*next].bytes)?;
-            *next += 1;
+    // (next glove report, next head pose): both streams go out in arrival order, interleaved.
+    let mut next_report = (0, 0);
+    let flush_until = |out: &mut RecordingWriter, until_ns: u64, next: &mut (usize, usize)| -> Result<(), RecordingError> {
+        loop {
+            let report = reports.get(next.0).map(|r| r.host_receive_ns).filter(|&t| t <= until_ns);
+            let pose = head_poses.get(next.1).map(|p| p.arrival_ns).filter(|&t| t <= until_ns);
+            match (report, pose) {
+                (Some(r), p) if p.is_none_or(|p| r <= p) => {
+                    out.glove_report(r, &reports[next.0].bytes)?;
+                    next.0 += 1;
+                }
+                (_, Some(p)) => {
+                    out.head_pose(p, &head_poses[next.1].pose)?;
+                    next.1 += 1;
+                }
+                _ => return Ok(()),
+            }
         }
-        Ok(())
     };
     let mut occlusion = 0.0;
     for batch in timings.chunks(16) {

@@ -6,6 +6,7 @@ pub mod capture;
 pub mod clock;
 pub mod export;
 pub mod hand_geometry;
+pub mod head_tracker;
 pub mod imu;
 pub mod motion;
 pub mod raytrace;

@@ -43,18 +43,18 @@ fn smooth(x: f64) -> f64 {
 
 /// Band-limited noise: a sum of a few sinusoids with random frequencies and phases.
 #[derive(Debug, Clone)]
-struct SmoothNoise {
+pub(super) struct SmoothNoise {
     terms: [(f64, f64, f64); 4],
 }
 
 impl SmoothNoise {
-    fn new(rng: &mut Rng, amplitude: f64, min_hz: f64, max_hz: f64) -> Self {
+    pub(super) fn new(rng: &mut Rng, amplitude: f64, min_hz: f64, max_hz: f64) -> Self {
         let terms = std::array::from_fn(|_| {
             (amplitude * 0.5 * rng.range(0.5, 1.0), rng.range(min_hz, max_hz), rng.range(0.0, TAU))
         });
         SmoothNoise { terms }
     }
-    fn at(&self, t: f64) -> f64 {
+    pub(super) fn at(&self, t: f64) -> f64 {
         self.terms.iter().map(|&(a, f, p)| a * (TAU * f * t + p).sin()).sum()
     }
 }

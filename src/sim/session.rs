@@ -5,6 +5,7 @@ use glam::{DAffine3, DVec3};
 use super::activities::{Activity, activities};
 use super::capture::{SimCameras, ViewTruth, capture};
 use super::clock::{ClockSpec, DeviceClock, UsbLink};
+use super::head_tracker::{HeadTrackerSpec, TimedHeadPose, head_poses};
 use super::imu::{ImuSimulator, ImuSpec, true_imu};
 use super::motion::{Motion, Phase};
 use super::subject::Subject;
@@ -33,6 +34,9 @@ pub struct SessionConfig {
     pub hand_model: Option<HandModel>,
     /// The hand holds still for the whole session (a still recording for gyro-bias calibration).
     pub still: bool,
+    pub head_tracker: HeadTrackerSpec,
+    /// (from s, to s): the headset's tracking is lost (its poses say "not tracking").
+    pub head_tracking_lost: Vec<(f64, f64)>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -61,6 +65,8 @@ impl SessionConfig {
             sensor_dropouts: Vec::new(),
             hand_model: None,
             still: false,
+            head_tracker: HeadTrackerSpec::default(),
+            head_tracking_lost: Vec::new(),
         }
     }
 }
@@ -204,6 +210,19 @@ impl SimSession {
             }
         }
         (reports, imu)
+    }
+
+    /// Every pose the headset's tracking runtime delivers during the session, in arrival order.
+    pub fn head_poses(&self) -> Vec<TimedHeadPose> {
+        let c = &self.config;
+        let mut poses = head_poses(&c.head_tracker, &self.motion, &self.clock, &self.rng, c.duration_s);
+        for p in &mut poses {
+            let t = p.pose.time_ns.saturating_sub(self.clock.host_start_ns) as f64 * 1e-9;
+            if c.head_tracking_lost.iter().any(|&(a, b)| t >= a && t < b) {
+                p.pose.flags &= !crate::recording::HEAD_POSE_TRACKING;
+            }
+        }
+        poses
     }
 
     /// Exposure and arrival times of every camera frame (both cameras are triggered together).

@@ -196,7 +196,9 @@ pub fn run_links(
         accel_range_g: config.glove.accel_range_g,
         gyro_range_dps: config.glove.gyro_range_dps,
     };
-    let Pipeline { mut fusion, glove, cameras } = Pipeline::build(config, calibration, false)?;
+    // No head-tracker driver on this path yet: `head_poses` is dropped, and a model that takes
+    // the headset's gravity runs without it (status HEAD_GRAVITY_MISSING).
+    let Pipeline { mut fusion, glove, cameras, head_poses: _ } = Pipeline::build(config, calibration, false)?;
     let glove_thread_handle = {
         let stop = stop.clone();
         let mut glove = glove;

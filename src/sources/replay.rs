@@ -9,7 +9,8 @@ use std::time::Duration;
 use super::camera_ingest::CameraIngest;
 use super::glove_ingest::GloveIngest;
 use super::monotonic_ns;
-use crate::recording::{CalibrationMessage, GroundTruthMessage, Recording, RecordingError, topics};
+use crate::features::ReceivedHeadPose;
+use crate::recording::{CalibrationMessage, GroundTruthMessage, HeadPoseMessage, Recording, RecordingError, topics};
 use crate::ring::Producer;
 use crate::tracker::Prior;
 
@@ -57,6 +58,11 @@ pub struct ReplayStats {
     pub camera_frames: u64,
     pub withheld_reports: u64,
     pub withheld_frames: u64,
+    pub head_poses: u64,
+    /// Head poses that did not decode (`avi-ht.head-pose.v1`), skipped.
+    pub malformed_head_poses: u64,
+    /// Head poses dropped because the fusion thread's ring was full (real-time pacing only).
+    pub dropped_head_poses: u64,
     pub duration_s: f64,
     /// Replay clock minus recorded time: add to a recorded host time to get the replay's.
     pub shift_ns: i64,
@@ -71,6 +77,21 @@ pub fn recorded_calibration(recording: &Recording) -> Result<Option<CalibrationM
         }
     }
     Ok(None)
+}
+
+/// Pushes `item`; in fast pacing waits for room rather than drop it (the fusion thread takes
+/// items as it tracks frames), in real time drops it when the ring is full. Returns whether
+/// it was pushed.
+fn push_lossless<T: Copy + Send>(ring: &mut Producer<T>, pace: Pace, stop: &AtomicBool, item: T) -> bool {
+    loop {
+        if ring.try_push_with(|slot| *slot = item) {
+            return true;
+        }
+        if pace == Pace::RealTime || ring.consumer_gone() || stop.load(Ordering::Relaxed) {
+            return false;
+        }
+        std::thread::sleep(Duration::from_micros(100));
+    }
 }
 
 fn within(intervals: &[(f64, f64)], t: f64) -> bool {
@@ -89,6 +110,7 @@ pub fn replay(
     glove: &mut GloveIngest,
     cameras: &mut [CameraIngest],
     camera_topics: &[String],
+    head_poses: &mut Producer<ReceivedHeadPose>,
     mut truth: Option<&mut Producer<TruthPrior>>,
     stop: &AtomicBool,
 ) -> Result<ReplayStats, RecordingError> {
@@ -108,6 +130,7 @@ pub fn replay(
             glove,
             cameras,
             camera_topics,
+            head_poses,
             truth.as_deref_mut(),
             stop,
             &mut stats,
@@ -132,6 +155,7 @@ pub fn replay(
     for c in cameras.iter() {
         c.close();
     }
+    head_poses.close();
     if let Some(t) = truth {
         t.close();
     }
@@ -147,6 +171,7 @@ fn replay_inner(
     glove: &mut GloveIngest,
     cameras: &mut [CameraIngest],
     camera_topics: &[String],
+    head_poses: &mut Producer<ReceivedHeadPose>,
     mut truth: Option<&mut Producer<TruthPrior>>,
     stop: &AtomicBool,
     stats: &mut ReplayStats,
@@ -185,11 +210,23 @@ fn replay_inner(
                     prior: Prior { rig_from_wrist: gt.rig_from_wrist.into(), angles: gt.joint_angles_rad },
                 };
                 // Lossless: the fusion thread takes one per frame; wait for it rather than drop.
-                while !ring.try_push_with(|slot| *slot = item) {
-                    if ring.consumer_gone() || stop.load(Ordering::Relaxed) {
-                        break;
+                push_lossless(ring, Pace::Fast, stop, item);
+            }
+        } else if topic == topics::HEAD_POSE {
+            match HeadPoseMessage::decode(&message.data) {
+                Ok(mut pose) => {
+                    pose.time_ns = (pose.time_ns as i64 + stats.shift_ns).max(0) as u64;
+                    let item = ReceivedHeadPose { receive_ns, pose };
+                    stats.head_poses += 1;
+                    if !push_lossless(head_poses, pace, stop, item) {
+                        stats.dropped_head_poses += 1;
                     }
-                    std::thread::sleep(Duration::from_micros(100));
+                }
+                Err(e) => {
+                    if stats.malformed_head_poses == 0 {
+                        tracing::warn!("replayed head pose skipped: {e}");
+                    }
+                    stats.malformed_head_poses += 1;
                 }
             }
         } else if topic == topics::GLOVE_INFO {

@@ -15,7 +15,7 @@ use avi_ht_client::{FusionMode, HandPose, status};
 
 use crate::camera::CameraRig;
 use crate::crop::{CROP_PIXELS, crop_view, hand_points};
-use crate::features::{ImuFeatureBuilder, ImuWindow, WindowError};
+use crate::features::{ImuFeatureBuilder, ImuWindow, WindowError, model_gravity};
 use crate::fusion::ekf::{EkfFrame, EkfSettings, FingerEkf, STATE};
 use crate::glove::{GloveCalibration, HAND_BACK, NUM_SENSORS};
 use crate::hand::{HandModel, HandSide, NUM_DOFS};
@@ -92,11 +92,23 @@ pub enum TrackerError {
     Cameras(usize),
 }
 
-/// One frame to track: up to two views (missing cameras are None) and its times.
+/// The model that runs in `mode` (a free function: it borrows only the models).
+fn model_for_mut(models: &mut Models, mode: FusionMode) -> Option<&mut ContractModel> {
+    match mode {
+        FusionMode::AviHt => models.fused.as_mut(),
+        FusionMode::Vision | FusionMode::Ekf => models.vision.as_mut(),
+        FusionMode::Imu => models.imu.as_mut(),
+    }
+}
+
+/// One frame to track: up to two views (missing cameras are None), its times, and the
+/// headset's gravity direction in the rig at capture (None: no head tracker, or it lost
+/// tracking; `features::HeadPoseTrack`).
 pub struct FrameInput<'a> {
     pub views: [Option<&'a CameraFrame>; VIEWS],
     pub capture_ns: u64,
     pub receive_ns: u64,
+    pub gravity_in_rig: Option<DVec3>,
 }
 
 /// Why a frame produced no pose at all.
@@ -318,6 +330,10 @@ impl Tracker {
             out.status |= status::DEGRADED;
         }
         self.fill_imu_inputs(glove_ok);
+        self.inputs.gravity_in_rig = model_gravity(frame.gravity_in_rig, self.calibration.side);
+        if frame.gravity_in_rig.is_none() && self.model_for(mode).is_some_and(ContractModel::takes_gravity) {
+            out.status |= status::HEAD_GRAVITY_MISSING;
+        }
         match mode {
             FusionMode::Imu => self.track_imu(out)?,
             _ => self.track_vision(mode, frame, out)?,
@@ -383,14 +399,19 @@ impl Tracker {
         used
     }
 
+    /// The model that runs in `mode`.
+    fn model_for(&self, mode: FusionMode) -> Option<&ContractModel> {
+        match mode {
+            FusionMode::AviHt => self.models.fused.as_ref(),
+            FusionMode::Vision | FusionMode::Ekf => self.models.vision.as_ref(),
+            FusionMode::Imu => self.models.imu.as_ref(),
+        }
+    }
+
+
     fn run_model(&mut self, mode: FusionMode) -> Result<(), TrackError> {
         let _s = tracing::trace_span!("inference").entered();
-        let model = match mode {
-            FusionMode::AviHt => self.models.fused.as_mut(),
-            FusionMode::Vision | FusionMode::Ekf => self.models.vision.as_mut(),
-            FusionMode::Imu => self.models.imu.as_mut(),
-        }
-        .ok_or(TrackError::NoModel(mode.name()))?;
+        let model = model_for_mut(&mut self.models, mode).ok_or(TrackError::NoModel(mode.name()))?;
         self.inferences += 1;
         let t0 = monotonic_ns();
         let result = model.run(&self.inputs, &mut self.outputs);
@@ -400,12 +421,7 @@ impl Tracker {
     }
 
     fn model_state_reset(&mut self, mode: FusionMode) {
-        let model = match mode {
-            FusionMode::AviHt => self.models.fused.as_mut(),
-            FusionMode::Vision | FusionMode::Ekf => self.models.vision.as_mut(),
-            FusionMode::Imu => self.models.imu.as_mut(),
-        };
-        if let Some(m) = model {
+        if let Some(m) = model_for_mut(&mut self.models, mode) {
             m.reset_state();
         }
     }

@@ -15,6 +15,8 @@ ROOT = Path(__file__).resolve().parents[2]
 MODELS = ROOT / "models"
 NAMES = ["avi_ht_ume", "umetrack_vision", "imu_tracker"]
 DTYPES = {"float32": "tensor(float)"}
+# Contract version 1 is version 2 without these inputs (docs/model-contract.md).
+ADDED_IN_V2 = {"gravity_in_rig"}
 
 
 def contract_tables():
@@ -56,7 +58,10 @@ def test_model_matches_the_contract(model):
     name, path, info, session = model
     version, inputs, outputs = contract_tables()
     meta = session.get_modelmeta().custom_metadata_map
-    assert meta.get("avi_ht_contract") == version == info["contract_version"]
+    declared = meta.get("avi_ht_contract")
+    assert declared == info["contract_version"] and declared in {version, "1"}, f"{name}: contract {declared}"
+    if declared == "1":
+        inputs = {k: v for k, v in inputs.items() if k not in ADDED_IN_V2}
     got_in = {i.name: i for i in session.get_inputs()}
     got_out = {o.name: o for o in session.get_outputs()}
     assert set(got_in) == set(inputs), f"{name}: inputs {sorted(got_in)}"

@@ -55,6 +55,21 @@ def parse_image(data: bytes) -> tuple:
     return seq, exposure_ns, pixels
 
 
+def parse_head_pose(data: bytes) -> tuple:
+    """docs/recording.md, avi-ht.head-pose.v1: (time ns, tracking, quaternion wxyz, translation mm)."""
+    assert len(data) == 48
+    magic, version, flags, time_ns, w, x, y, z, tx, ty, tz, reserved = struct.unpack("<4sHHQ7fI", data)
+    assert (magic, version, reserved) == (b"AVIH", 1, 0)
+    return time_ns, bool(flags & 1), np.array([w, x, y, z]), np.array([tx, ty, tz])
+
+
+def rotation_wxyz(q) -> np.ndarray:
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     path = tmp_path_factory.mktemp("rec") / "session.mcap"
@@ -69,12 +84,13 @@ def test_every_channel_reads_with_the_mcap_package(recording):
         summary = reader.get_summary()
         topics = {c.topic: c for c in summary.channels.values()}
         assert set(topics) == {"/glove/hid_report", "/glove/device_info", "/camera/left/image",
-                               "/camera/right/image", "/calibration", "/ground_truth"}
+                               "/camera/right/image", "/calibration", "/ground_truth", "/headset/pose"}
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
         assert metadata["session"]["activity"] == "pouring_from_bottle"
         assert metadata["session"]["subject"] == "3"
 
         parts, info, frames, truths, calibration = {}, None, {"left": [], "right": []}, [], None
+        head = []
         schemas = {}
         for schema, channel, message in reader.iter_messages():
             if channel.topic == "/glove/hid_report":
@@ -95,6 +111,12 @@ def test_every_channel_reads_with_the_mcap_package(recording):
             elif channel.topic == "/calibration":
                 schemas["calibration"] = json.loads(schema.data)
                 calibration = json.loads(message.data)
+            elif channel.topic == "/headset/pose":
+                assert channel.message_encoding == "avi-ht.head-pose.v1"
+                time_ns, tracking, q, t = parse_head_pose(message.data)
+                assert message.publish_time == time_ns < message.log_time and tracking
+                assert abs(np.linalg.norm(q) - 1) < 1e-5
+                head.append((time_ns, q, t))
 
     assert info == {"serial": "SIM-0003-0000", "sensors": 12, "side": 1, "rate": 200, "accel_g": 16,
                     "gyro_dps": 2000}
@@ -107,6 +129,15 @@ def test_every_channel_reads_with_the_mcap_package(recording):
     # A still-ish hand: the hand-back accelerometer magnitude is about 1 g.
     g = np.array([parts[s][0]["sensors"][0][:3] for s in complete], dtype=float) * 16 / 32768
     assert 0.8 < np.median(np.linalg.norm(g, axis=1)) < 1.2
+
+    # The head tracker at 200 Hz; its gravity (world -y in the rig) within a degree of the truth's.
+    assert 395 <= len(head) <= 401
+    times = np.array([h[0] for h in head])
+    for truth in truths[::10]:
+        k = int(np.argmin(np.abs(times - truth["exposure_mid_ns"])))
+        down = lambda q: rotation_wxyz(q).T @ np.array([0.0, -1.0, 0.0])
+        cos = float(down(head[k][1]) @ down(np.array(truth["world_from_rig"]["rotation_wxyz"])))
+        assert np.degrees(np.arccos(min(1.0, cos))) < 1.0
 
     assert frames["left"] == frames["right"] == list(range(119))
     assert [t["frame_index"] for t in truths] == list(range(119))
@@ -155,9 +186,16 @@ def test_shards_load_with_numpy(tmp_path):
                 "imu_valid": (np.uint8, (n, 12)), "joint_angles": (np.float32, (n, 22)),
                 "rig_from_wrist": (np.float32, (n, 4, 4)), "rig_from_crop": (np.float32, (n, 2, 4, 4)),
                 "crop_intrinsics": (np.float32, (n, 2, 3)), "visibility": (np.uint8, (n, 2, 21)),
-                "landmarks_rig": (np.float32, (n, 21, 3)), "exposure_ns": (np.uint64, (n,))}
+                "landmarks_rig": (np.float32, (n, 21, 3)), "exposure_ns": (np.uint64, (n,)),
+                "gravity_in_rig": (np.float32, (n, 3))}
     for name, (dtype, shape) in expected.items():
         assert shard[name].dtype == dtype and shard[name].shape == shape, name
     gravity = shard["imu_window"][:, :, :12, :]
     np.testing.assert_allclose(np.linalg.norm(gravity, axis=-1), 1.0, atol=1e-4)
     assert (shard["imu_valid"] == 1).all() and shard["crops"].mean() > 15
+    # The headset's gravity (the head tracker's, as the model gets it: x negated for the right hand
+    # this session has) within a degree of the truth's world -y in the rig.
+    truth = shard["world_from_rig"][:, :3, :3].transpose(0, 2, 1) @ np.array([0.0, -1.0, 0.0])
+    truth[:, 0] *= -1 if shard["hand_side"][0] == 1 else 1
+    cos = np.einsum("ni,ni->n", shard["gravity_in_rig"], truth)
+    assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 1.0
