@@ -9,7 +9,9 @@ use serde::Serialize;
 
 use crate::camera::CameraRig;
 use crate::crop::{CROP_PIXELS, affine_to_row_major, crop_view, hand_points};
-use crate::features::{FEATURES, HeadPoseTrack, ImuFeatureBuilder, ImuScales, ImuStream, ImuWindow, WINDOW_LEN, model_gravity};
+use crate::features::{
+    FEATURES, HeadPoseTrack, ImuFeatureBuilder, ImuScales, ImuStream, ImuWindow, ReceivedHeadPose, WINDOW_LEN, model_gravity,
+};
 use crate::glove::{GloveCalibration, NUM_SENSORS};
 use crate::hand::{NUM_DOFS, NUM_LANDMARKS};
 use crate::npz::{NpzError, NpzWriter};
@@ -143,12 +145,13 @@ pub fn export_session(
             next += 1;
         }
         while next_pose < head_poses.len() && head_poses[next_pose].arrival_ns <= t.arrival_ns {
-            head.push(head_poses[next_pose].pose);
+            let p = &head_poses[next_pose];
+            head.push(ReceivedHeadPose { receive_ns: p.arrival_ns, pose: p.pose });
             next_pose += 1;
         }
         let mut w = ImuWindow::default();
         windows.push(builder.window(t.exposure_ns, 0, &mut w).ok().map(|_| w));
-        gravity.extend(model_gravity(head.gravity_in_rig(t.exposure_ns), c.side));
+        gravity.extend(model_gravity(head.gravity_in_rig(t.exposure_ns, t.arrival_ns), c.side));
     }
 
     let records: Vec<FrameRecord> =

@@ -152,11 +152,11 @@ impl FusionLoop {
         any
     }
 
-    /// Takes the head poses that reached the host by `receive_ns` (a frame's arrival): the
-    /// same poses whatever the threads' interleaving, as the dataset export takes them.
-    fn drain_head_poses(&mut self, receive_ns: u64) {
-        while let Some(p) = self.head_poses.front().filter(|p| p.receive_ns <= receive_ns) {
-            self.head.push(p.pose);
+    /// Takes every head pose waiting (so a source never waits for the ring, with or without
+    /// camera frames); each frame then looks only at those that had arrived with it.
+    fn drain_head_poses(&mut self) {
+        while let Some(p) = self.head_poses.front() {
+            self.head.push(*p);
             self.head_poses.pop();
         }
     }
@@ -224,6 +224,7 @@ impl FusionLoop {
     /// One step: returns false when there was nothing to do.
     pub fn step(&mut self) -> bool {
         let mut worked = self.drain_imu();
+        self.drain_head_poses();
         // Note arrivals before dropping anything: a dropped frame still shows its camera is alive.
         self.note_frame_times();
         self.drop_stale();
@@ -259,8 +260,10 @@ impl FusionLoop {
             times.fold((u64::MAX, 0), |(c, r), (e, a)| (c.min(e), r.max(a)))
         };
         let capture = if capture == u64::MAX { 0 } else { capture };
-        self.drain_head_poses(receive);
-        let gravity_in_rig = self.head.gravity_in_rig(capture);
+        self.drain_head_poses();
+        // The poses that had arrived with the frame: the same whatever the threads' interleaving
+        // and however far a replay has read ahead, as the dataset export takes them.
+        let gravity_in_rig = self.head.gravity_in_rig(capture, receive);
         {
             let fronts: [Option<&CameraFrame>; VIEWS] =
                 std::array::from_fn(|v| if use_view[v] { self.cameras.get(v).and_then(|c| c.front()) } else { None });

@@ -10,7 +10,8 @@ use crate::recording::HeadPoseMessage;
 
 /// A pose further than this from the frame's exposure is not used (the tracker lost it).
 pub const MAX_HEAD_POSE_GAP_NS: u64 = 50_000_000;
-const KEPT: usize = 8;
+/// Poses kept: 320 ms at 200 Hz, more than a frame can lag behind the newest pose.
+const KEPT: usize = 64;
 
 /// A head pose and when it reached the host (the ring item from a source to the fusion thread).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -28,16 +29,22 @@ impl ReceivedHeadPose {
     }
 }
 
-/// The newest few head poses, in arrival order; fixed size, no allocation.
-#[derive(Debug, Clone, Default)]
+/// The newest head poses, in arrival order; fixed size, no allocation.
+#[derive(Debug, Clone)]
 pub struct HeadPoseTrack {
-    poses: [Option<HeadPoseMessage>; KEPT],
+    poses: [Option<ReceivedHeadPose>; KEPT],
     next: usize,
     received: u64,
 }
 
+impl Default for HeadPoseTrack {
+    fn default() -> Self {
+        HeadPoseTrack { poses: [None; KEPT], next: 0, received: 0 }
+    }
+}
+
 impl HeadPoseTrack {
-    pub fn push(&mut self, pose: HeadPoseMessage) {
+    pub fn push(&mut self, pose: ReceivedHeadPose) {
         self.poses[self.next] = Some(pose);
         self.next = (self.next + 1) % KEPT;
         self.received += 1;
@@ -52,16 +59,23 @@ impl HeadPoseTrack {
         self.poses = [None; KEPT];
     }
 
-    /// The pose nearest in time to `at_ns`, if one is within `MAX_HEAD_POSE_GAP_NS` and the
-    /// runtime was tracking then.
-    pub fn nearest(&self, at_ns: u64) -> Option<&HeadPoseMessage> {
-        let nearest = self.poses.iter().flatten().min_by_key(|p| p.time_ns.abs_diff(at_ns))?;
+    /// Of the poses that had reached the host by `received_by_ns` (a frame's arrival: what a
+    /// tracker has then, however far a replay has read ahead), the one nearest in time to
+    /// `at_ns`, if it is within `MAX_HEAD_POSE_GAP_NS` and the runtime was tracking then.
+    pub fn nearest(&self, at_ns: u64, received_by_ns: u64) -> Option<&HeadPoseMessage> {
+        let nearest = self
+            .poses
+            .iter()
+            .flatten()
+            .filter(|p| p.receive_ns <= received_by_ns)
+            .map(|p| &p.pose)
+            .min_by_key(|p| p.time_ns.abs_diff(at_ns))?;
         (nearest.time_ns.abs_diff(at_ns) <= MAX_HEAD_POSE_GAP_NS && nearest.is_tracking()).then_some(nearest)
     }
 
     /// Unit vector towards the ground in the rig frame at `at_ns`, if the headset knows it.
-    pub fn gravity_in_rig(&self, at_ns: u64) -> Option<DVec3> {
-        self.nearest(at_ns).map(|p| gravity_in_rig(&p.world_from_rig().matrix3))
+    pub fn gravity_in_rig(&self, at_ns: u64, received_by_ns: u64) -> Option<DVec3> {
+        self.nearest(at_ns, received_by_ns).map(|p| gravity_in_rig(&p.world_from_rig().matrix3))
     }
 }
 
@@ -89,40 +103,50 @@ mod tests {
     use super::*;
     use glam::DAffine3;
 
-    fn pose(time_ns: u64, world_from_rig: DAffine3, tracking: bool) -> HeadPoseMessage {
-        HeadPoseMessage::from_world_from_rig(time_ns, world_from_rig, tracking)
+    /// A pose received 2 ms after its instant.
+    fn pose(time_ns: u64, world_from_rig: DAffine3, tracking: bool) -> ReceivedHeadPose {
+        ReceivedHeadPose {
+            receive_ns: time_ns + 2_000_000,
+            pose: HeadPoseMessage::from_world_from_rig(time_ns, world_from_rig, tracking),
+        }
     }
+    const LATER: u64 = u64::MAX;
 
     #[test]
     fn a_level_headset_sees_gravity_along_its_minus_y_and_a_pitched_one_tilted() {
         let mut track = HeadPoseTrack::default();
         track.push(pose(1_000_000_000, DAffine3::IDENTITY, true));
-        let g = track.gravity_in_rig(1_000_000_000).expect("a pose at that time");
+        assert!(track.gravity_in_rig(1_000_000_000, 1_001_000_000).is_none(), "not yet received");
+        let g = track.gravity_in_rig(1_000_000_000, LATER).expect("a pose at that time");
         assert!((g - DVec3::NEG_Y).length() < 1e-6, "{g}");
         // Pitched by 0.4 rad about the rig's x axis: gravity turns by 0.4 rad in the y-z plane.
         let pitched = DAffine3::from_rotation_x(-0.4);
         track.push(pose(1_005_000_000, pitched, true));
-        let g = track.gravity_in_rig(1_005_000_000).expect("the newer pose");
+        let g = track.gravity_in_rig(1_005_000_000, LATER).expect("the newer pose");
         assert!((g.length() - 1.0).abs() < 1e-6);
         assert!((g.y + 0.4f64.cos()).abs() < 1e-6 && (g.z.abs() - 0.4f64.sin()).abs() < 1e-6, "{g}");
     }
 
     #[test]
-    fn the_nearest_pose_in_time_is_used_and_none_beyond_the_gap_or_without_tracking() {
+    fn the_nearest_received_pose_in_time_is_used_and_none_beyond_the_gap_or_without_tracking() {
         let mut track = HeadPoseTrack::default();
-        for k in 0..20u64 {
+        for k in 0..80u64 {
             track.push(pose(k * 5_000_000, DAffine3::from_rotation_z(k as f64 * 0.01), true));
         }
-        // 51 ms: between poses 10 (50 ms) and 11 (55 ms), nearer 10.
-        let got = track.nearest(51_000_000).expect("in range");
-        assert_eq!(got.time_ns, 50_000_000);
-        // Only the last 8 are kept: pose 5 (25 ms) is gone, the nearest then is 12 (60 ms).
-        assert_eq!(track.nearest(25_000_000).map(|p| p.time_ns), Some(60_000_000));
-        assert!(track.nearest(95_000_000 + MAX_HEAD_POSE_GAP_NS + 1).is_none(), "too far past the newest");
-        track.push(pose(100_000_000, DAffine3::IDENTITY, false));
-        assert!(track.gravity_in_rig(100_000_000).is_none(), "not tracking");
+        // 351 ms: between poses 70 (350 ms) and 71 (355 ms), nearer 70.
+        assert_eq!(track.nearest(351_000_000, LATER).map(|p| p.time_ns), Some(350_000_000));
+        // A frame that arrived at 354 ms only has the poses received by then (up to 350 ms)...
+        assert_eq!(track.nearest(356_000_000, 354_000_000).map(|p| p.time_ns), Some(350_000_000));
+        // ...and given everything, the nearest to 356 ms is 355 ms.
+        assert_eq!(track.nearest(356_000_000, LATER).map(|p| p.time_ns), Some(355_000_000));
+        // Only the last 64 are kept (80 - 64 = 16 onwards): pose 5 (25 ms) is gone.
+        assert_eq!(track.nearest(25_000_000, LATER).map(|p| p.time_ns), Some(80_000_000));
+        assert!(track.nearest(395_000_000 + MAX_HEAD_POSE_GAP_NS + 1, LATER).is_none(), "too far past the newest");
+        track.push(pose(400_000_000, DAffine3::IDENTITY, false));
+        assert!(track.gravity_in_rig(400_000_000, LATER).is_none(), "not tracking");
+        assert_eq!(track.received(), 81);
         track.clear();
-        assert!(track.nearest(95_000_000).is_none());
+        assert!(track.nearest(395_000_000, LATER).is_none());
     }
 
     #[test]
