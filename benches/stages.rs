@@ -182,13 +182,12 @@ fn daemon_stages(c: &mut Criterion, s: &SimSession, samples: &[ImuSample], image
             f
         })
         .collect();
-    let input =
-        FrameInput {
-            views: [Some(&frames[0]), Some(&frames[1])],
-            capture_ns: exposure_ns,
-            receive_ns: exposure_ns,
-            gravity_in_rig: None,
-        };
+    let input = FrameInput {
+        views: [Some(&frames[0]), Some(&frames[1])],
+        capture_ns: exposure_ns,
+        receive_ns: exposure_ns,
+        gravity_in_rig: None,
+    };
     let mut pose = HandPose::empty();
     // The first call searches for the hand (re-acquisition); later ones track from the prior.
     tracker.track(&input, &builder, true, &mut pose).expect("tracks");

@@ -10,7 +10,8 @@ use serde::Serialize;
 use crate::camera::CameraRig;
 use crate::crop::{CROP_PIXELS, affine_to_row_major, crop_view, hand_points};
 use crate::features::{
-    FEATURES, HeadPoseTrack, ImuFeatureBuilder, ImuScales, ImuStream, ImuWindow, ReceivedHeadPose, WINDOW_LEN, model_gravity,
+    FEATURES, HeadPoseTrack, ImuFeatureBuilder, ImuScales, ImuStream, ImuWindow, ReceivedHeadPose, WINDOW_LEN,
+    model_gravity,
 };
 use crate::glove::{GloveCalibration, NUM_SENSORS};
 use crate::hand::{NUM_DOFS, NUM_LANDMARKS};

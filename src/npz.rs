@@ -117,6 +117,11 @@ impl NpzReader {
         Ok(NpzReader { path: name, zip })
     }
 
+    /// Whether the archive has an array `name` (optional arrays of newer shards).
+    pub fn has(&self, name: &str) -> bool {
+        self.zip.index_for_name(&format!("{name}.npy")).is_some()
+    }
+
     pub fn read(&mut self, name: &str) -> Result<NpyArray, NpzError> {
         let format = |problem: String| NpzError::Format { path: self.path.clone(), name: name.to_string(), problem };
         let mut bytes = Vec::new();

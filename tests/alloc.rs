@@ -16,7 +16,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use avi_ht::camera::CameraRig;
 use avi_ht::daemon::fusion::{FusionLoop, FusionSettings};
 use avi_ht::daemon::publish::PosePublisher;
-use avi_ht::features::{ImuFeatureBuilder, ImuSample};
+use avi_ht::features::{ImuFeatureBuilder, ImuSample, ReceivedHeadPose};
 use avi_ht::glove::GloveCalibration;
 use avi_ht::hand::default_left_hand;
 use avi_ht::inference::{ContractModel, InferenceSettings, load_runtime};
@@ -107,9 +107,13 @@ fn steady_state_frames_allocate_nothing_but_the_iceoryx2_sample_handle() {
         imu_only_period_ns: 16_666_667,
     };
     let status = glove_in.status.clone();
+    // The head tracker's poses go through their ring too (the fused model may read them).
+    let head_poses = s.head_poses();
+    let (mut head_tx, head_rx) = ring(64, ReceivedHeadPose::empty);
     let mut fusion = FusionLoop::new(
         imu_rx,
         consumers,
+        head_rx,
         ImuFeatureBuilder::new(&s.glove, s.config.side),
         tracker,
         publisher,
@@ -120,6 +124,7 @@ fn steady_state_frames_allocate_nothing_but_the_iceoryx2_sample_handle() {
     // Everything that arrived up to each frame's arrival goes in, then the loop runs: what the
     // driver threads and the fusion thread do, on one thread so the count is exact.
     let mut next_report = 0;
+    let mut next_pose = 0;
     let mut per_frame = Vec::new();
     let mut received = 0;
     for (k, (exposure_ns, arrival_ns, images)) in frames.iter().enumerate() {
@@ -127,6 +132,12 @@ fn steady_state_frames_allocate_nothing_but_the_iceoryx2_sample_handle() {
             while next_report < reports.len() && reports[next_report].host_receive_ns <= *arrival_ns {
                 glove_in.push_report(&reports[next_report].bytes, reports[next_report].host_receive_ns);
                 next_report += 1;
+            }
+            while next_pose < head_poses.len() && head_poses[next_pose].arrival_ns <= *arrival_ns {
+                let p = &head_poses[next_pose];
+                let item = ReceivedHeadPose { receive_ns: p.arrival_ns, pose: p.pose };
+                assert!(head_tx.try_push_with(|slot| *slot = item), "the fusion loop drains the head poses");
+                next_pose += 1;
             }
             for (c, image) in cameras_in.iter_mut().zip(images) {
                 let meta = FrameMeta {

@@ -162,3 +162,55 @@ fn offline_runner_rejects_predictions_of_the_wrong_length() {
     assert!(err.contains("3 predictions for the 2 frames"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn with_the_headset_gravity_the_offline_ekf_turns_a_right_wrist_to_the_gloves_tilt() {
+    use glam::{DMat3, DQuat};
+    let dir = std::env::temp_dir().join(format!("avi-ht-ekf-tilt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let model = default_left_hand();
+    let glove = GloveCalibration::default_for(&model);
+    let mirror = DMat3::from_diagonal(DVec3::new(-1.0, 1.0, 1.0));
+    // A right hand: the truth in the rig, the headset's gravity in the rig, and what a perfect
+    // glove's hand-back sensor reads in the canonical (mirrored) frame.
+    let truth = DMat3::from_quat(DQuat::from_euler(glam::EulerRot::XYZ, 0.4, -1.1, 2.2));
+    let gravity = DVec3::new(0.05, -0.93, 0.36).normalize();
+    let (truth_canon, gravity_canon) = (mirror * truth * mirror, mirror * gravity);
+    let back_rotation = glove.sites[0].rest_wrist_from_sensor(1.0).matrix3;
+    let g_back = back_rotation.transpose() * (truth_canon.transpose() * gravity_canon);
+    let neutral = model.neutral_pose();
+    let window = window_for(&neutral, g_back);
+    // Vision's wrist is 12 degrees off.
+    let vision = truth * DMat3::from_axis_angle(DVec3::new(0.3, 1.0, -0.4).normalize(), 12f64.to_radians());
+    let shard = dir.join("shard.npz");
+    let mut w = NpzWriter::create(&shard).unwrap();
+    let flat: Vec<f32> = window.iter().flatten().flatten().copied().collect();
+    w.add("imu_window", &[1, WINDOW_LEN, FEATURES, 3], &flat).unwrap();
+    w.add("imu_valid", &[1, NUM_SENSORS], &[1u8; NUM_SENSORS]).unwrap();
+    w.add("exposure_ns", &[1], &[0u64]).unwrap();
+    w.add("hand_side", &[1], &[1u8]).unwrap();
+    w.add("gravity_in_rig", &[1, 3], &gravity_canon.as_vec3().to_array()).unwrap();
+    w.finish().unwrap();
+    let pred = dir.join("pred.npz");
+    let mut w = NpzWriter::create(&pred).unwrap();
+    w.add("joint_angles", &[1, NUM_DOFS], &neutral.map(|a| a as f32)).unwrap();
+    let m: Vec<f32> = (0..16)
+        .map(|i| if i / 4 < 3 && i % 4 < 3 { vision.col(i % 4)[i / 4] as f32 } else { (i == 15) as u8 as f32 })
+        .collect();
+    w.add("rig_from_wrist", &[1, 4, 4], &m).unwrap();
+    w.finish().unwrap();
+    let tilt_error = |share: f64| {
+        let out = dir.join(format!("out-{share}.npz"));
+        let settings = EkfSettings { wrist_tilt_share: share, ..EkfSettings::default() };
+        avi_ht::fusion::offline::fuse_shard(&shard, &pred, &out, &model, &glove, settings, &[0.01; STATE]).unwrap();
+        let r = NpzReader::open(&out).unwrap().read("rig_from_wrist").unwrap().data;
+        let got =
+            DMat3::from_cols(DVec3::new(r[0], r[4], r[8]), DVec3::new(r[1], r[5], r[9]), DVec3::new(r[2], r[6], r[10]));
+        (got.transpose() * gravity).angle_between(truth.transpose() * gravity).to_degrees()
+    };
+    let before = tilt_error(0.0);
+    assert!(before > 3.0, "vision's tilt is off: {before} degrees");
+    assert!(tilt_error(1.0) < 0.01, "share 1: the glove's tilt ({} degrees left)", tilt_error(1.0));
+    assert!((tilt_error(0.5) - before / 2.0).abs() < 0.01, "share 0.5: half the angle");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -164,7 +164,10 @@ fn the_head_tracker_reports_at_200_hz_after_a_short_latency_and_says_when_it_los
         assert_eq!(p.pose.is_tracking(), !(1.0..1.5).contains(&t), "at {t:.3} s");
     }
     // Deterministic: asking again gives the same poses.
-    assert_eq!(s.head_poses().iter().map(|p| p.pose).collect::<Vec<_>>(), poses.iter().map(|p| p.pose).collect::<Vec<_>>());
+    assert_eq!(
+        s.head_poses().iter().map(|p| p.pose).collect::<Vec<_>>(),
+        poses.iter().map(|p| p.pose).collect::<Vec<_>>()
+    );
 }
 
 #[test]

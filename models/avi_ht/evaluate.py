@@ -137,13 +137,13 @@ def save_predictions(split, pred, out_dir: Path):
         np.savez(out_dir / name, joint_angles=pred["joint_angles"][sl], rig_from_wrist=pred["rig_from_wrist"][sl])
 
 
-def run_ekf(data, split_name, predictions, out, settings, vision_var, max_shards=None):
+def run_ekf(data, split_name, predictions, out, settings, vision_var, max_shards=None, wrist_tilt_share=0.0):
     binary = REPO / "target" / "release" / "avi-ht"
     if not binary.exists():
         subprocess.run(["cargo", "build", "--release", "--bin", "avi-ht"], cwd=REPO, check=True)
     cmd = [str(binary), "ekf", "--data", str(data), "--split", split_name, "--predictions", str(predictions),
            "-o", str(out), "--process-var", str(settings[0]), "--gravity-var", str(settings[1]),
-           "--vision-var", ",".join(f"{v:.6g}" for v in vision_var)]
+           "--vision-var", ",".join(f"{v:.6g}" for v in vision_var), "--wrist-tilt-share", str(wrist_tilt_share)]
     if max_shards is not None:
         cmd += ["--max-shards", str(max_shards)]
     done = subprocess.run(cmd, capture_output=True, text=True)
@@ -235,8 +235,17 @@ def main(argv=None):
         _, e_t = landmark_errors(fk, val, load_predictions(val, work / "ekf_val"))
         tuning.append({"process_var": q, "gravity_var": g, "val_mkpe_t": float(e_t.mean())})
     best = min(tuning, key=lambda r: r["val_mkpe_t"])
+    # The wrist's tilt towards the glove's (needs the shards' headset gravity), chosen on validation MKPE.
+    best["wrist_tilt_share"] = 0.0
+    if "gravity_in_rig" not in val.lacking:
+        settings = (best["process_var"], best["gravity_var"])
+        for share in (0.0, 0.25, 0.5, 0.75, 1.0):
+            run_ekf(args.data, "val", work / "vision_val", work / "ekf_val", settings, vision_var, args.max_shards, share)
+            e, _ = landmark_errors(fk, val, load_predictions(val, work / "ekf_val"))
+            tuning.append({**best, "wrist_tilt_share": share, "val_mkpe": float(e.mean())})
+        best = min((r for r in tuning if "val_mkpe" in r), key=lambda r: r["val_mkpe"])
     run_ekf(args.data, "test", work / "vision_test", work / "ekf_test", (best["process_var"], best["gravity_var"]), vision_var,
-            args.max_shards)
+            args.max_shards, best["wrist_tilt_share"])
     pred["ekf"] = load_predictions(test, work / "ekf_test")
 
     errs = {k: landmark_errors(fk, test, pred[k], with_wrist=k != "imu") for k in ("vision", "ekf", "imu", "fused")}
@@ -407,7 +416,9 @@ def main(argv=None):
            "crop scale. Wrist = wrist position error (mm).", "",
            fmt_table(table_one_view, ["MKPE", "MKPE.T", "P.A", "wrist p50", "wrist > 50 mm %"])]
     md += ["", f"EKF settings chosen on the validation split: process variance {best['process_var']} rad^2/s, "
-           f"gravity variance {best['gravity_var']}; vision variance per DoF measured on validation.", "",
+           f"gravity variance {best['gravity_var']} (on MKPE.T), wrist tilt share {best['wrist_tilt_share']} (on MKPE; "
+           "the vision wrist's tilt turned that share of the way towards the glove's with the headset's gravity); "
+           "vision variance per DoF measured on validation.", "",
            "## Plots", "", "- `per_dof_error.png`, `angle_error_cdf.png` (paper Fig. 4)",
            "- `imu_contribution.png` (paper Fig. 5): the fused model trained once with random per-sensor dropout, "
            "evaluated with the hand back + one finger group at a time",

@@ -192,6 +192,10 @@ enum Command {
         /// Variance of the vision angles, rad^2: one value, or 20 comma-separated (per finger DoF).
         #[arg(long, value_delimiter = ',', default_value = "0.01")]
         vision_var: Vec<f64>,
+        /// With the shards' headset gravity, turn the vision wrist's tilt this share of the way
+        /// towards the glove's (0 to 1; 0: the wrist is vision's).
+        #[arg(long, default_value_t = 0.0)]
+        wrist_tilt_share: f64,
         /// Only the first N shards of the split (quick checks).
         #[arg(long)]
         max_shards: Option<usize>,
@@ -401,7 +405,17 @@ fn main() -> Result<()> {
                 println!("wrote {}", path.display());
             }
         }
-        Command::Ekf { data, split, predictions, output, process_var, gravity_var, vision_var, max_shards } => {
+        Command::Ekf {
+            data,
+            split,
+            predictions,
+            output,
+            process_var,
+            gravity_var,
+            vision_var,
+            wrist_tilt_share,
+            max_shards,
+        } => {
             parse_split(&split)?;
             let vision_var: [f64; STATE] = match vision_var.len() {
                 1 => [vision_var[0]; STATE],
@@ -424,7 +438,11 @@ fn main() -> Result<()> {
             .with_context(|| format!("{} is not JSON", manifest_path.display()))?;
             let shards = manifest["shards"].as_array().context("manifest.json has no `shards` list")?;
             std::fs::create_dir_all(&output).with_context(|| format!("cannot create {}", output.display()))?;
-            let settings = EkfSettings { process_var_per_s: process_var, gravity_var, ..EkfSettings::default() };
+            if !(0.0..=1.0).contains(&wrist_tilt_share) {
+                bail!("--wrist-tilt-share must be between 0 and 1, got {wrist_tilt_share}");
+            }
+            let settings =
+                EkfSettings { process_var_per_s: process_var, gravity_var, wrist_tilt_share, ..EkfSettings::default() };
             let model = avi_ht::hand::default_left_hand();
             let glove = load_glove(None)?;
             let started = Instant::now();

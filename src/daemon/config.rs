@@ -218,6 +218,8 @@ pub struct EkfConfig {
     pub gravity_var: f64,
     /// Variance of the vision model's finger angles, rad^2: one value, or one per finger DoF (20).
     pub vision_var: Vec<f64>,
+    /// Share of the way the wrist's tilt is turned towards the glove's with the headset's gravity.
+    pub wrist_tilt_share: f64,
 }
 
 impl Default for EkfConfig {
@@ -230,7 +232,7 @@ impl Default for EkfConfig {
             0.00105, 0.001347, 0.002927, 0.001778, 0.000334, 0.004328, 0.006125, 0.002425, 0.00028, 0.004791, 0.007083,
             0.003115, 0.00031, 0.005079, 0.00759, 0.003185, 0.000459, 0.004914, 0.007385, 0.002983,
         ];
-        EkfConfig { process_var_per_s: 50.0, gravity_var: 0.003, vision_var }
+        EkfConfig { process_var_per_s: 50.0, gravity_var: 0.003, vision_var, wrist_tilt_share: 0.0 }
     }
 }
 
@@ -398,6 +400,9 @@ impl Config {
         if !(e.vision_var.len() == 1 || e.vision_var.len() == 20) || e.vision_var.iter().any(|v| !(*v > 0.0)) {
             return Err(bad("ekf.vision_var", format!("{:?}", e.vision_var), "must be 1 or 20 positive values"));
         }
+        if !(0.0..=1.0).contains(&e.wrist_tilt_share) {
+            return Err(bad("ekf.wrist_tilt_share", e.wrist_tilt_share.to_string(), "must be between 0 and 1"));
+        }
         let p = &self.publish.service_prefix;
         if p.is_empty() || !p.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_') {
             return Err(bad(
@@ -466,6 +471,7 @@ mod tests {
             ("hand = \"left\"\n[tracking]\nmax_wrist_distance_mm = inf", "`tracking.max_wrist_distance_mm`", "inf"),
             ("hand = \"left\"\n[ekf]\nvision_var = [0.1, 0.2]", "`ekf.vision_var`", "[0.1, 0.2]"),
             ("hand = \"left\"\n[ekf]\ngravity_var = -1.0", "`ekf.gravity_var`", "-1"),
+            ("hand = \"left\"\n[ekf]\nwrist_tilt_share = 1.5", "`ekf.wrist_tilt_share`", "1.5"),
             ("hand = \"left\"\n[publish]\nservice_prefix = \"a/b\"", "`publish.service_prefix`", "\"a/b\""),
         ] {
             let e = parse(text).unwrap_err().to_string();

@@ -21,13 +21,13 @@ use fusion::{FusionLoop, FusionSettings, FusionStats};
 use publish::PosePublisher;
 
 use crate::camera::CameraRig;
+use crate::features::ReceivedHeadPose;
 use crate::features::{ImuFeatureBuilder, ImuSample};
 use crate::fusion::ekf::{EkfSettings, STATE};
 use crate::glove::GloveCalibration;
 use crate::hand::{HandModel, HandSide};
 use crate::inference::{ContractModel, InferenceError, InferenceSettings, load_runtime};
 use crate::recording::{Recording, topics};
-use crate::features::ReceivedHeadPose;
 use crate::ring::{Producer, ring};
 use crate::sources::replay::{Pace, ReplayFaults, ReplayStats, TruthPrior, recorded_calibration, replay};
 use crate::sources::{CameraFrame, CameraIngest, GloveIngest};
@@ -201,7 +201,12 @@ fn tracker_settings(config: &Config) -> TrackerSettings {
         presence_threshold: config.tracking.presence_threshold,
         lost_after_frames: config.tracking.lost_after_frames,
         imu_offset_ns: config.timing.imu_offset_us * 1000,
-        ekf: EkfSettings { process_var_per_s: e.process_var_per_s, gravity_var: e.gravity_var, initial_var: 0.25 },
+        ekf: EkfSettings {
+            process_var_per_s: e.process_var_per_s,
+            gravity_var: e.gravity_var,
+            initial_var: 0.25,
+            wrist_tilt_share: e.wrist_tilt_share,
+        },
         ekf_vision_var: vision_var,
         single_view_wrist: config.tracking.single_view_wrist,
         state_rate_hz: config.inference.state_rate_hz,

@@ -24,7 +24,12 @@ impl ReceivedHeadPose {
     pub fn empty() -> Self {
         ReceivedHeadPose {
             receive_ns: 0,
-            pose: HeadPoseMessage { time_ns: 0, flags: 0, rotation_wxyz: [1.0, 0.0, 0.0, 0.0], translation_mm: [0.0; 3] },
+            pose: HeadPoseMessage {
+                time_ns: 0,
+                flags: 0,
+                rotation_wxyz: [1.0, 0.0, 0.0, 0.0],
+                translation_mm: [0.0; 3],
+            },
         }
     }
 }
@@ -139,8 +144,10 @@ mod tests {
         assert_eq!(track.nearest(356_000_000, 354_000_000).map(|p| p.time_ns), Some(350_000_000));
         // ...and given everything, the nearest to 356 ms is 355 ms.
         assert_eq!(track.nearest(356_000_000, LATER).map(|p| p.time_ns), Some(355_000_000));
-        // Only the last 64 are kept (80 - 64 = 16 onwards): pose 5 (25 ms) is gone.
-        assert_eq!(track.nearest(25_000_000, LATER).map(|p| p.time_ns), Some(80_000_000));
+        // Only the last 64 are kept (pose 16 at 80 ms onwards): at 40 ms pose 8 is gone and the
+        // nearest kept one is 40 ms away; at 25 ms nothing is near enough.
+        assert_eq!(track.nearest(40_000_000, LATER).map(|p| p.time_ns), Some(80_000_000));
+        assert!(track.nearest(25_000_000, LATER).is_none());
         assert!(track.nearest(395_000_000 + MAX_HEAD_POSE_GAP_NS + 1, LATER).is_none(), "too far past the newest");
         track.push(pose(400_000_000, DAffine3::IDENTITY, false));
         assert!(track.gravity_in_rig(400_000_000, LATER).is_none(), "not tracking");

@@ -2,7 +2,8 @@
 //! the vision-only model's joint angles with the glove's gravity vectors.
 //!
 //! * State: the 20 finger angles of the canonical (left) hand; the wrist DoFs stay 0 and the
-//!   wrist pose is passed through from vision (a 6-axis glove cannot observe it in the rig).
+//!   wrist pose is vision's (a 6-axis glove alone cannot observe it in the rig); with the
+//!   headset's gravity its tilt can be turned towards the hand-back IMU's (`wrist_rotation`).
 //! * Process: random walk, variance `process_var_per_s` rad^2/s per angle.
 //! * Measurements: (1) the vision model's angles, variance per DoF (measured on validation data);
 //!   (2) for every valid sensor i except the hand back, its gravity direction in its own frame,
@@ -30,11 +31,14 @@ pub struct EkfSettings {
     pub gravity_var: f64,
     /// Initial angle variance at the first frame and after a reset, rad^2.
     pub initial_var: f64,
+    /// Share of the way the vision wrist's tilt is turned towards the glove's when the headset's
+    /// gravity is known (`fusion::tilt`); 0: the wrist is vision's, as without a head tracker.
+    pub wrist_tilt_share: f64,
 }
 
 impl Default for EkfSettings {
     fn default() -> Self {
-        EkfSettings { process_var_per_s: 0.5, gravity_var: 0.01, initial_var: 0.25 }
+        EkfSettings { process_var_per_s: 0.5, gravity_var: 0.01, initial_var: 0.25, wrist_tilt_share: 0.0 }
     }
 }
 
@@ -113,6 +117,30 @@ impl FingerEkf {
         self.model.clamp_to_limits(&mut angles);
         self.x.copy_from_slice(&angles[..STATE]);
         angles
+    }
+
+    /// The vision wrist rotation (`canon_from_wrist`, canonical frame) with its tilt turned
+    /// `settings.wrist_tilt_share` of the way towards the hand-back IMU's, given the headset's
+    /// gravity in the canonical frame (`features::model_gravity`; zeros: unknown).
+    pub fn wrist_rotation(
+        &self,
+        canon_from_wrist: DMat3,
+        gravity_in_canon: DVec3,
+        imu_window: &[[[f32; 3]; FEATURES]; WINDOW_LEN],
+        imu_valid: &[bool; NUM_SENSORS],
+    ) -> DMat3 {
+        if !imu_valid[HAND_BACK] {
+            return canon_from_wrist;
+        }
+        let g = imu_window[WINDOW_LEN - 1][HAND_BACK];
+        let back = DVec3::new(g[0] as f64, g[1] as f64, g[2] as f64);
+        super::tilt::tilt_toward(
+            canon_from_wrist,
+            gravity_in_canon,
+            back,
+            self.site_rotation[HAND_BACK],
+            self.settings.wrist_tilt_share,
+        )
     }
 
     /// wrist_from_sensor rotations of every sensor at `x` (canonical hand, rest wrist frame).

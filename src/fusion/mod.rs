@@ -2,3 +2,4 @@
 
 pub mod ekf;
 pub mod offline;
+pub mod tilt;

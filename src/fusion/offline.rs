@@ -4,10 +4,13 @@
 
 use std::path::{Path, PathBuf};
 
+use glam::{DMat3, DVec3};
+
 use super::ekf::{EkfFrame, EkfSettings, FingerEkf, STATE};
+use super::tilt::canonical;
 use crate::features::{FEATURES, WINDOW_LEN};
 use crate::glove::{GloveCalibration, NUM_SENSORS};
-use crate::hand::{HandModel, NUM_DOFS};
+use crate::hand::{HandModel, HandSide, NUM_DOFS};
 use crate::npz::{NpyArray, NpzError, NpzReader, NpzWriter};
 
 #[derive(Debug, thiserror::Error)]
@@ -41,7 +44,8 @@ fn expect_shape(a: &NpyArray, path: &Path, name: &str, tail: &[usize]) -> Result
 
 /// Runs the EKF over one shard; `predictions` holds the vision model's `joint_angles` [N,22] and
 /// `rig_from_wrist` [N,4,4] for the shard's frames in order. Writes `joint_angles` and
-/// `rig_from_wrist` (passed through) to `output`.
+/// `rig_from_wrist` (vision's, its tilt turned with `settings.wrist_tilt_share` where the shard
+/// has the headset's gravity) to `output`.
 pub fn fuse_shard(
     shard: &Path,
     predictions: &Path,
@@ -55,6 +59,9 @@ pub fn fuse_shard(
     let window = data.read("imu_window")?;
     let valid = data.read("imu_valid")?;
     let exposure = data.read("exposure_ns")?;
+    // Shards from before the head tracker have no headset gravity: zeros (unknown).
+    let gravity = if data.has("gravity_in_rig") { Some(data.read("gravity_in_rig")?) } else { None };
+    let side = if data.has("hand_side") { Some(data.read("hand_side")?) } else { None };
     let mut pred = NpzReader::open(predictions)?;
     let angles = pred.read("joint_angles")?;
     let wrist = pred.read("rig_from_wrist")?;
@@ -70,6 +77,7 @@ pub fn fuse_shard(
     }
     let mut ekf = FingerEkf::new(model, glove, settings);
     let mut fused = Vec::with_capacity(n * NUM_DOFS);
+    let mut wrist_out: Vec<f32> = Vec::with_capacity(n * 16);
     let per_window = WINDOW_LEN * FEATURES * 3;
     let mut last_time: Option<f64> = None;
     for k in 0..n {
@@ -92,11 +100,25 @@ pub fn fuse_shard(
             imu_valid: &imu_valid,
         });
         fused.extend(out.iter().map(|&a| a as f32));
+        // The wrist: vision's, its tilt turned towards the glove's where the headset's gravity is known.
+        let g = gravity.as_ref().map_or(DVec3::ZERO, |g| DVec3::from_slice(&g.data[3 * k..3 * k + 3]));
+        let right = side.as_ref().is_some_and(|s| s.data.get(k).is_some_and(|&v| v > 0.5));
+        let hand = if right { HandSide::Right } else { HandSide::Left };
+        let m = &wrist.data[16 * k..16 * (k + 1)];
+        let rig_from_wrist =
+            DMat3::from_cols(DVec3::new(m[0], m[4], m[8]), DVec3::new(m[1], m[5], m[9]), DVec3::new(m[2], m[6], m[10]));
+        let r = canonical(ekf.wrist_rotation(canonical(rig_from_wrist, hand), g, &imu_window, &imu_valid), hand);
+        let mut out_m: Vec<f32> = m.iter().map(|&v| v as f32).collect();
+        for row in 0..3 {
+            for col in 0..3 {
+                out_m[4 * row + col] = r.col(col)[row] as f32;
+            }
+        }
+        wrist_out.extend(out_m);
     }
     let mut writer = NpzWriter::create(output)?;
     writer.add("joint_angles", &[n, NUM_DOFS], &fused)?;
-    let wrist_f32: Vec<f32> = wrist.data.iter().map(|&v| v as f32).collect();
-    writer.add("rig_from_wrist", &[n, 4, 4], &wrist_f32)?;
+    writer.add("rig_from_wrist", &[n, 4, 4], &wrist_out)?;
     writer.finish()?;
     Ok(ShardResult { shard: shard.to_path_buf(), output: output.to_path_buf(), frames: n })
 }

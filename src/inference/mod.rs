@@ -331,10 +331,9 @@ impl ContractModel {
     /// Whether the model reads the headset's gravity (`gravity_in_rig`, contract version 2, and
     /// not listed as unused).
     pub fn takes_gravity(&self) -> bool {
-        self.inputs[index_of(&INPUTS, "gravity_in_rig")].is_some() && !self.unused_inputs.iter().any(|n| n == "gravity_in_rig")
+        self.inputs[index_of(&INPUTS, "gravity_in_rig")].is_some()
+            && !self.unused_inputs.iter().any(|n| n == "gravity_in_rig")
     }
-
-
 
     /// Runs the session on the bound tensors. Called through the C API directly: the ort
     /// crate's `run_binding` collects the (already bound) outputs into new lists on every run,

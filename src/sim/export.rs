@@ -87,23 +87,24 @@ pub fn write_recording(session: &SimSession, path: &Path) -> Result<ExportSummar
     let timings = session.frame_timings();
     // (next glove report, next head pose): both streams go out in arrival order, interleaved.
     let mut next_report = (0, 0);
-    let flush_until = |out: &mut RecordingWriter, until_ns: u64, next: &mut (usize, usize)| -> Result<(), RecordingError> {
-        loop {
-            let report = reports.get(next.0).map(|r| r.host_receive_ns).filter(|&t| t <= until_ns);
-            let pose = head_poses.get(next.1).map(|p| p.arrival_ns).filter(|&t| t <= until_ns);
-            match (report, pose) {
-                (Some(r), p) if p.is_none_or(|p| r <= p) => {
-                    out.glove_report(r, &reports[next.0].bytes)?;
-                    next.0 += 1;
+    let flush_until =
+        |out: &mut RecordingWriter, until_ns: u64, next: &mut (usize, usize)| -> Result<(), RecordingError> {
+            loop {
+                let report = reports.get(next.0).map(|r| r.host_receive_ns).filter(|&t| t <= until_ns);
+                let pose = head_poses.get(next.1).map(|p| p.arrival_ns).filter(|&t| t <= until_ns);
+                match (report, pose) {
+                    (Some(r), p) if p.is_none_or(|p| r <= p) => {
+                        out.glove_report(r, &reports[next.0].bytes)?;
+                        next.0 += 1;
+                    }
+                    (_, Some(p)) => {
+                        out.head_pose(p, &head_poses[next.1].pose)?;
+                        next.1 += 1;
+                    }
+                    _ => return Ok(()),
                 }
-                (_, Some(p)) => {
-                    out.head_pose(p, &head_poses[next.1].pose)?;
-                    next.1 += 1;
-                }
-                _ => return Ok(()),
             }
-        }
-    };
+        };
     let mut occlusion = 0.0;
     for batch in timings.chunks(16) {
         let rendered: Vec<RenderedFrame> = batch.par_iter().map(|t| session.render_frame(t)).collect();

@@ -5,8 +5,8 @@
 
 use glam::{DAffine3, DMat3, DVec3};
 
-use super::motion::{Motion, SmoothNoise};
 use super::clock::DeviceClock;
+use super::motion::{Motion, SmoothNoise};
 use crate::recording::HeadPoseMessage;
 use crate::rng::Rng;
 
@@ -55,9 +55,16 @@ pub fn head_poses(
     duration_s: f64,
 ) -> Vec<TimedHeadPose> {
     let mut r = rng.fork("head-tracker");
-    let [tilt_x, tilt_z, heading] =
-        std::array::from_fn(|i| SmoothNoise::new(&mut r, if i < 2 { spec.tilt_error_deg } else { spec.heading_error_deg }.to_radians(), 0.01, 0.2));
-    let position: [SmoothNoise; 3] = std::array::from_fn(|_| SmoothNoise::new(&mut r, spec.position_error_mm, 0.02, 0.5));
+    let [tilt_x, tilt_z, heading] = std::array::from_fn(|i| {
+        SmoothNoise::new(
+            &mut r,
+            if i < 2 { spec.tilt_error_deg } else { spec.heading_error_deg }.to_radians(),
+            0.01,
+            0.2,
+        )
+    });
+    let position: [SmoothNoise; 3] =
+        std::array::from_fn(|_| SmoothNoise::new(&mut r, spec.position_error_mm, 0.02, 0.5));
     let period = 1.0 / spec.rate_hz;
     let phase = r.uniform() * period;
     let mut out = Vec::with_capacity((duration_s * spec.rate_hz) as usize + 2);
@@ -68,7 +75,8 @@ pub fn head_poses(
         }
         let truth = motion.state_at(t).world_from_rig;
         // Errors act in the world: a tilted gravity estimate, a turned heading.
-        let error = DMat3::from_rotation_x(tilt_x.at(t)) * DMat3::from_rotation_z(tilt_z.at(t))
+        let error = DMat3::from_rotation_x(tilt_x.at(t))
+            * DMat3::from_rotation_z(tilt_z.at(t))
             * DMat3::from_rotation_y(heading.at(t));
         let offset = DVec3::new(position[0].at(t), position[1].at(t), position[2].at(t));
         let tracked = DAffine3::from_mat3_translation(error * truth.matrix3, truth.translation + offset);

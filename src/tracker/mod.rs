@@ -57,7 +57,7 @@ impl Default for TrackerSettings {
             presence_threshold: 0.5,
             lost_after_frames: 3,
             imu_offset_ns: 0,
-            ekf: EkfSettings { process_var_per_s: 50.0, gravity_var: 0.003, initial_var: 0.25 },
+            ekf: EkfSettings { process_var_per_s: 50.0, gravity_var: 0.003, initial_var: 0.25, wrist_tilt_share: 0.0 },
             ekf_vision_var: [0.004; STATE],
             acquisition: AcquisitionGrid::default(),
             single_view_wrist: false,
@@ -408,7 +408,6 @@ impl Tracker {
         }
     }
 
-
     fn run_model(&mut self, mode: FusionMode) -> Result<(), TrackError> {
         let _s = tracing::trace_span!("inference").entered();
         let model = model_for_mut(&mut self.models, mode).ok_or(TrackError::NoModel(mode.name()))?;
@@ -514,6 +513,7 @@ impl Tracker {
             && within_reach;
         if mode == FusionMode::Ekf {
             pose.angles = self.ekf_step(frame.capture_ns, &pose.angles);
+            pose.rig_from_wrist.matrix3 = self.ekf_wrist(pose.rig_from_wrist.matrix3);
         }
         if present {
             self.prior = Some(pose);
@@ -548,6 +548,17 @@ impl Tracker {
             imu_window: &self.window.features,
             imu_valid: &valid,
         })
+    }
+
+    /// The EKF mode's wrist rotation: vision's, its tilt turned towards the glove's when the
+    /// headset's gravity is known (`EkfSettings::wrist_tilt_share`).
+    fn ekf_wrist(&self, rig_from_wrist: DMat3) -> DMat3 {
+        use crate::fusion::tilt::canonical;
+        let side = self.calibration.side;
+        let valid: [bool; NUM_SENSORS] = std::array::from_fn(|i| self.window.sensor_valid[i] > 0.5);
+        let gravity = DVec3::from_array(self.inputs.gravity_in_rig.map(f64::from));
+        let canon_from_wrist = canonical(rig_from_wrist, side);
+        canonical(self.ekf.wrist_rotation(canon_from_wrist, gravity, &self.window.features, &valid), side)
     }
 
     fn track_imu(&mut self, out: &mut HandPose) -> Result<(), TrackError> {
