@@ -43,13 +43,14 @@ fn a_shard_holds_the_documented_arrays() {
     assert_eq!(summary.frames_without_imu_window, 0);
     let arrays = read_npz(&dir.join(&summary.file));
     let n = summary.frames;
-    let expect: [(&str, &str, Vec<usize>); 20] = [
+    let expect: [(&str, &str, Vec<usize>); 21] = [
         ("crops", "|u1", vec![n, 2, 96, 96]),
         ("crop_intrinsics", "<f4", vec![n, 2, 3]),
         ("rig_from_crop", "<f4", vec![n, 2, 4, 4]),
         ("crop_valid", "|u1", vec![n, 2]),
         ("imu_window", "<f4", vec![n, 14, 23, 3]),
         ("imu_valid", "|u1", vec![n, 12]),
+        ("gravity_in_rig", "<f4", vec![n, 3]),
         ("joint_angles", "<f4", vec![n, 22]),
         ("rig_from_wrist", "<f4", vec![n, 4, 4]),
         ("landmarks_rig", "<f4", vec![n, 21, 3]),
@@ -76,7 +77,7 @@ fn a_shard_holds_the_documented_arrays() {
         };
         assert_eq!(data.len(), shape.iter().product::<usize>() * item, "{name} size");
     }
-    assert_eq!(arrays.len(), 20, "no undocumented arrays");
+    assert_eq!(arrays.len(), 21, "no undocumented arrays");
     // Crops are not blank, and the frame indices step by the stride.
     let crops = &arrays["crops"].2;
     let mean = crops.iter().map(|&v| v as f64).sum::<f64>() / crops.len() as f64;

@@ -58,7 +58,7 @@ def train(kind, args, runs: Path, wall: dict, run_name=None, init_from=None, epo
         init_from = [runs / "imu" / "best.pt", runs / "vision" / "best.pt"]
     if init_from is not None:
         cmd += ["--init-from", *([init_from] if isinstance(init_from, Path) else init_from)]
-    if kind == "fused" and args.head_gravity:
+    if kind == "fused" and not args.no_head_gravity:
         cmd += ["--head-gravity"]
     t0 = time.time()
     run(cmd, cwd=MODELS)
@@ -78,8 +78,8 @@ def main(argv=None):
     p.add_argument("--skip-control", action="store_true",
                    help="no control run (saves about as long as the fused stage; the evaluation then has no control row)")
     p.add_argument("--skip-eval", action="store_true")
-    p.add_argument("--head-gravity", action="store_true",
-                   help="the fused model corrects the wrist's tilt with the headset's gravity (nets.TiltCorrection)")
+    p.add_argument("--no-head-gravity", action="store_true",
+                   help="a fused model without the headset-gravity tilt correction (nets.TiltCorrection), as before 2026-12-16")
     args = p.parse_args(argv)
     args.data = args.data.resolve()
     runs = args.runs.resolve()

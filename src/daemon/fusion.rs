@@ -80,6 +80,7 @@ pub struct FusionLoop {
 }
 
 impl FusionLoop {
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         imu: Consumer<ImuSample>,
         cameras: Vec<Consumer<CameraFrame>>,

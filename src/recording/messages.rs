@@ -158,7 +158,7 @@ impl HeadPoseMessage {
         let rotation_wxyz = [f32_at(16), f32_at(20), f32_at(24), f32_at(28)];
         let translation_mm = [f32_at(32), f32_at(36), f32_at(40)];
         let norm = rotation_wxyz.iter().map(|v| v * v).sum::<f32>().sqrt();
-        if !((norm - 1.0).abs() < 1e-3) {
+        if !norm.is_finite() || (norm - 1.0).abs() >= 1e-3 {
             return Err(HeadPoseError::NotUnit(rotation_wxyz));
         }
         if !translation_mm.iter().all(|v| v.is_finite()) {
