@@ -232,7 +232,9 @@ impl Default for EkfConfig {
             0.00105, 0.001347, 0.002927, 0.001778, 0.000334, 0.004328, 0.006125, 0.002425, 0.00028, 0.004791, 0.007083,
             0.003115, 0.00031, 0.005079, 0.00759, 0.003185, 0.000459, 0.004914, 0.007385, 0.002983,
         ];
-        EkfConfig { process_var_per_s: 50.0, gravity_var: 0.003, vision_var, wrist_tilt_share: 0.0 }
+        // The wrist tilt share models/evaluate chose on the validation shards (2026-12-16; from 0,
+        // 0.25, ..., 1 on MKPE); not yet checked through the daemon.
+        EkfConfig { process_var_per_s: 50.0, gravity_var: 0.003, vision_var, wrist_tilt_share: 0.5 }
     }
 }
 
