@@ -39,12 +39,11 @@ impl ReceivedHeadPose {
 pub struct HeadPoseTrack {
     poses: [Option<ReceivedHeadPose>; KEPT],
     next: usize,
-    received: u64,
 }
 
 impl Default for HeadPoseTrack {
     fn default() -> Self {
-        HeadPoseTrack { poses: [None; KEPT], next: 0, received: 0 }
+        HeadPoseTrack { poses: [None; KEPT], next: 0 }
     }
 }
 
@@ -52,16 +51,6 @@ impl HeadPoseTrack {
     pub fn push(&mut self, pose: ReceivedHeadPose) {
         self.poses[self.next] = Some(pose);
         self.next = (self.next + 1) % KEPT;
-        self.received += 1;
-    }
-
-    pub fn received(&self) -> u64 {
-        self.received
-    }
-
-    /// Forget every pose (the head tracker went away).
-    pub fn clear(&mut self) {
-        self.poses = [None; KEPT];
     }
 
     /// Of the poses that had reached the host by `received_by_ns` (a frame's arrival: what a
@@ -151,9 +140,6 @@ mod tests {
         assert!(track.nearest(395_000_000 + MAX_HEAD_POSE_GAP_NS + 1, LATER).is_none(), "too far past the newest");
         track.push(pose(400_000_000, DAffine3::IDENTITY, false));
         assert!(track.gravity_in_rig(400_000_000, LATER).is_none(), "not tracking");
-        assert_eq!(track.received(), 81);
-        track.clear();
-        assert!(track.nearest(395_000_000, LATER).is_none());
     }
 
     #[test]
