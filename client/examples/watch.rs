@@ -41,6 +41,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             (status::RIGHT_CAMERA_MISSING, "no-right-cam"),
             (status::DEGRADED, "degraded"),
             (status::REACQUIRING, "acquiring"),
+            (status::HEAD_GRAVITY_MISSING, "no-head-gravity"),
         ]
         .iter()
         .filter(|(bit, _)| p.status & bit != 0)
