@@ -3,7 +3,7 @@
 //! a fused model can correct the wrist's tilt when vision cannot see it (`imu-features.md`).
 //! Shared by the dataset export and the tracker.
 
-use glam::{DMat3, DVec3, Vec3};
+use glam::{DAffine3, DMat3, DVec3, Vec3};
 
 use crate::hand::HandSide;
 use crate::recording::HeadPoseMessage;
@@ -22,15 +22,7 @@ pub struct ReceivedHeadPose {
 
 impl ReceivedHeadPose {
     pub fn empty() -> Self {
-        ReceivedHeadPose {
-            receive_ns: 0,
-            pose: HeadPoseMessage {
-                time_ns: 0,
-                flags: 0,
-                rotation_wxyz: [1.0, 0.0, 0.0, 0.0],
-                translation_mm: [0.0; 3],
-            },
-        }
+        ReceivedHeadPose { receive_ns: 0, pose: HeadPoseMessage::from_world_from_rig(0, DAffine3::IDENTITY, false) }
     }
 }
 
@@ -95,7 +87,6 @@ pub fn model_gravity(gravity_in_rig: Option<DVec3>, side: HandSide) -> [f32; 3] 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::DAffine3;
 
     /// A pose received 2 ms after its instant.
     fn pose(time_ns: u64, world_from_rig: DAffine3, tracking: bool) -> ReceivedHeadPose {
