@@ -47,6 +47,12 @@ def write_cards(runs: Path, results: dict | None):
             lines.append("| headset gravity | reads `gravity_in_rig`: the wrist's tilt is corrected towards the hand-back "
                          "IMU's gravity (`TiltCorrection`, `models/README.md`); without a head tracker it runs on "
                          "vision's tilt |")
+        if cfg["widths"].get("wrist_from_fusion"):
+            lines.append("| wrist from fusion | the per-view wrist pixel and depth also read the fused features (IMU tokens, "
+                         "recurrent state), a zero-initialised residual (`wrist_refine`, `models/README.md`) |")
+        if cfg.get("aligned_weight", 0.1) != 0.1 or cfg.get("imu_lr_scale", 1.0) != 1.0:
+            lines.append(f"| articulation | wrist-aligned landmark loss weight {cfg.get('aligned_weight', 0.1)}, IMU encoder "
+                         f"learning rate x{cfg.get('imu_lr_scale', 1.0)} (`models/README.md`) |")
         if cfg.get("init_from"):
             sources = ", ".join(f"`{Path(p).parent.name}/{Path(p).name}`" for p in cfg["init_from"])
             lines.append(f"| initialised from | {sources} (later ones override where tensors match) |")

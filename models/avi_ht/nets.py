@@ -39,6 +39,10 @@ class Widths:
     # Fused model only: correct the wrist's tilt with the headset's gravity (`gravity_in_rig`,
     # contract version 2) and the hand-back IMU's gravity (TiltCorrection). Off in the committed models.
     head_gravity: bool = False
+    # Fused model only: the per-view wrist pixel and depth also read the fused pose features (IMU
+    # tokens and the recurrent state, through the head), as a zero-initialised residual; without it
+    # the wrist position comes from the image features alone (WristFromFusion).
+    wrist_from_fusion: bool = False
 
     def to_dict(self):
         return asdict(self)
@@ -446,6 +450,16 @@ class TrackerModel(nn.Module):
         if w.head_gravity and kind != "fused":
             raise ValueError("head_gravity is a fused-model option (it needs vision and the hand-back IMU)")
         self.tilt = TiltCorrection(w) if w.head_gravity else None
+        if w.wrist_from_fusion and kind != "fused":
+            raise ValueError("wrist_from_fusion is a fused-model option")
+        if w.wrist_from_fusion:
+            # Per view: a correction to the wrist pixel (2) and log depth (1). Zero at the start, so
+            # the fused model begins with the vision model's wrist.
+            self.wrist_refine = nn.Linear(w.head_hidden, 6)
+            nn.init.zeros_(self.wrist_refine.weight)
+            nn.init.zeros_(self.wrist_refine.bias)
+        else:
+            self.wrist_refine = None
 
     def state_shape(self):
         return (1, self.w.state, MAP, MAP)
@@ -475,6 +489,8 @@ class TrackerModel(nn.Module):
             # Without cameras, "a hand is there" means the glove delivers.
             out["hand_present"] = (imu_valid.sum(1, keepdim=True) > 0).float()
         else:
+            if self.wrist_refine is not None:
+                wrist_view = wrist_view + self.wrist_refine(out["features"]).reshape(b, 2, 3)
             t, wrist_uv = wrist_position(wrist_view, crop_intrinsics, canon_from_crop, crop_valid)
             r = rotation_from_6d(out["rotation6d"])
             if self.tilt is not None:

@@ -27,6 +27,10 @@ EPOCHS = {
 # Exported file name of each model.
 NAMES = {"vision": "umetrack_vision", "fused": "avi_ht_ume", "imu": "imu_tracker"}
 CONTROL_NAME = "umetrack_vision_control"
+# The fused stage's articulation settings (train.py --aligned-weight, --imu-lr-scale; models/README.md,
+# "Losses"): chosen on validation MKPE.T on 2026-12-16 (BENCHMARKS.md).
+FUSED_ALIGNED_WEIGHT = 0.5
+FUSED_IMU_LR_SCALE = 0.1
 
 
 def run(cmd, **kw):
@@ -60,6 +64,8 @@ def train(kind, args, runs: Path, wall: dict, run_name=None, init_from=None, epo
         cmd += ["--init-from", *([init_from] if isinstance(init_from, Path) else init_from)]
     if kind == "fused" and not args.no_head_gravity:
         cmd += ["--head-gravity"]
+    if kind == "fused":
+        cmd += ["--aligned-weight", FUSED_ALIGNED_WEIGHT, "--imu-lr-scale", FUSED_IMU_LR_SCALE]
     t0 = time.time()
     run(cmd, cwd=MODELS)
     wall[run_dir.name] = time.time() - t0

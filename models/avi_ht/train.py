@@ -72,6 +72,14 @@ def parse_args(argv=None):
     p.add_argument("--head-gravity", action="store_true",
                    help="fused only: correct the wrist's tilt with the headset's gravity (gravity_in_rig; "
                         "needs shards that have it)")
+    p.add_argument("--wrist-from-fusion", action="store_true",
+                   help="fused only: the wrist position also reads the fused features (nets.Widths)")
+    p.add_argument("--aligned-weight", type=float, default=0.1,
+                   help="weight of the wrist-aligned landmark error in the loss (losses.training_loss); "
+                        "the articulation's share of the gradient in models that also predict the wrist")
+    p.add_argument("--imu-lr-scale", type=float, default=1.0,
+                   help="learning rate of the IMU encoder (`imu.*`) relative to the rest: the fused stage "
+                        "starts it from the IMU-only model and can keep it close to it")
     return p.parse_args(argv)
 
 
@@ -113,7 +121,8 @@ def patch_shuffle(crops, gen, patch=16):
     return tiles.reshape(b, v, h // patch, w // patch, patch, patch).permute(0, 1, 2, 4, 3, 5).reshape(b, v, h, w)
 
 
-def run_clip(model, split, starts, clip_len, device, gen=None, train=False, kind="vision", recipe=CROP_RECIPES["shard"]):
+def run_clip(model, split, starts, clip_len, device, gen=None, train=False, kind="vision", recipe=CROP_RECIPES["shard"],
+             aligned_weight=0.1):
     """Forward a batch of clips, carrying the ConvGRU state; returns the summed loss and stats."""
     core = model.module if hasattr(model, "module") else model
     state = torch.zeros((len(starts),) + core.state_shape()[1:], device=device)
@@ -133,7 +142,7 @@ def run_clip(model, split, starts, clip_len, device, gen=None, train=False, kind
                 D.head_gravity_dropout(batch, gen)
         out = model(batch["crops"], batch["crop_intrinsics"], batch["rig_from_crop"], batch["crop_valid"],
                     batch["imu_window"], batch["imu_valid"], state, batch["gravity_in_rig"])
-        loss, s = training_loss(core.fk, out, batch, use_wrist=kind != "imu")
+        loss, s = training_loss(core.fk, out, batch, use_wrist=kind != "imu", aligned_weight=aligned_weight)
         if kind != "imu":
             if recipe["graded_presence"]:
                 # hand_present learns how much of the hand the crops hold (soft target), so a crop the
@@ -197,6 +206,10 @@ def main(argv=None):
         if args.kind != "fused":
             raise SystemExit("--head-gravity is for the fused model (--kind fused)")
         widths = dataclasses.replace(widths, head_gravity=True)
+    if args.wrist_from_fusion:
+        if args.kind != "fused":
+            raise SystemExit("--wrist-from-fusion is for the fused model (--kind fused)")
+        widths = dataclasses.replace(widths, wrist_from_fusion=True)
 
     train = D.load_split(args.data, "train", args.max_train_shards)
     val = D.load_split(args.data, "val")
@@ -208,7 +221,12 @@ def main(argv=None):
     steps_per_epoch = len(starts_all) // (cpb * world)
 
     model = make_model(args.kind, widths, args.init_from).to(device, memory_format=torch.channels_last)
-    opt = torch.optim.Adam(model.parameters(), lr=LR, betas=BETAS, eps=EPS, weight_decay=WEIGHT_DECAY)
+    imu_params = [p for n, p in model.named_parameters() if n.startswith("imu.")]
+    other_params = [p for n, p in model.named_parameters() if not n.startswith("imu.")]
+    groups = [{"params": other_params}]
+    if imu_params:
+        groups.append({"params": imu_params, "lr": LR * args.imu_lr_scale})
+    opt = torch.optim.Adam(groups, lr=LR, betas=BETAS, eps=EPS, weight_decay=WEIGHT_DECAY)
     decay_epoch = max(1, round(0.75 * args.epochs))  # x0.1 step decay at 75% of the epochs
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=decay_epoch, gamma=0.1)
 
@@ -231,7 +249,8 @@ def main(argv=None):
     config = {"kind": args.kind, "epochs": args.epochs, "profile": args.profile, "widths": widths.to_dict(),
               "clip_len": clip_len, "crop_recipe": args.crop_recipe, "clips_per_batch": cpb, "world_size": world, "train_frames": len(train),
               "val_frames": len(val), "lr": LR, "weight_decay": WEIGHT_DECAY, "betas": BETAS, "eps": EPS,
-              "decay_epoch": decay_epoch, "init_from": [str(p) for p in args.init_from] if args.init_from else None,
+              "decay_epoch": decay_epoch, "aligned_weight": args.aligned_weight, "imu_lr_scale": args.imu_lr_scale,
+              "init_from": [str(p) for p in args.init_from] if args.init_from else None,
               "parameters": sum(p.numel() for p in core.parameters())}
     if rank == 0:
         (run / "config.json").write_text(json.dumps(config, indent=2))
@@ -257,7 +276,7 @@ def main(argv=None):
         while step < steps_per_epoch:
             batch_starts = order[step * cpb:(step + 1) * cpb]
             loss, stats = run_clip(model, train, batch_starts, clip_len, device, gen, train=True, kind=args.kind,
-                                   recipe=CROP_RECIPES[args.crop_recipe])
+                                   recipe=CROP_RECIPES[args.crop_recipe], aligned_weight=args.aligned_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
