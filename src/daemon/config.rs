@@ -227,10 +227,11 @@ impl Default for EkfConfig {
         // Per finger DoF, the variance of `models/umetrack_vision.onnx`'s angles on the validation
         // subject (`avi-ht eval --subjects 4 --modes vision --set source.crops_from_ground_truth=true`,
         // as `models/evaluate` measures it); the best of the settings tried on validation
-        // (BENCHMARKS.md). Measure again after retraining the vision model.
+        // (BENCHMARKS.md). Measured again for the vision model committed on 2026-12-16; measure
+        // again after retraining it.
         let vision_var = vec![
-            0.00105, 0.001347, 0.002927, 0.001778, 0.000334, 0.004328, 0.006125, 0.002425, 0.00028, 0.004791, 0.007083,
-            0.003115, 0.00031, 0.005079, 0.00759, 0.003185, 0.000459, 0.004914, 0.007385, 0.002983,
+            0.001009, 0.001328, 0.003081, 0.001914, 0.000326, 0.004321, 0.005959, 0.002371, 0.000272, 0.004847, 0.007586,
+            0.00347, 0.000308, 0.006022, 0.009577, 0.00411, 0.00051, 0.005789, 0.009119, 0.003856,
         ];
         // The wrist tilt share models/evaluate chose on the validation shards (2026-12-16; from 0,
         // 0.25, ..., 1 on MKPE); not yet checked through the daemon.
