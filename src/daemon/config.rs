@@ -230,8 +230,8 @@ impl Default for EkfConfig {
         // (BENCHMARKS.md). Measured again for the vision model committed on 2026-12-16; measure
         // again after retraining it.
         let vision_var = vec![
-            0.001009, 0.001328, 0.003081, 0.001914, 0.000326, 0.004321, 0.005959, 0.002371, 0.000272, 0.004847, 0.007586,
-            0.00347, 0.000308, 0.006022, 0.009577, 0.00411, 0.00051, 0.005789, 0.009119, 0.003856,
+            0.001009, 0.001328, 0.003081, 0.001914, 0.000326, 0.004321, 0.005959, 0.002371, 0.000272, 0.004847,
+            0.007586, 0.00347, 0.000308, 0.006022, 0.009577, 0.00411, 0.00051, 0.005789, 0.009119, 0.003856,
         ];
         // The wrist tilt share models/evaluate chose on the validation shards (2026-12-16; from 0,
         // 0.25, ..., 1 on MKPE); not yet checked through the daemon.
