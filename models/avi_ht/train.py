@@ -121,8 +121,8 @@ def patch_shuffle(crops, gen, patch=16):
     return tiles.reshape(b, v, h // patch, w // patch, patch, patch).permute(0, 1, 2, 4, 3, 5).reshape(b, v, h, w)
 
 
-def run_clip(model, split, starts, clip_len, device, gen=None, train=False, kind="vision", recipe=CROP_RECIPES["shard"],
-             aligned_weight=0.1):
+def run_clip(model, split, starts, clip_len, device, gen, aligned_weight, train=False, kind="vision",
+             recipe=CROP_RECIPES["shard"]):
     """Forward a batch of clips, carrying the ConvGRU state; returns the summed loss and stats."""
     core = model.module if hasattr(model, "module") else model
     state = torch.zeros((len(starts),) + core.state_shape()[1:], device=device)
@@ -206,6 +206,9 @@ def main(argv=None):
         if args.kind != "fused":
             raise SystemExit("--head-gravity is for the fused model (--kind fused)")
         widths = dataclasses.replace(widths, head_gravity=True)
+    for name, value in (("--aligned-weight", args.aligned_weight), ("--imu-lr-scale", args.imu_lr_scale)):
+        if not value >= 0.0:
+            raise SystemExit(f"{name} {value}: must be zero or positive")
     if args.wrist_from_fusion:
         if args.kind != "fused":
             raise SystemExit("--wrist-from-fusion is for the fused model (--kind fused)")
@@ -275,8 +278,8 @@ def main(argv=None):
         running = []
         while step < steps_per_epoch:
             batch_starts = order[step * cpb:(step + 1) * cpb]
-            loss, stats = run_clip(model, train, batch_starts, clip_len, device, gen, train=True, kind=args.kind,
-                                   recipe=CROP_RECIPES[args.crop_recipe], aligned_weight=args.aligned_weight)
+            loss, stats = run_clip(model, train, batch_starts, clip_len, device, gen, args.aligned_weight, train=True,
+                                   kind=args.kind, recipe=CROP_RECIPES[args.crop_recipe])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
