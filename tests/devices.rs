@@ -3,7 +3,7 @@
 //! answers the real feature reports and streams a simulated session's real HID input reports at
 //! their recorded times; the fake cameras lend the recorded frames the way V4L2 lends its
 //! buffers. Faults are the ones hardware has: an unplug mid-stream, corrupt reports, a camera
-//! that is not there.
+//! that is not there, a glove whose reports land late behind the cameras' frames.
 
 mod common;
 
@@ -103,6 +103,9 @@ struct GloveScript {
     unplugged: Option<(u64, u64)>,
     /// Every Nth report has a flipped payload byte (its CRC then fails).
     corrupt_every: usize,
+    /// Reports due over these host times (ns) are held back and land together at the end, as
+    /// when the host does not run the glove thread for a while.
+    stalled: Option<(u64, u64)>,
     corrupted: u64,
     configured: Vec<DeviceConfig>,
     connects: u64,
@@ -153,6 +156,10 @@ impl GloveLink for FakeGlove {
             if s.unplugged.is_some_and(|(a, b)| due >= a && due < b) {
                 return Err(LinkError::Lost("hid_read: No such device".into()));
             }
+            let due = match s.stalled {
+                Some((a, b)) if due >= a && due < b => b,
+                _ => due,
+            };
             if due > monotonic_ns() + timeout.as_nanos() as u64 {
                 drop(s);
                 std::thread::sleep(timeout);
@@ -233,9 +240,19 @@ struct Run {
     recorded_frames: Vec<u64>,
     /// Session time of the last camera exposure: after it only the glove is left (IMU-only poses).
     cameras_end_s: f64,
+    /// With a glove stall: the exposure (host ns) of the frame that arrived while it lasted.
+    stalled_frame_ns: Option<u64>,
 }
 
-fn run(name: &str, unplug_s: Option<(f64, f64)>, corrupt_every: usize, right_camera_present: bool) -> Run {
+/// `glove_stall_s`: hold the glove's reports back from 25 ms before the exposure of the first
+/// left-camera frame after this session time until 5 ms after that frame arrives.
+fn run(
+    name: &str,
+    unplug_s: Option<(f64, f64)>,
+    corrupt_every: usize,
+    right_camera_present: bool,
+    glove_stall_s: Option<f64>,
+) -> Run {
     static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
     let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let s = session();
@@ -251,6 +268,12 @@ fn run(name: &str, unplug_s: Option<(f64, f64)>, corrupt_every: usize, right_cam
     // Model loading takes a moment; start the fake devices' clock well after it.
     let clock = Clock { start_ns: monotonic_ns() + 1_500_000_000, t0: s.t0 };
     let at = |t: f64| clock.start_ns + (t * 1e9) as u64;
+    let stalled_frame = glove_stall_s.and_then(|t| {
+        s.frames[0].iter().find(|f| clock.host(f.1.exposure_mid_ns) > at(t)).map(|f| {
+            let exposure = clock.host(f.1.exposure_mid_ns);
+            (exposure, (exposure - 25_000_000, clock.host(f.0) + 5_000_000))
+        })
+    });
     let glove = Arc::new(Mutex::new(GloveScript {
         clock,
         info_report: s.info_report.clone(),
@@ -258,6 +281,7 @@ fn run(name: &str, unplug_s: Option<(f64, f64)>, corrupt_every: usize, right_cam
         next: 0,
         unplugged: unplug_s.map(|(a, b)| (at(a), at(b))),
         corrupt_every,
+        stalled: stalled_frame.map(|f| f.1),
         corrupted: 0,
         configured: Vec::new(),
         connects: 0,
@@ -324,7 +348,15 @@ fn run(name: &str, unplug_s: Option<(f64, f64)>, corrupt_every: usize, right_cam
     }
     std::thread::sleep(Duration::from_millis(50));
     done.store(true, Ordering::Release);
-    Run { poses: collector.join().unwrap(), report, glove, clock, recorded_frames, cameras_end_s }
+    Run {
+        poses: collector.join().unwrap(),
+        report,
+        glove,
+        clock,
+        recorded_frames,
+        cameras_end_s,
+        stalled_frame_ns: stalled_frame.map(|f| f.0),
+    }
 }
 
 fn session_time(run: &Run, p: &HandPose) -> f64 {
@@ -333,7 +365,7 @@ fn session_time(run: &Run, p: &HandPose) -> f64 {
 
 #[test]
 fn live_threads_track_every_frame_and_count_corrupt_reports() {
-    let r = run("a", None, 29, true);
+    let r = run("a", None, 29, true, None);
     let f = &r.report.fusion;
     let glove = r.glove.lock().unwrap();
     // The daemon configured the glove once, as the config says.
@@ -373,7 +405,7 @@ fn live_threads_track_every_frame_and_count_corrupt_reports() {
 
 #[test]
 fn an_unplugged_glove_reconnects_and_fusion_resumes() {
-    let r = run("b", Some((1.0, 1.45)), usize::MAX, true);
+    let r = run("b", Some((1.0, 1.45)), usize::MAX, true, None);
     let glove = r.glove.lock().unwrap();
     assert_eq!(glove.connects, 2, "connected, lost, reconnected");
     assert_eq!(glove.configured.len(), 2, "configured again after the reconnect");
@@ -404,7 +436,7 @@ fn an_unplugged_glove_reconnects_and_fusion_resumes() {
 
 #[test]
 fn a_camera_that_is_not_there_degrades_to_one_view() {
-    let r = run("c", None, usize::MAX, false);
+    let r = run("c", None, usize::MAX, false, None);
     let f = &r.report.fusion;
     assert_eq!(r.report.camera_frames, vec![r.recorded_frames[0], 0]);
     assert_eq!(f.paired_frames, 0);
@@ -413,6 +445,9 @@ fn a_camera_that_is_not_there_degrades_to_one_view() {
     let late: Vec<&HandPose> =
         r.poses.iter().filter(|p| (0.3..=r.cameras_end_s).contains(&session_time(&r, p))).collect();
     assert!(late.len() > 100);
+    for w in r.poses.windows(2) {
+        assert!(w[1].capture_time_ns > w[0].capture_time_ns, "pose {} goes back in time", w[1].sequence);
+    }
     for p in late {
         assert!(
             p.status & status::RIGHT_CAMERA_MISSING != 0 && p.status & status::LEFT_CAMERA_MISSING == 0,
@@ -424,4 +459,28 @@ fn a_camera_that_is_not_there_degrades_to_one_view() {
         // The committed models are not trained on single views: fingers yes, wrist not claimed.
         assert_eq!(p.status & status::WRIST_VALID, 0);
     }
+}
+
+#[test]
+fn a_frame_waits_for_glove_reports_that_land_late() {
+    let r = run("d", None, usize::MAX, true, Some(1.0));
+    let f = &r.report.fusion;
+    let exposure = r.stalled_frame_ns.expect("a frame after 1 s");
+    // The frame arrived with the glove's newest sample 25 ms before its exposure (more than the
+    // window's 20-ms reach): tracked at once it would have had no IMU window. It waited for the
+    // held-back reports instead and was fused with them.
+    assert!(f.imu_waits >= 1, "{f:?}");
+    let pose = r.poses.iter().find(|p| p.capture_time_ns.abs_diff(exposure) < 1_000_000).expect("the frame's pose");
+    assert_eq!(pose.fusion_mode, 0, "status {:#x}", pose.status);
+    assert_eq!(pose.status & status::GLOVE_MISSING, 0, "status {:#x}", pose.status);
+    // So were the frames around it (those before it waited, timed out and took a sample < 20 ms
+    // old).
+    let around: Vec<_> = r
+        .poses
+        .iter()
+        .filter(|p| p.capture_time_ns.abs_diff(exposure) < 100_000_000)
+        .map(|p| (session_time(&r, p), p.status, p.fusion_mode))
+        .collect();
+    assert!(around.iter().all(|&(_, status, mode)| status & status::GLOVE_MISSING == 0 && mode == 0), "{around:?}");
+    assert_eq!(r.report.glove_connects, 1, "a stall is not a disconnect");
 }

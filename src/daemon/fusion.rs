@@ -18,6 +18,13 @@ use crate::tracker::{FrameInput, TrackError, Tracker, VIEWS};
 
 /// How long a frame waits for its stereo partner after arriving (live pacing).
 const PARTNER_WAIT_NS: u64 = 4_000_000;
+/// How long a frame waits after arriving for glove samples up to its exposure (live pacing):
+/// the glove's reports can land behind a camera frame when the host stalls its thread, and a
+/// frame tracked before they land loses its IMU window (vision only, `GLOVE_MISSING`).
+const IMU_WAIT_NS: u64 = 10_000_000;
+/// The IMU window ends at the sample nearest the frame's time: one within half a period of
+/// it (200 Hz) is as good as any later one.
+const IMU_HALF_PERIOD_NS: i64 = 2_500_000;
 
 #[derive(Debug, Clone, Copy)]
 pub struct FusionSettings {
@@ -45,6 +52,10 @@ pub struct FusionStats {
     pub untracked_frames: u64,
     pub publish_errors: u64,
     pub imu_samples: u64,
+    /// Frames that waited for late glove samples (live pacing), and of those the ones tracked
+    /// without them after IMU_WAIT_NS.
+    pub imu_waits: u64,
+    pub imu_wait_timeouts: u64,
     pub acquisitions: u64,
     pub inferences: u64,
     pub non_finite_outputs: u64,
@@ -75,6 +86,8 @@ pub struct FusionLoop {
     /// Capture time of the last frame tracked.
     last_tracked_ns: Option<u64>,
     dropped_since_publish: u32,
+    /// The capture time of the frame now waiting for glove samples, if one is.
+    waiting_for_imu: Option<u64>,
     pose: HandPose,
     last_error: Option<TrackError>,
 }
@@ -110,6 +123,7 @@ impl FusionLoop {
             first_data_ns: None,
             last_tracked_ns: None,
             dropped_since_publish: 0,
+            waiting_for_imu: None,
             pose: HandPose::empty(),
             last_error: None,
         }
@@ -237,12 +251,17 @@ impl FusionLoop {
             // came after the drain above: take them, so the window is the same however the
             // threads interleave (a replay pushes a frame after its samples; live, it is fresher).
             self.drain_imu();
+            if self.imu_late_for(use_view) {
+                return worked;
+            }
             self.track_frame(use_view);
             worked = true;
         } else if self.cameras.iter().enumerate().all(|(v, _)| self.camera_missing(v)) && self.glove_present() {
-            // No camera: IMU-only poses at the camera rate, on the IMU's clock.
+            // No camera: IMU-only poses at the camera rate, on the IMU's clock; none before the
+            // last frame tracked (a glove that lags the cameras would send poses back in time).
             let now = self.last_imu_ns.unwrap_or(0);
-            if now >= self.last_imu_only_ns + self.settings.imu_only_period_ns {
+            let after_frames = self.last_tracked_ns.is_none_or(|t| now > t);
+            if after_frames && now >= self.last_imu_only_ns + self.settings.imu_only_period_ns {
                 self.last_imu_only_ns = now;
                 self.track_imu_only(now);
                 worked = true;
@@ -251,16 +270,44 @@ impl FusionLoop {
         worked
     }
 
+    /// (capture, receive) of the views to track: the earliest exposure, the latest arrival.
+    fn frame_times(&self, use_view: [bool; VIEWS]) -> (u64, u64) {
+        let times = (0..VIEWS)
+            .filter(|&v| use_view[v])
+            .filter_map(|v| self.cameras.get(v).and_then(|c| c.front()))
+            .map(|f| (f.exposure_mid_ns, f.receive_ns));
+        let (capture, receive) = times.fold((u64::MAX, 0), |(c, r), (e, a)| (c.min(e), r.max(a)));
+        (if capture == u64::MAX { 0 } else { capture }, receive)
+    }
+
+    /// Live: whether the frame should wait for glove samples that have not landed yet (the
+    /// glove is streaming, its newest sample is before the frame's time, and the frame arrived
+    /// less than IMU_WAIT_NS ago). A replay pushes a frame after its samples: never waits.
+    fn imu_late_for(&mut self, use_view: [bool; VIEWS]) -> bool {
+        if self.settings.lossless || !self.glove_present() {
+            return false;
+        }
+        let (capture, receive) = self.frame_times(use_view);
+        let wanted = capture as i64 + self.tracker.settings().imu_offset_ns - IMU_HALF_PERIOD_NS;
+        let late = self.last_imu_ns.is_some_and(|t| (t as i64) < wanted);
+        let first_look = self.waiting_for_imu != Some(capture);
+        if late && first_look {
+            self.waiting_for_imu = Some(capture);
+            self.stats.imu_waits += 1;
+        }
+        if !late {
+            return false;
+        }
+        let waiting = monotonic_ns().saturating_sub(receive) < IMU_WAIT_NS;
+        if !waiting {
+            self.stats.imu_wait_timeouts += 1;
+        }
+        waiting
+    }
+
     fn track_frame(&mut self, use_view: [bool; VIEWS]) {
         let glove = self.glove_present();
-        let (capture, receive) = {
-            let times = (0..VIEWS)
-                .filter(|&v| use_view[v])
-                .filter_map(|v| self.cameras.get(v).and_then(|c| c.front()))
-                .map(|f| (f.exposure_mid_ns, f.receive_ns));
-            times.fold((u64::MAX, 0), |(c, r), (e, a)| (c.min(e), r.max(a)))
-        };
-        let capture = if capture == u64::MAX { 0 } else { capture };
+        let (capture, receive) = self.frame_times(use_view);
         self.drain_head_poses();
         // The poses that had arrived with the frame: the same whatever the threads' interleaving
         // and however far a replay has read ahead, as the dataset export takes them.
