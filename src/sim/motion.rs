@@ -35,6 +35,12 @@ pub struct MotionState {
     pub phase: Phase,
 }
 
+/// Scale of a finger's lift-off from a held object, rad per unit squared noise: mean 0.13 rad of
+/// extension, 0.18 rad standard deviation. Without it the fingers behind an object follow the
+/// grasp so closely that vision reads them off the object and its pose (the paper's vision-only
+/// MKPE.T under occlusion is far above ours was).
+const GRIP_LIFT_RAD: f64 = 0.45;
+
 /// Quintic smoothstep, C2 at both ends.
 fn smooth(x: f64) -> f64 {
     let x = x.clamp(0.0, 1.0);
@@ -89,6 +95,10 @@ pub struct Motion {
     grasp_point: DVec3,
     world_from_wrist_rest: DAffine3,
     finger_noise: [SmoothNoise; 5],
+    /// Per finger: how far it lifts off the held object and settles again while the hand
+    /// manipulates it (re-gripping, rolling the object): motion behind the object, which the
+    /// cameras barely see and the glove does.
+    grip_noise: [SmoothNoise; 5],
     spread_noise: [SmoothNoise; 4],
     wrist_noise: [SmoothNoise; 6],
     head_noise: [SmoothNoise; 5],
@@ -267,6 +277,8 @@ impl Motion {
             }),
             subject: subject.clone(),
             frozen_at: None,
+            // Drawn last: the other noises stay what they were before it existed.
+            grip_noise: std::array::from_fn(|_| SmoothNoise::new(n, 1.0, 0.15, 1.0)),
         }
     }
 
@@ -396,10 +408,14 @@ impl Motion {
             envelope * m.finger_amplitude[f] * x * x
         };
         let noise: [f64; 5] = std::array::from_fn(|f| self.finger_noise[f].at(t));
+        // Lift-off from the object: one-sided (a finger does not press into it), smooth (a
+        // square), only while an object is held and manipulated.
+        let grip = if self.wrist_from_held.is_some() { envelope * GRIP_LIFT_RAD } else { 0.0 };
+        let lift: [f64; 5] = std::array::from_fn(|f| grip * self.grip_noise[f].at(t).powi(2));
         for f in 0..5 {
             let neighbours =
                 if f == 0 { 0.0 } else { noise[f - 1].max(-1.0) * 0.4 + if f < 4 { noise[f + 1] * 0.4 } else { 0.0 } };
-            let flex = finger_wave(f) + noise[f] + neighbours;
+            let flex = finger_wave(f) + noise[f] + neighbours - lift[f];
             if f == 0 {
                 angles[0] += 0.5 * flex;
                 angles[2] += flex;
