@@ -254,6 +254,7 @@ pub struct DatasetManifest {
     pub frame_stride: u32,
     pub imu_noise_scale: f64,
     pub imu_bias_scale: f64,
+    pub finger_lift_rad: f64,
     pub frames: usize,
     pub bytes: u64,
     pub wall_s: f64,
@@ -279,6 +280,8 @@ pub struct DatasetConfig {
     pub imu_noise_scale: f64,
     /// Factor on the simulated IMU turn-on biases and bias random walks (1 = the default glove).
     pub imu_bias_scale: f64,
+    /// The sessions' finger lift-off (`SessionConfig::finger_lift_rad`).
+    pub finger_lift_rad: f64,
 }
 
 impl Default for DatasetConfig {
@@ -295,6 +298,7 @@ impl Default for DatasetConfig {
             splits: Vec::new(),
             imu_noise_scale: 1.0,
             imu_bias_scale: 1.0,
+            finger_lift_rad: crate::sim::session::DEFAULT_FINGER_LIFT_RAD,
         }
     }
 }
@@ -324,6 +328,7 @@ pub fn generate(
                 let mut session_config = SessionConfig::new(activity, subject, session, config.seconds_per_session);
                 session_config.imu =
                     session_config.imu.with_noise_scale(config.imu_noise_scale).with_bias_scale(config.imu_bias_scale);
+                session_config.finger_lift_rad = config.finger_lift_rad;
                 let summary = export_session(session_config, rig, glove, config.frame_stride, split, dir)?;
                 progress(&summary);
                 shards.push(summary);
@@ -344,6 +349,7 @@ pub fn generate(
         frame_stride: config.frame_stride,
         imu_noise_scale: config.imu_noise_scale,
         imu_bias_scale: config.imu_bias_scale,
+        finger_lift_rad: config.finger_lift_rad,
         frames,
         bytes,
         wall_s,

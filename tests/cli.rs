@@ -116,6 +116,8 @@ fn noise_scaled_test_split_and_ekf_over_it() {
     assert_ne!(wq.data, biased.read("imu_window").unwrap().data);
     let (ok, _, err) = avi_ht(&["dataset", "-o", &d("bad"), "--imu-bias-scale", "200"]);
     assert!(!ok && err.contains("--imu-bias-scale"), "{err}");
+    let (ok, _, err) = avi_ht(&["dataset", "-o", &d("bad"), "--finger-lift", "-1"]);
+    assert!(!ok && err.contains("--finger-lift"), "{err}");
 
     // The EKF over vision "predictions" (here the truth plus an offset) writes one output per shard.
     let truth = quiet.read("joint_angles").unwrap();

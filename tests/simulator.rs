@@ -227,3 +227,45 @@ fn bad_session_configs_are_refused_with_the_reason() {
     let err = SimSession::new(c, &rig, &glove).err().unwrap().to_string();
     assert!(err.contains("sensor 12"), "{err}");
 }
+
+#[test]
+fn fingers_lift_off_a_held_object_only_while_it_is_manipulated() {
+    use avi_ht::sim::motion::Phase;
+    use avi_ht::sim::session::SessionError;
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let rig = CameraRig::default_rig();
+    let with_lift = |lift: f64| {
+        let mut config = SessionConfig::new(0, 1, 0, 20.0);
+        config.finger_lift_rad = lift;
+        SimSession::new(config, &rig, &glove)
+    };
+    let (still, lifting) = (with_lift(0.0).unwrap(), with_lift(0.45).unwrap());
+    // Flexion DoFs: thumb CMC flexion, MCP, IP; per long finger MCP, PIP, DIP flexion.
+    let flexion: Vec<usize> = [0, 2, 3].into_iter().chain((1..5).flat_map(|f| 4 * f + 1..4 * f + 4)).collect();
+    let (mut largest, mut manipulating) = (0.0f64, 0);
+    for k in 0..2000 {
+        let t = k as f64 * 0.01;
+        let (a, b) = (still.motion.state_at(t), lifting.motion.state_at(t));
+        assert_eq!((a.world_from_wrist, a.phase), (b.world_from_wrist, b.phase), "only the fingers change");
+        if a.phase != Phase::Manipulate {
+            assert_eq!(a.angles, b.angles, "{t} s, {:?}: no lift-off without manipulation", a.phase);
+            continue;
+        }
+        manipulating += 1;
+        for j in 0..a.angles.len() {
+            let lifted = a.angles[j] - b.angles[j];
+            if flexion.contains(&j) {
+                // One-sided: a finger lifts off the object, never presses into it.
+                assert!(lifted >= 0.0, "{t} s, DoF {j}: flexed further by {}", -lifted);
+                largest = largest.max(lifted);
+            } else {
+                assert_eq!(a.angles[j], b.angles[j], "{t} s, DoF {j} is not a flexion");
+            }
+        }
+    }
+    assert!(manipulating > 500, "{manipulating}");
+    assert!(largest > 0.2, "largest lift-off {largest} rad");
+    for bad in [f64::NAN, -0.1, 5.0] {
+        assert!(matches!(with_lift(bad), Err(SessionError::BadFingerLift(_))), "{bad}");
+    }
+}

@@ -170,6 +170,10 @@ enum Command {
         /// Factor on the simulated IMU turn-on biases and bias random walks (the same study).
         #[arg(long, default_value_t = 1.0)]
         imu_bias_scale: f64,
+        /// Fingers lift off a held object while it is manipulated, rad per unit squared noise
+        /// (docs/simulator.md; 0 = none, the default until the models are trained on it).
+        #[arg(long, default_value_t = avi_ht::sim::session::DEFAULT_FINGER_LIFT_RAD)]
+        finger_lift: f64,
     },
     /// Run the EKF fusion baseline over a split's shards, given the vision model's predictions.
     Ekf {
@@ -474,12 +478,16 @@ fn main() -> Result<()> {
             splits,
             imu_noise_scale,
             imu_bias_scale,
+            finger_lift,
         } => {
             if !(0.0..=100.0).contains(&imu_noise_scale) {
                 bail!("--imu-noise-scale must be between 0 and 100, got {imu_noise_scale}");
             }
             if !(0.0..=100.0).contains(&imu_bias_scale) {
                 bail!("--imu-bias-scale must be between 0 and 100, got {imu_bias_scale}");
+            }
+            if !(0.0..=2.0).contains(&finger_lift) {
+                bail!("--finger-lift must be between 0 and 2 rad, got {finger_lift}");
             }
             let config = avi_ht::dataset::DatasetConfig {
                 subjects,
@@ -492,6 +500,7 @@ fn main() -> Result<()> {
                 splits: splits.iter().map(|s| parse_split(s)).collect::<Result<_>>()?,
                 imu_noise_scale,
                 imu_bias_scale,
+                finger_lift_rad: finger_lift,
             };
             let rig = load_rig(None)?;
             let glove = load_glove(None)?;

@@ -35,12 +35,6 @@ pub struct MotionState {
     pub phase: Phase,
 }
 
-/// Scale of a finger's lift-off from a held object, rad per unit squared noise: mean 0.13 rad of
-/// extension, 0.18 rad standard deviation. Without it the fingers behind an object follow the
-/// grasp so closely that vision reads them off the object and its pose (the paper's vision-only
-/// MKPE.T under occlusion is far above ours was).
-const GRIP_LIFT_RAD: f64 = 0.45;
-
 /// Quintic smoothstep, C2 at both ends.
 fn smooth(x: f64) -> f64 {
     let x = x.clamp(0.0, 1.0);
@@ -99,6 +93,8 @@ pub struct Motion {
     /// manipulates it (re-gripping, rolling the object): motion behind the object, which the
     /// cameras barely see and the glove does.
     grip_noise: [SmoothNoise; 5],
+    /// Scale of the lift-off, rad per unit squared noise (0: none; `SessionConfig::finger_lift_rad`).
+    finger_lift_rad: f64,
     spread_noise: [SmoothNoise; 4],
     wrist_noise: [SmoothNoise; 6],
     head_noise: [SmoothNoise; 5],
@@ -279,7 +275,15 @@ impl Motion {
             frozen_at: None,
             // Drawn last: the other noises stay what they were before it existed.
             grip_noise: std::array::from_fn(|_| SmoothNoise::new(n, 1.0, 0.15, 1.0)),
+            finger_lift_rad: 0.0,
         }
+    }
+
+    /// Fingers lift off a held object and settle again while it is manipulated, by `rad` per unit
+    /// squared noise (0.45: mean 0.13 rad of extension, standard deviation 0.18 rad).
+    pub fn with_finger_lift(mut self, rad: f64) -> Self {
+        self.finger_lift_rad = rad;
+        self
     }
 
     /// The same motion held still at `t`: the hand (and the head) do not move at all.
@@ -410,7 +414,7 @@ impl Motion {
         let noise: [f64; 5] = std::array::from_fn(|f| self.finger_noise[f].at(t));
         // Lift-off from the object: one-sided (a finger does not press into it), smooth (a
         // square), only while an object is held and manipulated.
-        let grip = if self.wrist_from_held.is_some() { envelope * GRIP_LIFT_RAD } else { 0.0 };
+        let grip = if self.wrist_from_held.is_some() { envelope * self.finger_lift_rad } else { 0.0 };
         let lift: [f64; 5] = std::array::from_fn(|f| grip * self.grip_noise[f].at(t).powi(2));
         for f in 0..5 {
             let neighbours =

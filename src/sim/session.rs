@@ -37,6 +37,9 @@ pub struct SessionConfig {
     pub head_tracker: HeadTrackerSpec,
     /// (from s, to s): the headset's tracking is lost (its poses say "not tracking").
     pub head_tracking_lost: Vec<(f64, f64)>,
+    /// Fingers lift off a held object while it is manipulated (`Motion::with_finger_lift`), rad
+    /// per unit squared noise; 0 (the default until the committed models are trained on it): none.
+    pub finger_lift_rad: f64,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -47,7 +50,13 @@ pub enum SessionError {
     BadDuration(f64),
     #[error("sensor dropout names sensor {0}; sensors are 0..{SENSOR_COUNT}")]
     BadSensor(usize),
+    #[error("finger lift {0} rad is out of range [0, 2]")]
+    BadFingerLift(f64),
 }
+
+/// The lift-off every simulated session gets unless told otherwise. 0.45 was tried on
+/// 2026-12-17 (BENCHMARKS.md, "Finger lift-off"); it becomes the default with the retrain.
+pub const DEFAULT_FINGER_LIFT_RAD: f64 = 0.0;
 
 impl SessionConfig {
     /// A session whose seed follows from activity, subject and session number.
@@ -67,6 +76,7 @@ impl SessionConfig {
             still: false,
             head_tracker: HeadTrackerSpec::default(),
             head_tracking_lost: Vec::new(),
+            finger_lift_rad: DEFAULT_FINGER_LIFT_RAD,
         }
     }
 }
@@ -148,7 +158,11 @@ impl SimSession {
         let subject = Subject::new(config.subject);
         let model = config.hand_model.clone().unwrap_or_else(|| default_left_hand().scaled(subject.hand_scale));
         let rng = Rng::new(config.seed);
-        let mut motion = Motion::new(&activity, &subject, config.side, &model, config.seed, config.duration_s);
+        if !(config.finger_lift_rad.is_finite() && (0.0..=2.0).contains(&config.finger_lift_rad)) {
+            return Err(SessionError::BadFingerLift(config.finger_lift_rad));
+        }
+        let mut motion = Motion::new(&activity, &subject, config.side, &model, config.seed, config.duration_s)
+            .with_finger_lift(config.finger_lift_rad);
         if config.still {
             motion = motion.frozen_at(0.0);
         }
