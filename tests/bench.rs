@@ -43,10 +43,16 @@ fn the_harness_measures_a_short_real_time_run() {
         assert!(ipc["p50_us"].as_f64().unwrap() > 0.0);
         assert!(s["capture_to_receive"]["p50_us"].as_f64().unwrap() > ipc["p50_us"].as_f64().unwrap());
     }
+    // Every pose is a tracked camera frame or, while no camera is there (after a stall that
+    // overflowed the camera rings, say), an IMU-only one; the camera stages time the frames.
     let stages = &bench["stages"];
-    for stage in ["queue", "imu_window", "crop", "inference", "track", "publish", "receive_to_publish"] {
-        assert!(stages[stage]["count"].as_u64().unwrap() >= published, "{stage}: {stages}");
+    let fusion = &bench["daemon_report"]["fusion"];
+    let imu_only = fusion["imu_only_poses"].as_u64().unwrap();
+    assert!(imu_only * 10 < published, "{fusion}");
+    for stage in ["queue", "imu_window", "crop", "inference", "track", "receive_to_publish"] {
+        assert!(stages[stage]["count"].as_u64().unwrap() >= published - imu_only, "{stage}: {stages}");
     }
+    assert!(stages["publish"]["count"].as_u64().unwrap() >= published, "{stages}");
     let process = &bench["daemon_process"];
     let (rss, anon) = (process["peak_rss_mib"].as_f64().unwrap(), process["peak_rss_anon_mib"].as_f64().unwrap());
     assert!(anon > 10.0 && rss >= anon, "{process}");
