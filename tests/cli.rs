@@ -116,7 +116,7 @@ fn noise_scaled_test_split_and_ekf_over_it() {
     assert_ne!(wq.data, biased.read("imu_window").unwrap().data);
     let (ok, _, err) = avi_ht(&["dataset", "-o", &d("bad"), "--imu-bias-scale", "200"]);
     assert!(!ok && err.contains("--imu-bias-scale"), "{err}");
-    let (ok, _, err) = avi_ht(&["dataset", "-o", &d("bad"), "--finger-lift", "-1"]);
+    let (ok, _, err) = avi_ht(&["dataset", "-o", &d("bad"), "--finger-lift", "3"]);
     assert!(!ok && err.contains("--finger-lift"), "{err}");
 
     // The EKF over vision "predictions" (here the truth plus an offset) writes one output per shard.
