@@ -290,7 +290,9 @@ fn a_missing_camera_tracks_on_one_view_and_says_so() {
     let dropped = f["stale_frames_dropped"].as_u64().unwrap() + report["camera_dropped_frames"][0].as_u64().unwrap();
     assert_eq!(f["single_view_frames"].as_u64().unwrap() + dropped, 179, "{report}");
     for p in &poses {
-        assert!(p.has(status::RIGHT_CAMERA_MISSING) && !p.has(status::LEFT_CAMERA_MISSING));
+        let (seq, status, mode) = (p.sequence, p.status, p.fusion_mode);
+        let said = format!("pose {seq}: status {status:#x}, mode {mode}: {f}");
+        assert!(p.has(status::RIGHT_CAMERA_MISSING) && !p.has(status::LEFT_CAMERA_MISSING), "{said}");
         assert_eq!(p.cameras_used_mask & 2, 0);
     }
     // The fingers are tracked from one view; the wrist is not claimed (single_view_wrist = false).

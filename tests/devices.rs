@@ -446,7 +446,8 @@ fn a_camera_that_is_not_there_degrades_to_one_view() {
         r.poses.iter().filter(|p| (0.3..=r.cameras_end_s).contains(&session_time(&r, p))).collect();
     assert!(late.len() > 100);
     for w in r.poses.windows(2) {
-        assert!(w[1].capture_time_ns > w[0].capture_time_ns, "pose {} goes back in time", w[1].sequence);
+        let show = |p: &HandPose| (p.sequence, session_time(&r, p), p.status, p.fusion_mode);
+        assert!(w[1].capture_time_ns > w[0].capture_time_ns, "back in time: {:?} then {:?}", show(&w[0]), show(&w[1]));
     }
     for p in late {
         assert!(

@@ -83,7 +83,8 @@ pub struct FusionLoop {
     last_frame_ns: [Option<u64>; VIEWS],
     last_imu_only_ns: u64,
     first_data_ns: Option<u64>,
-    /// Capture time of the last frame tracked.
+    /// Capture time of the last frame or IMU-only pose tracked: nothing older is tracked after
+    /// it, so the poses' capture times only increase.
     last_tracked_ns: Option<u64>,
     dropped_since_publish: u32,
     /// The capture time of the frame now waiting for glove samples, if one is.
@@ -260,8 +261,8 @@ impl FusionLoop {
             // No camera: IMU-only poses at the camera rate, on the IMU's clock; none before the
             // last frame tracked (a glove that lags the cameras would send poses back in time).
             let now = self.last_imu_ns.unwrap_or(0);
-            let after_frames = self.last_tracked_ns.is_none_or(|t| now > t);
-            if after_frames && now >= self.last_imu_only_ns + self.settings.imu_only_period_ns {
+            let after_last = self.last_tracked_ns.is_none_or(|t| now > t);
+            if after_last && now >= self.last_imu_only_ns + self.settings.imu_only_period_ns {
                 self.last_imu_only_ns = now;
                 self.track_imu_only(now);
                 worked = true;
@@ -364,6 +365,9 @@ impl FusionLoop {
     fn track_imu_only(&mut self, now: u64) {
         let glove = self.glove_present();
         let input = FrameInput { views: [None, None], capture_ns: now, receive_ns: now, gravity_in_rig: None };
+        // A camera frame from before this pose that turns up late (its camera stalled and was
+        // taken for missing) is stale now.
+        self.last_tracked_ns = Some(now);
         let result = self.tracker.track(&input, &self.builder, glove, &mut self.pose);
         self.stats.imu_only_poses += 1;
         self.note_result(result, 0);
