@@ -537,10 +537,12 @@ fn a_crashed_subscriber_does_not_disturb_the_daemon_or_other_subscribers() {
     assert_eq!(report["fusion"]["publish_errors"], 0, "{report}");
     let f = &report["fusion"];
     // Real time on 2 cores with a third process: a late frame may be dropped as stale, never
-    // queued. Every camera frame is tracked (a pair uses two) or dropped.
+    // queued. Every camera frame is tracked (a pair uses two), dropped, or refused by a ring
+    // that the fusion thread had no time to drain.
     let n = |v: &serde_json::Value| v.as_u64().unwrap();
+    let refused = n(&report["camera_dropped_frames"][0]) + n(&report["camera_dropped_frames"][1]);
     assert_eq!(
-        2 * n(&f["paired_frames"]) + n(&f["single_view_frames"]) + n(&f["stale_frames_dropped"]),
+        2 * n(&f["paired_frames"]) + n(&f["single_view_frames"]) + n(&f["stale_frames_dropped"]) + refused,
         n(&report["camera_frames"][0]) + n(&report["camera_frames"][1]),
         "{report}"
     );
