@@ -37,9 +37,11 @@ def main(argv):
             pred = OnnxModel(name, d).run_split(split)
             err, err_t = landmark_errors(fk, split, pred, with_wrist=kind == "vision")
             angle = np.abs(pred["joint_angles"][:, :20] - split.arrays["joint_angles"][:, :20]).mean(1)
+            # The wrist's position error (mm; the IMU-only model holds no wrist).
+            wrist = np.linalg.norm(pred["rig_from_wrist"][:, :3, 3] - split.arrays["rig_from_wrist"][:, :3, 3], axis=1)
             row = [f"{d / name}"]
             for sel, label in ((slice(None), "all"), (heavy, "heavily occluded")):
-                mkpe = f"MKPE {err[sel].mean():.2f} " if err is not None else ""
+                mkpe = f"MKPE {err[sel].mean():.2f} wrist {wrist[sel].mean():.2f} " if err is not None else ""
                 row.append(f"{label}: {mkpe}MKPE.T {err_t[sel].mean():.2f} angle {np.degrees(angle[sel].mean()):.2f} deg")
             print(" | ".join(row), flush=True)
 
