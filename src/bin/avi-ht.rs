@@ -171,7 +171,7 @@ enum Command {
         #[arg(long, default_value_t = 1.0)]
         imu_bias_scale: f64,
         /// Fingers lift off a held object while it is manipulated, rad per unit squared noise
-        /// (docs/simulator.md; 0 = none, the default until the models are trained on it).
+        /// (docs/simulator.md; 0 = none, the default and what the committed models are trained on).
         #[arg(long, default_value_t = avi_ht::sim::session::DEFAULT_FINGER_LIFT_RAD)]
         finger_lift: f64,
     },

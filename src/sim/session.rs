@@ -38,7 +38,7 @@ pub struct SessionConfig {
     /// (from s, to s): the headset's tracking is lost (its poses say "not tracking").
     pub head_tracking_lost: Vec<(f64, f64)>,
     /// Fingers lift off a held object while it is manipulated (`Motion::with_finger_lift`), rad
-    /// per unit squared noise; 0 (the default until the committed models are trained on it): none.
+    /// per unit squared noise; 0 (the default, what the committed models are trained on): none.
     pub finger_lift_rad: f64,
 }
 
@@ -54,8 +54,8 @@ pub enum SessionError {
     BadFingerLift(f64),
 }
 
-/// The lift-off every simulated session gets unless told otherwise. 0.45 was tried on
-/// 2026-12-17 (BENCHMARKS.md, "Finger lift-off"); it becomes the default with the retrain.
+/// The lift-off every simulated session gets unless told otherwise: none. 0.45 was tried on
+/// 2026-12-17 (BENCHMARKS.md, "Finger lift-off") and did not make occlusion cost vision more.
 pub const DEFAULT_FINGER_LIFT_RAD: f64 = 0.0;
 
 impl SessionConfig {
