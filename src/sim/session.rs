@@ -158,7 +158,7 @@ impl SimSession {
         let subject = Subject::new(config.subject);
         let model = config.hand_model.clone().unwrap_or_else(|| default_left_hand().scaled(subject.hand_scale));
         let rng = Rng::new(config.seed);
-        if !(config.finger_lift_rad.is_finite() && (0.0..=2.0).contains(&config.finger_lift_rad)) {
+        if !(0.0..=2.0).contains(&config.finger_lift_rad) {
             return Err(SessionError::BadFingerLift(config.finger_lift_rad));
         }
         let mut motion = Motion::new(&activity, &subject, config.side, &model, config.seed, config.duration_s)
