@@ -255,6 +255,7 @@ pub struct DatasetManifest {
     pub imu_noise_scale: f64,
     pub imu_bias_scale: f64,
     pub finger_lift_rad: f64,
+    pub distal_flex_rad: f64,
     pub frames: usize,
     pub bytes: u64,
     pub wall_s: f64,
@@ -282,6 +283,8 @@ pub struct DatasetConfig {
     pub imu_bias_scale: f64,
     /// The sessions' finger lift-off (`SessionConfig::finger_lift_rad`).
     pub finger_lift_rad: f64,
+    /// The sessions' distal flexion independent of the MCP (`SessionConfig::distal_flex_rad`).
+    pub distal_flex_rad: f64,
 }
 
 impl Default for DatasetConfig {
@@ -299,6 +302,7 @@ impl Default for DatasetConfig {
             imu_noise_scale: 1.0,
             imu_bias_scale: 1.0,
             finger_lift_rad: crate::sim::session::DEFAULT_FINGER_LIFT_RAD,
+            distal_flex_rad: crate::sim::session::DEFAULT_DISTAL_FLEX_RAD,
         }
     }
 }
@@ -329,6 +333,7 @@ pub fn generate(
                 session_config.imu =
                     session_config.imu.with_noise_scale(config.imu_noise_scale).with_bias_scale(config.imu_bias_scale);
                 session_config.finger_lift_rad = config.finger_lift_rad;
+                session_config.distal_flex_rad = config.distal_flex_rad;
                 let summary = export_session(session_config, rig, glove, config.frame_stride, split, dir)?;
                 progress(&summary);
                 shards.push(summary);
@@ -350,6 +355,7 @@ pub fn generate(
         imu_noise_scale: config.imu_noise_scale,
         imu_bias_scale: config.imu_bias_scale,
         finger_lift_rad: config.finger_lift_rad,
+        distal_flex_rad: config.distal_flex_rad,
         frames,
         bytes,
         wall_s,

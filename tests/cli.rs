@@ -118,6 +118,8 @@ fn noise_scaled_test_split_and_ekf_over_it() {
     assert!(!ok && err.contains("--imu-bias-scale"), "{err}");
     let (ok, _, err) = avi_ht(&["dataset", "-o", &d("bad"), "--finger-lift", "3"]);
     assert!(!ok && err.contains("--finger-lift"), "{err}");
+    let (ok, _, err) = avi_ht(&["dataset", "-o", &d("bad"), "--distal-flex", "1.5"]);
+    assert!(!ok && err.contains("--distal-flex"), "{err}");
 
     // The EKF over vision "predictions" (here the truth plus an offset) writes one output per shard.
     let truth = quiet.read("joint_angles").unwrap();

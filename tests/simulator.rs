@@ -269,3 +269,38 @@ fn fingers_lift_off_a_held_object_only_while_it_is_manipulated() {
         assert!(matches!(with_lift(bad), Err(SessionError::BadFingerLift(_))), "{bad}");
     }
 }
+
+#[test]
+fn distal_joints_flex_apart_from_the_knuckle_only_when_asked() {
+    use avi_ht::sim::session::SessionError;
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let rig = CameraRig::default_rig();
+    let with_distal = |rad: f64| {
+        let mut config = SessionConfig::new(3, 2, 0, 20.0);
+        config.distal_flex_rad = rad;
+        SimSession::new(config, &rig, &glove)
+    };
+    let (lockstep, apart) = (with_distal(0.0).unwrap(), with_distal(0.5).unwrap());
+    // Distal DoFs: the thumb's IP; per long finger PIP and DIP.
+    let distal: Vec<usize> = std::iter::once(3).chain((1..5).flat_map(|f| [4 * f + 2, 4 * f + 3])).collect();
+    let mut moved = vec![0.0f64; distal.len()];
+    for k in 0..2000 {
+        let t = k as f64 * 0.01;
+        let (a, b) = (lockstep.motion.state_at(t), apart.motion.state_at(t));
+        assert_eq!((a.world_from_wrist, a.phase), (b.world_from_wrist, b.phase), "only the fingers change");
+        for j in 0..a.angles.len() {
+            match distal.iter().position(|&d| d == j) {
+                Some(i) => moved[i] = moved[i].max((a.angles[j] - b.angles[j]).abs()),
+                // The MCPs (and everything proximal) stay exactly where the lockstep hand has them.
+                None => assert_eq!(a.angles[j], b.angles[j], "{t} s, DoF {j} is not distal"),
+            }
+        }
+    }
+    // Every distal joint moves on its own, by a visible amount.
+    for (i, &j) in distal.iter().enumerate() {
+        assert!(moved[i] > 0.15, "DoF {j} moved at most {} rad", moved[i]);
+    }
+    for bad in [f64::NAN, -0.1, 1.5] {
+        assert!(matches!(with_distal(bad), Err(SessionError::BadDistalFlex(_))), "{bad}");
+    }
+}

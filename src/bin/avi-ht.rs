@@ -174,6 +174,11 @@ enum Command {
         /// (docs/simulator.md; 0 = none, the default and what the committed models are trained on).
         #[arg(long, default_value_t = avi_ht::sim::session::DEFAULT_FINGER_LIFT_RAD)]
         finger_lift: f64,
+        /// Distal finger joints (PIP, DIP, the thumb's IP) flex independently of the MCP by this
+        /// much, rad (docs/simulator.md; 0 = lockstep, the default and what the committed models are
+        /// trained on).
+        #[arg(long, default_value_t = avi_ht::sim::session::DEFAULT_DISTAL_FLEX_RAD)]
+        distal_flex: f64,
     },
     /// Run the EKF fusion baseline over a split's shards, given the vision model's predictions.
     Ekf {
@@ -479,6 +484,7 @@ fn main() -> Result<()> {
             imu_noise_scale,
             imu_bias_scale,
             finger_lift,
+            distal_flex,
         } => {
             if !(0.0..=100.0).contains(&imu_noise_scale) {
                 bail!("--imu-noise-scale must be between 0 and 100, got {imu_noise_scale}");
@@ -488,6 +494,9 @@ fn main() -> Result<()> {
             }
             if !(0.0..=2.0).contains(&finger_lift) {
                 bail!("--finger-lift must be between 0 and 2 rad, got {finger_lift}");
+            }
+            if !(0.0..=1.0).contains(&distal_flex) {
+                bail!("--distal-flex must be between 0 and 1 rad, got {distal_flex}");
             }
             let config = avi_ht::dataset::DatasetConfig {
                 subjects,
@@ -501,6 +510,7 @@ fn main() -> Result<()> {
                 imu_noise_scale,
                 imu_bias_scale,
                 finger_lift_rad: finger_lift,
+                distal_flex_rad: distal_flex,
             };
             let rig = load_rig(None)?;
             let glove = load_glove(None)?;

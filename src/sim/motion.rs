@@ -95,6 +95,14 @@ pub struct Motion {
     grip_noise: [SmoothNoise; 5],
     /// Scale of the lift-off, rad per unit squared noise (0: none; `SessionConfig::finger_lift_rad`).
     finger_lift_rad: f64,
+    /// Per finger: flexion of the distal joints (PIP and DIP; the thumb's IP) that the MCP does not
+    /// share, in rad (0: none; `SessionConfig::distal_flex_rad`). Real fingers curl their tips
+    /// round an object independently of the knuckle, so a visible knuckle does not give away a tip
+    /// hidden behind the object; the glove's distal IMUs see it.
+    distal_flex_rad: f64,
+    distal_noise: [SmoothNoise; 5],
+    /// Per cycle and finger, in [-1, 1]: how much tighter (or looser) this grasp curls the tip.
+    distal_closure: Vec<[f64; 5]>,
     spread_noise: [SmoothNoise; 4],
     wrist_noise: [SmoothNoise; 6],
     head_noise: [SmoothNoise; 5],
@@ -251,6 +259,8 @@ impl Motion {
 
         let mut noise_rng = rng.fork("noise");
         let n = &mut noise_rng;
+        let mut distal_rng = rng.fork("distal");
+        let cycles_len = cycles.len();
         Motion {
             activity: activity.clone(),
             side,
@@ -276,7 +286,19 @@ impl Motion {
             // Drawn last: the other noises stay what they were before it existed.
             grip_noise: std::array::from_fn(|_| SmoothNoise::new(n, 1.0, 0.15, 1.0)),
             finger_lift_rad: 0.0,
+            // From their own stream: every other draw stays what it was before these existed.
+            distal_noise: std::array::from_fn(|_| SmoothNoise::new(&mut distal_rng, 1.0, 0.1, 0.7)),
+            distal_closure: (0..cycles_len).map(|_| std::array::from_fn(|_| distal_rng.range(-1.0, 1.0))).collect(),
+            distal_flex_rad: 0.0,
         }
+    }
+
+    /// Distal joints flex independently of the MCP by `rad`: a per-grasp offset of up to `rad / 2`
+    /// held while the object is, plus a 0.1-0.7 Hz band-limited noise of amplitude `rad` (at 0.5:
+    /// standard deviation about 0.3 rad in all).
+    pub fn with_distal_flex(mut self, rad: f64) -> Self {
+        self.distal_flex_rad = rad;
+        self
     }
 
     /// Fingers lift off a held object and settle again while it is manipulated, by `rad` per unit
@@ -300,9 +322,13 @@ impl Motion {
         self.side
     }
 
-    fn cycle_at(&self, t: f64) -> &Cycle {
+    fn cycle_index_at(&self, t: f64) -> usize {
         let i = self.cycles.partition_point(|c| c.start <= t).saturating_sub(1);
-        &self.cycles[i.min(self.cycles.len() - 1)]
+        i.min(self.cycles.len() - 1)
+    }
+
+    fn cycle_at(&self, t: f64) -> &Cycle {
+        &self.cycles[self.cycle_index_at(t)]
     }
 
     /// Fixtures (objects that stay put) in the world.
@@ -416,6 +442,11 @@ impl Motion {
         // square), only while an object is held and manipulated.
         let grip = if self.wrist_from_held.is_some() { envelope * self.finger_lift_rad } else { 0.0 };
         let lift: [f64; 5] = std::array::from_fn(|f| grip * self.grip_noise[f].at(t).powi(2));
+        let cycle_index = self.cycle_index_at(t);
+        let distal: [f64; 5] = std::array::from_fn(|f| {
+            let grasp_offset = 0.5 * closure * self.distal_closure[cycle_index][f];
+            self.distal_flex_rad * (grasp_offset + self.distal_noise[f].at(t))
+        });
         for f in 0..5 {
             let neighbours =
                 if f == 0 { 0.0 } else { noise[f - 1].max(-1.0) * 0.4 + if f < 4 { noise[f + 1] * 0.4 } else { 0.0 } };
@@ -423,13 +454,13 @@ impl Motion {
             if f == 0 {
                 angles[0] += 0.5 * flex;
                 angles[2] += flex;
-                angles[3] += 0.8 * flex;
+                angles[3] += 0.8 * flex + distal[0];
             } else {
                 let j0 = 4 * f;
                 angles[j0] += self.spread_noise[f - 1].at(t);
                 angles[j0 + 1] += flex;
-                angles[j0 + 2] += flex;
-                angles[j0 + 3] += 0.7 * flex; // DIP follows PIP (shared tendon)
+                angles[j0 + 2] += flex + distal[f];
+                angles[j0 + 3] += 0.7 * (flex + distal[f]); // DIP follows PIP (shared tendon)
             }
         }
         angles[20] = 0.0;

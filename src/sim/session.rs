@@ -40,6 +40,9 @@ pub struct SessionConfig {
     /// Fingers lift off a held object while it is manipulated (`Motion::with_finger_lift`), rad
     /// per unit squared noise; 0 (the default, what the committed models are trained on): none.
     pub finger_lift_rad: f64,
+    /// Distal finger joints flex independently of the MCP (`Motion::with_distal_flex`), rad; 0 (the
+    /// default, what the committed models are trained on): they move in lockstep with it.
+    pub distal_flex_rad: f64,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -52,11 +55,16 @@ pub enum SessionError {
     BadSensor(usize),
     #[error("finger lift {0} rad is out of range [0, 2]")]
     BadFingerLift(f64),
+    #[error("distal flexion {0} rad is out of range [0, 1]")]
+    BadDistalFlex(f64),
 }
 
 /// The lift-off every simulated session gets unless told otherwise: none. 0.45 was tried on
 /// 2026-12-17 (BENCHMARKS.md, "Finger lift-off") and did not make occlusion cost vision more.
 pub const DEFAULT_FINGER_LIFT_RAD: f64 = 0.0;
+
+/// The distal flexion every simulated session gets unless told otherwise: none (lockstep).
+pub const DEFAULT_DISTAL_FLEX_RAD: f64 = 0.0;
 
 impl SessionConfig {
     /// A session whose seed follows from activity, subject and session number.
@@ -77,6 +85,7 @@ impl SessionConfig {
             head_tracker: HeadTrackerSpec::default(),
             head_tracking_lost: Vec::new(),
             finger_lift_rad: DEFAULT_FINGER_LIFT_RAD,
+            distal_flex_rad: DEFAULT_DISTAL_FLEX_RAD,
         }
     }
 }
@@ -161,8 +170,12 @@ impl SimSession {
         if !(0.0..=2.0).contains(&config.finger_lift_rad) {
             return Err(SessionError::BadFingerLift(config.finger_lift_rad));
         }
+        if !(0.0..=1.0).contains(&config.distal_flex_rad) {
+            return Err(SessionError::BadDistalFlex(config.distal_flex_rad));
+        }
         let mut motion = Motion::new(&activity, &subject, config.side, &model, config.seed, config.duration_s)
-            .with_finger_lift(config.finger_lift_rad);
+            .with_finger_lift(config.finger_lift_rad)
+            .with_distal_flex(config.distal_flex_rad);
         if config.still {
             motion = motion.frozen_at(0.0);
         }
