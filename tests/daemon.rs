@@ -290,9 +290,10 @@ fn a_missing_camera_tracks_on_one_view_and_says_so() {
     let dropped = f["stale_frames_dropped"].as_u64().unwrap() + report["camera_dropped_frames"][0].as_u64().unwrap();
     assert_eq!(f["single_view_frames"].as_u64().unwrap() + dropped, 179, "{report}");
     // On a loaded machine a re-acquisition search can outlast `cameras.timeout_ms`: the one camera
-    // then looks gone for a moment, and the glove alone gives a pose (both cameras flagged).
+    // then looks gone for a moment, and the glove alone gives a pose (both cameras flagged). Seen:
+    // 3% of poses with a dataset being generated beside the test suite on a 2-core VM.
     let imu_only = poses.iter().filter(|p| p.mode() == Some(FusionMode::Imu)).count();
-    assert!(imu_only * 50 <= poses.len(), "{imu_only} IMU-only poses: {f}");
+    assert!(imu_only * 20 <= poses.len(), "{imu_only} IMU-only poses: {f}");
     for p in poses.iter().filter(|p| p.mode() != Some(FusionMode::Imu)) {
         let (seq, status, mode) = (p.sequence, p.status, p.fusion_mode);
         let said = format!("pose {seq}: status {status:#x}, mode {mode}: {f}");

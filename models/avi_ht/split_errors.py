@@ -4,7 +4,10 @@ split only, and is never used to choose).
 
     .venv/bin/python -m avi_ht.split_errors DATASET SPLIT MODELS_DIR [MODELS_DIR...]   (from models/)
 
-Each MODELS_DIR holds umetrack_vision.onnx and/or imu_tracker.onnx."""
+Each MODELS_DIR holds umetrack_vision.onnx and/or imu_tracker.onnx. For each model it also prints
+"hidden/seen": its articulation error on landmarks the object hides in both views over the error on
+the same landmarks where a camera sees them (landmark by landmark, weighted by how often each is
+hidden): near 1 means a hidden fingertip can be read off what is seen."""
 import sys
 from pathlib import Path
 
@@ -16,6 +19,23 @@ from .evaluate import HEAVY_OCCLUSION, OnnxModel, landmark_errors, with_shard_in
 from .hand import HandKinematics
 
 MODELS = (("vision", "umetrack_vision"), ("imu", "imu_tracker"))
+
+
+def hidden_over_seen(split, err_t, min_hidden=50):
+    """Ratio of the articulation errors [N,21] on landmarks hidden by the object in both views to the
+    same landmarks' errors where at least one view sees them; landmarks hidden fewer than
+    `min_hidden` times, or that the wrist fixes (no error), are left out."""
+    vis = split.arrays["visibility"]  # [N,2,21]: 0 seen, 1 out of view, 2 hidden by the object, 3 by the hand
+    seen = (vis == 0).any(1)
+    by_object = ((vis == 1) | (vis == 2)).all(1) & (vis == 2).any(1)
+    hidden_sum = seen_sum = 0.0
+    for j in range(err_t.shape[1]):
+        h, s = by_object[:, j], seen[:, j]
+        if h.sum() < min_hidden or s.sum() == 0 or err_t[s, j].mean() < 1e-6:
+            continue
+        hidden_sum += err_t[h, j].sum()
+        seen_sum += err_t[s, j].mean() * h.sum()
+    return hidden_sum / seen_sum if seen_sum > 0 else float("nan")
 
 
 def main(argv):
@@ -39,7 +59,7 @@ def main(argv):
             angle = np.abs(pred["joint_angles"][:, :20] - split.arrays["joint_angles"][:, :20]).mean(1)
             # The wrist's position error (mm; the IMU-only model holds no wrist).
             wrist = np.linalg.norm(pred["rig_from_wrist"][:, :3, 3] - split.arrays["rig_from_wrist"][:, :3, 3], axis=1)
-            row = [f"{d / name}"]
+            row = [f"{d / name}", f"hidden/seen {hidden_over_seen(split, err_t):.2f}"]
             for sel, label in ((slice(None), "all"), (heavy, "heavily occluded")):
                 mkpe = f"MKPE {err[sel].mean():.2f} wrist {wrist[sel].mean():.2f} " if err is not None else ""
                 row.append(f"{label}: {mkpe}MKPE.T {err_t[sel].mean():.2f} angle {np.degrees(angle[sel].mean()):.2f} deg")
