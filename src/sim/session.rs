@@ -63,7 +63,8 @@ pub enum SessionError {
 /// 2026-12-17 (BENCHMARKS.md, "Finger lift-off") and did not make occlusion cost vision more.
 pub const DEFAULT_FINGER_LIFT_RAD: f64 = 0.0;
 
-/// The distal flexion every simulated session gets unless told otherwise: none (lockstep).
+/// The distal flexion every simulated session gets unless told otherwise: none (lockstep). 0.5 was
+/// tried on 2026-12-17 (BENCHMARKS.md, "Distal flexion"): the vision model barely reads it, seen or not.
 pub const DEFAULT_DISTAL_FLEX_RAD: f64 = 0.0;
 
 impl SessionConfig {

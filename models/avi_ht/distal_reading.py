@@ -1,0 +1,65 @@
+"""How much of the distal finger flexion a model reads: the same validation sessions generated with
+and without `avi-ht dataset --distal-flex` (docs/simulator.md) differ only in the PIP/DIP flexion
+that the MCP does not share, so regressing a model's long-finger PIP minus the lockstep session's
+true PIP on that difference gives the share it reads (slope 1: all of it; 0: none), split by
+whether the finger's tip and DIP are hidden by the object in both views.
+
+    .venv/bin/python -m avi_ht.distal_reading LOCKSTEP_DATASET DISTAL_DATASET MODELS_DIR [MODELS_DIR...]
+
+(from models/). Each MODELS_DIR holds umetrack_vision.onnx and/or imu_tracker.onnx."""
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from . import data as D
+from .evaluate import OnnxModel, with_shard_index
+
+PIP = [4 * f + 2 for f in range(1, 5)]  # the long fingers' PIP flexion DoFs
+MODELS = ("umetrack_vision", "imu_tracker")
+
+
+def tip_hidden_by_object(visibility):
+    """[N,4]: the long finger's tip and DIP are hidden by the object (or out of view) in both views,
+    and the object hides at least one of them (docs/dataset.md visibility codes)."""
+    cols = []
+    for f in range(1, 5):
+        v = visibility[:, :, [f, 8 + 3 * (f - 1) + 2]]  # tip, DIP (docs/hand-model.md landmark order)
+        cols.append((((v == 2) | (v == 1)).all(1) & (v == 2).any(1)).all(1))
+    return np.stack(cols, 1)
+
+
+def reading(true_distal, predicted_distal):
+    """Least-squares slope through the origin of the predicted on the true distal flexion."""
+    x, y = true_distal.ravel(), predicted_distal.ravel()
+    return float((x * y).sum() / max((x * x).sum(), 1e-12))
+
+
+def main(argv):
+    if len(argv) < 3:
+        raise SystemExit(__doc__)
+    lock_dir, distal_dir, dirs = Path(argv[0]), Path(argv[1]), [Path(a) for a in argv[2:]]
+    torch.set_num_threads(2)
+    lock = D.load_split(lock_dir, "val")
+    distal = with_shard_index(D.load_split(distal_dir, "val"))
+    if not np.array_equal(lock.arrays["rig_from_wrist"], distal.arrays["rig_from_wrist"]):
+        raise SystemExit(f"{lock_dir} and {distal_dir} are not the same sessions (their wrists differ)")
+    lock_pip = lock.arrays["joint_angles"][:, PIP]
+    true = distal.arrays["joint_angles"][:, PIP] - lock_pip
+    hidden = tip_hidden_by_object(distal.arrays["visibility"])
+    print(f"{distal_dir} val: distal flexion of the long fingers' PIP, standard deviation {true.std():.3f} rad; "
+          f"{int(hidden.sum())} of {hidden.size} finger-frames with tip and DIP hidden by the object")
+    for d in dirs:
+        for name in MODELS:
+            if not (d / f"{name}.onnx").exists():
+                continue
+            pred = OnnxModel(name, d).run_split(distal)["joint_angles"][:, PIP] - lock_pip
+            row = [f"{d / name}: reads"]
+            for sel, label in ((np.ones_like(hidden), "all"), (~hidden, "tip seen"), (hidden, "tip hidden")):
+                row.append(f"{label} {reading(true[sel], pred[sel]):.2f}")
+            print(" | ".join(row), flush=True)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
