@@ -15,6 +15,7 @@ import torch
 
 from . import data as D
 from .evaluate import OnnxModel, with_shard_index
+from .split_errors import hidden_by_object
 
 PIP = [4 * f + 2 for f in range(1, 5)]  # the long fingers' PIP flexion DoFs
 MODELS = ("umetrack_vision", "imu_tracker")
@@ -23,11 +24,9 @@ MODELS = ("umetrack_vision", "imu_tracker")
 def tip_hidden_by_object(visibility):
     """[N,4]: the long finger's tip and DIP are hidden by the object (or out of view) in both views,
     and the object hides at least one of them (docs/dataset.md visibility codes)."""
-    cols = []
-    for f in range(1, 5):
-        v = visibility[:, :, [f, 8 + 3 * (f - 1) + 2]]  # tip, DIP (docs/hand-model.md landmark order)
-        cols.append((((v == 2) | (v == 1)).all(1) & (v == 2).any(1)).all(1))
-    return np.stack(cols, 1)
+    hidden = hidden_by_object(visibility)
+    # Tip and DIP of each long finger (docs/hand-model.md landmark order).
+    return np.stack([hidden[:, [f, 8 + 3 * (f - 1) + 2]].all(1) for f in range(1, 5)], 1)
 
 
 def reading(true_distal, predicted_distal):

@@ -21,13 +21,19 @@ from .hand import HandKinematics
 MODELS = (("vision", "umetrack_vision"), ("imu", "imu_tracker"))
 
 
+def hidden_by_object(visibility):
+    """[N,21]: the landmark is hidden by the object in at least one view and seen in none
+    (visibility [N,2,21], docs/dataset.md: 0 seen, 1 out of view, 2 hidden by the object, 3 by the hand)."""
+    return ((visibility == 1) | (visibility == 2)).all(1) & (visibility == 2).any(1)
+
+
 def hidden_over_seen(split, err_t, min_hidden=50):
     """Ratio of the articulation errors [N,21] on landmarks hidden by the object in both views to the
     same landmarks' errors where at least one view sees them; landmarks hidden fewer than
     `min_hidden` times, or that the wrist fixes (no error), are left out."""
-    vis = split.arrays["visibility"]  # [N,2,21]: 0 seen, 1 out of view, 2 hidden by the object, 3 by the hand
+    vis = split.arrays["visibility"]
     seen = (vis == 0).any(1)
-    by_object = ((vis == 1) | (vis == 2)).all(1) & (vis == 2).any(1)
+    by_object = hidden_by_object(vis)
     hidden_sum = seen_sum = 0.0
     for j in range(err_t.shape[1]):
         h, s = by_object[:, j], seen[:, j]

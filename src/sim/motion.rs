@@ -101,7 +101,8 @@ pub struct Motion {
     /// hidden behind the object; the glove's distal IMUs see it.
     distal_flex_rad: f64,
     distal_noise: [SmoothNoise; 5],
-    /// Per cycle and finger, in [-1, 1]: how much tighter (or looser) this grasp curls the tip.
+    /// Per cycle and finger, in [-1, 1]: how much tighter (or looser) this grasp curls the tip. Beside
+    /// `cycles`, not in `Cycle`: drawn from the distal stream, so the cycles' own draws stay as they were.
     distal_closure: Vec<[f64; 5]>,
     spread_noise: [SmoothNoise; 4],
     wrist_noise: [SmoothNoise; 6],
