@@ -201,14 +201,19 @@ fn a_replayed_session_reaches_a_subscriber_in_another_process_every_frame_in_ord
         camera_frames,
         "every camera frame tracked once or dropped: {report}"
     );
-    assert_eq!(published, frames, "a pose for every frame: {report}\n{log}");
-    // Every tracked frame's stages are in the report's histograms, in a sensible order.
+    // When both cameras' frames are late past `cameras.timeout_ms` (a 2-core machine under the
+    // test harness), the glove alone gives a pose in between: rare, flagged, and counted.
+    let imu_only = f["imu_only_poses"].as_u64().unwrap();
+    assert!(imu_only * 50 <= frames, "IMU-only poses are rare with both cameras live: {report}");
+    assert_eq!(published, frames + imu_only, "a pose for every frame: {report}\n{log}");
+    // Every tracked frame's stages are in the report's histograms, in a sensible order; every
+    // attempt to publish, the IMU-only poses too, in the publish stage's.
     let t = &report["timings"];
-    for stage in
-        ["queue", "imu_window", "crop", "inference", "track", "publish", "receive_to_publish", "capture_to_publish"]
-    {
+    for stage in ["queue", "imu_window", "crop", "inference", "track", "receive_to_publish", "capture_to_publish"] {
         assert_eq!(t[stage]["count"].as_u64(), Some(frames), "{stage}: {t}");
     }
+    let attempts = published + f["publish_errors"].as_u64().unwrap();
+    assert_eq!(t["publish"]["count"].as_u64(), Some(attempts), "publish: {t}");
     let p50 = |stage: &str| t[stage]["p50_us"].as_f64().unwrap();
     assert!(
         p50("inference") > 0.0 && p50("inference") < p50("track") && p50("track") <= p50("receive_to_publish"),
@@ -338,7 +343,11 @@ fn lost_glove_reports_are_bridged_and_every_frame_is_still_tracked() {
     let rec = recording("lossy", &["--report-loss", "0.03"]);
     let (poses, report) = run_with("lossy", &rec, "", "e");
     assert!(report["glove_missing_samples"].as_u64().unwrap() > 0, "{report}");
-    assert_eq!(poses.len() as u64, report["fusion"]["frames"].as_u64().unwrap());
+    // Every camera frame gives a pose; so does a rare wait past `cameras.timeout_ms` (IMU-only).
+    let frames = report["fusion"]["frames"].as_u64().unwrap();
+    let imu_only = report["fusion"]["imu_only_poses"].as_u64().unwrap();
+    assert!(imu_only * 50 <= frames, "{report}");
+    assert_eq!(poses.len() as u64, frames + imu_only, "{report}");
     assert!(poses.iter().any(|p| p.has(status::IMU_GAP_BRIDGED)), "gaps are flagged");
     assert!(poses.iter().filter(|p| p.mode() == Some(FusionMode::AviHt)).count() > poses.len() * 9 / 10);
 }
