@@ -113,10 +113,17 @@ def test_python_subscriber_receives_every_pose_in_order(recording, tmp_path):
         if p.status & Status.GLOVE_MISSING:
             # Only while the first IMU window fills (70 ms): vision-only, and the pose says so.
             assert p.sequence < 6 and p.mode_name() == "vision" and p.status & Status.DEGRADED
+        elif p.mode_name() == "imu":
+            # Both cameras' frames late past cameras.timeout_ms (a loaded 2-core machine): the glove
+            # alone gives a pose in between, flagged degraded with both cameras missing.
+            both = Status.LEFT_CAMERA_MISSING | Status.RIGHT_CAMERA_MISSING
+            assert p.status & Status.DEGRADED and p.status & both == both
         else:
             assert p.mode_name() == "avi-ht" and not p.status & Status.DEGRADED
         assert p.capture_time_ns <= p.receive_time_ns <= p.publish_time_ns
         assert p.reserved == 0
+    imu_only = [p for p in received if p.mode_name() == "imu"]
+    assert len(imu_only) == fusion["imu_only_poses"] and len(imu_only) * 50 <= len(received), fusion
     tracked = [p for p in received if p.status & Status.WRIST_VALID]
     assert len(tracked) > 0.9 * len(received)
     for p in tracked:
