@@ -61,6 +61,14 @@ def reading(true_distal, predicted_distal):
     return float((x * y).sum() / max((x * x).sum(), 1e-12))
 
 
+def reading_row(label, true_distal, predicted_distal, hidden):
+    """One printed line: the reading on all finger-frames, where the tip is seen, where it is hidden."""
+    row = [f"{label}: reads"]
+    for sel, name in ((np.ones_like(hidden), "all"), (~hidden, "tip seen"), (hidden, "tip hidden")):
+        row.append(f"{name} {reading(true_distal[sel], predicted_distal[sel]):.2f}")
+    return " | ".join(row)
+
+
 def main(argv):
     if len(argv) < 3:
         raise SystemExit(__doc__)
@@ -80,10 +88,7 @@ def main(argv):
             if not (d / f"{name}.onnx").exists():
                 continue
             pred = OnnxModel(name, d).run_split(distal)["joint_angles"][:, PIP] - lock_pip
-            row = [f"{d / name}: reads"]
-            for sel, label in ((np.ones_like(hidden), "all"), (~hidden, "tip seen"), (hidden, "tip hidden")):
-                row.append(f"{label} {reading(true[sel], pred[sel]):.2f}")
-            print(" | ".join(row), flush=True)
+            print(reading_row(f"{d / name}", true, pred, hidden), flush=True)
 
 
 if __name__ == "__main__":

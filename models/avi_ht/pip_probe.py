@@ -17,7 +17,7 @@ import torch
 import torch.nn as nn
 
 from . import data as D
-from .distal_reading import PIP, check_pair, check_same_sessions, reading, tip_hidden_by_object
+from .distal_reading import PIP, check_pair, check_same_sessions, reading_row, tip_hidden_by_object
 from .nets import CROP, MAP, VisionEncoder, Widths
 
 
@@ -85,10 +85,8 @@ def main(argv=None):
             pred = np.concatenate([net(torch.from_numpy(val.arrays["crops"][i:i + 256]).float() / 255.0).numpy()
                                    for i in range(0, len(val), 256)]) + mean
         net.train()
-        row = [f"probe ({a.backbone}) epoch {epoch + 1} ({time.time() - t0:.0f} s): reads"]
-        for sel, label in ((np.ones_like(hidden), "all"), (~hidden, "tip seen"), (hidden, "tip hidden")):
-            row.append(f"{label} {reading(true[sel], (pred - lock_pip)[sel]):.2f}")
-        print(" | ".join(row), flush=True)
+        label = f"probe ({a.backbone}) epoch {epoch + 1} ({time.time() - t0:.0f} s)"
+        print(reading_row(label, true, pred - lock_pip, hidden), flush=True)
 
 
 if __name__ == "__main__":
