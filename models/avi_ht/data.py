@@ -111,7 +111,8 @@ def batch_tensors(split: Split, idx: np.ndarray, device) -> dict:
 # ---------------------------------------------------------------- augmentations (training only)
 
 def fast_motion(batch: dict, gen: torch.Generator, max_angle_deg=6.0, max_roll_deg=8.0, max_zoom=0.12,
-                p_wide=0.0, wide_angle_deg=16.0, wide_roll_deg=20.0, wide_zoom=0.4, fill_background=False):
+                p_wide=0.0, wide_angle_deg=16.0, wide_roll_deg=20.0, wide_zoom=0.4, fill_background=False,
+                p_turn=1.0):
     """Fast-motion augmentation: the crop camera is aimed off the hand (as when the hand moved fast
     since the previous frame's pose was used to place it). The crop camera is turned by a random
     small rotation and its focal length scaled; the crop is re-rendered from the original by the
@@ -124,7 +125,12 @@ def fast_motion(batch: dict, gen: torch.Generator, max_angle_deg=6.0, max_roll_d
     on the small range only). Those views teach the model to answer from a badly placed crop and to
     say how much of the hand it still sees (`hand_in_view`). Pixels from outside the original crop
     are black, or with fill_background its background level (its 20th percentile), so that "a dark
-    border" is not a cue the live tracker never shows."""
+    border" is not a cue the live tracker never shows.
+
+    Only a share `p_turn` of the views is turned; the others keep their pixels as rendered, since
+    re-rendering blurs a crop (bilinear) and no live crop is resampled twice."""
+    if p_turn <= 0.0:
+        return
     crops = batch["crops"]
     b, v, h, w = crops.shape
     dev = crops.device
@@ -161,6 +167,8 @@ def fast_motion(batch: dict, gen: torch.Generator, max_angle_deg=6.0, max_roll_d
         flat - background, grid, mode="bilinear", padding_mode="zeros", align_corners=True
     ) + background
     valid = batch["crop_valid"].reshape(n) > 0.5
+    if p_turn < 1.0:  # drawn only then, as p_wide
+        valid = valid & (torch.rand(n, generator=gen) < p_turn).to(dev)
     out = torch.where(valid[:, None, None, None], warped, flat)
     batch["crops"] = out.reshape(b, v, h, w)
     rig_from_crop = batch["rig_from_crop"].reshape(n, 4, 4).clone()
@@ -213,8 +221,11 @@ def hand_in_view(batch: dict) -> torch.Tensor:
     return (share * valid).sum(1) / valid.sum(1).clamp_min(1.0)
 
 
-def photometric(batch: dict, gen: torch.Generator, noise_sigma=10.0 / 255.0, gamma_range=(0.5, 1.7)):
-    """Gamma jitter (per frame, 0.5-1.7) and per-frame Gaussian image noise (sigma 10 of 255)."""
+def photometric(batch: dict, gen: torch.Generator, noise_sigma=10.0 / 255.0, gamma_range=(0.5, 1.7), p_apply=1.0):
+    """Gamma jitter (per frame, 0.5-1.7) and per-frame Gaussian image noise (sigma 10 of 255), on a
+    share `p_apply` of the frames (the others keep their pixels)."""
+    if p_apply <= 0.0:
+        return
     crops = batch["crops"]
     b = crops.shape[0]
     dev = crops.device
@@ -223,6 +234,8 @@ def photometric(batch: dict, gen: torch.Generator, noise_sigma=10.0 / 255.0, gam
     noisy = crops.clamp_min(1e-6) ** gamma[:, None, None, None]
     noisy = noisy + torch.randn(crops.shape, generator=gen).to(dev) * noise_sigma
     valid = batch["crop_valid"][:, :, None, None] > 0.5
+    if p_apply < 1.0:  # drawn only then: p_apply = 1 keeps the committed models' random stream
+        valid = valid & (torch.rand(b, generator=gen) < p_apply).to(dev)[:, None, None, None]
     batch["crops"] = torch.where(valid, noisy.clamp(0.0, 1.0), crops)
 
 

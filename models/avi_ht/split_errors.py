@@ -1,10 +1,13 @@
-"""The vision-only and IMU-only models' errors on one split of a dataset, all frames and heavily
-occluded ones: for checking a simulator change on validation (models/evaluate scores the test
-split only, and is never used to choose).
+"""The vision-only, IMU-only and fused models' errors on one split of a dataset, all frames and
+heavily occluded ones: for checking a simulator or training change on validation (models/evaluate
+scores the test split only, and is never used to choose).
 
     .venv/bin/python -m avi_ht.split_errors DATASET SPLIT MODELS_DIR [MODELS_DIR...]   (from models/)
 
-Each MODELS_DIR holds umetrack_vision.onnx and/or imu_tracker.onnx. For each model it also prints
+Each MODELS_DIR holds any of umetrack_vision.onnx, imu_tracker.onnx and avi_ht_ume.onnx. Where it
+holds both the vision-only and the fused model it also prints the fused model's reductions
+against vision (MKPE, F.MKPE; all frames and heavily occluded: issue 3's occlusion target asks
+for larger ones on the occluded frames). For each model it also prints
 "hidden/seen": its articulation error on landmarks the object hides in both views over the error on
 the same landmarks where a camera sees them (landmark by landmark, weighted by how often each is
 hidden): near 1 means a hidden fingertip can be read off what is seen."""
@@ -17,8 +20,9 @@ import torch
 from . import data as D
 from .evaluate import HEAVY_OCCLUSION, OnnxModel, landmark_errors, with_shard_index
 from .hand import HandKinematics
+from .losses import table_row
 
-MODELS = (("vision", "umetrack_vision"), ("imu", "imu_tracker"))
+MODELS = (("vision", "umetrack_vision"), ("imu", "imu_tracker"), ("fused", "avi_ht_ume"))
 
 
 def hidden_by_object(visibility):
@@ -50,26 +54,42 @@ def main(argv):
     data, split_name, dirs = Path(argv[0]), argv[1], [Path(a) for a in argv[2:]]
     for d in dirs:
         if not any((d / f"{name}.onnx").exists() for _, name in MODELS):
-            raise SystemExit(f"{d}: holds neither umetrack_vision.onnx nor imu_tracker.onnx")
+            raise SystemExit(f"{d}: holds none of " + ", ".join(f"{name}.onnx" for _, name in MODELS))
     torch.set_num_threads(2)
     split = with_shard_index(D.load_split(data, split_name))
     heavy = split.arrays["occlusion_ratio"] >= HEAVY_OCCLUSION
     fk = HandKinematics()
     print(f"{data} {split_name}: {len(split)} frames, {int(heavy.sum())} heavily occluded")
     for d in dirs:
+        tables = {}
         for kind, name in MODELS:
             if not (d / f"{name}.onnx").exists():
                 continue
             pred = OnnxModel(name, d).run_split(split)
-            err, err_t = landmark_errors(fk, split, pred, with_wrist=kind == "vision")
+            err, err_t = landmark_errors(fk, split, pred, with_wrist=kind != "imu")
+            tables[kind] = {label: table_row(None if err is None else err[sel], err_t[sel])
+                            for sel, label in ((slice(None), "all"), (heavy, "heavily occluded"))}
             angle = np.abs(pred["joint_angles"][:, :20] - split.arrays["joint_angles"][:, :20]).mean(1)
             # The wrist's position error (mm; the IMU-only model holds no wrist).
             wrist = np.linalg.norm(pred["rig_from_wrist"][:, :3, 3] - split.arrays["rig_from_wrist"][:, :3, 3], axis=1)
             row = [f"{d / name}", f"hidden/seen {hidden_over_seen(split, err_t):.2f}"]
             for sel, label in ((slice(None), "all"), (heavy, "heavily occluded")):
-                mkpe = f"MKPE {err[sel].mean():.2f} wrist {wrist[sel].mean():.2f} " if err is not None else ""
-                row.append(f"{label}: {mkpe}MKPE.T {err_t[sel].mean():.2f} angle {np.degrees(angle[sel].mean()):.2f} deg")
+                t = tables[kind][label]
+                mkpe = f"MKPE {t['MKPE']:.2f} F.MKPE {t['F.MKPE']:.2f} wrist {wrist[sel].mean():.2f} " if err is not None else ""
+                row.append(f"{label}: {mkpe}MKPE.T {t['MKPE.T']:.2f} angle {np.degrees(angle[sel].mean()):.2f} deg")
             print(" | ".join(row), flush=True)
+        if "vision" in tables and "fused" in tables:
+            print(f"{d}: " + occlusion_gains(tables["vision"], tables["fused"]), flush=True)
+
+
+def occlusion_gains(vision: dict, fused: dict) -> str:
+    """The fused model's reductions (%) against vision-only, all frames and heavily occluded."""
+    parts = []
+    for metric in ("MKPE", "F.MKPE"):
+        gains = [100.0 * (vision[k][metric] - fused[k][metric]) / vision[k][metric] for k in ("all", "heavily occluded")]
+        verdict = "larger" if gains[1] > gains[0] else "not larger"
+        parts.append(f"{metric} reduction {gains[0]:.2f}% all, {gains[1]:.2f}% heavily occluded ({verdict} there)")
+    return "; ".join(parts)
 
 
 if __name__ == "__main__":

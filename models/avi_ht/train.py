@@ -34,6 +34,13 @@ CROP_RECIPES = {
     # Trained and measured on 2026-12-15 (BENCHMARKS.md): 40% of the views aimed far off, one view
     # dropped in 10% of frames, hand_present = share of the hand inside the crops.
     "tracker": {"p_wide": 0.4, "fill_background": True, "view_dropout": 0.1, "graded_presence": True},
+    # Diagnosis of the vision stage's slow learning (BENCHMARKS.md, "The vision stage's recipe"): the
+    # committed loop (clips, negatives) with half the views turned and half the frames photometric,
+    # and with neither augmentation.
+    "shard-half": {"p_wide": 0.0, "fill_background": False, "view_dropout": 0.0, "graded_presence": False,
+                   "p_turn": 0.5, "p_photometric": 0.5},
+    "plain": {"p_wide": 0.0, "fill_background": False, "view_dropout": 0.0, "graded_presence": False,
+              "p_turn": 0.0, "p_photometric": 0.0},
 }
 
 PROFILES = {
@@ -68,7 +75,8 @@ def parse_args(argv=None):
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--crop-recipe", choices=list(CROP_RECIPES), default="shard",
                    help="crop augmentation (models/README.md): 'shard' made the committed models; 'tracker' "
-                        "adds the tracker's own crop errors, view dropout and a graded hand_present")
+                        "adds the tracker's own crop errors, view dropout and a graded hand_present; "
+                        "'shard-half' and 'plain' augment half of the crops and none (diagnosis)")
     p.add_argument("--head-gravity", action="store_true",
                    help="fused only: correct the wrist's tilt with the headset's gravity (gravity_in_rig; "
                         "needs shards that have it)")
@@ -132,10 +140,11 @@ def run_clip(model, split, starts, clip_len, device, gen, aligned_weight, train=
         batch = D.batch_tensors(split, starts + t, device)
         if train:
             if kind != "imu":
-                D.fast_motion(batch, gen, p_wide=recipe["p_wide"], fill_background=recipe["fill_background"])
+                D.fast_motion(batch, gen, p_wide=recipe["p_wide"], fill_background=recipe["fill_background"],
+                              p_turn=recipe.get("p_turn", 1.0))
                 if recipe["view_dropout"] > 0:
                     D.view_dropout(batch, gen, recipe["view_dropout"])
-                D.photometric(batch, gen)
+                D.photometric(batch, gen, p_apply=recipe.get("p_photometric", 1.0))
             if kind != "vision":
                 D.sensor_dropout(batch, gen)
             if core.w.head_gravity:  # drawn only then: other runs keep their random streams

@@ -82,6 +82,42 @@ def test_fast_motion_wide_views_move_the_hand_off_centre():
     assert offset.max() <= wide_max + 0.5
 
 
+def test_fast_motion_turns_only_its_share_of_the_views():
+    """Views outside p_turn keep their pixels and their camera exactly; the others are turned."""
+    point = torch.tensor([0.0, 0.0, 400.0])
+    batch = synthetic_batch(point.repeat(21, 1)[None], b=1000)
+    before = {k: batch[k].clone() for k in ("crops", "rig_from_crop", "crop_intrinsics")}
+    D.fast_motion(batch, torch.Generator().manual_seed(2), p_turn=0.3)
+    same_pixels = (batch["crops"] == before["crops"]).flatten(2).all(-1)
+    same_camera = (batch["rig_from_crop"] == before["rig_from_crop"]).flatten(2).all(-1) & (
+        batch["crop_intrinsics"] == before["crop_intrinsics"]).all(-1)
+    assert torch.equal(same_pixels, same_camera), "a view's pixels and camera change together"
+    turned = (~same_camera).float().mean()
+    assert 0.25 < turned < 0.35, turned
+
+
+def test_photometric_changes_only_its_share_of_the_frames():
+    batch = synthetic_batch(torch.zeros(1, 21, 3) + torch.tensor([0.0, 0.0, 400.0]), b=1000)
+    before = batch["crops"].clone()
+    D.photometric(batch, torch.Generator().manual_seed(4), p_apply=0.5)
+    changed = (batch["crops"] != before).flatten(1).any(-1)
+    assert 0.44 < changed.float().mean() < 0.56
+    kept = ~changed
+    assert torch.equal(batch["crops"][kept], before[kept])
+
+
+def test_a_zero_share_leaves_the_batch_and_the_random_stream_alone():
+    """The 'plain' recipe: p_turn = p_apply = 0 change nothing and draw nothing."""
+    batch = synthetic_batch(torch.zeros(1, 21, 3) + torch.tensor([0.0, 0.0, 400.0]), b=8)
+    before = {k: v.clone() for k, v in batch.items()}
+    gen = torch.Generator().manual_seed(5)
+    D.fast_motion(batch, gen, p_turn=0.0)
+    D.photometric(batch, gen, p_apply=0.0)
+    for k, v in before.items():
+        assert torch.equal(batch[k], v), k
+    assert torch.equal(gen.get_state(), torch.Generator().manual_seed(5).get_state())
+
+
 def test_view_dropout_drops_one_view_of_stereo_frames_only():
     batch = synthetic_batch(torch.zeros(1, 21, 3) + torch.tensor([0.0, 0.0, 400.0]), b=2000)
     batch["crop_valid"][:100, 1] = 0.0  # already one view
