@@ -31,6 +31,9 @@ CONTROL_NAME = "umetrack_vision_control"
 # "Losses"): chosen on validation MKPE.T on 2026-12-16 (BENCHMARKS.md).
 FUSED_ALIGNED_WEIGHT = 0.5
 FUSED_IMU_LR_SCALE = 0.1
+# train.CROP_RECIPES' names, spelled out so that parsing the arguments does not import torch;
+# tests/test_pipeline.py holds them equal.
+CROP_RECIPE_NAMES = ["shard", "tracker", "shard-half", "plain"]
 
 
 def run(cmd, **kw):
@@ -79,7 +82,7 @@ def main(argv=None):
     p.add_argument("--gpus", type=int, default=1, help="GPUs for DDP (torchrun); 1 = no DDP")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--epochs", type=int, help="override the profile's epochs (for quick trials)")
-    p.add_argument("--crop-recipe", choices=["shard", "tracker"], default="shard",
+    p.add_argument("--crop-recipe", choices=CROP_RECIPE_NAMES, default="shard",
                    help="crop augmentation (models/README.md); 'shard' made the committed models")
     p.add_argument("--skip-control", action="store_true",
                    help="no control run (saves about as long as the fused stage; the evaluation then has no control row)")

@@ -1,6 +1,9 @@
-"""split_errors' occlusion-target line: the fused model's reductions against vision-only."""
+"""split_errors' occlusion-target line (the fused model's reductions against vision-only) and its
+turned crops."""
 
-from avi_ht.split_errors import occlusion_gains
+import numpy as np
+
+from avi_ht.split_errors import occlusion_gains, turn_crops
 
 
 def row(mkpe, f_mkpe):
@@ -13,3 +16,32 @@ def test_reductions_and_verdict():
     line = occlusion_gains(vision, fused)
     assert line == ("MKPE reduction 20.00% all, 40.00% heavily occluded (larger there); "
                     "F.MKPE reduction 50.00% all, 25.00% heavily occluded (not larger there)")
+
+
+class FakeSplit:
+    def __init__(self, n):
+        gen = np.random.default_rng(0)
+        self.arrays = {
+            "crops": gen.integers(0, 256, (n, 2, 96, 96), dtype=np.uint8),
+            "crop_intrinsics": np.tile(np.array([100.0, 47.5, 47.5], np.float32), (n, 2, 1)),
+            "rig_from_crop": np.tile(np.eye(4, dtype=np.float32), (n, 2, 1, 1)),
+            "crop_valid": np.ones((n, 2), np.uint8),
+        }
+        self.arrays["crop_valid"][0, 1] = 0
+
+    def __len__(self):
+        return len(self.arrays["crops"])
+
+
+def test_turn_crops_moves_every_valid_view_and_is_seeded():
+    split, again = FakeSplit(300), FakeSplit(300)
+    before = {k: v.copy() for k, v in split.arrays.items()}
+    turn_crops(split, chunk=128)  # more than one chunk
+    turn_crops(again, chunk=128)
+    a = split.arrays
+    for k in ("crops", "crop_intrinsics", "rig_from_crop"):
+        assert np.array_equal(a[k], again.arrays[k]), f"{k}: the same seed gives the same turn"
+    moved = ~np.isclose(a["rig_from_crop"], before["rig_from_crop"]).reshape(300, 2, -1).all(-1)
+    assert moved[a["crop_valid"] > 0].all(), "every valid view's camera turns"
+    assert not moved[0, 1] and np.array_equal(a["crops"][0, 1], before["crops"][0, 1]), "an invalid view is left alone"
+    assert a["crops"].dtype == np.uint8
