@@ -11,10 +11,11 @@ it off where the crop was placed (from the previous frame's true pose) does not.
 Each MODELS_DIR holds any of umetrack_vision.onnx, imu_tracker.onnx and avi_ht_ume.onnx. Where it
 holds both the vision-only and the fused model it also prints the fused model's reductions
 against vision (MKPE, F.MKPE; all frames and heavily occluded: issue 3's occlusion target asks
-for larger ones on the occluded frames). For each model it also prints
-"hidden/seen": its articulation error on landmarks the object hides in both views over the error on
-the same landmarks where a camera sees them (landmark by landmark, weighted by how often each is
-hidden): near 1 means a hidden fingertip can be read off what is seen."""
+for larger ones on the occluded frames). For each model it also prints the wrist's position (mm)
+and rotation (deg) errors, and "hidden/seen": its articulation error on landmarks the object hides
+in both views over the error on the same landmarks where a camera sees them (landmark by landmark,
+weighted by how often each is hidden): near 1 means a hidden fingertip can be read off what is
+seen."""
 import sys
 from pathlib import Path
 
@@ -101,14 +102,23 @@ def main(argv):
             angle = np.abs(pred["joint_angles"][:, :20] - split.arrays["joint_angles"][:, :20]).mean(1)
             # The wrist's position error (mm; the IMU-only model holds no wrist).
             wrist = np.linalg.norm(pred["rig_from_wrist"][:, :3, 3] - split.arrays["rig_from_wrist"][:, :3, 3], axis=1)
+            turn = wrist_rotation_error_deg(split.arrays["rig_from_wrist"], pred["rig_from_wrist"])
             row = [f"{d / name}", f"hidden/seen {hidden_over_seen(split, err_t):.2f}"]
             for sel, label in ((slice(None), "all"), (heavy, "heavily occluded")):
                 t = tables[kind][label]
-                mkpe = f"MKPE {t['MKPE']:.2f} F.MKPE {t['F.MKPE']:.2f} wrist {wrist[sel].mean():.2f} " if err is not None else ""
+                mkpe = (f"MKPE {t['MKPE']:.2f} F.MKPE {t['F.MKPE']:.2f} wrist {wrist[sel].mean():.2f} mm "
+                        f"{turn[sel].mean():.2f} deg ") if err is not None else ""
                 row.append(f"{label}: {mkpe}MKPE.T {t['MKPE.T']:.2f} angle {np.degrees(angle[sel].mean()):.2f} deg")
             print(" | ".join(row), flush=True)
         if "vision" in tables and "fused" in tables:
             print(f"{d}: " + occlusion_gains(tables["vision"], tables["fused"]), flush=True)
+
+
+def wrist_rotation_error_deg(rig_from_wrist_true, rig_from_wrist_pred):
+    """[N] angle of the rotation between the true and the predicted wrist orientation, degrees."""
+    r = np.einsum("nji,njk->nik", rig_from_wrist_true[:, :3, :3], rig_from_wrist_pred[:, :3, :3])
+    cos = (np.trace(r, axis1=1, axis2=2) - 1.0) / 2.0
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
 def occlusion_gains(vision: dict, fused: dict) -> str:

@@ -77,6 +77,10 @@ def parse_args(argv=None):
                    help="crop augmentation (models/README.md): 'shard' made the committed models; 'tracker' "
                         "adds the tracker's own crop errors, view dropout and a graded hand_present; "
                         "'shard-half' and 'plain' augment half of the crops and none (diagnosis)")
+    p.add_argument("--validate-turned", action="store_true",
+                   help="also validate on crops turned as the fast-motion augmentation turns them "
+                        "(val_turned_mkpe; logged, not used to pick best.pt): the check that a recipe "
+                        "finds the hand in the pixels instead of reading where the crop sits")
     p.add_argument("--head-gravity", action="store_true",
                    help="fused only: correct the wrist's tilt with the headset's gravity (gravity_in_rig; "
                         "needs shards that have it)")
@@ -178,16 +182,23 @@ def run_clip(model, split, starts, clip_len, device, gen, aligned_weight, train=
 
 
 @torch.no_grad()
-def validate(model, split, clip_len, device, kind, clips_per_batch=32):
+def validate(model, split, clip_len, device, kind, clips_per_batch=32, turn_crops=False):
+    """Validation MKPE / MKPE.T on the shards' crops; with turn_crops, on crops re-rendered with the
+    fast-motion turn (seeded, the same every epoch). The shards' crops are planned from the previous
+    frame's true pose, so a model can score well on them by reading where the crop sits; the
+    turned figure shows that (BENCHMARKS.md, "The shards' crops say where the hand is")."""
     model.eval()
     starts = split.clip_starts(clip_len)
     core = model.module if hasattr(model, "module") else model
+    gen = torch.Generator().manual_seed(0)
     errs, errs_t = [], []
     for i in range(0, len(starts), clips_per_batch):
         s = starts[i:i + clips_per_batch]
         state = torch.zeros((len(s),) + core.state_shape()[1:], device=device)
         for t in range(clip_len):
             batch = D.batch_tensors(split, s + t, device)
+            if turn_crops:
+                D.fast_motion(batch, gen)
             out = model(batch["crops"], batch["crop_intrinsics"], batch["rig_from_crop"], batch["crop_valid"],
                         batch["imu_window"], batch["imu_valid"], state, batch["gravity_in_rig"])
             state = out["state_out"]
@@ -198,7 +209,8 @@ def validate(model, split, clip_len, device, kind, clips_per_batch=32):
                 pred = landmarks_in_rig(core.fk, out["joint_angles"], out["rig_from_wrist"], batch["hand_side"], batch["hand_scale"])
                 errs.append((pred - gt).norm(dim=-1).mean().item())
     model.train()
-    return {"val_mkpe": float(np.mean(errs)) if errs else None, "val_mkpe_t": float(np.mean(errs_t))}
+    prefix = "val_turned_" if turn_crops else "val_"
+    return {f"{prefix}mkpe": float(np.mean(errs)) if errs else None, f"{prefix}mkpe_t": float(np.mean(errs_t))}
 
 
 def main(argv=None):
@@ -309,6 +321,8 @@ def main(argv=None):
         step = 0
         if rank == 0:
             v = validate(core, val, clip_len, device, args.kind)  # unwrapped: only rank 0 runs it
+            if args.validate_turned and args.kind != "imu":
+                v.update(validate(core, val, clip_len, device, args.kind, turn_crops=True))
             v["epoch"] = epoch
             v["elapsed_s"] = elapsed_before + time.time() - t_start
             history.append(v)

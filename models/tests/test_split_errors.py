@@ -3,7 +3,7 @@ turned crops."""
 
 import numpy as np
 
-from avi_ht.split_errors import occlusion_gains, turn_crops
+from avi_ht.split_errors import occlusion_gains, turn_crops, wrist_rotation_error_deg
 
 
 def row(mkpe, f_mkpe):
@@ -45,3 +45,15 @@ def test_turn_crops_moves_every_valid_view_and_is_seeded():
     assert moved[a["crop_valid"] > 0].all(), "every valid view's camera turns"
     assert not moved[0, 1] and np.array_equal(a["crops"][0, 1], before["crops"][0, 1]), "an invalid view is left alone"
     assert a["crops"].dtype == np.uint8
+
+
+def test_wrist_rotation_error_is_the_angle_between_the_orientations():
+    def about_z(deg):
+        m = np.eye(4)
+        c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+        m[:2, :2] = [[c, -s], [s, c]]
+        return m
+    true = np.stack([about_z(10.0), about_z(-30.0)])
+    pred = np.stack([about_z(25.0), about_z(-30.0)])
+    pred[:, :3, 3] = 100.0  # position plays no part
+    assert np.allclose(wrist_rotation_error_deg(true, pred), [15.0, 0.0], atol=1e-6)
