@@ -102,12 +102,12 @@ def main(argv):
             angle = np.abs(pred["joint_angles"][:, :20] - split.arrays["joint_angles"][:, :20]).mean(1)
             # The wrist's position error (mm; the IMU-only model holds no wrist).
             wrist = np.linalg.norm(pred["rig_from_wrist"][:, :3, 3] - split.arrays["rig_from_wrist"][:, :3, 3], axis=1)
-            turn = wrist_rotation_error_deg(split.arrays["rig_from_wrist"], pred["rig_from_wrist"])
+            wrist_deg = wrist_rotation_error_deg(split.arrays["rig_from_wrist"], pred["rig_from_wrist"])
             row = [f"{d / name}", f"hidden/seen {hidden_over_seen(split, err_t):.2f}"]
             for sel, label in ((slice(None), "all"), (heavy, "heavily occluded")):
                 t = tables[kind][label]
                 mkpe = (f"MKPE {t['MKPE']:.2f} F.MKPE {t['F.MKPE']:.2f} wrist {wrist[sel].mean():.2f} mm "
-                        f"{turn[sel].mean():.2f} deg ") if err is not None else ""
+                        f"{wrist_deg[sel].mean():.2f} deg ") if err is not None else ""
                 row.append(f"{label}: {mkpe}MKPE.T {t['MKPE.T']:.2f} angle {np.degrees(angle[sel].mean()):.2f} deg")
             print(" | ".join(row), flush=True)
         if "vision" in tables and "fused" in tables:

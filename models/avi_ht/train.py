@@ -34,9 +34,10 @@ CROP_RECIPES = {
     # Trained and measured on 2026-12-15 (BENCHMARKS.md): 40% of the views aimed far off, one view
     # dropped in 10% of frames, hand_present = share of the hand inside the crops.
     "tracker": {"p_wide": 0.4, "fill_background": True, "view_dropout": 0.1, "graded_presence": True},
-    # Diagnosis of the vision stage's slow learning (BENCHMARKS.md, "The vision stage's recipe"): the
-    # committed loop (clips, negatives) with half the views turned and half the frames photometric,
-    # and with neither augmentation.
+    # Diagnosis only (BENCHMARKS.md, "The shards' crops say where the hand is"): the committed loop
+    # (clips, negatives) with half the views turned and half the frames photometric, and with neither
+    # augmentation. Without the turn a model reads the wrist off the crop's placement and loses the
+    # hand in the tracking loop.
     "shard-half": {"p_wide": 0.0, "fill_background": False, "view_dropout": 0.0, "graded_presence": False,
                    "p_turn": 0.5, "p_photometric": 0.5},
     "plain": {"p_wide": 0.0, "fill_background": False, "view_dropout": 0.0, "graded_presence": False,
