@@ -180,6 +180,26 @@ def fast_motion(batch: dict, gen: torch.Generator, max_angle_deg=6.0, max_roll_d
     batch["crop_intrinsics"] = new_intr.reshape(b, v, 3)
 
 
+def turn_crops(split, seed=0, chunk=256):
+    """Every valid view re-rendered as by the training's fast-motion augmentation (a crop camera
+    turned by up to 6 deg, rolled by up to 8, zoomed by up to 12%; seeded), its camera and
+    intrinsics updated so that the labels stay exact. The shards' crops are planned from the
+    previous frame's true pose, so where they sit says where the hand is; after the turn it says
+    so only up to the turn, while the pixels still show the hand exactly."""
+    a = split.arrays
+    gen = torch.Generator().manual_seed(seed)
+    crops, intrinsics, cameras = a["crops"].copy(), a["crop_intrinsics"].copy(), a["rig_from_crop"].copy()
+    for i in range(0, len(split), chunk):
+        sl = slice(i, i + chunk)
+        batch = {"crops": torch.from_numpy(crops[sl].astype(np.float32) / 255.0),
+                 "crop_intrinsics": torch.from_numpy(intrinsics[sl]), "rig_from_crop": torch.from_numpy(cameras[sl]),
+                 "crop_valid": torch.from_numpy(a["crop_valid"][sl].astype(np.float32))}
+        fast_motion(batch, gen)
+        crops[sl] = np.round(batch["crops"].numpy() * 255.0).clip(0, 255).astype(np.uint8)
+        intrinsics[sl], cameras[sl] = batch["crop_intrinsics"].numpy(), batch["rig_from_crop"].numpy()
+    a["crops"], a["crop_intrinsics"], a["rig_from_crop"] = crops, intrinsics, cameras
+
+
 def view_dropout(batch: dict, gen: torch.Generator, p_drop=0.1):
     """One of two valid views lost (a camera that stopped, or a hand at the edge of one camera's
     field): its crop is black and crop_valid 0, with the contract's placeholder intrinsics. Teaches

@@ -5,7 +5,7 @@ scores the test split only, and is never used to choose).
     .venv/bin/python -m avi_ht.split_errors [--turn-crops] DATASET SPLIT MODELS_DIR [MODELS_DIR...]   (from models/)
 
 --turn-crops re-renders every crop with a camera turned as the training's fast-motion augmentation
-turns it (`turn_crops`): a model that finds the hand in the pixels keeps its errors, one that reads
+turns it (`data.turn_crops`): a model that finds the hand in the pixels keeps its errors, one that reads
 it off where the crop was placed (from the previous frame's true pose) does not.
 
 Each MODELS_DIR holds any of umetrack_vision.onnx, imu_tracker.onnx and avi_ht_ume.onnx. Where it
@@ -53,26 +53,6 @@ def hidden_over_seen(split, err_t, min_hidden=50):
     return hidden_sum / seen_sum if seen_sum > 0 else float("nan")
 
 
-def turn_crops(split, seed=0, chunk=256):
-    """Every valid view re-rendered as by the training's fast-motion augmentation (a crop camera
-    turned by up to 6 deg, rolled by up to 8, zoomed by up to 12%; seeded), its camera and
-    intrinsics updated so that the labels stay exact. The shards' crops are planned from the
-    previous frame's true pose, so where they sit says where the hand is; after the turn it says
-    so only up to the turn, while the pixels still show the hand exactly."""
-    a = split.arrays
-    gen = torch.Generator().manual_seed(seed)
-    crops, intrinsics, cameras = a["crops"].copy(), a["crop_intrinsics"].copy(), a["rig_from_crop"].copy()
-    for i in range(0, len(split), chunk):
-        sl = slice(i, i + chunk)
-        batch = {"crops": torch.from_numpy(crops[sl].astype(np.float32) / 255.0),
-                 "crop_intrinsics": torch.from_numpy(intrinsics[sl]), "rig_from_crop": torch.from_numpy(cameras[sl]),
-                 "crop_valid": torch.from_numpy(a["crop_valid"][sl].astype(np.float32))}
-        D.fast_motion(batch, gen)
-        crops[sl] = np.round(batch["crops"].numpy() * 255.0).clip(0, 255).astype(np.uint8)
-        intrinsics[sl], cameras[sl] = batch["crop_intrinsics"].numpy(), batch["rig_from_crop"].numpy()
-    a["crops"], a["crop_intrinsics"], a["rig_from_crop"] = crops, intrinsics, cameras
-
-
 def main(argv):
     turned = "--turn-crops" in argv
     argv = [x for x in argv if x != "--turn-crops"]
@@ -87,7 +67,7 @@ def main(argv):
     heavy = split.arrays["occlusion_ratio"] >= HEAVY_OCCLUSION
     fk = HandKinematics()
     if turned:
-        turn_crops(split)
+        D.turn_crops(split)
     print(f"{data} {split_name}: {len(split)} frames, {int(heavy.sum())} heavily occluded"
           + (", crops turned (--turn-crops)" if turned else ""))
     for d in dirs:

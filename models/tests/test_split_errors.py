@@ -3,7 +3,8 @@ turned crops."""
 
 import numpy as np
 
-from avi_ht.split_errors import occlusion_gains, turn_crops, wrist_rotation_error_deg
+from avi_ht.data import turn_crops
+from avi_ht.split_errors import occlusion_gains, wrist_rotation_error_deg
 
 
 def row(mkpe, f_mkpe):
