@@ -61,6 +61,10 @@ def write_cards(runs: Path, results: dict | None):
             best = min(summary["history"], key=lambda h: h["val_mkpe"] if h["val_mkpe"] is not None else h["val_mkpe_t"])
             v = f"MKPE {best['val_mkpe']:.2f} mm, " if best["val_mkpe"] is not None else ""
             lines.append(f"| best validation | epoch {best['epoch']}: {v}MKPE.T {best['val_mkpe_t']:.2f} mm |")
+        elif (MODELS_DIR / f"{name}.md").exists():
+            # models/evaluate on a clone without the training runs: keep what the card says of training.
+            card = (MODELS_DIR / f"{name}.md").read_text().splitlines()
+            lines += [x for x in card if x.startswith(("| training wall time |", "| best validation |"))]
         lines.append(f"| ONNX Runtime latency | p50 {lat['p50']:.3f} ms, p90 {lat['p90']:.3f} ms, p99 {lat['p99']:.3f} ms "
                      f"(1 intra-op thread, {lat['runs']} runs, this 2-core VM, onnxruntime {info['ort_version']}) |")
         lines.append(f"| ONNX Runtime vs PyTorch | max difference {info['ort_vs_torch_max_scaled_diff']:.1e} (absolute, relative for values above 1) over 24 consecutive test frames |")

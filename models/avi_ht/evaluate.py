@@ -444,7 +444,8 @@ def main(argv=None):
     (EVAL_DIR / "results.md").write_text("\n".join(md))
     (EVAL_DIR / "results.json").write_text(json.dumps(results, indent=2) + "\n")
     print("\n".join(md))
-    if args.models == MODELS_DIR and args.max_shards is None:
+    # The cards quote the committed models on the shards as they are, not on turned crops.
+    if args.models == MODELS_DIR and args.max_shards is None and not args.turn_crops:
         from .cards import write_cards
         write_cards(args.runs, results)
 
