@@ -2,11 +2,12 @@
 heavily occluded ones: for checking a simulator or training change on validation (models/evaluate
 scores the test split only, and is never used to choose).
 
-    .venv/bin/python -m avi_ht.split_errors [--turn-crops] DATASET SPLIT MODELS_DIR [MODELS_DIR...]   (from models/)
+    .venv/bin/python -m avi_ht.split_errors [--turn-crops] [--by-activity] DATASET SPLIT MODELS_DIR...   (from models/)
 
 --turn-crops re-renders every crop with a camera turned as the training's fast-motion augmentation
 turns it (`data.turn_crops`): a model that finds the hand in the pixels keeps its errors, one that reads
-it off where the crop was placed (from the previous frame's true pose) does not.
+it off where the crop was placed (from the previous frame's true pose) does not. --by-activity adds,
+per model with a wrist, its wrist errors on each activity's heavily occluded frames.
 
 Each MODELS_DIR holds any of umetrack_vision.onnx, imu_tracker.onnx and avi_ht_ume.onnx. Where it
 holds both the vision-only and the fused model it also prints the fused model's reductions
@@ -54,8 +55,8 @@ def hidden_over_seen(split, err_t, min_hidden=50):
 
 
 def main(argv):
-    turned = "--turn-crops" in argv
-    argv = [x for x in argv if x != "--turn-crops"]
+    turned, by_activity = "--turn-crops" in argv, "--by-activity" in argv
+    argv = [x for x in argv if x not in ("--turn-crops", "--by-activity")]
     if len(argv) < 3:
         raise SystemExit(__doc__)
     data, split_name, dirs = Path(argv[0]), argv[1], [Path(a) for a in argv[2:]]
@@ -90,6 +91,8 @@ def main(argv):
                         f"{wrist_deg[sel].mean():.2f} deg ") if err is not None else ""
                 row.append(f"{label}: {mkpe}MKPE.T {t['MKPE.T']:.2f} angle {np.degrees(angle[sel].mean()):.2f} deg")
             print(" | ".join(row), flush=True)
+            if by_activity and err is not None:
+                print(wrist_by_activity(split, heavy, wrist, wrist_deg), flush=True)
         if "vision" in tables and "fused" in tables:
             print(f"{d}: " + occlusion_gains(tables["vision"], tables["fused"]), flush=True)
 
@@ -99,6 +102,19 @@ def wrist_rotation_error_deg(rig_from_wrist_true, rig_from_wrist_pred):
     r = np.einsum("nji,njk->nik", rig_from_wrist_true[:, :3, :3], rig_from_wrist_pred[:, :3, :3])
     cos = (np.trace(r, axis1=1, axis2=2) - 1.0) / 2.0
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def wrist_by_activity(split, heavy, wrist_mm, wrist_deg, min_frames=20) -> str:
+    """Per activity with at least `min_frames` heavily occluded frames: their count and the wrist's
+    mean position (mm) and rotation (deg) errors on them."""
+    activity = np.array([split.activities[s] for s in split.shard_of_frame])
+    lines = []
+    for name in sorted(set(activity)):
+        sel = heavy & (activity == name)
+        if sel.sum() >= min_frames:
+            lines.append(f"  {name:28s} {int(sel.sum()):5d} occluded frames  wrist {wrist_mm[sel].mean():6.2f} mm "
+                         f"{wrist_deg[sel].mean():5.2f} deg")
+    return "\n".join(lines)
 
 
 def occlusion_gains(vision: dict, fused: dict) -> str:

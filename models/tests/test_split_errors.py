@@ -4,7 +4,7 @@ turned crops."""
 import numpy as np
 
 from avi_ht.data import turn_crops
-from avi_ht.split_errors import occlusion_gains, wrist_rotation_error_deg
+from avi_ht.split_errors import occlusion_gains, wrist_by_activity, wrist_rotation_error_deg
 
 
 def row(mkpe, f_mkpe):
@@ -58,3 +58,16 @@ def test_wrist_rotation_error_is_the_angle_between_the_orientations():
     pred = np.stack([about_z(25.0), about_z(-30.0)])
     pred[:, :3, 3] = 100.0  # position plays no part
     assert np.allclose(wrist_rotation_error_deg(true, pred), [15.0, 0.0], atol=1e-6)
+
+
+def test_wrist_by_activity_lists_only_activities_with_enough_occluded_frames():
+    class Split:
+        activities = ["typing", "pouring"]
+        shard_of_frame = np.array([0] * 30 + [1] * 30)
+    heavy = np.zeros(60, bool)
+    heavy[:25] = True  # 25 occluded typing frames
+    heavy[30:35] = True  # 5 occluded pouring frames: too few
+    wrist_mm = np.where(np.arange(60) < 30, 10.0, 99.0)
+    text = wrist_by_activity(Split(), heavy, wrist_mm, np.full(60, 3.0))
+    assert "typing" in text and "pouring" not in text
+    assert "   25 occluded frames  wrist  10.00 mm  3.00 deg" in text
