@@ -181,7 +181,8 @@ def fast_motion(batch: dict, gen: torch.Generator, max_angle_deg=6.0, max_roll_d
 
 
 def turn_crops(split, seed=0, chunk=256):
-    """Every valid view re-rendered as by the training's fast-motion augmentation (a crop camera
+    """For evaluation (`split_errors --turn-crops`, `evaluate --turn-crops`): every valid view of a
+    split re-rendered as by the training's fast-motion augmentation (a crop camera
     turned by up to 6 deg, rolled by up to 8, zoomed by up to 12%; seeded), its camera and
     intrinsics updated so that the labels stay exact. The shards' crops are planned from the
     previous frame's true pose, so where they sit says where the hand is; after the turn it says
