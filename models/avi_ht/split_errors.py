@@ -57,6 +57,9 @@ def hidden_over_seen(split, err_t, min_hidden=50):
 def main(argv):
     turned, by_activity = "--turn-crops" in argv, "--by-activity" in argv
     argv = [x for x in argv if x not in ("--turn-crops", "--by-activity")]
+    unknown = [x for x in argv if x.startswith("--")]
+    if unknown:
+        raise SystemExit(f"split_errors: unknown option {unknown[0]} (known: --turn-crops, --by-activity)\n{__doc__}")
     if len(argv) < 3:
         raise SystemExit(__doc__)
     data, split_name, dirs = Path(argv[0]), argv[1], [Path(a) for a in argv[2:]]

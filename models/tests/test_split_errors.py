@@ -71,3 +71,11 @@ def test_wrist_by_activity_lists_only_activities_with_enough_occluded_frames():
     text = wrist_by_activity(Split(), heavy, wrist_mm, np.full(60, 3.0))
     assert "typing" in text and "pouring" not in text
     assert "   25 occluded frames  wrist  10.00 mm  3.00 deg" in text
+
+
+def test_an_unknown_option_is_named_not_taken_for_a_path():
+    import pytest
+
+    from avi_ht.split_errors import main
+    with pytest.raises(SystemExit, match="unknown option --turn-crop "):
+        main(["--turn-crop", "data", "val", "models"])
