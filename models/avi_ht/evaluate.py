@@ -37,6 +37,8 @@ NOISE_LEVELS = ([("white", k, 1.0) for k in NOISE_SCALES] + [("white", k, 1.0) f
 NOISE_ACTIVITIES = "cutting_with_knife,cutting_with_scissors,using_screwdriver,typing_on_keyboard,opening_jar,hammering_nail"
 ROWS = ["UMETrack (vision only)", "UMETrack + EKF", "IMU-Tracker (IMU only)", "AVI-HT-UME (ours)"]
 CONTROL_ROW = "control: vision only, trained as long as AVI-HT-UME"
+NO_GLOVE_ROW = "AVI-HT-UME (ours), every IMU missing"
+GLOVE_LOST_COLUMNS = ("MKPE", "F.MKPE", "MKPE.T", "wrist mm", "wrist deg")
 
 
 class OnnxModel:
@@ -100,6 +102,38 @@ def landmark_errors(fk, split, pred, with_wrist=True):
             full = landmarks_in_rig(fk, angles, t(pred["rig_from_wrist"]), side, scale)
             err = (full - gt).norm(dim=-1).numpy()
     return err, err_t
+
+
+def wrist_rotation_error_deg(rig_from_wrist_true, rig_from_wrist_pred):
+    """[N] angle of the rotation between the true and the predicted wrist orientation, degrees."""
+    r = np.einsum("nji,njk->nik", rig_from_wrist_true[:, :3, :3], rig_from_wrist_pred[:, :3, :3])
+    cos = (np.trace(r, axis1=1, axis2=2) - 1.0) / 2.0
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def glove_lost_rows(fk, split, heavy, preds: dict) -> dict:
+    """preds: vision-only, fused without the glove, fused (in that order). Their errors on all and on
+    heavily occluded frames, and the fused model's reductions against vision-only split in two: the
+    glove's share (no glove -> glove) and the rest (vision-only -> no glove)."""
+    rows = {}
+    for name, p in preds.items():
+        err, err_t = landmark_errors(fk, split, p)
+        wrist_mm = np.linalg.norm(p["rig_from_wrist"][:, :3, 3] - split.arrays["rig_from_wrist"][:, :3, 3], axis=1)
+        wrist_deg = wrist_rotation_error_deg(split.arrays["rig_from_wrist"], p["rig_from_wrist"])
+        rows[name] = {label: {**table_row(err[sel], err_t[sel]), "wrist mm": float(wrist_mm[sel].mean()),
+                              "wrist deg": float(wrist_deg[sel].mean())}
+                      for sel, label in ((slice(None), "all"), (heavy, "heavy"))}
+    vision, no_glove, fused = rows.values()
+
+    def reductions(base, new):
+        def pct(b, x):
+            return 100.0 * (b - x) / b if b > 0 else float("nan")
+        return {label: {m: pct(base[label][m], new[label][m]) for m in ("MKPE", "F.MKPE", "MKPE.T")}
+                for label in ("all", "heavy")}
+    return {"rows": rows, "reductions": {
+        "vision-only -> AVI-HT-UME (the occlusion target)": reductions(vision, fused),
+        "the glove's share: AVI-HT-UME without the glove -> with it": reductions(no_glove, fused),
+        "the rest: vision-only -> AVI-HT-UME without the glove": reductions(vision, no_glove)}}
 
 
 def sensor_subset(split, keep):
@@ -282,6 +316,11 @@ def main(argv=None):
         table_one_view[f"{row_keys[k]}, both cameras"] = {
             **table_all[row_keys[k]], "wrist p50": float(np.median(wrist_mm)), "wrist > 50 mm %": float((wrist_mm > 50).mean() * 100)}
 
+    # The glove lost: the fused model with every IMU missing splits its gain over vision-only into
+    # the glove's share and the rest (its vision path, trained longer inside the fused model).
+    no_glove = timed("fused_no_glove", lambda: models["fused"].run_split(test, sensor_subset(test, [])))
+    glove_lost = glove_lost_rows(fk, test, heavy, {ROWS[0]: pred["vision"], NO_GLOVE_ROW: no_glove, ROWS[3]: pred["fused"]})
+
     def gain(table, metric):
         v, f = table[ROWS[0]][metric], table[ROWS[3]][metric]
         return 100.0 * (v - f) / v
@@ -387,6 +426,7 @@ def main(argv=None):
     results = {
         "test_frames": len(test), "heavy_frames": int(heavy.sum()), "heavy_occlusion_threshold": HEAVY_OCCLUSION,
         "table": table_all, "table_heavy": table_heavy, "table_one_view": table_one_view,
+        "glove_lost": glove_lost,
         "gains_pct": {m: gain(table_all, m) for m in ("MKPE", "F.MKPE", "MKPE.T", "F.MKPE.T")},
         "gains_heavy_pct": {m: gain(table_heavy, m) for m in ("MKPE", "F.MKPE", "MKPE.T", "F.MKPE.T")},
         "ekf_tuning_on_val": tuning, "ekf_chosen": best,
@@ -425,6 +465,17 @@ def main(argv=None):
            "placeholder intrinsics), as the tracker sends a view it could not crop; the wrist then comes from one view's "
            "crop scale. Wrist = wrist position error (mm).", "",
            fmt_table(table_one_view, ["MKPE", "MKPE.T", "P.A", "wrist p50", "wrist > 50 mm %"])]
+    md += ["", "## The glove lost: where the fused model's gain comes from", "",
+           "AVI-HT-UME again with every IMU missing (`imu_valid` 0 and the features zero, as the tracker reports a lost "
+           "glove; it is trained so on 3% of its frames). Its wrist position reads no IMU input (`nets.wrist_position`), "
+           "so it is the same with the glove and without. Errors all frames / heavily occluded; wrist = the wrist's "
+           "position (mm) and rotation (deg) errors.", "",
+           "| method | MKPE | F.MKPE | MKPE.T | wrist mm | wrist deg |", "|---|---|---|---|---|---|"]
+    md += [f"| {name} | " + " | ".join(f"{r['all'][m]:.2f} / {r['heavy'][m]:.2f}" for m in GLOVE_LOST_COLUMNS) + " |"
+           for name, r in glove_lost["rows"].items()]
+    md += ["", "Reductions (%), all frames / heavily occluded:", "", "| step | MKPE | F.MKPE | MKPE.T |", "|---|---|---|---|"]
+    md += [f"| {step} | " + " | ".join(f"{g['all'][m]:.1f} / {g['heavy'][m]:.1f}" for m in ("MKPE", "F.MKPE", "MKPE.T"))
+           + " |" for step, g in glove_lost["reductions"].items()]
     md += ["", f"EKF settings chosen on the validation split: process variance {best['process_var']} rad^2/s, "
            f"gravity variance {best['gravity_var']} (on MKPE.T), wrist tilt share {best['wrist_tilt_share']} (on MKPE; "
            "the vision wrist's tilt turned that share of the way towards the glove's with the headset's gravity); "

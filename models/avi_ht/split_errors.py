@@ -2,12 +2,17 @@
 heavily occluded ones: for checking a simulator or training change on validation (models/evaluate
 scores the test split only, and is never used to choose).
 
-    .venv/bin/python -m avi_ht.split_errors [--turn-crops] [--by-activity] DATASET SPLIT MODELS_DIR...   (from models/)
+    .venv/bin/python -m avi_ht.split_errors [--turn-crops] [--by-activity] [--no-glove] DATASET SPLIT MODELS_DIR...
+    (from models/)
 
 --turn-crops re-renders every crop with a camera turned as the training's fast-motion augmentation
 turns it (`data.turn_crops`): a model that finds the hand in the pixels keeps its errors, one that reads
 it off where the crop was placed (from the previous frame's true pose) does not. --by-activity adds,
-per model with a wrist, its wrist errors on each activity's heavily occluded frames.
+per model with a wrist, its wrist errors on each activity's heavily occluded frames. --no-glove
+scores the fused model a second time with every IMU missing (as the tracker reports a lost glove;
+the fused model is trained with that on 3% of its frames) and splits its gain over vision-only
+into the glove's share (no glove -> glove) and the rest (vision-only -> fused without the glove:
+its vision path trained for longer, inside the fused architecture).
 
 Each MODELS_DIR holds any of umetrack_vision.onnx, imu_tracker.onnx and avi_ht_ume.onnx. Where it
 holds both the vision-only and the fused model it also prints the fused model's reductions
@@ -24,7 +29,8 @@ import numpy as np
 import torch
 
 from . import data as D
-from .evaluate import HEAVY_OCCLUSION, OnnxModel, landmark_errors, with_shard_index
+from .evaluate import (HEAVY_OCCLUSION, OnnxModel, landmark_errors, sensor_subset, with_shard_index,
+                       wrist_rotation_error_deg)
 from .hand import HandKinematics
 from .losses import table_row
 
@@ -55,11 +61,12 @@ def hidden_over_seen(split, err_t, min_hidden=50):
 
 
 def main(argv):
-    turned, by_activity = "--turn-crops" in argv, "--by-activity" in argv
-    argv = [x for x in argv if x not in ("--turn-crops", "--by-activity")]
+    options = ("--turn-crops", "--by-activity", "--no-glove")
+    turned, by_activity, no_glove = (o in argv for o in options)
+    argv = [x for x in argv if x not in options]
     unknown = [x for x in argv if x.startswith("--")]
     if unknown:
-        raise SystemExit(f"split_errors: unknown option {unknown[0]} (known: --turn-crops, --by-activity)\n{__doc__}")
+        raise SystemExit(f"split_errors: unknown option {unknown[0]} (known: {', '.join(options)})\n{__doc__}")
     if len(argv) < 3:
         raise SystemExit(__doc__)
     data, split_name, dirs = Path(argv[0]), argv[1], [Path(a) for a in argv[2:]]
@@ -79,32 +86,45 @@ def main(argv):
         for kind, name in MODELS:
             if not (d / f"{name}.onnx").exists():
                 continue
-            pred = OnnxModel(name, d).run_split(split)
-            err, err_t = landmark_errors(fk, split, pred, with_wrist=kind != "imu")
-            tables[kind] = {label: table_row(None if err is None else err[sel], err_t[sel])
-                            for sel, label in ((slice(None), "all"), (heavy, "heavily occluded"))}
-            angle = np.abs(pred["joint_angles"][:, :20] - split.arrays["joint_angles"][:, :20]).mean(1)
-            # The wrist's position error (mm; the IMU-only model holds no wrist).
-            wrist = np.linalg.norm(pred["rig_from_wrist"][:, :3, 3] - split.arrays["rig_from_wrist"][:, :3, 3], axis=1)
-            wrist_deg = wrist_rotation_error_deg(split.arrays["rig_from_wrist"], pred["rig_from_wrist"])
-            row = [f"{d / name}", f"hidden/seen {hidden_over_seen(split, err_t):.2f}"]
-            for sel, label in ((slice(None), "all"), (heavy, "heavily occluded")):
-                t = tables[kind][label]
-                mkpe = (f"MKPE {t['MKPE']:.2f} F.MKPE {t['F.MKPE']:.2f} wrist {wrist[sel].mean():.2f} mm "
-                        f"{wrist_deg[sel].mean():.2f} deg ") if err is not None else ""
-                row.append(f"{label}: {mkpe}MKPE.T {t['MKPE.T']:.2f} angle {np.degrees(angle[sel].mean()):.2f} deg")
-            print(" | ".join(row), flush=True)
-            if by_activity and err is not None:
-                print(wrist_by_activity(split, heavy, wrist, wrist_deg), flush=True)
+            model = OnnxModel(name, d)
+            runs = [(kind, name, None)]
+            if no_glove and kind == "fused":
+                # Every IMU missing, as the tracker reports a lost glove (imu_valid 0, features zero).
+                runs.append(("fused, no glove", f"{name} with every IMU missing", sensor_subset(split, [])))
+            for label, shown, override in runs:
+                pred = model.run_split(split, imu_override=override)
+                tables[label] = score(fk, split, heavy, pred, with_wrist=kind != "imu", shown=d / shown,
+                                      by_activity=by_activity)
         if "vision" in tables and "fused" in tables:
             print(f"{d}: " + occlusion_gains(tables["vision"], tables["fused"]), flush=True)
+        if "fused, no glove" in tables:
+            print(f"{d}: the glove's share, fused with every IMU missing -> fused: "
+                  + occlusion_gains(tables["fused, no glove"], tables["fused"]), flush=True)
+            if "vision" in tables:
+                print(f"{d}: the rest, vision-only -> fused with every IMU missing: "
+                      + occlusion_gains(tables["vision"], tables["fused, no glove"]), flush=True)
 
 
-def wrist_rotation_error_deg(rig_from_wrist_true, rig_from_wrist_pred):
-    """[N] angle of the rotation between the true and the predicted wrist orientation, degrees."""
-    r = np.einsum("nji,njk->nik", rig_from_wrist_true[:, :3, :3], rig_from_wrist_pred[:, :3, :3])
-    cos = (np.trace(r, axis1=1, axis2=2) - 1.0) / 2.0
-    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+def score(fk, split, heavy, pred, with_wrist, shown, by_activity):
+    """Prints one model's row (and its per-activity wrist lines) and returns its table rows, all
+    frames and heavily occluded."""
+    err, err_t = landmark_errors(fk, split, pred, with_wrist=with_wrist)
+    tables = {label: table_row(None if err is None else err[sel], err_t[sel])
+              for sel, label in ((slice(None), "all"), (heavy, "heavily occluded"))}
+    angle = np.abs(pred["joint_angles"][:, :20] - split.arrays["joint_angles"][:, :20]).mean(1)
+    # The wrist's position error (mm; the IMU-only model holds no wrist).
+    wrist = np.linalg.norm(pred["rig_from_wrist"][:, :3, 3] - split.arrays["rig_from_wrist"][:, :3, 3], axis=1)
+    wrist_deg = wrist_rotation_error_deg(split.arrays["rig_from_wrist"], pred["rig_from_wrist"])
+    row = [f"{shown}", f"hidden/seen {hidden_over_seen(split, err_t):.2f}"]
+    for sel, label in ((slice(None), "all"), (heavy, "heavily occluded")):
+        t = tables[label]
+        mkpe = (f"MKPE {t['MKPE']:.2f} F.MKPE {t['F.MKPE']:.2f} wrist {wrist[sel].mean():.2f} mm "
+                f"{wrist_deg[sel].mean():.2f} deg ") if err is not None else ""
+        row.append(f"{label}: {mkpe}MKPE.T {t['MKPE.T']:.2f} angle {np.degrees(angle[sel].mean()):.2f} deg")
+    print(" | ".join(row), flush=True)
+    if by_activity and err is not None:
+        print(wrist_by_activity(split, heavy, wrist, wrist_deg), flush=True)
+    return tables
 
 
 def wrist_by_activity(split, heavy, wrist_mm, wrist_deg, min_frames=20) -> str:

@@ -79,3 +79,15 @@ def test_an_unknown_option_is_named_not_taken_for_a_path():
     from avi_ht.split_errors import main
     with pytest.raises(SystemExit, match="unknown option --turn-crop "):
         main(["--turn-crop", "data", "val", "models"])
+
+
+def test_no_glove_override_reports_every_imu_missing():
+    """--no-glove's input: every sensor invalid and every feature zero, as the tracker reports a lost glove."""
+    from avi_ht.evaluate import sensor_subset
+
+    class Split:
+        arrays = {"imu_window": np.ones((4, 14, 23, 3), np.float32), "imu_valid": np.ones((4, 12), np.uint8)}
+    window, valid = sensor_subset(Split(), [])(2)
+    assert valid.shape == (12,) and not valid.any()
+    assert window.shape == (14, 23, 3) and not window.any()
+    assert Split.arrays["imu_window"].all(), "the split itself is left alone"

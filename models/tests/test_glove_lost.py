@@ -1,0 +1,48 @@
+"""The evaluation's "glove lost" split of the fused model's gain (evaluate.glove_lost_rows) on a
+split whose truth comes from the torch FK, so every error is known."""
+
+import numpy as np
+import torch
+
+from avi_ht.evaluate import glove_lost_rows
+from avi_ht.hand import HandKinematics
+from avi_ht.losses import landmarks_in_rig
+
+
+def test_the_gain_splits_into_the_gloves_share_and_the_rest():
+    fk = HandKinematics()
+    n = 40
+    gen = np.random.default_rng(3)
+    angles = (0.3 * gen.standard_normal((n, 22))).astype(np.float32)
+    rig_from_wrist = np.tile(np.eye(4, dtype=np.float32), (n, 1, 1))
+    rig_from_wrist[:, :3, 3] = [0.0, -100.0, 400.0]
+    side, scale = np.ones(n, np.float32), np.ones(n, np.float32)
+    with torch.no_grad():
+        truth = landmarks_in_rig(fk, torch.from_numpy(angles), torch.from_numpy(rig_from_wrist),
+                                 torch.from_numpy(side), torch.from_numpy(scale)).numpy()
+
+    class Split:
+        arrays = {"joint_angles": angles, "rig_from_wrist": rig_from_wrist, "hand_side": side, "hand_scale": scale,
+                  "landmarks_rig": truth}
+
+    def predicted(wrist_offset_mm):
+        moved = rig_from_wrist.copy()
+        moved[:, 0, 3] += wrist_offset_mm
+        return {"joint_angles": angles, "rig_from_wrist": moved}
+
+    heavy = np.arange(n) < 10
+    # The wrist only: vision 8 mm off everywhere; the fused model's vision path 4 mm off, with the
+    # glove or without, except on the occluded frames, where the glove brings it to 2 mm.
+    fused = predicted(4.0)
+    fused["rig_from_wrist"][heavy, 0, 3] -= 2.0
+    result = glove_lost_rows(fk, Split(), heavy, {"vision": predicted(8.0), "no glove": predicted(4.0), "fused": fused})
+    rows, steps = result["rows"], list(result["reductions"].values())
+    assert np.isclose(rows["vision"]["all"]["MKPE"], 8.0, atol=1e-3)
+    assert np.isclose(rows["vision"]["all"]["MKPE.T"], 0.0, atol=1e-3)
+    assert np.isclose(rows["fused"]["heavy"]["wrist mm"], 2.0, atol=1e-3)
+    assert np.isclose(rows["fused"]["heavy"]["wrist deg"], 0.0, atol=1e-2)
+    target, glove, rest = steps
+    assert np.isclose(target["heavy"]["MKPE"], 75.0, atol=0.1) and np.isclose(rest["heavy"]["MKPE"], 50.0, atol=0.1)
+    assert np.isclose(glove["heavy"]["MKPE"], 50.0, atol=0.1)
+    all_fused = (4.0 * 30 + 2.0 * 10) / 40
+    assert np.isclose(glove["all"]["MKPE"], 100.0 * (4.0 - all_fused) / 4.0, atol=0.1)
