@@ -38,6 +38,7 @@ NOISE_ACTIVITIES = "cutting_with_knife,cutting_with_scissors,using_screwdriver,t
 ROWS = ["UMETrack (vision only)", "UMETrack + EKF", "IMU-Tracker (IMU only)", "AVI-HT-UME (ours)"]
 CONTROL_ROW = "control: vision only, trained as long as AVI-HT-UME"
 NO_GLOVE_ROW = "AVI-HT-UME (ours), every IMU missing"
+WITH_FUSED_POSITION_ROW = "UMETrack (vision only) with AVI-HT-UME's wrist position"
 GLOVE_LOST_COLUMNS = ("MKPE", "F.MKPE", "MKPE.T", "wrist mm", "wrist deg")
 
 
@@ -111,10 +112,29 @@ def wrist_rotation_error_deg(rig_from_wrist_true, rig_from_wrist_pred):
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
-def glove_lost_rows(fk, split, heavy, preds: dict) -> dict:
-    """preds: vision-only, fused without the glove, fused (in that order). Their errors on all and on
-    heavily occluded frames, and the fused model's reductions against vision-only split in two: the
-    glove's share (no glove -> glove) and the rest (vision-only -> no glove)."""
+def wrist_tilt_error_deg(rig_from_wrist_true, rig_from_wrist_pred, gravity_in_rig, hand_side):
+    """[N] the part of the wrist's rotation error that gravity observes: the angle between the true
+    and the predicted direction of gravity in the wrist frame (the rest is heading, about gravity).
+    gravity_in_rig is the shards' (x negated for right hands, zeros when unknown: NaN there)."""
+    g = gravity_in_rig.astype(np.float64).copy()
+    g[:, 0] *= 1.0 - 2.0 * hand_side  # back to the rig frame
+    norm = np.linalg.norm(g, axis=1)
+    g = g / np.where(norm > 0, norm, 1.0)[:, None]
+    in_true = np.einsum("nji,nj->ni", rig_from_wrist_true[:, :3, :3], g)
+    in_pred = np.einsum("nji,nj->ni", rig_from_wrist_pred[:, :3, :3], g)
+    cos = np.clip((in_true * in_pred).sum(1), -1.0, 1.0)
+    return np.where(norm > 0.5, np.degrees(np.arccos(cos)), np.nan)
+
+
+def glove_lost_rows(fk, split, heavy, vision: dict, no_glove: dict, fused: dict) -> dict:
+    """Where the fused model's gain over vision-only comes from. Rows (errors on all and on heavily
+    occluded frames): vision-only; vision-only with the fused model's wrist position (a composite:
+    that position reads no IMU input, so this is the part of the gain the glove cannot give); the
+    fused model without the glove; the fused model. Reductions: the whole gain, its wrist-position
+    part, the rest (rotation and fingers), and the glove's share (no glove -> glove)."""
+    with_fused_position = {**vision, "rig_from_wrist": vision["rig_from_wrist"].copy()}
+    with_fused_position["rig_from_wrist"][:, :3, 3] = fused["rig_from_wrist"][:, :3, 3]
+    preds = {ROWS[0]: vision, WITH_FUSED_POSITION_ROW: with_fused_position, NO_GLOVE_ROW: no_glove, ROWS[3]: fused}
     rows = {}
     for name, p in preds.items():
         err, err_t = landmark_errors(fk, split, p)
@@ -123,17 +143,18 @@ def glove_lost_rows(fk, split, heavy, preds: dict) -> dict:
         rows[name] = {label: {**table_row(err[sel], err_t[sel]), "wrist mm": float(wrist_mm[sel].mean()),
                               "wrist deg": float(wrist_deg[sel].mean())}
                       for sel, label in ((slice(None), "all"), (heavy, "heavy"))}
-    vision, no_glove, fused = rows.values()
 
     def reductions(base, new):
         def pct(b, x):
             return 100.0 * (b - x) / b if b > 0 else float("nan")
-        return {label: {m: pct(base[label][m], new[label][m]) for m in ("MKPE", "F.MKPE", "MKPE.T")}
+        return {label: {m: pct(rows[base][label][m], rows[new][label][m]) for m in ("MKPE", "F.MKPE", "MKPE.T")}
                 for label in ("all", "heavy")}
     return {"rows": rows, "reductions": {
-        "vision-only -> AVI-HT-UME (the occlusion target)": reductions(vision, fused),
-        "the glove's share: AVI-HT-UME without the glove -> with it": reductions(no_glove, fused),
-        "the rest: vision-only -> AVI-HT-UME without the glove": reductions(vision, no_glove)}}
+        "vision-only -> AVI-HT-UME (the occlusion target)": reductions(ROWS[0], ROWS[3]),
+        "the wrist position (no IMU input reaches it): vision-only -> with AVI-HT-UME's position":
+            reductions(ROWS[0], WITH_FUSED_POSITION_ROW),
+        "the rest (wrist rotation, fingers): -> AVI-HT-UME": reductions(WITH_FUSED_POSITION_ROW, ROWS[3]),
+        "the glove's share: AVI-HT-UME without the glove -> with it": reductions(NO_GLOVE_ROW, ROWS[3])}}
 
 
 def sensor_subset(split, keep):
@@ -319,7 +340,7 @@ def main(argv=None):
     # The glove lost: the fused model with every IMU missing splits its gain over vision-only into
     # the glove's share and the rest (its vision path, trained longer inside the fused model).
     no_glove = timed("fused_no_glove", lambda: models["fused"].run_split(test, sensor_subset(test, [])))
-    glove_lost = glove_lost_rows(fk, test, heavy, {ROWS[0]: pred["vision"], NO_GLOVE_ROW: no_glove, ROWS[3]: pred["fused"]})
+    glove_lost = glove_lost_rows(fk, test, heavy, pred["vision"], no_glove, pred["fused"])
 
     def gain(table, metric):
         v, f = table[ROWS[0]][metric], table[ROWS[3]][metric]
@@ -468,8 +489,9 @@ def main(argv=None):
     md += ["", "## The glove lost: where the fused model's gain comes from", "",
            "AVI-HT-UME again with every IMU missing (`imu_valid` 0 and the features zero, as the tracker reports a lost "
            "glove; it is trained so on 3% of its frames). Its wrist position reads no IMU input (`nets.wrist_position`), "
-           "so it is the same with the glove and without. Errors all frames / heavily occluded; wrist = the wrist's "
-           "position (mm) and rotation (deg) errors.", "",
+           "so it is the same with the glove and without; the composite row gives the vision-only model that position "
+           "(its own rotation and fingers kept), the part of the gain the glove cannot give. Errors all frames / heavily "
+           "occluded; wrist = the wrist's position (mm) and rotation (deg) errors.", "",
            "| method | MKPE | F.MKPE | MKPE.T | wrist mm | wrist deg |", "|---|---|---|---|---|---|"]
     md += [f"| {name} | " + " | ".join(f"{r['all'][m]:.2f} / {r['heavy'][m]:.2f}" for m in GLOVE_LOST_COLUMNS) + " |"
            for name, r in glove_lost["rows"].items()]

@@ -10,15 +10,17 @@ turns it (`data.turn_crops`): a model that finds the hand in the pixels keeps it
 it off where the crop was placed (from the previous frame's true pose) does not. --by-activity adds,
 per model with a wrist, its wrist errors on each activity's heavily occluded frames. --no-glove
 scores the fused model a second time with every IMU missing (as the tracker reports a lost glove;
-the fused model is trained with that on 3% of its frames) and splits its gain over vision-only
-into the glove's share (no glove -> glove) and the rest (vision-only -> fused without the glove:
-its vision path trained for longer, inside the fused architecture).
+the fused model is trained with that on 3% of its frames) and, where the folder also holds
+vision-only, splits the fused model's gain as the evaluation's "glove lost" section does
+(evaluate.glove_lost_rows): its wrist-position part (no IMU input reaches it), the rest, and the
+glove's share (no glove -> glove).
 
 Each MODELS_DIR holds any of umetrack_vision.onnx, imu_tracker.onnx and avi_ht_ume.onnx. Where it
 holds both the vision-only and the fused model it also prints the fused model's reductions
 against vision (MKPE, F.MKPE; all frames and heavily occluded: issue 3's occlusion target asks
 for larger ones on the occluded frames). For each model it also prints the wrist's position (mm)
-and rotation (deg) errors, and "hidden/seen": its articulation error on landmarks the object hides
+and rotation (deg) errors (with the rotation's tilt part: gravity's direction in the wrist frame,
+where the shards hold the headset's gravity; the rest is heading), and "hidden/seen": its articulation error on landmarks the object hides
 in both views over the error on the same landmarks where a camera sees them (landmark by landmark,
 weighted by how often each is hidden): near 1 means a hidden fingertip can be read off what is
 seen."""
@@ -29,8 +31,8 @@ import numpy as np
 import torch
 
 from . import data as D
-from .evaluate import (HEAVY_OCCLUSION, OnnxModel, landmark_errors, sensor_subset, with_shard_index,
-                       wrist_rotation_error_deg)
+from .evaluate import (HEAVY_OCCLUSION, OnnxModel, glove_lost_rows, landmark_errors, sensor_subset, with_shard_index,
+                       wrist_rotation_error_deg, wrist_tilt_error_deg)
 from .hand import HandKinematics
 from .losses import table_row
 
@@ -82,7 +84,7 @@ def main(argv):
     print(f"{data} {split_name}: {len(split)} frames, {int(heavy.sum())} heavily occluded"
           + (", crops turned (--turn-crops)" if turned else ""))
     for d in dirs:
-        tables = {}
+        tables, preds = {}, {}
         for kind, name in MODELS:
             if not (d / f"{name}.onnx").exists():
                 continue
@@ -92,17 +94,16 @@ def main(argv):
                 # Every IMU missing, as the tracker reports a lost glove (imu_valid 0, features zero).
                 runs.append(("fused, no glove", f"{name} with every IMU missing", sensor_subset(split, [])))
             for label, shown, override in runs:
-                pred = model.run_split(split, imu_override=override)
-                tables[label] = score(fk, split, heavy, pred, with_wrist=kind != "imu", shown=d / shown,
+                preds[label] = model.run_split(split, imu_override=override)
+                tables[label] = score(fk, split, heavy, preds[label], with_wrist=kind != "imu", shown=d / shown,
                                       by_activity=by_activity)
         if "vision" in tables and "fused" in tables:
             print(f"{d}: " + occlusion_gains(tables["vision"], tables["fused"]), flush=True)
-        if "fused, no glove" in tables:
-            print(f"{d}: the glove's share, fused with every IMU missing -> fused: "
-                  + occlusion_gains(tables["fused, no glove"], tables["fused"]), flush=True)
-            if "vision" in tables:
-                print(f"{d}: the rest, vision-only -> fused with every IMU missing: "
-                      + occlusion_gains(tables["vision"], tables["fused, no glove"]), flush=True)
+            if no_glove:
+                parts = glove_lost_rows(fk, split, heavy, preds["vision"], preds["fused, no glove"], preds["fused"])
+                for step, g in parts["reductions"].items():
+                    print(f"  {step}: " + ", ".join(f"{m} {g['all'][m]:.2f}% all, {g['heavy'][m]:.2f}% heavily occluded"
+                                                    for m in ("MKPE", "F.MKPE")), flush=True)
 
 
 def score(fk, split, heavy, pred, with_wrist, shown, by_activity):
@@ -115,11 +116,14 @@ def score(fk, split, heavy, pred, with_wrist, shown, by_activity):
     # The wrist's position error (mm; the IMU-only model holds no wrist).
     wrist = np.linalg.norm(pred["rig_from_wrist"][:, :3, 3] - split.arrays["rig_from_wrist"][:, :3, 3], axis=1)
     wrist_deg = wrist_rotation_error_deg(split.arrays["rig_from_wrist"], pred["rig_from_wrist"])
+    a = split.arrays
+    tilt_deg = (wrist_tilt_error_deg(a["rig_from_wrist"], pred["rig_from_wrist"], a["gravity_in_rig"], a["hand_side"])
+                if "gravity_in_rig" not in split.lacking else np.full(len(split), np.nan))
     row = [f"{shown}", f"hidden/seen {hidden_over_seen(split, err_t):.2f}"]
     for sel, label in ((slice(None), "all"), (heavy, "heavily occluded")):
         t = tables[label]
         mkpe = (f"MKPE {t['MKPE']:.2f} F.MKPE {t['F.MKPE']:.2f} wrist {wrist[sel].mean():.2f} mm "
-                f"{wrist_deg[sel].mean():.2f} deg ") if err is not None else ""
+                f"{wrist_deg[sel].mean():.2f} deg (tilt {np.nanmean(tilt_deg[sel]):.2f}) ") if err is not None else ""
         row.append(f"{label}: {mkpe}MKPE.T {t['MKPE.T']:.2f} angle {np.degrees(angle[sel].mean()):.2f} deg")
     print(" | ".join(row), flush=True)
     if by_activity and err is not None:

@@ -35,14 +35,23 @@ def test_the_gain_splits_into_the_gloves_share_and_the_rest():
     # glove or without, except on the occluded frames, where the glove brings it to 2 mm.
     fused = predicted(4.0)
     fused["rig_from_wrist"][heavy, 0, 3] -= 2.0
-    result = glove_lost_rows(fk, Split(), heavy, {"vision": predicted(8.0), "no glove": predicted(4.0), "fused": fused})
-    rows, steps = result["rows"], list(result["reductions"].values())
-    assert np.isclose(rows["vision"]["all"]["MKPE"], 8.0, atol=1e-3)
-    assert np.isclose(rows["vision"]["all"]["MKPE.T"], 0.0, atol=1e-3)
-    assert np.isclose(rows["fused"]["heavy"]["wrist mm"], 2.0, atol=1e-3)
-    assert np.isclose(rows["fused"]["heavy"]["wrist deg"], 0.0, atol=1e-2)
-    target, glove, rest = steps
-    assert np.isclose(target["heavy"]["MKPE"], 75.0, atol=0.1) and np.isclose(rest["heavy"]["MKPE"], 50.0, atol=0.1)
+    # The vision model's angles are 0.1 rad off on every finger DoF; the fused model's are exact.
+    vision = predicted(8.0)
+    vision["joint_angles"] = angles.copy()
+    vision["joint_angles"][:, :20] += 0.1
+    result = glove_lost_rows(fk, Split(), heavy, vision, predicted(4.0), fused)
+    rows, steps = list(result["rows"].values()), list(result["reductions"].values())
+    vision_row, composite, no_glove, fused_row = rows
+    assert np.isclose(no_glove["all"]["MKPE"], 4.0, atol=1e-3) and np.isclose(no_glove["all"]["MKPE.T"], 0.0, atol=1e-3)
+    assert np.isclose(fused_row["heavy"]["wrist mm"], 2.0, atol=1e-3)
+    assert np.isclose(fused_row["heavy"]["wrist deg"], 0.0, atol=1e-2)
+    # The composite keeps vision's fingers and takes the fused model's wrist position.
+    assert np.isclose(composite["all"]["MKPE.T"], vision_row["all"]["MKPE.T"]) and vision_row["all"]["MKPE.T"] > 1.0
+    assert np.isclose(composite["heavy"]["wrist mm"], 2.0, atol=1e-3)
+    target, position, rest, glove = steps
     assert np.isclose(glove["heavy"]["MKPE"], 50.0, atol=0.1)
     all_fused = (4.0 * 30 + 2.0 * 10) / 40
     assert np.isclose(glove["all"]["MKPE"], 100.0 * (4.0 - all_fused) / 4.0, atol=0.1)
+    assert np.isclose(rest["all"]["MKPE.T"], 100.0, atol=0.1), "the fingers' error is all in the rest"
+    for label in ("all", "heavy"):  # the parts compose: (1 - target) = (1 - position)(1 - rest)
+        assert np.isclose(1 - target[label]["MKPE"] / 100, (1 - position[label]["MKPE"] / 100) * (1 - rest[label]["MKPE"] / 100))

@@ -91,3 +91,32 @@ def test_no_glove_override_reports_every_imu_missing():
     assert valid.shape == (12,) and not valid.any()
     assert window.shape == (14, 23, 3) and not window.any()
     assert Split.arrays["imu_window"].all(), "the split itself is left alone"
+
+
+def test_wrist_tilt_error_sees_tilt_and_not_heading():
+    from avi_ht.evaluate import wrist_tilt_error_deg
+
+    def about(axis, deg):
+        m = np.eye(4)
+        c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+        i, j = [(1, 2), (2, 0), (0, 1)][axis]
+        m[i, i], m[i, j], m[j, i], m[j, j] = c, -s, s, c
+        return m
+    true = np.stack([np.eye(4)] * 4)
+    # Gravity along the rig's +y: a turn about y is heading, one about x tilts.
+    # Last: 40 deg about (1, 1, 0) / sqrt 2, where the x sign of gravity changes the tilt.
+    k = np.array([[0, 0, 1], [0, 0, -1], [-1, 1, 0]]) / np.sqrt(2)
+    skewed = np.eye(4)
+    skewed[:3, :3] = np.eye(3) + np.sin(np.radians(40)) * k + (1 - np.cos(np.radians(40))) * k @ k
+    pred = np.stack([about(1, 30.0), about(0, 12.0), about(0, 12.0), skewed])
+    gravity = np.array([[0, 1, 0], [0, 1, 0], [0, 0, 0], [0.6, 0.8, 0]], np.float32)
+    side = np.array([0, 0, 0, 1])
+    tilt = wrist_tilt_error_deg(true, pred, gravity, side)
+    assert np.isclose(tilt[0], 0.0, atol=1e-5), "heading is not tilt"
+    assert np.isclose(tilt[1], 12.0, atol=1e-4)
+    assert np.isnan(tilt[2]), "gravity unknown"
+    # A right hand's gravity has x negated: (0.6, 0.8) is (-0.6, 0.8) in the rig.
+    def tilt_of(g):
+        return np.degrees(np.arccos(np.clip(g @ (pred[3][:3, :3].T @ g), -1, 1)))
+    assert np.isclose(tilt[3], tilt_of(np.array([-0.6, 0.8, 0.0])), atol=1e-4)
+    assert abs(tilt_of(np.array([0.6, 0.8, 0.0])) - tilt[3]) > 5.0, "the sign matters for this turn"
