@@ -337,8 +337,8 @@ def main(argv=None):
         table_one_view[f"{row_keys[k]}, both cameras"] = {
             **table_all[row_keys[k]], "wrist p50": float(np.median(wrist_mm)), "wrist > 50 mm %": float((wrist_mm > 50).mean() * 100)}
 
-    # The glove lost: the fused model with every IMU missing splits its gain over vision-only into
-    # the glove's share and the rest (its vision path, trained longer inside the fused model).
+    # The glove lost: the degraded mode's accuracy, and where the fused model's gain over vision-only
+    # comes from (its wrist position, which reads no IMU input; the rest; the glove's share).
     no_glove = timed("fused_no_glove", lambda: models["fused"].run_split(test, sensor_subset(test, [])))
     glove_lost = glove_lost_rows(fk, test, heavy, pred["vision"], no_glove, pred["fused"])
 

@@ -20,10 +20,10 @@ holds both the vision-only and the fused model it also prints the fused model's 
 against vision (MKPE, F.MKPE; all frames and heavily occluded: issue 3's occlusion target asks
 for larger ones on the occluded frames). For each model it also prints the wrist's position (mm)
 and rotation (deg) errors (with the rotation's tilt part: gravity's direction in the wrist frame,
-where the shards hold the headset's gravity; the rest is heading), and "hidden/seen": its articulation error on landmarks the object hides
-in both views over the error on the same landmarks where a camera sees them (landmark by landmark,
-weighted by how often each is hidden): near 1 means a hidden fingertip can be read off what is
-seen."""
+where the shards hold the headset's gravity; the rest is heading), and "hidden/seen": its
+articulation error on landmarks the object hides in both views over the error on the same
+landmarks where a camera sees them (landmark by landmark, weighted by how often each is hidden):
+near 1 means a hidden fingertip can be read off what is seen."""
 import sys
 from pathlib import Path
 
