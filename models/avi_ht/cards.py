@@ -1,6 +1,7 @@
 """Model cards (models/<name>.md) from the export record, the training summary and the evaluation."""
 
 import json
+import os
 from pathlib import Path
 
 from .export import MODELS_DIR
@@ -13,6 +14,11 @@ DESCRIPTIONS = {
     "umetrack_vision": ("UMETrack-style vision-only baseline", "vision",
                         "The same vision encoder and heads as AVI-HT-UME, without the IMU (`imu_attention` is zeros).",
                         "UMETrack (vision only)"),
+    "umetrack_vision_control": ("Control: vision-only trained as long as AVI-HT-UME", "vision_control",
+                                "The vision-only model trained on from its best checkpoint for as many epochs as the "
+                                "fused model got on top of it, so that \"fused against vision\" is not \"more training "
+                                "against less\". An evaluation row, not a tracker mode.",
+                                "control: vision only, trained as long as AVI-HT-UME"),
     "imu_tracker": ("IMU-only baseline (IMU-Tracker row)", "imu",
                     "The IMU encoder and level-1 attention (a learned query in place of the vision token) to the 20 "
                     "finger angles; no wrist: `rig_from_wrist` is identity and `hand_present` says whether the glove "
@@ -56,6 +62,8 @@ def write_cards(runs: Path, results: dict | None):
         if cfg.get("init_from"):
             sources = ", ".join(f"`{Path(p).parent.name}/{Path(p).name}`" for p in cfg["init_from"])
             lines.append(f"| initialised from | {sources} (later ones override where tensors match) |")
+        if name == "umetrack_vision_control":
+            lines += control_provenance(cfg)
         if summary:
             lines.append(f"| training wall time | {summary['wall_s'] / 60:.1f} min on 2 CPU cores (profile `{cfg['profile']}`) |")
             best = min(summary["history"], key=lambda h: h["val_mkpe"] if h["val_mkpe"] is not None else h["val_mkpe_t"])
@@ -68,10 +76,25 @@ def write_cards(runs: Path, results: dict | None):
         lines.append(f"| ONNX Runtime latency | p50 {lat['p50']:.3f} ms, p90 {lat['p90']:.3f} ms, p99 {lat['p99']:.3f} ms "
                      f"(1 intra-op thread, {lat['runs']} runs, this 2-core VM, onnxruntime {info['ort_version']}) |")
         lines.append(f"| ONNX Runtime vs PyTorch | max difference {info['ort_vs_torch_max_scaled_diff']:.1e} (absolute, relative for values above 1) over 24 consecutive test frames |")
-        if results:
+        if results and row in results["table"]:
             r = results["table"][row]
             lines += ["", "## Test split (subject 5, unseen)", "",
                       "| " + " | ".join(r) + " |", "|" + "---|" * len(r), "| " + " | ".join(f"{x:.2f}" for x in r.values()) + " |",
                       "", "Full tables and plots: `models/eval/results.md` (`models/evaluate`)."]
         lines += ["", "Reference inputs/outputs for CI: `models/reference/" + name + ".npz` (checked by `tests/python/test_models.py`).", ""]
         (MODELS_DIR / f"{name}.md").write_text("\n".join(lines))
+
+
+def control_provenance(control_cfg: dict) -> list:
+    """A card line where the control did not start from the vision-only checkpoint the fused model
+    started from (then the two compare in distribution, not pairwise)."""
+    fused = json.loads((MODELS_DIR / "reference" / "avi_ht_ume.json").read_text())["training"]["config"]
+    fused_vision = Path((fused.get("init_from") or [""])[-1])
+    start = Path((control_cfg.get("init_from") or [""])[0])
+    # Training runs from models/, so relative paths are relative to it.
+    if os.path.normpath(MODELS_DIR / start) == os.path.normpath(MODELS_DIR / fused_vision):
+        return []
+    return [f"| started from | `{start}`, not the vision-only checkpoint the fused model started from "
+            f"(`{fused_vision}`): a fresh vision-only run with the same recipe, so the control compares with "
+            "the fused model in distribution, not pairwise (`BENCHMARKS.md`, \"The control: vision-only "
+            "trained as long\") |"]

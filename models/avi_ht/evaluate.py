@@ -22,6 +22,7 @@ from .export import MODELS_DIR, session_options
 from .hand import DOF_NAMES, FINGER_LANDMARKS, HandKinematics
 from .losses import landmarks_in_rig, table_row
 from .nets import OUTPUT_NAMES
+from .pipeline import CONTROL_NAME
 
 REPO = MODELS_DIR.parent
 EVAL_DIR = MODELS_DIR / "eval"
@@ -253,7 +254,10 @@ def main(argv=None):
     p.add_argument("--max-shards", type=int, help="evaluate on the first N shards only (quick check; no noise study)")
     p.add_argument("--models", type=Path, default=MODELS_DIR, help="directory with the .onnx files")
     p.add_argument("--out", type=Path, default=MODELS_DIR / "eval", help="where tables and plots go")
-    p.add_argument("--control", type=Path, help="a vision-only .onnx trained as long as the fused model (extra row)")
+    p.add_argument("--control", type=Path, default=MODELS_DIR / f"{CONTROL_NAME}.onnx",
+                   help="a vision-only .onnx trained as long as the fused model (extra row; default the committed one, "
+                        "left out if the file is missing)")
+    p.add_argument("--no-control", action="store_true", help="no control row (models/train --skip-control)")
     p.add_argument("--turn-crops", action="store_true",
                    help="score every split on crops re-rendered with a turned camera (data.turn_crops), so that "
                         "where a crop sits no longer gives the wrist away; give it its own --out")
@@ -316,7 +320,7 @@ def main(argv=None):
     row_keys = dict(zip(("vision", "ekf", "imu", "fused"), ROWS))
     table_all = {row_keys[k]: table_row(*errs[k]) for k in errs}
     table_heavy = {row_keys[k]: table_row(None if errs[k][0] is None else errs[k][0][heavy], errs[k][1][heavy]) for k in errs}
-    if args.control is not None:
+    if not args.no_control and args.control.exists():
         control = OnnxModel(args.control.stem, args.control.parent).run_split(test)
         e, e_t = landmark_errors(fk, test, control)
         table_all[CONTROL_ROW] = table_row(e, e_t)

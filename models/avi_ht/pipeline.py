@@ -1,5 +1,5 @@
 """The whole training job: dataset (if missing), vision-only, IMU-only, fused (from both), ONNX
-export of each, a training-length control (exported beside them, not committed), evaluation. Every stage is resumable: rerunning skips finished models and
+export of each, a training-length control (exported beside them, committed as models/umetrack_vision_control.onnx), evaluation. Every stage is resumable: rerunning skips finished models and
 resumes an interrupted one from its checkpoint.
 
     models/train                      # 2 CPU cores: the three models ~100 min, the control ~45 more
@@ -100,17 +100,18 @@ def main(argv=None):
     from .export import export  # imported late: the training stages do not need onnx
     for kind, name in NAMES.items():
         export(runs / kind / "best.pt", name, args.data, MODELS)
-    control_args = []
+    control_args = ["--no-control"]
     if not args.skip_control:
         # Control for the evaluation: the vision-only model trained on from its best checkpoint for
         # as many epochs as the fused model got on top of it, so that "fused vs vision" is not "more
-        # training vs less". Not committed; its row is reported next to the baseline's.
+        # training vs less". Committed beside the models; its row is reported next to the baseline's.
         fused_epochs = args.epochs or EPOCHS[args.profile]["fused"]
         train("vision", args, runs, wall, run_name="vision_control", init_from=runs / "vision" / "best.pt", epochs=fused_epochs)
-        control_dir = REPO / "out" / "models-control"
-        (control_dir / "reference").mkdir(parents=True, exist_ok=True)
-        export(runs / "vision_control" / "best.pt", CONTROL_NAME, args.data, control_dir)
-        control_args = ["--control", str(control_dir / f"{CONTROL_NAME}.onnx")]
+        export(runs / "vision_control" / "best.pt", CONTROL_NAME, args.data, MODELS)
+        control_args = []
+    elif (MODELS / f"{CONTROL_NAME}.onnx").exists():
+        print(f"--skip-control: models/{CONTROL_NAME}.onnx is from an earlier run and no control of the new "
+              "models; the evaluation leaves it out", flush=True)
     if not args.skip_eval:
         from . import evaluate
         evaluate.main(["--data", str(args.data), "--runs", str(runs), *control_args])

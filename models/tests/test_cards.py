@@ -19,3 +19,9 @@ def test_cards_regenerate_unchanged_without_the_runs(tmp_path, monkeypatch):
         card = (tmp_path / f"{name}.md").read_text()
         assert "| training wall time |" in card and "| best validation |" in card, name
         assert card == text, name
+
+
+def test_the_control_card_says_when_it_did_not_start_where_the_fused_model_did():
+    assert cards.control_provenance({"init_from": ["runs/vision/best.pt"]}) == [], "the pipeline's own control"
+    other = cards.control_provenance({"init_from": ["../out/elsewhere/runs/vision/best.pt"]})
+    assert len(other) == 1 and "in distribution, not pairwise" in other[0] and "../out/elsewhere" in other[0]

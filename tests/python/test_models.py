@@ -13,7 +13,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 MODELS = ROOT / "models"
-NAMES = ["avi_ht_ume", "umetrack_vision", "imu_tracker"]
+NAMES = ["avi_ht_ume", "umetrack_vision", "imu_tracker", "umetrack_vision_control"]
 DTYPES = {"float32": "tensor(float)"}
 # Contract version 1 is version 2 without these inputs (docs/model-contract.md).
 ADDED_IN_V2 = {"gravity_in_rig"}
