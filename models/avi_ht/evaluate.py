@@ -106,6 +106,11 @@ def landmark_errors(fk, split, pred, with_wrist=True):
     return err, err_t
 
 
+def wrist_position_error_mm(split, pred):
+    """[N] distance between the true and the predicted wrist position, mm."""
+    return np.linalg.norm(pred["rig_from_wrist"][:, :3, 3] - split.arrays["rig_from_wrist"][:, :3, 3], axis=1)
+
+
 def wrist_rotation_error_deg(rig_from_wrist_true, rig_from_wrist_pred):
     """[N] angle of the rotation between the true and the predicted wrist orientation, degrees."""
     r = np.einsum("nji,njk->nik", rig_from_wrist_true[:, :3, :3], rig_from_wrist_pred[:, :3, :3])
@@ -139,7 +144,7 @@ def glove_lost_rows(fk, split, heavy, vision: dict, no_glove: dict, fused: dict)
     rows = {}
     for name, p in preds.items():
         err, err_t = landmark_errors(fk, split, p)
-        wrist_mm = np.linalg.norm(p["rig_from_wrist"][:, :3, 3] - split.arrays["rig_from_wrist"][:, :3, 3], axis=1)
+        wrist_mm = wrist_position_error_mm(split, p)
         wrist_deg = wrist_rotation_error_deg(split.arrays["rig_from_wrist"], p["rig_from_wrist"])
         rows[name] = {label: {**table_row(err[sel], err_t[sel]), "wrist mm": float(wrist_mm[sel].mean()),
                               "wrist deg": float(wrist_deg[sel].mean())}
@@ -254,14 +259,17 @@ def main(argv=None):
     p.add_argument("--max-shards", type=int, help="evaluate on the first N shards only (quick check; no noise study)")
     p.add_argument("--models", type=Path, default=MODELS_DIR, help="directory with the .onnx files")
     p.add_argument("--out", type=Path, default=MODELS_DIR / "eval", help="where tables and plots go")
-    p.add_argument("--control", type=Path, default=MODELS_DIR / f"{CONTROL_NAME}.onnx",
-                   help="a vision-only .onnx trained as long as the fused model (extra row; default the committed one, "
-                        "left out if the file is missing)")
+    p.add_argument("--control", type=Path,
+                   help="a vision-only .onnx trained as long as the fused model (extra row; default the committed "
+                        f"models/{CONTROL_NAME}.onnx, left out if that is missing)")
     p.add_argument("--no-control", action="store_true", help="no control row (models/train --skip-control)")
     p.add_argument("--turn-crops", action="store_true",
                    help="score every split on crops re-rendered with a turned camera (data.turn_crops), so that "
                         "where a crop sits no longer gives the wrist away; give it its own --out")
     args = p.parse_args(argv)
+    if args.control is not None and not args.control.exists():
+        p.error(f"--control {args.control}: no such file")
+    control_path = None if args.no_control else (args.control or MODELS_DIR / f"{CONTROL_NAME}.onnx")
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -320,8 +328,8 @@ def main(argv=None):
     row_keys = dict(zip(("vision", "ekf", "imu", "fused"), ROWS))
     table_all = {row_keys[k]: table_row(*errs[k]) for k in errs}
     table_heavy = {row_keys[k]: table_row(None if errs[k][0] is None else errs[k][0][heavy], errs[k][1][heavy]) for k in errs}
-    if not args.no_control and args.control.exists():
-        control = OnnxModel(args.control.stem, args.control.parent).run_split(test)
+    if control_path is not None and control_path.exists():
+        control = OnnxModel(control_path.stem, control_path.parent).run_split(test)
         e, e_t = landmark_errors(fk, test, control)
         table_all[CONTROL_ROW] = table_row(e, e_t)
         table_heavy[CONTROL_ROW] = table_row(e[heavy], e_t[heavy])
@@ -333,11 +341,11 @@ def main(argv=None):
         for v in (0, 1):
             pv = timed(f"{k}_view{v}", lambda k=k, v=v: models[k].run_split(test, only_view=v))
             e, e_t = landmark_errors(fk, test, pv)
-            wrist_mm = np.linalg.norm(pv["rig_from_wrist"][:, :3, 3] - test.arrays["rig_from_wrist"][:, :3, 3], axis=1)
+            wrist_mm = wrist_position_error_mm(test, pv)
             table_one_view[f"{row_keys[k]}, camera {v} only"] = {
                 **table_row(e, e_t), "wrist p50": float(np.median(wrist_mm)), "wrist > 50 mm %": float((wrist_mm > 50).mean() * 100)}
     for k in ("vision", "fused"):
-        wrist_mm = np.linalg.norm(pred[k]["rig_from_wrist"][:, :3, 3] - test.arrays["rig_from_wrist"][:, :3, 3], axis=1)
+        wrist_mm = wrist_position_error_mm(test, pred[k])
         table_one_view[f"{row_keys[k]}, both cameras"] = {
             **table_all[row_keys[k]], "wrist p50": float(np.median(wrist_mm)), "wrist > 50 mm %": float((wrist_mm > 50).mean() * 100)}
 

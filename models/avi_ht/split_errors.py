@@ -32,7 +32,7 @@ import torch
 
 from . import data as D
 from .evaluate import (HEAVY_OCCLUSION, OnnxModel, glove_lost_rows, landmark_errors, sensor_subset, with_shard_index,
-                       wrist_rotation_error_deg, wrist_tilt_error_deg)
+                       wrist_position_error_mm, wrist_rotation_error_deg, wrist_tilt_error_deg)
 from .hand import HandKinematics
 from .losses import table_row
 
@@ -114,7 +114,7 @@ def score(fk, split, heavy, pred, with_wrist, shown, by_activity):
               for sel, label in ((slice(None), "all"), (heavy, "heavily occluded"))}
     angle = np.abs(pred["joint_angles"][:, :20] - split.arrays["joint_angles"][:, :20]).mean(1)
     # The wrist's position error (mm; the IMU-only model holds no wrist).
-    wrist = np.linalg.norm(pred["rig_from_wrist"][:, :3, 3] - split.arrays["rig_from_wrist"][:, :3, 3], axis=1)
+    wrist = wrist_position_error_mm(split, pred)
     wrist_deg = wrist_rotation_error_deg(split.arrays["rig_from_wrist"], pred["rig_from_wrist"])
     a = split.arrays
     tilt_deg = (wrist_tilt_error_deg(a["rig_from_wrist"], pred["rig_from_wrist"], a["gravity_in_rig"], a["hand_side"])

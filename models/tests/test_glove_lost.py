@@ -55,3 +55,13 @@ def test_the_gain_splits_into_the_gloves_share_and_the_rest():
     assert np.isclose(rest["all"]["MKPE.T"], 100.0, atol=0.1), "the fingers' error is all in the rest"
     for label in ("all", "heavy"):  # the parts compose: (1 - target) = (1 - position)(1 - rest)
         assert np.isclose(1 - target[label]["MKPE"] / 100, (1 - position[label]["MKPE"] / 100) * (1 - rest[label]["MKPE"] / 100))
+
+
+def test_a_control_that_is_not_there_is_named(tmp_path, capsys):
+    import pytest
+
+    from avi_ht.evaluate import main
+    with pytest.raises(SystemExit):
+        main(["--control", str(tmp_path / "missing.onnx"), "--out", str(tmp_path / "eval")])
+    assert "missing.onnx: no such file" in capsys.readouterr().err
+    assert not (tmp_path / "eval").exists(), "nothing is written"
