@@ -163,6 +163,47 @@ def glove_lost_rows(fk, split, heavy, vision: dict, no_glove: dict, fused: dict)
         "the glove's share: AVI-HT-UME without the glove -> with it": reductions(NO_GLOVE_ROW, ROWS[3])}}
 
 
+# Issue 3's targets on the test split: (name, metric, required reduction % or None for a comparison).
+TARGET_MKPE_PCT, TARGET_FMKPE_PCT = 20.0, 25.0
+
+
+def issue_targets(table_all: dict, table_heavy: dict, baseline: str) -> list:
+    """Issue 3's targets for AVI-HT-UME against one vision-only row of Table 1 (`baseline`): each as
+    {"target", "value", "met"}. The reductions are in % of the baseline; the occlusion targets compare
+    the heavily occluded frames' reduction with all frames'. The MKPE.T and EKF targets do not depend
+    on the baseline: the EKF runs on the vision-only model's output (ROWS[0])."""
+    def reduction(table, metric):
+        b = table[baseline][metric]
+        return 100.0 * (b - table[ROWS[3]][metric]) / b
+
+    out = []
+    for metric, required in (("MKPE", TARGET_MKPE_PCT), ("F.MKPE", TARGET_FMKPE_PCT)):
+        r = reduction(table_all, metric)
+        out.append({"target": f"{metric} at least {required:g}% below vision-only", "value": f"{r:.1f}%",
+                    "met": bool(r >= required)})
+    for metric in ("MKPE", "F.MKPE"):
+        r_all, r_heavy = reduction(table_all, metric), reduction(table_heavy, metric)
+        out.append({"target": f"larger {metric} reduction on the heavily occluded frames than on all",
+                    "value": f"{r_heavy:.1f}% vs {r_all:.1f}%", "met": bool(r_heavy > r_all)})
+    fused_t, imu_t = table_all[ROWS[3]]["MKPE.T"], table_all[ROWS[2]]["MKPE.T"]
+    out.append({"target": "AVI-HT-UME MKPE.T at or below IMU-only's", "value": f"{fused_t:.2f} vs {imu_t:.2f}",
+                "met": bool(fused_t <= imu_t)})
+    ekf_t, vision_t = table_all[ROWS[1]]["MKPE.T"], table_all[ROWS[0]]["MKPE.T"]
+    out.append({"target": "EKF better than vision-only on MKPE.T (the EKF's own input)",
+                "value": f"{ekf_t:.2f} vs {vision_t:.2f}", "met": bool(ekf_t < vision_t)})
+    return out
+
+
+def targets_markdown(targets_by_baseline: dict) -> list:
+    """The targets table: one column per baseline, each cell the value and met/MISSED."""
+    names = list(targets_by_baseline)
+    lines = ["| target | " + " | ".join(f"against {n}" for n in names) + " |", "|---" * (len(names) + 1) + "|"]
+    for i, t in enumerate(targets_by_baseline[names[0]]):
+        cells = [f"{r[i]['value']}, {'met' if r[i]['met'] else 'MISSED'}" for r in targets_by_baseline.values()]
+        lines.append(f"| {t['target']} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def sensor_subset(split, keep):
     """IMU override keeping only sensors `keep` (the hand back is needed by every gyro feature)."""
     mask = np.zeros(12, np.float32)
@@ -494,6 +535,14 @@ def main(argv=None):
                "| metric | all frames | heavily occluded |", "|---|---|---|"]
         for m in ("MKPE", "F.MKPE", "MKPE.T", "F.MKPE.T"):
             md.append(f"| {m} | {results['gains_vs_control_pct'][m]:.1f} | {results['gains_vs_control_heavy_pct'][m]:.1f} |")
+    results["targets"] = {ROWS[0]: issue_targets(table_all, table_heavy, ROWS[0])}
+    if CONTROL_ROW in table_all:
+        results["targets"][CONTROL_ROW] = issue_targets(table_all, table_heavy, CONTROL_ROW)
+    md += ["", "## Issue 3's targets", "",
+           "Judged against the control where there is one: it and AVI-HT-UME have the same total training, so only "
+           "the glove differs. The vision-only row is the fused model's starting point, which the fused model trained on "
+           "from; against it, the extra training counts as fusion gain.", ""]
+    md += targets_markdown(results["targets"])
     md += ["", "## One camera", "", "Every frame with the other camera's view dropped (black crop, `crop_valid` 0, the "
            "placeholder intrinsics), as the tracker sends a view it could not crop; the wrist then comes from one view's "
            "crop scale. Wrist = wrist position error (mm).", "",
