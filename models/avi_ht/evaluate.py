@@ -540,8 +540,8 @@ def main(argv=None):
         results["targets"][CONTROL_ROW] = issue_targets(table_all, table_heavy, CONTROL_ROW)
     md += ["", "## Issue 3's targets", "",
            "Judged against the control where there is one: it and AVI-HT-UME have the same total training, so only "
-           "the glove differs. The vision-only row is the fused model's starting point, which the fused model trained on "
-           "from; against it, the extra training counts as fusion gain.", ""]
+           "the glove differs. The vision-only row is the checkpoint the fused model started from; against it, the fused "
+           "stage's extra training counts as fusion gain.", ""]
     md += targets_markdown(results["targets"])
     md += ["", "## One camera", "", "Every frame with the other camera's view dropped (black crop, `crop_valid` 0, the "
            "placeholder intrinsics), as the tracker sends a view it could not crop; the wrist then comes from one view's "
