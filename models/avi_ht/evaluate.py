@@ -308,6 +308,9 @@ def main(argv=None):
                    help="score every split on crops re-rendered with a turned camera (data.turn_crops), so that "
                         "where a crop sits no longer gives the wrist away; give it its own --out")
     args = p.parse_args(argv)
+    if not (args.data / "manifest.json").exists():
+        p.error(f"--data {args.data.resolve()}: no dataset there (no manifest.json); make one with "
+                f"`avi-ht dataset -o {args.data.resolve()}`")
     if args.control is not None and not args.control.exists():
         p.error(f"--control {args.control}: no such file")
     control_path = None if args.no_control else (args.control or MODELS_DIR / f"{CONTROL_NAME}.onnx")
