@@ -163,7 +163,7 @@ def glove_lost_rows(fk, split, heavy, vision: dict, no_glove: dict, fused: dict)
         "the glove's share: AVI-HT-UME without the glove -> with it": reductions(NO_GLOVE_ROW, ROWS[3])}}
 
 
-# Issue 3's targets on the test split: (name, metric, required reduction % or None for a comparison).
+# Issue 3's required reductions against vision-only on the test split, %.
 TARGET_MKPE_PCT, TARGET_FMKPE_PCT = 20.0, 25.0
 
 
