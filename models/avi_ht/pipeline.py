@@ -41,11 +41,19 @@ def run(cmd, **kw):
     subprocess.run([str(c) for c in cmd], check=True, **kw)
 
 
-def ensure_dataset(data: Path):
-    if (data / "manifest.json").exists():
+def ensure_dataset(data: Path, distal_flex=None):
+    """Make the dataset if it is missing; with `distal_flex` (rad, `avi-ht dataset --distal-flex`) make
+    it so, or refuse one that was made otherwise, so that a path never stands for other data."""
+    manifest = data / "manifest.json"
+    if manifest.exists():
+        made_with = json.loads(manifest.read_text()).get("distal_flex_rad")
+        if distal_flex is not None and made_with != distal_flex:
+            raise SystemExit(f"--distal-flex {distal_flex}: {data} was made with distal_flex_rad {made_with} "
+                             f"({manifest}); give another --data or remove it")
         return
     run(["cargo", "build", "--release", "--bin", "avi-ht"], cwd=REPO)
-    run([REPO / "target" / "release" / "avi-ht", "dataset", "-o", data], cwd=REPO)
+    extra = [] if distal_flex is None else ["--distal-flex", distal_flex]
+    run([REPO / "target" / "release" / "avi-ht", "dataset", "-o", data, *extra], cwd=REPO)
 
 
 def train(kind, args, runs: Path, wall: dict, run_name=None, init_from=None, epochs=None):
@@ -86,6 +94,8 @@ def main(argv=None):
                    help="crop augmentation (models/README.md); 'shard' made the committed models")
     p.add_argument("--skip-control", action="store_true",
                    help="no control run (saves about as long as the fused stage; the evaluation then has no control row)")
+    p.add_argument("--distal-flex", type=float,
+                   help="rad: make the dataset with `avi-ht dataset --distal-flex`, or check that --data was made so")
     p.add_argument("--skip-eval", action="store_true")
     p.add_argument("--no-head-gravity", action="store_true",
                    help="a fused model without the headset-gravity tilt correction (nets.TiltCorrection), as before 2026-12-16")
@@ -93,7 +103,7 @@ def main(argv=None):
     args.data = args.data.resolve()
     runs = args.runs.resolve()
     t0 = time.time()
-    ensure_dataset(args.data)
+    ensure_dataset(args.data, args.distal_flex)
     wall = {}
     for kind in ("vision", "imu", "fused"):
         train(kind, args, runs, wall)
