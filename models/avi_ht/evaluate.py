@@ -263,16 +263,34 @@ def with_shard_index(split):
     return split
 
 
-def noise_study(noise_data: Path, fused, fk, timed, levels=None, activities=None, turn_crops=False):
+# The motion settings a noise-study split must share with the evaluated dataset (manifest key -> `avi-ht
+# dataset` flag): only the IMU noise may differ.
+MOTION_SETTINGS = {"finger_lift_rad": "--finger-lift", "distal_flex_rad": "--distal-flex"}
+
+
+def motion_settings(data: Path) -> dict:
+    manifest = json.loads((data / "manifest.json").read_text())
+    return {k: manifest.get(k, 0.0) for k in MOTION_SETTINGS}
+
+
+def noise_study(noise_data: Path, fused, fk, timed, levels=None, activities=None, turn_crops=False, motion=None):
     """Sensitivity to IMU noise: the test split regenerated with the white-noise densities or the bias
-    instability (turn-on bias + bias walk) scaled, one knob at a time; one row per level."""
+    instability (turn-on bias + bias walk) scaled, one knob at a time; one row per level. `motion`
+    (motion_settings of the evaluated dataset) is passed on to the regeneration, and a split made
+    with other settings is refused rather than scored."""
+    motion = motion or {k: 0.0 for k in MOTION_SETTINGS}
     rows = []
     for knob, white, bias in levels or NOISE_LEVELS:
         d = noise_data / f"dataset-noise-{white:g}-bias-{bias:g}"
         if not (d / "manifest.json").exists():
+            flags = [str(a) for k, v in motion.items() for a in (MOTION_SETTINGS[k], v)]
             subprocess.run([str(REPO / "target" / "release" / "avi-ht"), "dataset", "-o", str(d), "--splits", "test",
                             "--imu-noise-scale", str(white), "--imu-bias-scale", str(bias),
-                            "--activities", activities or NOISE_ACTIVITIES], check=True, capture_output=True)
+                            "--activities", activities or NOISE_ACTIVITIES, *flags], check=True, capture_output=True)
+        made_with = motion_settings(d)
+        if made_with != motion:
+            raise SystemExit(f"noise study: {d} was made with {made_with}, the evaluated dataset with {motion}; "
+                             "remove it (or give another --noise-data) and it is made again")
         split = with_shard_index(D.load_split(d, "test"))
         if turn_crops:
             D.turn_crops(split)
@@ -479,7 +497,8 @@ def main(argv=None):
         e, e_t = landmark_errors(fk, test, pk)
         shift_rows.append({"shift_s": k * 0.1, "MKPE": float(e[inner].mean()), "MKPE.T": float(e_t[inner].mean())})
     noise_rows = [] if args.max_shards is not None else noise_study(args.noise_data, models["fused"], fk, timed,
-                                                                     turn_crops=args.turn_crops)
+                                                                     turn_crops=args.turn_crops,
+                                                                     motion=motion_settings(args.data))
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     for knob, style in (("white", "o-"), ("bias", "s--")):
         rows = [r for r in noise_rows if r["knob"] == knob and r["scale"] <= 2.0]
