@@ -56,30 +56,77 @@ def ensure_dataset(data: Path, distal_flex=None):
     run([REPO / "target" / "release" / "avi-ht", "dataset", "-o", data, *extra], cwd=REPO)
 
 
-def train(kind, args, runs: Path, wall: dict, run_name=None, init_from=None, epochs=None):
-    run_dir = runs / (run_name or kind)
-    if (run_dir / "summary.json").exists():
-        print(f"{run_dir.name}: already trained ({run_dir / 'summary.json'})", flush=True)
+class Stage:
+    """One model to train: its run directory and its `avi_ht.train` command (without --threads)."""
+
+    def __init__(self, kind, args, runs: Path, run_name=None, init_from=None, epochs=None):
+        self.run_dir = runs / (run_name or kind)
+        epochs = epochs or args.epochs or EPOCHS[args.profile][kind]
+        cmd = [sys.executable, "-m", "avi_ht.train"] if args.gpus <= 1 else [
+            sys.executable, "-m", "torch.distributed.run", f"--nproc_per_node={args.gpus}", "-m", "avi_ht.train"]
+        cmd += ["--kind", kind, "--data", args.data, "--run-dir", self.run_dir, "--epochs", epochs,
+                "--profile", args.profile, "--crop-recipe", args.crop_recipe]
+        if kind == "fused":
+            # As in the paper the fused model starts from the trained vision-only model; its IMU encoder
+            # and attention start from the IMU-only model (vision weights override where both have them).
+            # With the IMU encoder from scratch, 12 fine-tuning epochs left it behind the IMU-only model.
+            init_from = [runs / "imu" / "best.pt", runs / "vision" / "best.pt"]
+        if init_from is not None:
+            cmd += ["--init-from", *([init_from] if isinstance(init_from, Path) else init_from)]
+        if kind == "fused" and not args.no_head_gravity:
+            cmd += ["--head-gravity"]
+        if kind == "fused":
+            cmd += ["--aligned-weight", FUSED_ALIGNED_WEIGHT, "--imu-lr-scale", FUSED_IMU_LR_SCALE]
+        self.cmd = [str(c) for c in cmd]
+
+    @property
+    def done(self):
+        return (self.run_dir / "summary.json").exists()
+
+
+def run_wave(stages, threads: int, jobs: int):
+    """Train `stages`, which do not depend on each other, `jobs` at a time. One stage alone gets all
+    `threads`; side by side each gets its share. On 2 cores two 1-thread stages side by side finish
+    in about the time of one 2-thread stage alone (BENCHMARKS.md, "Training time"): PyTorch's second
+    thread gains these small models little. Side by side each stage writes its output to
+    `<run dir>/train.log`; a failed stage stops the others and is named with its log."""
+    todo = []
+    for s in stages:
+        if s.done:
+            print(f"{s.run_dir.name}: already trained ({s.run_dir / 'summary.json'})", flush=True)
+        else:
+            todo.append(s)
+    if len(todo) <= 1 or jobs <= 1:
+        for s in todo:
+            run([*s.cmd, "--threads", threads], cwd=MODELS)
         return
-    epochs = epochs or args.epochs or EPOCHS[args.profile][kind]
-    cmd = [sys.executable, "-m", "avi_ht.train"] if args.gpus <= 1 else [
-        sys.executable, "-m", "torch.distributed.run", f"--nproc_per_node={args.gpus}", "-m", "avi_ht.train"]
-    cmd += ["--kind", kind, "--data", args.data, "--run-dir", run_dir, "--epochs", epochs, "--profile", args.profile,
-            "--threads", args.threads, "--crop-recipe", args.crop_recipe]
-    if kind == "fused":
-        # As in the paper the fused model starts from the trained vision-only model; its IMU encoder
-        # and attention start from the IMU-only model (vision weights override where both have them).
-        # With the IMU encoder from scratch, 12 fine-tuning epochs left it behind the IMU-only model.
-        init_from = [runs / "imu" / "best.pt", runs / "vision" / "best.pt"]
-    if init_from is not None:
-        cmd += ["--init-from", *([init_from] if isinstance(init_from, Path) else init_from)]
-    if kind == "fused" and not args.no_head_gravity:
-        cmd += ["--head-gravity"]
-    if kind == "fused":
-        cmd += ["--aligned-weight", FUSED_ALIGNED_WEIGHT, "--imu-lr-scale", FUSED_IMU_LR_SCALE]
-    t0 = time.time()
-    run(cmd, cwd=MODELS)
-    wall[run_dir.name] = time.time() - t0
+    share = max(1, threads // min(jobs, len(todo)))
+    pending, running = list(todo), []
+    try:
+        while pending or running:
+            while pending and len(running) < jobs:
+                s = pending.pop(0)
+                s.run_dir.mkdir(parents=True, exist_ok=True)
+                log = open(s.run_dir / "train.log", "a")
+                cmd = [*s.cmd, "--threads", str(share)]
+                print("+", " ".join(cmd), f"> {s.run_dir / 'train.log'}", flush=True)
+                running.append((s, subprocess.Popen(cmd, cwd=MODELS, stdout=log, stderr=subprocess.STDOUT), log))
+            time.sleep(1.0)
+            for item in list(running):
+                s, proc, log = item
+                if proc.poll() is None:
+                    continue
+                running.remove(item)
+                log.close()
+                if proc.returncode != 0:
+                    raise SystemExit(f"{s.run_dir.name}: training failed (exit {proc.returncode}); "
+                                     f"see {s.run_dir / 'train.log'}")
+                print(f"{s.run_dir.name}: trained", flush=True)
+    finally:
+        for s, proc, log in running:  # a failure or Ctrl-C: the others stop; rerunning resumes them
+            proc.terminate()
+            proc.wait()
+            log.close()
 
 
 def main(argv=None):
@@ -88,7 +135,9 @@ def main(argv=None):
     p.add_argument("--runs", type=Path, default=MODELS / "runs")
     p.add_argument("--profile", choices=list(EPOCHS), default="cpu")
     p.add_argument("--gpus", type=int, default=1, help="GPUs for DDP (torchrun); 1 = no DDP")
-    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--threads", type=int, default=2, help="PyTorch threads in all, shared by the stages that run side by side")
+    p.add_argument("--jobs", type=int,
+                   help="stages trained side by side (default: 2 for the CPU profiles, 1 with --gpus or --profile gpu)")
     p.add_argument("--epochs", type=int, help="override the profile's epochs (for quick trials)")
     p.add_argument("--crop-recipe", choices=CROP_RECIPE_NAMES, default="shard",
                    help="crop augmentation (models/README.md); 'shard' made the committed models")
@@ -100,23 +149,29 @@ def main(argv=None):
     p.add_argument("--no-head-gravity", action="store_true",
                    help="a fused model without the headset-gravity tilt correction (nets.TiltCorrection), as before 2026-12-16")
     args = p.parse_args(argv)
+    if args.jobs is None:
+        args.jobs = 1 if args.profile == "gpu" or args.gpus > 1 else 2
     args.data = args.data.resolve()
     runs = args.runs.resolve()
     t0 = time.time()
     ensure_dataset(args.data, args.distal_flex)
-    wall = {}
-    for kind in ("vision", "imu", "fused"):
-        train(kind, args, runs, wall)
-    from .export import export  # imported late: the training stages do not need onnx
-    for kind, name in NAMES.items():
-        export(runs / kind / "best.pt", name, args.data, MODELS)
-    control_args = ["--no-control"]
+    # Two waves: vision-only and IMU-only do not depend on each other; the fused model starts from
+    # both, the control from vision-only.
+    run_wave([Stage("vision", args, runs), Stage("imu", args, runs)], args.threads, args.jobs)
+    second = [Stage("fused", args, runs)]
     if not args.skip_control:
         # Control for the evaluation: the vision-only model trained on from its best checkpoint for
         # as many epochs as the fused model got on top of it, so that "fused vs vision" is not "more
         # training vs less". Committed beside the models; its row is reported next to the baseline's.
         fused_epochs = args.epochs or EPOCHS[args.profile]["fused"]
-        train("vision", args, runs, wall, run_name="vision_control", init_from=runs / "vision" / "best.pt", epochs=fused_epochs)
+        second.append(Stage("vision", args, runs, run_name="vision_control", init_from=runs / "vision" / "best.pt",
+                            epochs=fused_epochs))
+    run_wave(second, args.threads, args.jobs)
+    from .export import export  # imported late: the training stages do not need onnx
+    for kind, name in NAMES.items():
+        export(runs / kind / "best.pt", name, args.data, MODELS)
+    control_args = ["--no-control"]
+    if not args.skip_control:
         export(runs / "vision_control" / "best.pt", CONTROL_NAME, args.data, MODELS)
         control_args = []
     elif (MODELS / f"{CONTROL_NAME}.onnx").exists():
