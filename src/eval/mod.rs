@@ -274,8 +274,9 @@ pub struct EvalReport {
     pub wall_s: f64,
 }
 
-/// A recording simulated earlier with this seed and length is reused, unless it predates a
-/// channel the simulator now writes (the head tracker's `/headset/pose`).
+/// A recording simulated earlier with this seed, length and motion settings is reused, unless it
+/// predates a channel the simulator now writes (the head tracker's `/headset/pose`). One without
+/// the motion settings in its metadata predates them (lockstep fingers) and is simulated again.
 fn cached(path: &Path, config: &SessionConfig) -> bool {
     let Ok(recording) = Recording::open(path) else { return false };
     let Ok(meta) = recording.session_metadata() else { return false };
@@ -287,6 +288,8 @@ fn cached(path: &Path, config: &SessionConfig) -> bool {
     has_head_poses
         && meta.get("seed") == Some(&config.seed.to_string())
         && meta.get("duration_s") == Some(&config.duration_s.to_string())
+        && meta.get("finger_lift_rad") == Some(&config.finger_lift_rad.to_string())
+        && meta.get("distal_flex_rad") == Some(&config.distal_flex_rad.to_string())
 }
 
 /// The session's recording in `path`: reused when it was simulated with this seed and length,
@@ -378,4 +381,31 @@ pub fn evaluate(
         modes: modes.unwrap_or_default(),
         wall_s: started.elapsed().as_secs_f64(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_recording_is_reused_only_with_the_same_motion_settings() {
+        let dir = std::env::temp_dir().join(format!("avi-ht-eval-cache-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("s.mcap");
+        let mut config = SessionConfig::new(3, 5, 0, 1.0);
+        let sim = SimSession::new(
+            config.clone(),
+            &CameraRig::default_rig(),
+            &GloveCalibration::default_for(&crate::hand::default_left_hand()),
+        )
+        .unwrap();
+        crate::sim::export::write_recording(&sim, &path).unwrap();
+        assert!(cached(&path, &config));
+        config.distal_flex_rad += 0.25;
+        assert!(!cached(&path, &config), "another distal flexion is another recording");
+        config.distal_flex_rad -= 0.25;
+        config.finger_lift_rad += 0.25;
+        assert!(!cached(&path, &config), "another finger lift-off is another recording");
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }

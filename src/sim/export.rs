@@ -76,6 +76,8 @@ pub fn write_recording(session: &SimSession, path: &Path) -> Result<ExportSummar
         ("duration_s".to_string(), c.duration_s.to_string()),
         ("hand_side".to_string(), format!("{:?}", c.side).to_lowercase()),
         ("hand_scale".to_string(), session.model.hand_scale.to_string()),
+        ("finger_lift_rad".to_string(), c.finger_lift_rad.to_string()),
+        ("distal_flex_rad".to_string(), c.distal_flex_rad.to_string()),
         ("simulator".to_string(), format!("avi-ht {}", env!("CARGO_PKG_VERSION"))),
     ]))?;
     let start = session.clock.host_start_ns;
