@@ -271,8 +271,11 @@ fn fingers_lift_off_a_held_object_only_while_it_is_manipulated() {
 }
 
 #[test]
-fn distal_joints_flex_apart_from_the_knuckle_only_when_asked() {
-    use avi_ht::sim::session::SessionError;
+fn distal_joints_flex_apart_from_the_knuckle_unless_set_to_lockstep() {
+    use avi_ht::sim::session::{DEFAULT_DISTAL_FLEX_RAD, SessionError};
+    // On by default: what the committed models are trained on (docs/simulator.md).
+    assert_eq!(SessionConfig::new(3, 2, 0, 20.0).distal_flex_rad, DEFAULT_DISTAL_FLEX_RAD);
+    assert!(DEFAULT_DISTAL_FLEX_RAD > 0.0);
     let glove = GloveCalibration::default_for(&default_left_hand());
     let rig = CameraRig::default_rig();
     let with_distal = |rad: f64| {

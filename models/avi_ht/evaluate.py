@@ -526,6 +526,9 @@ def main(argv=None):
         "gains_pct": {m: gain(table_all, m) for m in ("MKPE", "F.MKPE", "MKPE.T", "F.MKPE.T")},
         "gains_heavy_pct": {m: gain(table_heavy, m) for m in ("MKPE", "F.MKPE", "MKPE.T", "F.MKPE.T")},
         "ekf_tuning_on_val": tuning, "ekf_chosen": best,
+        # The vision model's angle variance per finger DoF on validation, rad^2: the daemon's
+        # `ekf.vision_var` default (src/daemon/config.rs) after a retrain.
+        "ekf_vision_var": [float(v) for v in vision_var],
         "one_group_mkpe_t": group_tables, "finger_gap": finger_gap.tolist(), "activity_gap": activity_gap.tolist(),
         "activities": [names[a] for a in activity_ids], "shift": shift_rows, "noise": noise_rows,
         "per_dof_mean_abs_deg": {row_keys[k]: deg[k].mean(0).tolist() for k in deg},

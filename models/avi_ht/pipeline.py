@@ -34,6 +34,9 @@ FUSED_IMU_LR_SCALE = 0.1
 # train.CROP_RECIPES' names, spelled out so that parsing the arguments does not import torch;
 # tests/test_pipeline.py holds them equal.
 CROP_RECIPE_NAMES = ["shard", "tracker", "shard-half", "plain"]
+# The simulator's default distal flexion (src/sim/session.rs DEFAULT_DISTAL_FLEX_RAD, rad), which the
+# committed models are trained on; tests/test_pipeline.py holds them equal.
+DISTAL_FLEX_RAD = 0.5
 
 
 def run(cmd, **kw):
@@ -143,8 +146,9 @@ def main(argv=None):
                    help="crop augmentation (models/README.md); 'shard' made the committed models")
     p.add_argument("--skip-control", action="store_true",
                    help="no control run (saves about as long as the fused stage; the evaluation then has no control row)")
-    p.add_argument("--distal-flex", type=float,
-                   help="rad: make the dataset with `avi-ht dataset --distal-flex`, or check that --data was made so")
+    p.add_argument("--distal-flex", type=float, default=DISTAL_FLEX_RAD,
+                   help="rad: make the dataset with `avi-ht dataset --distal-flex`, or check that --data was made so "
+                        "(default: the simulator's, %(default)s)")
     p.add_argument("--skip-eval", action="store_true")
     p.add_argument("--no-head-gravity", action="store_true",
                    help="a fused model without the headset-gravity tilt correction (nets.TiltCorrection), as before 2026-12-16")

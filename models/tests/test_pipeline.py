@@ -1,17 +1,25 @@
 """models/train: the trainer's crop recipes, the dataset it trains on, and its stages side by side."""
 
 import json
+import re
 import sys
 import time
 
 import pytest
 
-from avi_ht.pipeline import CROP_RECIPE_NAMES, ensure_dataset, run_wave
+from avi_ht.pipeline import CROP_RECIPE_NAMES, DISTAL_FLEX_RAD, REPO, ensure_dataset, run_wave
 from avi_ht.train import CROP_RECIPES
 
 
 def test_pipeline_offers_the_trainers_crop_recipes():
     assert CROP_RECIPE_NAMES == list(CROP_RECIPES)
+
+
+def test_the_pipeline_trains_on_the_simulators_default_distal_flexion():
+    source = (REPO / "src" / "sim" / "session.rs").read_text()
+    found = re.search(r"pub const DEFAULT_DISTAL_FLEX_RAD: f64 = ([0-9.]+);", source)
+    assert found, "DEFAULT_DISTAL_FLEX_RAD not found in src/sim/session.rs"
+    assert float(found.group(1)) == DISTAL_FLEX_RAD
 
 
 def test_a_dataset_made_without_the_asked_distal_flexion_is_refused(tmp_path):

@@ -175,8 +175,8 @@ enum Command {
         #[arg(long, default_value_t = avi_ht::sim::session::DEFAULT_FINGER_LIFT_RAD)]
         finger_lift: f64,
         /// Distal finger joints (PIP, DIP, the thumb's IP) flex independently of the MCP by this
-        /// much, rad (docs/simulator.md; 0 = lockstep, the default and what the committed models are
-        /// trained on).
+        /// much, rad (docs/simulator.md; the default is what the committed models are trained on;
+        /// 0 = lockstep).
         #[arg(long, default_value_t = avi_ht::sim::session::DEFAULT_DISTAL_FLEX_RAD)]
         distal_flex: f64,
     },

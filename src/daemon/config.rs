@@ -225,17 +225,36 @@ pub struct EkfConfig {
 impl Default for EkfConfig {
     fn default() -> Self {
         // Per finger DoF, the variance of `models/umetrack_vision.onnx`'s angles on the validation
-        // subject (`avi-ht eval --subjects 4 --modes vision --set source.crops_from_ground_truth=true`,
-        // as `models/evaluate` measures it); the best of the settings tried on validation
-        // (BENCHMARKS.md). Measured again for the vision model committed on 2026-12-16; measure
-        // again after retraining it.
+        // subject, truth crops (`models/evaluate` writes it as `ekf_vision_var` in
+        // models/eval/results.json; `avi-ht eval --subjects 4 --modes vision --set
+        // source.crops_from_ground_truth=true` prints the same through the daemon); the process
+        // noise and tilt share are the best of the settings models/evaluate tried on validation
+        // (BENCHMARKS.md). Measured for the vision model committed on 2026-12-17 (distal flexion:
+        // its PIP variances are about 10x its MCP flexions', the DIPs' 5x); measure again after
+        // retraining it.
         let vision_var = vec![
-            0.001009, 0.001328, 0.003081, 0.001914, 0.000326, 0.004321, 0.005959, 0.002371, 0.000272, 0.004847,
-            0.007586, 0.00347, 0.000308, 0.006022, 0.009577, 0.00411, 0.00051, 0.005789, 0.009119, 0.003856,
+            0.00135789,
+            0.00158212,
+            0.00408575,
+            0.0903882,
+            0.000404511,
+            0.0069067,
+            0.080012,
+            0.040273,
+            0.000271862,
+            0.00698589,
+            0.0893625,
+            0.0443928,
+            0.000397247,
+            0.00817572,
+            0.0842308,
+            0.0415486,
+            0.000784619,
+            0.00859372,
+            0.0893363,
+            0.0440996,
         ];
-        // The wrist tilt share models/evaluate chose on the validation shards (2026-12-16; from 0,
-        // 0.25, ..., 1 on MKPE); not yet checked through the daemon.
-        EkfConfig { process_var_per_s: 50.0, gravity_var: 0.003, vision_var, wrist_tilt_share: 0.5 }
+        EkfConfig { process_var_per_s: 0.5, gravity_var: 0.003, vision_var, wrist_tilt_share: 0.5 }
     }
 }
 

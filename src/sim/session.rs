@@ -40,8 +40,8 @@ pub struct SessionConfig {
     /// Fingers lift off a held object while it is manipulated (`Motion::with_finger_lift`), rad
     /// per unit squared noise; 0 (the default, what the committed models are trained on): none.
     pub finger_lift_rad: f64,
-    /// Distal finger joints flex independently of the MCP (`Motion::with_distal_flex`), rad; 0 (the
-    /// default, what the committed models are trained on): they move in lockstep with it.
+    /// Distal finger joints flex independently of the MCP (`Motion::with_distal_flex`), rad;
+    /// `DEFAULT_DISTAL_FLEX_RAD` unless told otherwise; 0: they move in lockstep with it.
     pub distal_flex_rad: f64,
 }
 
@@ -63,9 +63,11 @@ pub enum SessionError {
 /// 2026-12-17 (BENCHMARKS.md, "Finger lift-off") and did not make occlusion cost vision more.
 pub const DEFAULT_FINGER_LIFT_RAD: f64 = 0.0;
 
-/// The distal flexion every simulated session gets unless told otherwise: none (lockstep). 0.5 was
-/// tried on 2026-12-17 (BENCHMARKS.md, "Distal flexion"): the vision model barely reads it, seen or not.
-pub const DEFAULT_DISTAL_FLEX_RAD: f64 = 0.0;
+/// The distal flexion every simulated session gets unless told otherwise, and what the committed
+/// models are trained on. Real fingertips curl round an object apart from the knuckle; in lockstep
+/// (0) a visible knuckle gives a hidden tip away and the fingers are a third of vision's error
+/// against the paper's three quarters (BENCHMARKS.md, "Distal flexion").
+pub const DEFAULT_DISTAL_FLEX_RAD: f64 = 0.5;
 
 impl SessionConfig {
     /// A session whose seed follows from activity, subject and session number.
