@@ -2,7 +2,7 @@
 export of each, a training-length control (exported beside them, committed as models/umetrack_vision_control.onnx), evaluation. Every stage is resumable: rerunning skips finished models and
 resumes an interrupted one from its checkpoint.
 
-    models/train                      # 2 CPU cores: the three models ~100 min, the control ~45 more
+    models/train                      # 2 CPU cores: ~2 h 15 min with the control, ~2 h without (BENCHMARKS.md)
     models/train --skip-control       # no control run (no control row in the evaluation)
     models/train --profile gpu --gpus 8
 """
@@ -18,7 +18,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 MODELS = REPO / "models"
 
-# Epochs per model and profile. CPU: the three `cpu` models took ~100 min on 2 cores (BENCHMARKS.md).
+# Epochs per model and profile. CPU: the `cpu` set with its control took ~2 h 15 min on 2 cores, dataset
+# included (BENCHMARKS.md, "The committed set").
 EPOCHS = {
     "cpu": {"vision": 16, "fused": 12, "imu": 24},
     "cpu-small": {"vision": 18, "fused": 12, "imu": 20},
