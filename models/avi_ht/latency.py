@@ -4,6 +4,7 @@ before each run as at 60 Hz.
 
     python -m avi_ht.latency                       # fused: the committed sizes vs cpu-small
     python -m avi_ht.latency --kinds fused,vision,imu
+    python -m avi_ht.latency --onnx avi_ht_ume.onnx umetrack_vision.onnx imu_tracker.onnx   # files as they are
 """
 
 import argparse
@@ -46,6 +47,17 @@ def time_model(kind, widths, runs=300, paused_runs=120):
         path = Path(tmp) / "model.onnx"
         export_onnx(model, inputs, path)
         session = ort.InferenceSession(str(path), session_options(1), providers=["CPUExecutionProvider"])
+    return {"parameters": sum(p.numel() for p in model.parameters()), **time_session(session, inputs, runs, paused_runs)}
+
+
+def time_file(path: Path, runs=500, paused_runs=120):
+    """An exported model as it is (trained weights; the cost does not depend on them, the graph does)."""
+    session = ort.InferenceSession(str(path), session_options(1), providers=["CPUExecutionProvider"])
+    state_shape = next(i.shape for i in session.get_inputs() if i.name == "state_in")
+    return {"file_bytes": path.stat().st_size, **time_session(session, example_inputs(state_shape), runs, paused_runs)}
+
+
+def time_session(session, inputs, runs, paused_runs):
     for _ in range(50):
         session.run(OUTPUT_NAMES, inputs)
     hot, paused = [], []
@@ -59,16 +71,20 @@ def time_model(kind, widths, runs=300, paused_runs=120):
         session.run(OUTPUT_NAMES, inputs)
         paused.append(time.perf_counter() - t0)
     ms = lambda a, q: round(float(np.percentile(a, q)) * 1e3, 3)
-    return {"parameters": sum(p.numel() for p in model.parameters()),
-            "back_to_back_ms": {"p50": ms(hot, 50), "p99": ms(hot, 99)},
-            "at_60_hz_ms": {"p50": ms(paused, 50), "p99": ms(paused, 99)}}
+    return {"back_to_back_ms": {"p50": ms(hot, 50), "p90": ms(hot, 90), "p99": ms(hot, 99)},
+            "at_60_hz_ms": {"p50": ms(paused, 50), "p90": ms(paused, 90), "p99": ms(paused, 99)}}
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--kinds", default="fused")
     p.add_argument("--variants", default=",".join(VARIANTS))
+    p.add_argument("--onnx", type=Path, nargs="+", help="time these exported files instead (no torch model built)")
     a = p.parse_args(argv)
+    if a.onnx:
+        for path in a.onnx:
+            print(f"{path.name}: {json.dumps(time_file(path))}", flush=True)
+        return
     for kind in a.kinds.split(","):
         for name in a.variants.split(","):
             print(f"{kind} {name}: {json.dumps(time_model(kind, VARIANTS[name]))}", flush=True)
