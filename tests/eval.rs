@@ -90,8 +90,18 @@ fn a_short_evaluation_scores_every_frame_of_every_mode_through_the_daemon() {
         assert!(mkpe_t > 0.1 && mkpe_t < 25.0, "{m}");
         assert!(m["frames_per_s"].as_f64().unwrap() > 0.0);
     }
+    for m in modes {
+        // One session: its own figures are the whole run's.
+        let sessions = m["per_session"].as_array().unwrap();
+        assert_eq!(sessions.len(), 1, "{m}");
+        assert_eq!(sessions[0]["session"], "typing_on_keyboard_s05_n00");
+        assert_eq!(sessions[0]["frames"], m["all_frames"]["frames"]);
+        assert_eq!(sessions[0]["mkpe_t"], m["all_frames"]["MKPE.T"]);
+        assert_eq!(sessions[0]["mkpe"], m["all_frames"]["MKPE"]);
+    }
     let imu = &modes[2];
     assert!(imu["all_frames"]["MKPE"].is_null(), "no wrist in IMU-only mode: {imu}");
+    assert!(imu["per_session"][0]["wrist_lost_share"].is_null(), "{imu}");
     let fused = &modes[3];
     assert!(fused["all_frames"]["MKPE"].as_f64().unwrap() < 60.0, "{fused}");
     assert!(fused["all_frames"]["MKPE.T"].as_f64().unwrap() < 5.0, "{fused}");
@@ -100,6 +110,8 @@ fn a_short_evaluation_scores_every_frame_of_every_mode_through_the_daemon() {
     assert!(!md.contains("## Against `models/evaluate`"), "{md}");
     assert!(md.contains("compared only on the full test split"), "{md}");
     assert!(md.contains("| AVI-HT-UME (ours) |"), "{md}");
+    assert!(md.contains("## Per session, all frames"), "{md}");
+    assert!(md.contains("| typing_on_keyboard_s05_n00 | "), "{md}");
 
     // Run again: the recording is reused. A damaged one is simulated again.
     let again = eval(&["--activities", "typing_on_keyboard", "--seconds", "4", "--modes", "imu"], &recordings, &out);

@@ -22,6 +22,9 @@ def test_cards_regenerate_unchanged_without_the_runs(tmp_path, monkeypatch):
 
 
 def test_the_control_card_says_when_it_did_not_start_where_the_fused_model_did():
-    assert cards.control_provenance({"init_from": ["runs/vision/best.pt"]}) == [], "the pipeline's own control"
+    fused = json.loads((cards.MODELS_DIR / "reference" / "avi_ht_ume.json").read_text())["training"]["config"]
+    # The pipeline's own control starts where the fused model's vision weights came from (models/train
+    # records the resolved runs directory).
+    assert cards.control_provenance({"init_from": [fused["init_from"][-1]]}) == [], "the pipeline's own control"
     other = cards.control_provenance({"init_from": ["../out/elsewhere/runs/vision/best.pt"]})
     assert len(other) == 1 and "in distribution, not pairwise" in other[0] and "../out/elsewhere" in other[0]

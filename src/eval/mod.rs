@@ -133,6 +133,20 @@ pub struct ModeResult {
     pub heavy_all_frames: TableRow,
     /// Joint-angle errors per DoF over the shard frames (paper Fig. 4's quantity).
     pub angle_errors: AngleErrors,
+    /// Each session's own figures, in the order run: whether a mode loses the hand on a few
+    /// sessions or a little on all of them.
+    pub per_session: Vec<SessionResult>,
+}
+
+/// One session of one mode, all scored frames.
+#[derive(Debug, Clone, Serialize)]
+pub struct SessionResult {
+    pub session: String,
+    pub frames: usize,
+    pub mkpe: Option<f64>,
+    pub mkpe_t: f64,
+    /// Share of its frames with the wrist more than `LOST_MM` off (None without a wrist).
+    pub wrist_lost_share: Option<f64>,
 }
 
 /// Per-DoF joint-angle errors (`docs/hand-model.md` order).
@@ -197,12 +211,15 @@ struct ModeTotals {
     wrist_valid: u64,
     daemon_frames: u64,
     wall_s: f64,
+    /// Each session's name and its range in `scored`.
+    sessions: Vec<(String, std::ops::Range<usize>)>,
 }
 
 impl ModeTotals {
     /// Scores one run's poses against the session's truth; returns how many frames it scored.
     fn add(
         &mut self,
+        session: &str,
         daemon: &DaemonRun,
         truth: &SessionTruth,
         scored_frames: &HashMap<u32, bool>,
@@ -232,7 +249,21 @@ impl ModeTotals {
         self.gaps += daemon.sequence_gaps;
         self.daemon_frames += daemon.report.fusion.frames;
         self.wall_s += daemon.wall_s;
+        self.sessions.push((session.to_string(), before..self.scored.len()));
         self.scored.len() - before
+    }
+
+    fn session_result(&self, session: &str, range: std::ops::Range<usize>) -> SessionResult {
+        let scored = &self.scored[range];
+        let row = table_row(&scored.iter().map(|s| &s.errors).collect::<Vec<_>>());
+        SessionResult {
+            session: session.to_string(),
+            frames: scored.len(),
+            mkpe: row.mkpe,
+            mkpe_t: row.mkpe_t,
+            wrist_lost_share: wrist_errors(scored.iter().filter_map(|s| s.wrist_error_mm).collect())
+                .map(|w| w.share_over_lost_mm),
+        }
     }
 
     fn result(&self, mode: &str) -> ModeResult {
@@ -257,6 +288,7 @@ impl ModeTotals {
             heavy_shard_frames: pick(&|s| s.shard_frame && s.heavy),
             heavy_all_frames: pick(&|s| s.heavy),
             angle_errors: angle_errors(self.scored.iter().filter(|s| s.shard_frame).map(|s| &s.angle_error_rad)),
+            per_session: self.sessions.iter().map(|(name, range)| self.session_result(name, range.clone())).collect(),
         }
     }
 }
@@ -360,7 +392,7 @@ pub fn evaluate(
                             source: Box::new(source),
                         }
                     })?;
-                let scored = totals.entry(mode.clone()).or_default().add(&daemon, &truth, &scored_frames, mode);
+                let scored = totals.entry(mode.clone()).or_default().add(&name, &daemon, &truth, &scored_frames, mode);
                 progress(&format!(
                     "{name} {mode:<6} {} poses, {scored} of {} frames scored, {:.0} frames/s",
                     daemon.poses.len(),
@@ -407,5 +439,37 @@ mod tests {
         config.finger_lift_rad += 0.25;
         assert!(!cached(&path, &config), "another finger lift-off is another recording");
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    fn scored(landmark_error_mm: f32, wrist_error_mm: f64) -> Scored {
+        let errors = [landmark_error_mm; crate::hand::NUM_LANDMARKS];
+        Scored {
+            errors: FrameErrors { full: Some(errors), aligned: [1.0; crate::hand::NUM_LANDMARKS] },
+            wrist_error_mm: Some(wrist_error_mm),
+            angle_error_rad: [0.0; NUM_DOFS],
+            heavy: false,
+            shard_frame: true,
+        }
+    }
+
+    #[test]
+    fn each_session_is_scored_on_its_own_frames() {
+        // A session tracked well and one where the wrist is lost on half its frames.
+        let mut totals = ModeTotals {
+            scored: vec![scored(10.0, 5.0), scored(10.0, 5.0), scored(10.0, 5.0)],
+            sessions: vec![("good".into(), 0..3)],
+            ..Default::default()
+        };
+        totals.scored.extend([scored(100.0, 120.0), scored(20.0, 10.0)]);
+        totals.sessions.push(("lost".into(), 3..5));
+        let result = totals.result("avi-ht");
+        let [good, lost] = &result.per_session[..] else { panic!("{:?}", result.per_session) };
+        assert_eq!((good.session.as_str(), good.frames), ("good", 3));
+        assert!((good.mkpe.unwrap() - 10.0).abs() < 1e-6);
+        assert_eq!(good.wrist_lost_share, Some(0.0));
+        assert_eq!((lost.session.as_str(), lost.frames), ("lost", 2));
+        assert!((lost.mkpe.unwrap() - 60.0).abs() < 1e-6);
+        assert_eq!(lost.wrist_lost_share, Some(0.5));
+        assert!((result.all_frames.mkpe.unwrap() - 150.0 / 5.0).abs() < 1e-6, "the whole run is all five frames");
     }
 }

@@ -135,6 +135,7 @@ pub fn markdown(report: &EvalReport, python: Option<&PythonTables>, command: &st
             m.frames_per_s
         );
     }
+    per_session(&mut out, &report.modes);
     let _ = writeln!(out, "\n## Mean absolute joint-angle error per DoF, shard frames (degrees)\n");
     let _ = writeln!(out, "| DoF | {} |", report.modes.iter().map(|m| m.mode.as_str()).collect::<Vec<_>>().join(" | "));
     let _ = writeln!(out, "|---|{}", "---|".repeat(report.modes.len()));
@@ -157,4 +158,32 @@ pub fn markdown(report: &EvalReport, python: Option<&PythonTables>, command: &st
         );
     }
     out
+}
+
+/// One row per session, one column per mode: MKPE / MKPE.T / share of frames with the wrist lost.
+fn per_session(out: &mut String, modes: &[ModeResult]) {
+    let _ = writeln!(
+        out,
+        "\n## Per session, all frames\n\nEach cell: MKPE / MKPE.T (mm) / frames with the wrist > {} mm off.\n",
+        super::LOST_MM
+    );
+    let _ = writeln!(out, "| session | {} |", modes.iter().map(|m| m.mode.as_str()).collect::<Vec<_>>().join(" | "));
+    let _ = writeln!(out, "|---|{}", "---|".repeat(modes.len()));
+    let Some(first) = modes.first() else { return };
+    for (i, s) in first.per_session.iter().enumerate() {
+        let cells: Vec<String> = modes
+            .iter()
+            .map(|m| {
+                m.per_session.get(i).map_or("-".into(), |r| {
+                    format!(
+                        "{} / {:.2} / {}",
+                        cell(r.mkpe),
+                        r.mkpe_t,
+                        r.wrist_lost_share.map_or("-".into(), |v| format!("{:.1}%", 100.0 * v))
+                    )
+                })
+            })
+            .collect();
+        let _ = writeln!(out, "| {} | {} |", s.session, cells.join(" | "));
+    }
 }
