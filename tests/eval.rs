@@ -102,6 +102,8 @@ fn a_short_evaluation_scores_every_frame_of_every_mode_through_the_daemon() {
     let imu = &modes[2];
     assert!(imu["all_frames"]["MKPE"].is_null(), "no wrist in IMU-only mode: {imu}");
     assert!(imu["per_session"][0]["wrist_lost_share"].is_null(), "{imu}");
+    assert!(imu["lost_frames_reported_as_hand"].is_null(), "no wrist, so no lost wrist: {imu}");
+    assert!(modes.iter().all(|m| m.get("lost_frames_reported_as_hand").is_some()), "{modes:?}");
     let fused = &modes[3];
     assert!(fused["all_frames"]["MKPE"].as_f64().unwrap() < 60.0, "{fused}");
     assert!(fused["all_frames"]["MKPE.T"].as_f64().unwrap() < 5.0, "{fused}");

@@ -100,6 +100,8 @@ struct Scored {
     wrist_error_mm: Option<f64>,
     /// Published minus true joint angles, rad.
     angle_error_rad: [f32; NUM_DOFS],
+    /// The pose said a hand is in the crops (`status::HAND_PRESENT`).
+    hand_reported: bool,
     heavy: bool,
     shard_frame: bool,
 }
@@ -122,6 +124,10 @@ pub struct ModeResult {
     /// Wrist position error over all scored frames (None without a wrist): the Table 1 means
     /// hide whether a mode is a little off everywhere or far off on a few stretches.
     pub wrist_error: Option<WristErrors>,
+    /// Of the frames with the wrist more than `LOST_MM` off, the share whose pose still said a
+    /// hand is present: those never start a re-acquisition (None without a wrist or without lost
+    /// frames).
+    pub lost_frames_reported_as_hand: Option<f64>,
     /// Camera frames the daemon tracked per second of wall time (model loading included).
     pub frames_per_s: f64,
     pub wall_s: f64,
@@ -240,6 +246,7 @@ impl ModeTotals {
                 errors: truth.errors(frame, &pose.joint_angles_rad, &pose.landmarks_mm, with_wrist),
                 wrist_error_mm: with_wrist.then(|| (wrist - frame.rig_from_wrist.translation).length()),
                 angle_error_rad: std::array::from_fn(|d| pose.joint_angles_rad[d] - frame.angles[d] as f32),
+                hand_reported: pose.has(avi_ht_client::status::HAND_PRESENT),
                 heavy: frame.occlusion_ratio >= HEAVY_OCCLUSION,
                 shard_frame,
             });
@@ -281,6 +288,11 @@ impl ModeTotals {
             poses_by_fusion_mode: self.by_mode.clone(),
             wrist_valid_poses: self.wrist_valid,
             wrist_error: wrist_errors(self.scored.iter().filter_map(|s| s.wrist_error_mm).collect()),
+            lost_frames_reported_as_hand: {
+                let lost: Vec<&Scored> =
+                    self.scored.iter().filter(|s| s.wrist_error_mm.is_some_and(|e| e > LOST_MM)).collect();
+                (!lost.is_empty()).then(|| lost.iter().filter(|s| s.hand_reported).count() as f64 / lost.len() as f64)
+            },
             frames_per_s: self.daemon_frames as f64 / self.wall_s.max(1e-9),
             wall_s: self.wall_s,
             shard_frames: pick(&|s| s.shard_frame),
@@ -447,6 +459,7 @@ mod tests {
             errors: FrameErrors { full: Some(errors), aligned: [1.0; crate::hand::NUM_LANDMARKS] },
             wrist_error_mm: Some(wrist_error_mm),
             angle_error_rad: [0.0; NUM_DOFS],
+            hand_reported: true,
             heavy: false,
             shard_frame: true,
         }
@@ -471,5 +484,10 @@ mod tests {
         assert!((lost.mkpe.unwrap() - 60.0).abs() < 1e-6);
         assert_eq!(lost.wrist_lost_share, Some(0.5));
         assert!((result.all_frames.mkpe.unwrap() - 150.0 / 5.0).abs() < 1e-6, "the whole run is all five frames");
+        assert_eq!(result.lost_frames_reported_as_hand, Some(1.0), "the one lost frame said a hand is there");
+        totals.scored[3].hand_reported = false;
+        assert_eq!(totals.result("avi-ht").lost_frames_reported_as_hand, Some(0.0));
+        totals.scored[3].wrist_error_mm = Some(10.0);
+        assert_eq!(totals.result("avi-ht").lost_frames_reported_as_hand, None, "no lost frame");
     }
 }
