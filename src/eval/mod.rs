@@ -289,9 +289,9 @@ impl ModeTotals {
             wrist_valid_poses: self.wrist_valid,
             wrist_error: wrist_errors(self.scored.iter().filter_map(|s| s.wrist_error_mm).collect()),
             lost_frames_reported_as_hand: {
-                let lost: Vec<&Scored> =
-                    self.scored.iter().filter(|s| s.wrist_error_mm.is_some_and(|e| e > LOST_MM)).collect();
-                (!lost.is_empty()).then(|| lost.iter().filter(|s| s.hand_reported).count() as f64 / lost.len() as f64)
+                let lost = || self.scored.iter().filter(|s| s.wrist_error_mm.is_some_and(|e| e > LOST_MM));
+                let n = lost().count();
+                (n > 0).then(|| lost().filter(|s| s.hand_reported).count() as f64 / n as f64)
             },
             frames_per_s: self.daemon_frames as f64 / self.wall_s.max(1e-9),
             wall_s: self.wall_s,
