@@ -286,6 +286,26 @@ fn an_unplugged_glove_degrades_to_vision_only_and_recovers_on_replug() {
 }
 
 #[test]
+fn a_wrist_nearer_than_the_reach_allows_is_a_lost_hand_and_searched_for() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", &[]);
+    // The simulated hands stay 330-500 mm from the headset: with the nearest allowed wrist at
+    // 850 mm no answer is a hand, so every frame counts as lost and the search runs again.
+    let (poses, report) = run_with("too-near", &rec, "[tracking]\nmin_wrist_distance_mm = 850.0\n", "n");
+    let vision: Vec<_> = poses.iter().filter(|p| p.mode() != Some(FusionMode::Imu)).collect();
+    assert!(vision.len() > poses.len() / 2, "{report}");
+    for p in &vision {
+        assert!(!p.has(status::HAND_PRESENT) && !p.has(status::WRIST_VALID), "status {:#x}: {report}", p.status);
+    }
+    let searching = vision.iter().filter(|p| p.has(status::REACQUIRING)).count();
+    assert!(searching * 4 >= vision.len(), "a search at least every 4th frame: {searching} of {}", vision.len());
+    // With the default reach the same recording is tracked.
+    let (poses, report) = run_with("near-default", &rec, "", "o");
+    let present = poses.iter().filter(|p| p.has(status::HAND_PRESENT)).count();
+    assert!(present * 10 >= poses.len() * 9, "{present} of {} poses with a hand: {report}", poses.len());
+}
+
+#[test]
 fn a_missing_camera_tracks_on_one_view_and_says_so() {
     let _serial = one_daemon_at_a_time();
     let rec = recording("plain", &[]);

@@ -159,3 +159,20 @@ fn daemon_config_keys_and_defaults_match_the_document() {
         Config::from_toml(&text, "doc", std::path::Path::new("")).unwrap_or_else(|e| panic!("`{key}`: {e}"));
     }
 }
+
+#[test]
+fn eval_frames_csv_columns_match_the_document() {
+    let text = doc("daemon.md");
+    let section = "## Per-frame table";
+    let start = text.find(section).expect("docs/daemon.md has no per-frame table section");
+    let body = &text[start + section.len()..];
+    let body = &body[..body.find("\n#").unwrap_or(body.len())];
+    // In the document's order: the CSV's columns are positional.
+    let documented: Vec<&str> = body
+        .lines()
+        .filter(|l| l.starts_with("| `"))
+        .map(|l| l.trim_start_matches("| `").split('`').next().unwrap())
+        .collect();
+    let written: Vec<&str> = avi_ht::eval::frames::HEADER.split(',').collect();
+    assert_eq!(documented, written);
+}

@@ -67,7 +67,7 @@ fn the_ground_truth_pose_scores_zero() {
 fn a_short_evaluation_scores_every_frame_of_every_mode_through_the_daemon() {
     let dir = scratch("eval-run");
     let (recordings, out) = (dir.join("recordings"), dir.join("out"));
-    let args = ["--activities", "typing_on_keyboard", "--seconds", "4"];
+    let args = ["--activities", "typing_on_keyboard", "--seconds", "4", "--frames-csv"];
     let run = eval(&args, &recordings, &out);
     let stderr = String::from_utf8_lossy(&run.stderr).to_string();
     assert!(run.status.success(), "{stderr}");
@@ -107,6 +107,27 @@ fn a_short_evaluation_scores_every_frame_of_every_mode_through_the_daemon() {
     let fused = &modes[3];
     assert!(fused["all_frames"]["MKPE"].as_f64().unwrap() < 60.0, "{fused}");
     assert!(fused["all_frames"]["MKPE.T"].as_f64().unwrap() < 5.0, "{fused}");
+    // The per-frame table holds the same frames and errors as the report.
+    let csv = std::fs::read_to_string(out.join("frames.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some(avi_ht::eval::frames::HEADER));
+    let columns: Vec<&str> = avi_ht::eval::frames::HEADER.split(',').collect();
+    let at = |name: &str| columns.iter().position(|c| *c == name).unwrap();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert!(rows.iter().all(|r| r.len() == columns.len()));
+    for m in modes {
+        let mine: Vec<&Vec<&str>> = rows.iter().filter(|r| r[at("mode")] == m["mode"].as_str().unwrap()).collect();
+        assert_eq!(mine.len() as u64, m["frames"].as_u64().unwrap(), "{m}");
+        assert!(mine.iter().all(|r| r[at("session")] == "typing_on_keyboard_s05_n00"));
+        let mean = |col: &str| mine.iter().map(|r| r[at(col)].parse::<f64>().unwrap()).sum::<f64>() / mine.len() as f64;
+        let mkpe_t = m["all_frames"]["MKPE.T"].as_f64().unwrap();
+        assert!((mean("mkpe_t_mm") - mkpe_t).abs() < 0.01, "{m}");
+        if let Some(mkpe) = m["all_frames"]["MKPE"].as_f64() {
+            assert!((mean("mkpe_mm") - mkpe).abs() < 0.01, "{m}");
+        } else {
+            assert!(mine.iter().all(|r| r[at("mkpe_mm")].is_empty() && r[at("wrist_error_mm")].is_empty()));
+        }
+    }
     let md = std::fs::read_to_string(out.join("results.md")).unwrap();
     // Python's tables are of the whole test split: not compared with a 4-s session.
     assert!(!md.contains("## Against `models/evaluate`"), "{md}");

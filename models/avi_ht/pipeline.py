@@ -2,8 +2,9 @@
 export of each, a training-length control (exported beside them, committed as models/umetrack_vision_control.onnx), evaluation. Every stage is resumable: rerunning skips finished models and
 resumes an interrupted one from its checkpoint.
 
-    models/train                      # 2 CPU cores: ~2 h 15 min with the control, ~2 h without (BENCHMARKS.md)
+    models/train                      # 2 CPU cores: ~87 min to the exports, dataset included; ~98 min with the evaluation (BENCHMARKS.md)
     models/train --skip-control       # no control run (no control row in the evaluation)
+    models/train --profile cpu-long   # the same models on the longer schedule of the set before (~2 h 15 min)
     models/train --profile gpu --gpus 8
 """
 
@@ -18,16 +19,23 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 MODELS = REPO / "models"
 
-# Epochs per model and profile. CPU: the `cpu` set with its control took ~2 h 15 min on 2 cores, dataset
-# included (BENCHMARKS.md, "The committed set").
+# Epochs per model and profile. `cpu` is sized for issue 3's 90 minutes on this project's slower 2-core
+# VM (AMD EPYC): on 2026-12-18 the dataset took 10.7 min, vision-only 37.2 (beside IMU-only), fused
+# 37.6 (beside the control), with the exports 87 min from scratch (BENCHMARKS.md, "The committed set").
+# `cpu-long` is the schedule of the set before it (16 / 12 epochs, ~2 h 15 min there): in the one pair
+# of runs compared, better on the validation shards (fused MKPE 10.00 vs 11.10), worse through the
+# daemon (27.77 vs 23.10, the wrist lost on 6.9% vs 4.1% of the frames).
 EPOCHS = {
-    "cpu": {"vision": 16, "fused": 12, "imu": 24},
+    "cpu": {"vision": 11, "fused": 8, "imu": 24},
+    "cpu-long": {"vision": 16, "fused": 12, "imu": 24},
     "cpu-small": {"vision": 18, "fused": 12, "imu": 20},
     "gpu": {"vision": 40, "fused": 40, "imu": 40},
 }
 # Exported file name of each model.
 NAMES = {"vision": "umetrack_vision", "fused": "avi_ht_ume", "imu": "imu_tracker"}
 CONTROL_NAME = "umetrack_vision_control"
+# Pipeline profiles that are an epoch schedule for one of train.py's profiles (widths, batch).
+TRAIN_PROFILE = {"cpu-long": "cpu"}
 # The fused stage's articulation settings (train.py --aligned-weight, --imu-lr-scale; models/README.md,
 # "Losses"): chosen on validation MKPE.T on 2026-12-16 (BENCHMARKS.md).
 FUSED_ALIGNED_WEIGHT = 0.5
@@ -69,7 +77,7 @@ class Stage:
         cmd = [sys.executable, "-m", "avi_ht.train"] if args.gpus <= 1 else [
             sys.executable, "-m", "torch.distributed.run", f"--nproc_per_node={args.gpus}", "-m", "avi_ht.train"]
         cmd += ["--kind", kind, "--data", args.data, "--run-dir", self.run_dir, "--epochs", epochs,
-                "--profile", args.profile, "--crop-recipe", args.crop_recipe]
+                "--profile", TRAIN_PROFILE.get(args.profile, args.profile), "--crop-recipe", args.crop_recipe]
         if kind == "fused":
             # As in the paper the fused model starts from the trained vision-only model; its IMU encoder
             # and attention start from the IMU-only model (vision weights override where both have them).
@@ -133,7 +141,7 @@ def run_wave(stages, threads: int, jobs: int):
             log.close()
 
 
-def main(argv=None):
+def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--data", type=Path, default=REPO / "out" / "dataset")
     p.add_argument("--runs", type=Path, default=MODELS / "runs")
@@ -157,6 +165,11 @@ def main(argv=None):
     if args.jobs is None:
         args.jobs = 1 if args.profile == "gpu" or args.gpus > 1 else 2
     args.data = args.data.resolve()
+    return args
+
+
+def main(argv=None):
+    args = parse_args(argv)
     runs = args.runs.resolve()
     t0 = time.time()
     ensure_dataset(args.data, args.distal_flex)

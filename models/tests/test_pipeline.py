@@ -7,12 +7,24 @@ import time
 
 import pytest
 
-from avi_ht.pipeline import CROP_RECIPE_NAMES, DISTAL_FLEX_RAD, REPO, ensure_dataset, run_wave
-from avi_ht.train import CROP_RECIPES
+from avi_ht.pipeline import (CROP_RECIPE_NAMES, DISTAL_FLEX_RAD, EPOCHS, REPO, TRAIN_PROFILE, Stage, ensure_dataset,
+                             parse_args, run_wave)
+from avi_ht.train import CROP_RECIPES, PROFILES
 
 
 def test_pipeline_offers_the_trainers_crop_recipes():
     assert CROP_RECIPE_NAMES == list(CROP_RECIPES)
+
+
+def test_every_pipeline_profile_trains_one_of_the_trainers_profiles(tmp_path):
+    for name in EPOCHS:
+        assert TRAIN_PROFILE.get(name, name) in PROFILES, name
+    # A schedule profile trains the `cpu` models, with its own epochs.
+    args = parse_args(["--profile", "cpu-long"])
+    for kind, epochs in (("vision", 16), ("fused", 12), ("imu", 24)):
+        cmd = Stage(kind, args, tmp_path).cmd
+        assert cmd[cmd.index("--profile") + 1] == "cpu"
+        assert cmd[cmd.index("--epochs") + 1] == str(epochs) == str(EPOCHS["cpu-long"][kind])
 
 
 def test_the_pipeline_trains_on_the_simulators_default_distal_flexion():

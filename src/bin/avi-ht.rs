@@ -273,6 +273,10 @@ enum Command {
         /// `models/evaluate`'s results, for the side-by-side table (skipped if missing).
         #[arg(long, default_value = "models/eval/results.json")]
         python_results: PathBuf,
+        /// Also write every scored frame of every mode as CSV, into OUTPUT/frames.csv
+        /// (columns: docs/daemon.md, "Per-frame table").
+        #[arg(long)]
+        frames_csv: bool,
         #[arg(short, long, default_value = "out/eval-daemon")]
         output: PathBuf,
     },
@@ -593,7 +597,18 @@ fn main() -> Result<()> {
             std::fs::write(&output, serde_json::to_string_pretty(&report)?)
                 .with_context(|| format!("writing {}", output.display()))?;
         }
-        Command::Eval { subjects, activities, seconds, modes, models, recordings, set, python_results, output } => {
+        Command::Eval {
+            subjects,
+            activities,
+            seconds,
+            modes,
+            models,
+            recordings,
+            set,
+            python_results,
+            frames_csv,
+            output,
+        } => {
             iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
             if !(seconds > 2.0 && seconds <= 3600.0) {
                 bail!("--seconds must be more than 2 (the first second is warm-up) and at most 3600, got {seconds}");
@@ -612,8 +627,12 @@ fn main() -> Result<()> {
                         None => bail!("--set {kv:?}: expected section.key=value"),
                     })
                     .collect::<Result<_>>()?,
+                frames_csv: frames_csv.then(|| output.join("frames.csv")),
                 ..Default::default()
             };
+            if frames_csv {
+                std::fs::create_dir_all(&output).with_context(|| format!("creating {}", output.display()))?;
+            }
             let started = Instant::now();
             let report = avi_ht::eval::evaluate(&config, &load_rig(None)?, &load_glove(None)?, |line| {
                 eprintln!("{:>7.1} s  {line}", started.elapsed().as_secs_f64())

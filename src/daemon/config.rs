@@ -197,6 +197,10 @@ pub struct TrackingConfig {
     /// A wrist farther from the headset than this is not tracked (mm; 0: no limit). 900 mm is
     /// beyond an outstretched arm from the eyes; chosen on the validation subject (`BENCHMARKS.md`).
     pub max_wrist_distance_mm: f64,
+    /// A wrist nearer to the headset than this is not tracked (mm; 0: no limit). A vision model
+    /// that lost the hand slides its wrist along the viewing ray towards the cameras; no wrist
+    /// of the simulated sessions comes nearer than 328 mm (`BENCHMARKS.md`).
+    pub min_wrist_distance_mm: f64,
 }
 
 impl Default for TrackingConfig {
@@ -206,9 +210,13 @@ impl Default for TrackingConfig {
             lost_after_frames: 3,
             single_view_wrist: false,
             max_wrist_distance_mm: 900.0,
+            min_wrist_distance_mm: MIN_WRIST_DISTANCE_MM,
         }
     }
 }
+
+/// `tracking.min_wrist_distance_mm`'s default (see there).
+pub const MIN_WRIST_DISTANCE_MM: f64 = 200.0;
 
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(default)]
@@ -229,30 +237,30 @@ impl Default for EkfConfig {
         // models/eval/results.json; `avi-ht eval --subjects 4 --modes vision --set
         // source.crops_from_ground_truth=true` prints the same through the daemon); the process
         // noise and tilt share are the best of the settings models/evaluate tried on validation
-        // (BENCHMARKS.md). Measured for the vision model committed on 2026-12-17 (distal flexion:
+        // (BENCHMARKS.md). Measured for the vision model committed on 2026-12-18 (distal flexion:
         // its PIP variances are about 10x its MCP flexions', the DIPs' 5x); measure again after
         // retraining it.
         let vision_var = vec![
-            0.00135789,
-            0.00158212,
-            0.00408575,
-            0.0903882,
-            0.000404511,
-            0.0069067,
-            0.080012,
-            0.040273,
-            0.000271862,
-            0.00698589,
-            0.0893625,
-            0.0443928,
-            0.000397247,
-            0.00817572,
-            0.0842308,
-            0.0415486,
-            0.000784619,
-            0.00859372,
-            0.0893363,
-            0.0440996,
+            0.00161618,
+            0.00170599,
+            0.00395419,
+            0.0908558,
+            0.000375627,
+            0.0060387,
+            0.0767865,
+            0.039078,
+            0.000265531,
+            0.00633906,
+            0.0886998,
+            0.0446369,
+            0.000371744,
+            0.00732645,
+            0.0877106,
+            0.0436774,
+            0.000640038,
+            0.0078698,
+            0.0835796,
+            0.0415652,
         ];
         EkfConfig { process_var_per_s: 0.5, gravity_var: 0.003, vision_var, wrist_tilt_share: 0.5 }
     }
@@ -412,6 +420,14 @@ impl Config {
         if !(reach.is_finite() && (0.0..=10_000.0).contains(&reach)) {
             return Err(bad("tracking.max_wrist_distance_mm", reach.to_string(), "must be 0 (off) or up to 10000 mm"));
         }
+        let near = t.min_wrist_distance_mm;
+        if !(near.is_finite() && near >= 0.0 && (reach == 0.0 || near < reach)) {
+            return Err(bad(
+                "tracking.min_wrist_distance_mm",
+                near.to_string(),
+                "must be 0 (off) or positive and below tracking.max_wrist_distance_mm",
+            ));
+        }
         let e = &self.ekf;
         if !(e.process_var_per_s > 0.0 && e.process_var_per_s.is_finite()) {
             return Err(bad("ekf.process_var_per_s", e.process_var_per_s.to_string(), "must be positive"));
@@ -491,6 +507,8 @@ mod tests {
             ("hand = \"left\"\n[tracking]\npresence_threshold = 1.5", "`tracking.presence_threshold`", "1.5"),
             ("hand = \"left\"\n[tracking]\nmax_wrist_distance_mm = -1.0", "`tracking.max_wrist_distance_mm`", "-1"),
             ("hand = \"left\"\n[tracking]\nmax_wrist_distance_mm = inf", "`tracking.max_wrist_distance_mm`", "inf"),
+            ("hand = \"left\"\n[tracking]\nmin_wrist_distance_mm = -5.0", "`tracking.min_wrist_distance_mm`", "-5"),
+            ("hand = \"left\"\n[tracking]\nmin_wrist_distance_mm = 950.0", "`tracking.min_wrist_distance_mm`", "950"),
             ("hand = \"left\"\n[ekf]\nvision_var = [0.1, 0.2]", "`ekf.vision_var`", "[0.1, 0.2]"),
             ("hand = \"left\"\n[ekf]\ngravity_var = -1.0", "`ekf.gravity_var`", "-1"),
             ("hand = \"left\"\n[ekf]\nwrist_tilt_share = 1.5", "`ekf.wrist_tilt_share`", "1.5"),

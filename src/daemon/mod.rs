@@ -211,6 +211,7 @@ fn tracker_settings(config: &Config) -> TrackerSettings {
         single_view_wrist: config.tracking.single_view_wrist,
         state_rate_hz: config.inference.state_rate_hz,
         max_wrist_distance_mm: config.tracking.max_wrist_distance_mm,
+        min_wrist_distance_mm: config.tracking.min_wrist_distance_mm,
         ..TrackerSettings::default()
     }
 }

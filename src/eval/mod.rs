@@ -6,6 +6,7 @@
 //! the table compares one to one with `models/evaluate`.
 
 pub mod daemon_run;
+pub mod frames;
 pub mod metrics;
 pub mod report;
 pub mod truth;
@@ -59,6 +60,9 @@ pub struct EvalConfig {
     /// Daemon config settings (`section.key`, TOML value) on top of the defaults, to see what a
     /// setting does.
     pub overrides: Vec<(String, String)>,
+    /// Write every scored frame of every mode here as CSV (`frames::HEADER`), for looking into
+    /// where and how a mode loses the hand.
+    pub frames_csv: Option<PathBuf>,
 }
 
 impl Default for EvalConfig {
@@ -72,6 +76,7 @@ impl Default for EvalConfig {
             recordings: PathBuf::from("out/eval/recordings"),
             shard_stride: 6,
             overrides: Vec::new(),
+            frames_csv: None,
         }
     }
 }
@@ -104,6 +109,8 @@ struct Scored {
     hand_reported: bool,
     heavy: bool,
     shard_frame: bool,
+    /// What the per-frame table (`frames.rs`) shows of the frame and its pose.
+    detail: frames::FrameDetail,
 }
 
 /// What one mode did over all sessions.
@@ -249,6 +256,7 @@ impl ModeTotals {
                 hand_reported: pose.has(avi_ht_client::status::HAND_PRESENT),
                 heavy: frame.occlusion_ratio >= HEAVY_OCCLUSION,
                 shard_frame,
+                detail: frames::FrameDetail::new(frame, pose),
             });
         }
         self.frames += scored_frames.len();
@@ -271,6 +279,25 @@ impl ModeTotals {
             wrist_lost_share: wrist_errors(scored.iter().filter_map(|s| s.wrist_error_mm).collect())
                 .map(|w| w.share_over_lost_mm),
         }
+    }
+
+    /// Every scored frame of this mode, session by session, for the per-frame table.
+    fn frames_of<'a>(&'a self, mode: &'a str) -> frames::ModeFrames<'a> {
+        let rows = self
+            .sessions
+            .iter()
+            .flat_map(|(name, range)| {
+                self.scored[range.clone()].iter().map(move |s| frames::FrameRow {
+                    session: name,
+                    shard_frame: s.shard_frame,
+                    mkpe_mm: s.errors.full.map(|e| mean(&e)),
+                    mkpe_t_mm: mean(&s.errors.aligned),
+                    wrist_error_mm: s.wrist_error_mm,
+                    detail: &s.detail,
+                })
+            })
+            .collect();
+        frames::ModeFrames { mode, rows }
     }
 
     fn result(&self, mode: &str) -> ModeResult {
@@ -415,6 +442,11 @@ pub fn evaluate(
             sessions.push(name);
         }
     }
+    if let Some(path) = &config.frames_csv {
+        let runs: Vec<frames::ModeFrames> =
+            config.modes.iter().filter_map(|m| totals.get(m).map(|t| t.frames_of(m))).collect();
+        frames::write_csv(path, &runs).map_err(io(path))?;
+    }
     let modes = config.modes.iter().map(|m| totals.get(m).map(|t| t.result(m))).collect::<Option<Vec<_>>>();
     Ok(EvalReport {
         sessions,
@@ -425,6 +457,10 @@ pub fn evaluate(
         modes: modes.unwrap_or_default(),
         wall_s: started.elapsed().as_secs_f64(),
     })
+}
+
+fn mean(v: &[f32]) -> f64 {
+    v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len().max(1) as f64
 }
 
 #[cfg(test)]
@@ -462,6 +498,7 @@ mod tests {
             hand_reported: true,
             heavy: false,
             shard_frame: true,
+            detail: frames::FrameDetail::default(),
         }
     }
 

@@ -48,6 +48,10 @@ pub struct TrackerSettings {
     /// A wrist farther than this from the rig origin is not a hand the headset's wearer holds
     /// (tracking something else): counted as lost, mm. 0: no limit.
     pub max_wrist_distance_mm: f64,
+    /// A wrist nearer than this to the rig origin is a model that lost the hand (it slides
+    /// along the viewing ray towards the cameras): counted as lost, and ranked below every
+    /// candidate in reach during re-acquisition, mm. 0: no limit.
+    pub min_wrist_distance_mm: f64,
 }
 
 impl Default for TrackerSettings {
@@ -63,6 +67,7 @@ impl Default for TrackerSettings {
             single_view_wrist: false,
             state_rate_hz: 10.0,
             max_wrist_distance_mm: 900.0,
+            min_wrist_distance_mm: 0.0,
         }
     }
 }
@@ -459,9 +464,12 @@ impl Tracker {
             }
             self.model_state_reset(mode);
             self.run_model(mode)?;
-            let score = self.outputs.hand_present;
+            let answer = self.output_prior();
+            // An answer out of reach is no hand, however sure the model is (it always is, when
+            // it has lost the hand: BENCHMARKS.md); it still beats no candidate at all.
+            let score = if self.within_reach(&answer) { self.outputs.hand_present } else { -1.0 };
             if best.as_ref().is_none_or(|(s, _)| score > *s) {
-                best = Some((score, self.output_prior()));
+                best = Some((score, answer));
             }
         }
         let Some((_, mut prior)) = best else {
@@ -505,12 +513,10 @@ impl Tracker {
         // a view lost to a stale prior means search again (a one-view wrist is not reliable).
         let available = frame.views.iter().enumerate().filter(|(_, v)| v.is_some()).fold(0, |m, (i, _)| m | 1 << i);
         let mut pose = self.output_prior();
-        let max_distance = self.settings.max_wrist_distance_mm;
-        let within_reach = max_distance <= 0.0 || pose.rig_from_wrist.translation.length() <= max_distance;
         let present = used != 0
             && used == available
             && self.outputs.hand_present >= self.settings.presence_threshold
-            && within_reach;
+            && self.within_reach(&pose);
         if mode == FusionMode::Ekf {
             pose.angles = self.ekf_step(frame.capture_ns, &pose.angles);
             pose.rig_from_wrist.matrix3 = self.ekf_wrist(pose.rig_from_wrist.matrix3);
@@ -533,6 +539,14 @@ impl Tracker {
         }
         self.write_pose(&pose, mode, out);
         Ok(())
+    }
+
+    /// Whether the pose's wrist is where a hand of the headset's wearer can be (between the
+    /// settings' nearest and farthest distance from the rig).
+    fn within_reach(&self, pose: &Prior) -> bool {
+        let distance = pose.rig_from_wrist.translation.length();
+        let (near, far) = (self.settings.min_wrist_distance_mm, self.settings.max_wrist_distance_mm);
+        (far <= 0.0 || distance <= far) && distance >= near
     }
 
     fn ekf_step(&mut self, capture_ns: u64, vision: &[f64; NUM_DOFS]) -> [f64; NUM_DOFS] {
