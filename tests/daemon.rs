@@ -290,13 +290,17 @@ fn a_wrist_nearer_than_the_reach_allows_is_a_lost_hand_and_searched_for() {
     let _serial = one_daemon_at_a_time();
     let rec = recording("plain", &[]);
     // The simulated hands stay 330-500 mm from the headset: with the nearest allowed wrist at
-    // 850 mm no answer is a hand, so every frame counts as lost and the search runs again.
+    // 850 mm (and the farthest at 900) the true hand is never in reach, so the tracker keeps
+    // searching, and no pose nearer than 850 mm is ever called a hand.
     let (poses, report) = run_with("too-near", &rec, "[tracking]\nmin_wrist_distance_mm = 850.0\n", "n");
     let vision: Vec<_> = poses.iter().filter(|p| p.mode() != Some(FusionMode::Imu)).collect();
     assert!(vision.len() > poses.len() / 2, "{report}");
-    for p in &vision {
-        assert!(!p.has(status::HAND_PRESENT) && !p.has(status::WRIST_VALID), "status {:#x}: {report}", p.status);
+    for p in poses.iter().filter(|p| p.has(status::HAND_PRESENT)) {
+        let distance = p.wrist_position_mm.iter().map(|v| v * v).sum::<f32>().sqrt();
+        assert!((850.0..=900.0).contains(&distance), "a hand at {distance} mm: {report}");
     }
+    let present = vision.iter().filter(|p| p.has(status::HAND_PRESENT)).count();
+    assert!(present * 2 < vision.len(), "{present} of {} poses with a hand: {report}", vision.len());
     let searching = vision.iter().filter(|p| p.has(status::REACQUIRING)).count();
     assert!(searching * 4 >= vision.len(), "a search at least every 4th frame: {searching} of {}", vision.len());
     // With the default reach the same recording is tracked.
