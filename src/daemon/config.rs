@@ -197,9 +197,10 @@ pub struct TrackingConfig {
     /// A wrist farther from the headset than this is not tracked (mm; 0: no limit). 900 mm is
     /// beyond an outstretched arm from the eyes; chosen on the validation subject (`BENCHMARKS.md`).
     pub max_wrist_distance_mm: f64,
-    /// A wrist nearer to the headset than this is not tracked (mm; 0: no limit). A vision model
-    /// that lost the hand slides its wrist along the viewing ray towards the cameras; no wrist
-    /// of the simulated sessions comes nearer than 328 mm (`BENCHMARKS.md`).
+    /// A wrist nearer to the headset than this is not tracked (mm; 0: no limit). A safety net:
+    /// one trained fused model that lost the hand slid its wrist along the viewing ray towards
+    /// the cameras, while no wrist of the simulated sessions comes nearer than 328 mm
+    /// (`BENCHMARKS.md`, "Lost tracks come towards the cameras").
     pub min_wrist_distance_mm: f64,
 }
 
@@ -210,13 +211,10 @@ impl Default for TrackingConfig {
             lost_after_frames: 3,
             single_view_wrist: false,
             max_wrist_distance_mm: 900.0,
-            min_wrist_distance_mm: MIN_WRIST_DISTANCE_MM,
+            min_wrist_distance_mm: 200.0,
         }
     }
 }
-
-/// `tracking.min_wrist_distance_mm`'s default (see there).
-pub const MIN_WRIST_DISTANCE_MM: f64 = 200.0;
 
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(default)]

@@ -48,8 +48,8 @@ pub struct TrackerSettings {
     /// A wrist farther than this from the rig origin is not a hand the headset's wearer holds
     /// (tracking something else): counted as lost, mm. 0: no limit.
     pub max_wrist_distance_mm: f64,
-    /// A wrist nearer than this to the rig origin is a model that lost the hand (it slides
-    /// along the viewing ray towards the cameras): counted as lost, and ranked below every
+    /// A wrist nearer than this to the rig origin is a model that lost the hand (one slid its
+    /// wrist along the viewing ray towards the cameras): counted as lost, and ranked below every
     /// candidate in reach during re-acquisition, mm. 0: no limit.
     pub min_wrist_distance_mm: f64,
 }
