@@ -222,4 +222,19 @@ fn bad_arguments_are_errors_that_name_them() {
         .unwrap();
     assert!(!missing.status.success());
     assert!(String::from_utf8_lossy(&missing.stderr).contains("/nonexistent/models"));
+    // A per-frame table that cannot be written fails the run, naming it, after the report is saved.
+    std::fs::remove_dir_all(&out).ok();
+    std::fs::create_dir_all(out.join("frames.csv")).unwrap();
+    let run = eval(
+        &["--activities", "typing_on_keyboard", "--seconds", "3", "--modes", "imu", "--frames-csv"],
+        &recordings,
+        &out,
+    );
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success(), "{stderr}");
+    assert!(stderr.contains("--frames-csv") && stderr.contains("frames.csv"), "{stderr}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(report["modes"][0]["mode"], "imu", "{report}");
+    assert!(std::fs::read_to_string(out.join("results.md")).unwrap().contains("IMU"));
 }

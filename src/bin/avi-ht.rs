@@ -661,6 +661,9 @@ fn main() -> Result<()> {
             std::fs::write(output.join("results.json"), serde_json::to_string_pretty(&report)?)?;
             print!("{md}");
             println!("wrote {} and results.json", output.join("results.md").display());
+            if let Some(e) = &report.frames_csv_error {
+                bail!("--frames-csv: {e} (results.md and results.json were written)");
+            }
         }
         Command::Inspect { recording, json } => {
             let rec = Recording::open(&recording)?;

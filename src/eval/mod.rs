@@ -61,7 +61,8 @@ pub struct EvalConfig {
     /// setting does.
     pub overrides: Vec<(String, String)>,
     /// Write every scored frame of every mode here as CSV (`frames::HEADER`), for looking into
-    /// where and how a mode loses the hand.
+    /// where and how a mode loses the hand. A failed write does not lose the run: it is returned
+    /// in `EvalReport::frames_csv_error`.
     pub frames_csv: Option<PathBuf>,
 }
 
@@ -343,6 +344,10 @@ pub struct EvalReport {
     pub heavy_occlusion: f64,
     pub modes: Vec<ModeResult>,
     pub wall_s: f64,
+    /// Why `EvalConfig::frames_csv` could not be written (the path and the error), if it could
+    /// not. The report itself is complete, so the caller can still save it before failing.
+    #[serde(skip)]
+    pub frames_csv_error: Option<String>,
 }
 
 /// A recording simulated earlier with this seed, length and motion settings is reused, unless it
@@ -442,11 +447,13 @@ pub fn evaluate(
             sessions.push(name);
         }
     }
-    if let Some(path) = &config.frames_csv {
+    // Minutes of replay are behind us: a failed CSV write is reported, not returned as an error
+    // that would drop the report with it.
+    let frames_csv_error = config.frames_csv.as_ref().and_then(|path| {
         let runs: Vec<frames::ModeFrames> =
             config.modes.iter().filter_map(|m| totals.get(m).map(|t| t.frames_of(m))).collect();
-        frames::write_csv(path, &runs).map_err(io(path))?;
-    }
+        frames::write_csv(path, &runs).err().map(|e| format!("writing {}: {e}", path.display()))
+    });
     let modes = config.modes.iter().map(|m| totals.get(m).map(|t| t.result(m))).collect::<Option<Vec<_>>>();
     Ok(EvalReport {
         sessions,
@@ -456,6 +463,7 @@ pub fn evaluate(
         heavy_occlusion: HEAVY_OCCLUSION,
         modes: modes.unwrap_or_default(),
         wall_s: started.elapsed().as_secs_f64(),
+        frames_csv_error,
     })
 }
 
