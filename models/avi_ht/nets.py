@@ -43,6 +43,10 @@ class Widths:
     # tokens and the recurrent state, through the head), as a zero-initialised residual; without it
     # the wrist position comes from the image features alone (WristFromFusion).
     wrist_from_fusion: bool = False
+    # Fused model only: the finger angles are the IMU-only model's (its attention and head, copied
+    # into `FingerBase` and kept beside the fused path) plus a correction from the fused pose head,
+    # which starts at zero; without it the fused head predicts them alone (FingerBase).
+    imu_finger_base: bool = False
 
     def to_dict(self):
         return asdict(self)
@@ -359,6 +363,31 @@ class TiltCorrection(nn.Module):
 
 # ----------------------------------------------------------------------------------------- heads
 
+class FingerBase(nn.Module):
+    """The IMU-only model's finger path inside the fused model: its learned query attends over the
+    sensor tokens as in the IMU-only model (CrossSensorFusion) and its head's first layers give the
+    20 angles. The fused model starts it from the IMU-only weights (train.make_model) and adds the
+    fused head's correction, so its fingers begin where the IMU-only model ended instead of being
+    learned again from a head that was trained on vision alone."""
+
+    def __init__(self, w: Widths, neutral):
+        super().__init__()
+        self.query = nn.Parameter(torch.zeros(w.token))
+        self.fusion = CrossSensorFusion(w)
+        self.mlp = nn.Sequential(nn.Linear(w.token, w.head_hidden), nn.GELU(),
+                                 nn.Linear(w.head_hidden, w.head_hidden), nn.GELU())
+        self.angles = nn.Linear(w.head_hidden, 20)
+        self.register_buffer("neutral", neutral[:20].clone().float())
+
+    # Where each tensor comes from in an IMU-only checkpoint (train.make_model).
+    FROM_IMU_ONLY = {"query": "query", "fusion.": "fusion.", "mlp.": "head.mlp.", "angles.": "head.angles."}
+
+    def forward(self, sensor_tokens, imu_valid):
+        query = self.query[None].expand(sensor_tokens.shape[0], -1)
+        g, _ = self.fusion(query, sensor_tokens, imu_valid)
+        return self.neutral[None] + self.angles(self.mlp(g))  # [B,20]
+
+
 def rotation_from_6d(x):
     a, b = x[..., :3], x[..., 3:]
     e1 = F.normalize(a, dim=-1)
@@ -460,6 +489,9 @@ class TrackerModel(nn.Module):
             nn.init.zeros_(self.wrist_refine.bias)
         else:
             self.wrist_refine = None
+        if w.imu_finger_base and kind != "fused":
+            raise ValueError("imu_finger_base is a fused-model option")
+        self.finger_base = FingerBase(w, neutral) if w.imu_finger_base else None
 
     def state_shape(self):
         return (1, self.w.state, MAP, MAP)
@@ -479,10 +511,16 @@ class TrackerModel(nn.Module):
         else:
             vision_token, state_out, wrist_view = self.vision(crops, crop_intrinsics, canon_from_crop, crop_valid, state_in)
             if self.kind == "fused":
-                g, imu_attention = self.fusion(vision_token, self.imu(imu_window), imu_valid)
+                sensor_tokens = self.imu(imu_window)
+                g, imu_attention = self.fusion(vision_token, sensor_tokens, imu_valid)
             else:
                 g, imu_attention = vision_token, torch.zeros(b, NUM_SENSORS, device=dev)
         out = self.head(g)
+        if self.finger_base is not None:
+            # The head's angles are then a correction to the IMU-only path's (its neutral pose taken out).
+            correction = out["joint_angles"][:, :20] - self.head.neutral[None]
+            base = self.finger_base(sensor_tokens, imu_valid)
+            out["joint_angles"] = torch.cat([base + correction, out["joint_angles"][:, 20:]], 1)
         eye = torch.eye(4, device=dev).expand(b, 4, 4)
         if self.kind == "imu":
             rig_from_wrist = eye

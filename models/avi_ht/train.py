@@ -87,6 +87,9 @@ def parse_args(argv=None):
                         "needs shards that have it)")
     p.add_argument("--wrist-from-fusion", action="store_true",
                    help="fused only: the wrist position also reads the fused features (nets.Widths)")
+    p.add_argument("--imu-finger-base", action="store_true",
+                   help="fused only: the finger angles are the IMU-only model's path (copied from --init-from's "
+                        "IMU-only checkpoint) plus the fused head's correction (nets.FingerBase)")
     p.add_argument("--aligned-weight", type=float, default=0.1,
                    help="weight of the wrist-aligned landmark error in the loss (losses.training_loss); "
                         "the articulation's share of the gradient in models that also predict the wrist")
@@ -118,9 +121,30 @@ def make_model(kind, widths, init_from=None):
         state = torch.load(path, map_location="cpu", weights_only=False)
         own = model.state_dict()
         shared = {k: v for k, v in state["model"].items() if k in own and own[k].shape == v.shape}
+        if model.finger_base is not None and state["config"]["kind"] == "imu":
+            shared.update(finger_base_from_imu_only(state["model"], own))
         model.load_state_dict(shared, strict=False)
         print(f"initialised {len(shared)}/{len(own)} tensors from {path}", flush=True)
+    if model.finger_base is not None and init_from:
+        # The fused head's angles become a correction to the finger base's: it starts at zero, so
+        # the fused model starts with the IMU-only model's fingers.
+        with torch.no_grad():
+            model.head.angles.weight.zero_()
+            model.head.angles.bias.zero_()
     return model
+
+
+def finger_base_from_imu_only(imu_state, own):
+    """The fused model's `finger_base.*` tensors from an IMU-only checkpoint (nets.FingerBase)."""
+    from .nets import FingerBase
+    picked = {}
+    for mine, theirs in FingerBase.FROM_IMU_ONLY.items():
+        for k, v in imu_state.items():
+            if k.startswith(theirs):
+                name = "finger_base." + mine + k[len(theirs):]
+                if name in own and own[name].shape == v.shape:
+                    picked[name] = v
+    return picked
 
 
 def patch_shuffle(crops, gen, patch=16):
@@ -235,6 +259,10 @@ def main(argv=None):
         if args.kind != "fused":
             raise SystemExit("--wrist-from-fusion is for the fused model (--kind fused)")
         widths = dataclasses.replace(widths, wrist_from_fusion=True)
+    if args.imu_finger_base:
+        if args.kind != "fused":
+            raise SystemExit("--imu-finger-base is for the fused model (--kind fused)")
+        widths = dataclasses.replace(widths, imu_finger_base=True)
 
     train = D.load_split(args.data, "train", args.max_train_shards)
     val = D.load_split(args.data, "val")
@@ -246,8 +274,10 @@ def main(argv=None):
     steps_per_epoch = len(starts_all) // (cpb * world)
 
     model = make_model(args.kind, widths, args.init_from).to(device, memory_format=torch.channels_last)
-    imu_params = [p for n, p in model.named_parameters() if n.startswith("imu.")]
-    other_params = [p for n, p in model.named_parameters() if not n.startswith("imu.")]
+    # The IMU encoder, and the finger base copied from the IMU-only model, learn at --imu-lr-scale.
+    slow = ("imu.", "finger_base.")
+    imu_params = [p for n, p in model.named_parameters() if n.startswith(slow)]
+    other_params = [p for n, p in model.named_parameters() if not n.startswith(slow)]
     groups = [{"params": other_params}]
     if imu_params:
         groups.append({"params": imu_params, "lr": LR * args.imu_lr_scale})
