@@ -133,6 +133,7 @@ fn a_short_evaluation_scores_every_frame_of_every_mode_through_the_daemon() {
     assert!(!md.contains("## Against `models/evaluate`"), "{md}");
     assert!(md.contains("compared only on the full test split"), "{md}");
     assert!(md.contains("| AVI-HT-UME (ours) |"), "{md}");
+    assert!(md.contains("1 simulated session of subject 5 (the test split)"), "{md}");
     assert!(md.contains("## Per session, all frames"), "{md}");
     assert!(md.contains("| typing_on_keyboard_s05_n00 | "), "{md}");
 

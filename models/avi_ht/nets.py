@@ -47,6 +47,9 @@ class Widths:
     # into `FingerBase` and kept beside the fused path) plus a correction from the fused pose head,
     # which starts at zero; without it the fused head predicts them alone (FingerBase).
     imu_finger_base: bool = False
+    # With imu_finger_base: the finger path's query goes through the fused model's own attention
+    # (batched beside the vision token) instead of a copy of it.
+    finger_base_shares_fusion: bool = False
 
     def to_dict(self):
         return asdict(self)
@@ -372,8 +375,9 @@ class FingerBase(nn.Module):
 
     def __init__(self, w: Widths, neutral):
         super().__init__()
+        self.shares_fusion = w.finger_base_shares_fusion
         self.query = nn.Parameter(torch.zeros(w.token))
-        self.fusion = CrossSensorFusion(w)
+        self.fusion = None if self.shares_fusion else CrossSensorFusion(w)
         self.mlp = nn.Sequential(nn.Linear(w.token, w.head_hidden), nn.GELU(),
                                  nn.Linear(w.head_hidden, w.head_hidden), nn.GELU())
         self.angles = nn.Linear(w.head_hidden, 20)
@@ -385,6 +389,9 @@ class FingerBase(nn.Module):
     def forward(self, sensor_tokens, imu_valid):
         query = self.query[None].expand(sensor_tokens.shape[0], -1)
         g, _ = self.fusion(query, sensor_tokens, imu_valid)
+        return self.angles_from(g)
+
+    def angles_from(self, g):
         return self.neutral[None] + self.angles(self.mlp(g))  # [B,20]
 
 
@@ -512,14 +519,22 @@ class TrackerModel(nn.Module):
             vision_token, state_out, wrist_view = self.vision(crops, crop_intrinsics, canon_from_crop, crop_valid, state_in)
             if self.kind == "fused":
                 sensor_tokens = self.imu(imu_window)
-                g, imu_attention = self.fusion(vision_token, sensor_tokens, imu_valid)
+                if self.finger_base is not None and self.finger_base.shares_fusion:
+                    first = torch.cat([vision_token, self.finger_base.query[None].expand(b, -1)], 0)
+                    g2, att2 = self.fusion(first, sensor_tokens.repeat(2, 1, 1), imu_valid.repeat(2, 1))
+                    g, g_finger, imu_attention = g2[:b], g2[b:], att2[:b]
+                else:
+                    g, imu_attention = self.fusion(vision_token, sensor_tokens, imu_valid)
             else:
                 g, imu_attention = vision_token, torch.zeros(b, NUM_SENSORS, device=dev)
         out = self.head(g)
         if self.finger_base is not None:
             # The head's angles are then a correction to the IMU-only path's (its neutral pose taken out).
             correction = out["joint_angles"][:, :20] - self.head.neutral[None]
-            base = self.finger_base(sensor_tokens, imu_valid)
+            if self.finger_base.shares_fusion:
+                base = self.finger_base.angles_from(g_finger)
+            else:
+                base = self.finger_base(sensor_tokens, imu_valid)
             out["joint_angles"] = torch.cat([base + correction, out["joint_angles"][:, 20:]], 1)
         eye = torch.eye(4, device=dev).expand(b, 4, 4)
         if self.kind == "imu":

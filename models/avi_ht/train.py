@@ -90,6 +90,8 @@ def parse_args(argv=None):
     p.add_argument("--imu-finger-base", action="store_true",
                    help="fused only: the finger angles are the IMU-only model's path (copied from --init-from's "
                         "IMU-only checkpoint) plus the fused head's correction (nets.FingerBase)")
+    p.add_argument("--finger-base-shares-fusion", action="store_true",
+                   help="with --imu-finger-base: its query goes through the fused model's own attention")
     p.add_argument("--aligned-weight", type=float, default=0.1,
                    help="weight of the wrist-aligned landmark error in the loss (losses.training_loss); "
                         "the articulation's share of the gradient in models that also predict the wrist")
@@ -139,6 +141,7 @@ def finger_base_from_imu_only(imu_state, own):
     from .nets import FingerBase
     picked = {}
     for mine, theirs in FingerBase.FROM_IMU_ONLY.items():
+        # A shared attention is the fused model's own `fusion.*`, which loads by name.
         for k, v in imu_state.items():
             if k.startswith(theirs):
                 name = "finger_base." + mine + k[len(theirs):]
@@ -262,7 +265,8 @@ def main(argv=None):
     if args.imu_finger_base:
         if args.kind != "fused":
             raise SystemExit("--imu-finger-base is for the fused model (--kind fused)")
-        widths = dataclasses.replace(widths, imu_finger_base=True)
+        widths = dataclasses.replace(widths, imu_finger_base=True,
+                                     finger_base_shares_fusion=args.finger_base_shares_fusion)
 
     train = D.load_split(args.data, "train", args.max_train_shards)
     val = D.load_split(args.data, "val")

@@ -24,10 +24,11 @@ def checkpoint(tmp_path, kind, seed):
     return model.eval(), path
 
 
-def test_the_fused_model_starts_with_the_imu_only_fingers_and_the_vision_wrist(tmp_path):
+@pytest.mark.parametrize("shared", [False, True])
+def test_the_fused_model_starts_with_the_imu_only_fingers_and_the_vision_wrist(tmp_path, shared):
     imu, imu_path = checkpoint(tmp_path, "imu", 1)
     vision, vision_path = checkpoint(tmp_path, "vision", 2)
-    widths = dataclasses.replace(Widths(), imu_finger_base=True)
+    widths = dataclasses.replace(Widths(), imu_finger_base=True, finger_base_shares_fusion=shared)
     fused = make_model("fused", widths, [imu_path, vision_path]).eval()
     x = contract_inputs()
     with torch.no_grad():

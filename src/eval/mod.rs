@@ -336,6 +336,8 @@ impl ModeTotals {
 /// The whole evaluation.
 #[derive(Debug, Clone, Serialize)]
 pub struct EvalReport {
+    /// The simulated subjects (`avi-ht dataset`'s splits are whole subjects).
+    pub subjects: Vec<u32>,
     pub sessions: Vec<String>,
     /// Daemon settings changed for the run.
     pub overrides: Vec<(String, String)>,
@@ -456,6 +458,7 @@ pub fn evaluate(
     });
     let modes = config.modes.iter().map(|m| totals.get(m).map(|t| t.result(m))).collect::<Option<Vec<_>>>();
     Ok(EvalReport {
+        subjects: config.subjects.clone(),
         sessions,
         overrides: config.overrides.clone(),
         seconds_per_session: config.seconds,
