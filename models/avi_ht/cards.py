@@ -6,6 +6,9 @@ from pathlib import Path
 
 from .export import MODELS_DIR
 
+# Where `avi_ht.train` runs (its relative --init-from paths are relative to it).
+TRAINING_DIR = MODELS_DIR
+
 DESCRIPTIONS = {
     "avi_ht_ume": ("AVI-HT-UME (fused)", "fused",
                    "Vision encoder + IMU encoder + hierarchical cross-sensor attention with the kinematic prior; "
@@ -56,6 +59,10 @@ def write_cards(runs: Path, results: dict | None):
         if cfg["widths"].get("wrist_from_fusion"):
             lines.append("| wrist from fusion | the per-view wrist pixel and depth also read the fused features (IMU tokens, "
                          "recurrent state), a zero-initialised residual (`wrist_refine`, `models/README.md`) |")
+        if cfg["widths"].get("imu_finger_base"):
+            lines.append("| fingers | start as the IMU-only model's: its query through the attention and its head's layers, "
+                         "copied from `imu/best.pt`, plus the fused head's correction, zero at the start (`FingerBase`, "
+                         "`models/README.md`) |")
         if cfg.get("aligned_weight", 0.1) != 0.1 or cfg.get("imu_lr_scale", 1.0) != 1.0:
             lines.append(f"| articulation | wrist-aligned landmark loss weight {cfg.get('aligned_weight', 0.1)}, IMU encoder "
                          f"learning rate x{cfg.get('imu_lr_scale', 1.0)} (`models/README.md`) |")
@@ -91,8 +98,9 @@ def control_provenance(control_cfg: dict) -> list:
     fused = json.loads((MODELS_DIR / "reference" / "avi_ht_ume.json").read_text())["training"]["config"]
     fused_vision = Path((fused.get("init_from") or [""])[-1])
     start = Path((control_cfg.get("init_from") or [""])[0])
-    # Training runs from models/, so relative paths are relative to it.
-    if os.path.normpath(MODELS_DIR / start) == os.path.normpath(MODELS_DIR / fused_vision):
+    # Training runs from models/, so relative paths are relative to it (TRAINING_DIR: the models
+    # folder the code is in, which a card written elsewhere still means).
+    if os.path.normpath(TRAINING_DIR / start) == os.path.normpath(TRAINING_DIR / fused_vision):
         return []
     return [f"| started from | `{start}`, not the vision-only checkpoint the fused model started from "
             f"(`{fused_vision}`): a fresh vision-only run with the same recipe, so the control compares with "

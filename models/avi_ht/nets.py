@@ -43,13 +43,10 @@ class Widths:
     # tokens and the recurrent state, through the head), as a zero-initialised residual; without it
     # the wrist position comes from the image features alone (WristFromFusion).
     wrist_from_fusion: bool = False
-    # Fused model only: the finger angles are the IMU-only model's (its attention and head, copied
-    # into `FingerBase` and kept beside the fused path) plus a correction from the fused pose head,
-    # which starts at zero; without it the fused head predicts them alone (FingerBase).
+    # Fused model only: the finger angles are the IMU-only model's (its query through the fused
+    # model's attention, which starts as the IMU-only model's, and its head's layers) plus a
+    # correction from the fused pose head, which starts at zero (FingerBase). On in the committed model.
     imu_finger_base: bool = False
-    # With imu_finger_base: the finger path's query goes through the fused model's own attention
-    # (batched beside the vision token) instead of a copy of it.
-    finger_base_shares_fusion: bool = False
 
     def to_dict(self):
         return asdict(self)
@@ -367,32 +364,28 @@ class TiltCorrection(nn.Module):
 # ----------------------------------------------------------------------------------------- heads
 
 class FingerBase(nn.Module):
-    """The IMU-only model's finger path inside the fused model: its learned query attends over the
-    sensor tokens as in the IMU-only model (CrossSensorFusion) and its head's first layers give the
-    20 angles. The fused model starts it from the IMU-only weights (train.make_model) and adds the
-    fused head's correction, so its fingers begin where the IMU-only model ended instead of being
-    learned again from a head that was trained on vision alone."""
+    """The IMU-only model's finger path inside the fused model. Its learned query goes through the
+    fused model's cross-sensor attention beside the vision token (the attention starts as the
+    IMU-only model's), as the IMU-only model's query does, and its head's layers give the 20 angles.
+    Started from the IMU-only weights (train.make_model), with the fused head adding a correction
+    that starts at zero, the fused model's fingers begin where the IMU-only model ended instead of
+    being learned again by a head that was trained on vision alone."""
 
     def __init__(self, w: Widths, neutral):
         super().__init__()
-        self.shares_fusion = w.finger_base_shares_fusion
         self.query = nn.Parameter(torch.zeros(w.token))
-        self.fusion = None if self.shares_fusion else CrossSensorFusion(w)
         self.mlp = nn.Sequential(nn.Linear(w.token, w.head_hidden), nn.GELU(),
                                  nn.Linear(w.head_hidden, w.head_hidden), nn.GELU())
         self.angles = nn.Linear(w.head_hidden, 20)
         self.register_buffer("neutral", neutral[:20].clone().float())
 
-    # Where each tensor comes from in an IMU-only checkpoint (train.make_model).
-    FROM_IMU_ONLY = {"query": "query", "fusion.": "fusion.", "mlp.": "head.mlp.", "angles.": "head.angles."}
+    # Where each tensor comes from in an IMU-only checkpoint (train.make_model); the attention is the
+    # fused model's own `fusion.*`, which loads from it by name.
+    FROM_IMU_ONLY = {"query": "query", "mlp.": "head.mlp.", "angles.": "head.angles."}
 
-    def forward(self, sensor_tokens, imu_valid):
-        query = self.query[None].expand(sensor_tokens.shape[0], -1)
-        g, _ = self.fusion(query, sensor_tokens, imu_valid)
-        return self.angles_from(g)
-
-    def angles_from(self, g):
-        return self.neutral[None] + self.angles(self.mlp(g))  # [B,20]
+    def forward(self, g):
+        """g: the query's pooled output of the attention [B, token] -> angles [B, 20]."""
+        return self.neutral[None] + self.angles(self.mlp(g))
 
 
 def rotation_from_6d(x):
@@ -519,7 +512,8 @@ class TrackerModel(nn.Module):
             vision_token, state_out, wrist_view = self.vision(crops, crop_intrinsics, canon_from_crop, crop_valid, state_in)
             if self.kind == "fused":
                 sensor_tokens = self.imu(imu_window)
-                if self.finger_base is not None and self.finger_base.shares_fusion:
+                if self.finger_base is not None:
+                    # One pass for both first tokens, batched: in ONNX Runtime about the cost of one.
                     first = torch.cat([vision_token, self.finger_base.query[None].expand(b, -1)], 0)
                     g2, att2 = self.fusion(first, sensor_tokens.repeat(2, 1, 1), imu_valid.repeat(2, 1))
                     g, g_finger, imu_attention = g2[:b], g2[b:], att2[:b]
@@ -531,10 +525,7 @@ class TrackerModel(nn.Module):
         if self.finger_base is not None:
             # The head's angles are then a correction to the IMU-only path's (its neutral pose taken out).
             correction = out["joint_angles"][:, :20] - self.head.neutral[None]
-            if self.finger_base.shares_fusion:
-                base = self.finger_base.angles_from(g_finger)
-            else:
-                base = self.finger_base(sensor_tokens, imu_valid)
+            base = self.finger_base(g_finger)
             out["joint_angles"] = torch.cat([base + correction, out["joint_angles"][:, 20:]], 1)
         eye = torch.eye(4, device=dev).expand(b, 4, 4)
         if self.kind == "imu":

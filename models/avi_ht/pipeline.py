@@ -2,9 +2,10 @@
 export of each, a training-length control (exported beside them, committed as models/umetrack_vision_control.onnx), evaluation. Every stage is resumable: rerunning skips finished models and
 resumes an interrupted one from its checkpoint.
 
-    models/train                      # 2 CPU cores: ~87 min to the exports, dataset included; ~98 min with the evaluation (BENCHMARKS.md)
+    models/train                      # 2 CPU cores: ~89 min to the exports, dataset included (87 measured before the finger base); ~100 min with the evaluation (BENCHMARKS.md)
     models/train --skip-control       # no control run (no control row in the evaluation)
     models/train --profile cpu-long   # the same models on the longer schedule of the set before (~2 h 15 min)
+    models/train --no-imu-finger-base # the fused model without the IMU finger base (nets.FingerBase)
     models/train --profile gpu --gpus 8
 """
 
@@ -40,6 +41,9 @@ TRAIN_PROFILE = {"cpu-long": "cpu"}
 # "Losses"): chosen on validation MKPE.T on 2026-12-16 (BENCHMARKS.md).
 FUSED_ALIGNED_WEIGHT = 0.5
 FUSED_IMU_LR_SCALE = 0.1
+# The fused model's fingers start as the IMU-only model's (train.py --imu-finger-base, nets.FingerBase):
+# chosen on validation on 2026-12-18 (BENCHMARKS.md, "The IMU finger base").
+FUSED_IMU_FINGER_BASE = True
 # train.CROP_RECIPES' names, spelled out so that parsing the arguments does not import torch;
 # tests/test_pipeline.py holds them equal.
 CROP_RECIPE_NAMES = ["shard", "tracker", "shard-half", "plain"]
@@ -89,6 +93,8 @@ class Stage:
             cmd += ["--head-gravity"]
         if kind == "fused":
             cmd += ["--aligned-weight", FUSED_ALIGNED_WEIGHT, "--imu-lr-scale", FUSED_IMU_LR_SCALE]
+            if FUSED_IMU_FINGER_BASE and not args.no_imu_finger_base:
+                cmd += ["--imu-finger-base"]
         self.cmd = [str(c) for c in cmd]
 
     @property
@@ -161,6 +167,8 @@ def parse_args(argv=None):
     p.add_argument("--skip-eval", action="store_true")
     p.add_argument("--no-head-gravity", action="store_true",
                    help="a fused model without the headset-gravity tilt correction (nets.TiltCorrection), as before 2026-12-16")
+    p.add_argument("--no-imu-finger-base", action="store_true",
+                   help="a fused model that learns its fingers in its own head, as before 2026-12-18 (nets.FingerBase)")
     args = p.parse_args(argv)
     if args.jobs is None:
         args.jobs = 1 if args.profile == "gpu" or args.gpus > 1 else 2

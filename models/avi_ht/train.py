@@ -88,10 +88,8 @@ def parse_args(argv=None):
     p.add_argument("--wrist-from-fusion", action="store_true",
                    help="fused only: the wrist position also reads the fused features (nets.Widths)")
     p.add_argument("--imu-finger-base", action="store_true",
-                   help="fused only: the finger angles are the IMU-only model's path (copied from --init-from's "
-                        "IMU-only checkpoint) plus the fused head's correction (nets.FingerBase)")
-    p.add_argument("--finger-base-shares-fusion", action="store_true",
-                   help="with --imu-finger-base: its query goes through the fused model's own attention")
+                   help="fused only: the finger angles are the IMU-only model's path (its query and head, copied "
+                        "from --init-from's IMU-only checkpoint) plus the fused head's correction (nets.FingerBase)")
     p.add_argument("--aligned-weight", type=float, default=0.1,
                    help="weight of the wrist-aligned landmark error in the loss (losses.training_loss); "
                         "the articulation's share of the gradient in models that also predict the wrist")
@@ -119,8 +117,10 @@ def make_model(kind, widths, init_from=None):
     model = TrackerModel(kind, widths)
     if isinstance(init_from, (str, Path)):
         init_from = [init_from]
+    kinds = []
     for path in init_from or []:
         state = torch.load(path, map_location="cpu", weights_only=False)
+        kinds.append(state["config"]["kind"])
         own = model.state_dict()
         shared = {k: v for k, v in state["model"].items() if k in own and own[k].shape == v.shape}
         if model.finger_base is not None and state["config"]["kind"] == "imu":
@@ -128,6 +128,9 @@ def make_model(kind, widths, init_from=None):
         model.load_state_dict(shared, strict=False)
         print(f"initialised {len(shared)}/{len(own)} tensors from {path}", flush=True)
     if model.finger_base is not None and init_from:
+        if "imu" not in kinds:
+            raise ValueError("--imu-finger-base copies the IMU-only model's finger path, but none of --init-from "
+                             f"({', '.join(str(p) for p in init_from)}) is an IMU-only checkpoint")
         # The fused head's angles become a correction to the finger base's: it starts at zero, so
         # the fused model starts with the IMU-only model's fingers.
         with torch.no_grad():
@@ -141,7 +144,6 @@ def finger_base_from_imu_only(imu_state, own):
     from .nets import FingerBase
     picked = {}
     for mine, theirs in FingerBase.FROM_IMU_ONLY.items():
-        # A shared attention is the fused model's own `fusion.*`, which loads by name.
         for k, v in imu_state.items():
             if k.startswith(theirs):
                 name = "finger_base." + mine + k[len(theirs):]
@@ -265,8 +267,7 @@ def main(argv=None):
     if args.imu_finger_base:
         if args.kind != "fused":
             raise SystemExit("--imu-finger-base is for the fused model (--kind fused)")
-        widths = dataclasses.replace(widths, imu_finger_base=True,
-                                     finger_base_shares_fusion=args.finger_base_shares_fusion)
+        widths = dataclasses.replace(widths, imu_finger_base=True)
 
     train = D.load_split(args.data, "train", args.max_train_shards)
     val = D.load_split(args.data, "val")

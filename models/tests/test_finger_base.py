@@ -24,11 +24,10 @@ def checkpoint(tmp_path, kind, seed):
     return model.eval(), path
 
 
-@pytest.mark.parametrize("shared", [False, True])
-def test_the_fused_model_starts_with_the_imu_only_fingers_and_the_vision_wrist(tmp_path, shared):
+def test_the_fused_model_starts_with_the_imu_only_fingers_and_the_vision_wrist(tmp_path):
     imu, imu_path = checkpoint(tmp_path, "imu", 1)
     vision, vision_path = checkpoint(tmp_path, "vision", 2)
-    widths = dataclasses.replace(Widths(), imu_finger_base=True, finger_base_shares_fusion=shared)
+    widths = dataclasses.replace(Widths(), imu_finger_base=True)
     fused = make_model("fused", widths, [imu_path, vision_path]).eval()
     x = contract_inputs()
     with torch.no_grad():
@@ -53,6 +52,12 @@ def test_a_lost_glove_still_gives_finger_angles(tmp_path):
     with torch.no_grad():
         angles = fused(*x)["joint_angles"]
     assert torch.isfinite(angles).all()
+
+
+def test_without_an_imu_only_checkpoint_to_copy_it_is_refused(tmp_path):
+    _, vision_path = checkpoint(tmp_path, "vision", 2)
+    with pytest.raises(ValueError, match="none of --init-from .*vision.pt.* is an IMU-only checkpoint"):
+        make_model("fused", dataclasses.replace(Widths(), imu_finger_base=True), [vision_path])
 
 
 def test_only_the_fused_model_takes_it():

@@ -27,6 +27,16 @@ def test_every_pipeline_profile_trains_one_of_the_trainers_profiles(tmp_path):
         assert cmd[cmd.index("--epochs") + 1] == str(epochs) == str(EPOCHS["cpu-long"][kind])
 
 
+def test_the_fused_stage_starts_its_fingers_from_the_imu_only_model(tmp_path):
+    cmd = Stage("fused", parse_args([]), tmp_path).cmd
+    assert "--imu-finger-base" in cmd
+    # The finger base is copied from the IMU-only checkpoint, so that one must be among --init-from.
+    start = cmd.index("--init-from") + 1
+    assert str(tmp_path / "imu" / "best.pt") in cmd[start:start + 2]
+    assert "--imu-finger-base" not in Stage("fused", parse_args(["--no-imu-finger-base"]), tmp_path).cmd
+    assert "--imu-finger-base" not in Stage("vision", parse_args([]), tmp_path).cmd
+
+
 def test_the_pipeline_trains_on_the_simulators_default_distal_flexion():
     source = (REPO / "src" / "sim" / "session.rs").read_text()
     found = re.search(r"pub const DEFAULT_DISTAL_FLEX_RAD: f64 = ([0-9.]+);", source)
