@@ -19,7 +19,7 @@ import torch.distributed as dist
 
 from . import data as D
 from .losses import landmarks_in_rig, training_loss
-from .nets import TrackerModel, Widths
+from .nets import FingerBase, TrackerModel, Widths
 
 # The paper's optimiser.
 LR = 7.89e-4
@@ -141,7 +141,6 @@ def make_model(kind, widths, init_from=None):
 
 def finger_base_from_imu_only(imu_state, own):
     """The fused model's `finger_base.*` tensors from an IMU-only checkpoint (nets.FingerBase)."""
-    from .nets import FingerBase
     picked = {}
     for mine, theirs in FingerBase.FROM_IMU_ONLY.items():
         for k, v in imu_state.items():
