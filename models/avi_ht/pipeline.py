@@ -22,7 +22,8 @@ MODELS = REPO / "models"
 
 # Epochs per model and profile. `cpu` is sized for issue 3's 90 minutes on this project's slower 2-core
 # VM (AMD EPYC): on 2026-12-18 the dataset took 10.7 min, vision-only 37.2 (beside IMU-only), fused
-# 37.6 (beside the control), with the exports 87 min from scratch (BENCHMARKS.md, "The committed set").
+# 37.6 (beside the control), with the exports 87 min from scratch (BENCHMARKS.md, "The 90-minute set");
+# the IMU finger base since adds about 5% to the fused stage ("The IMU finger base").
 # `cpu-long` is the schedule of the set before it (16 / 12 epochs, ~2 h 15 min there): in the one pair
 # of runs compared, better on the validation shards (fused MKPE 10.00 vs 11.10), worse through the
 # daemon (27.77 vs 23.10, the wrist lost on 6.9% vs 4.1% of the frames).
