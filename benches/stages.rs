@@ -5,23 +5,23 @@
 
 use std::hint::black_box;
 
-use avi_ht::camera::CameraRig;
-use avi_ht::crop::{CROP_PIXELS, CropCamera, hand_points};
-use avi_ht::daemon::publish::PosePublisher;
-use avi_ht::dataset::SIM_GLOVE_FIXED_LATENCY_NS;
-use avi_ht::features::ImuSample;
-use avi_ht::features::{ImuFeatureBuilder, ImuScales, ImuStream, ImuWindow};
-use avi_ht::fusion::ekf::{EkfFrame, EkfSettings, FingerEkf, STATE};
-use avi_ht::glove::GloveCalibration;
-use avi_ht::hand::default_left_hand;
-use avi_ht::inference::{ContractModel, InferenceSettings, load_runtime};
-use avi_ht::ring::ring;
-use avi_ht::sim::session::{SessionConfig, SimSession};
-use avi_ht::sources::camera_ingest::FrameMeta;
-use avi_ht::sources::{CameraFrame, CameraIngest};
-use avi_ht::tracker::{FrameInput, Models, Tracker, TrackerCalibration, TrackerSettings};
 use avi_ht_client::{Hand, HandPose};
+use avi_ht_core::camera::CameraRig;
+use avi_ht_core::crop::{CROP_PIXELS, CropCamera, hand_points};
+use avi_ht_core::features::ImuSample;
+use avi_ht_core::features::{ImuFeatureBuilder, ImuScales, ImuStream, ImuWindow};
+use avi_ht_core::glove::GloveCalibration;
+use avi_ht_core::hand::default_left_hand;
+use avi_ht_core::ring::ring;
 use avi_ht_drivers::glove::Reassembler;
+use avi_ht_sim::session::{SessionConfig, SimSession};
+use avi_ht_tools::dataset::SIM_GLOVE_FIXED_LATENCY_NS;
+use avi_htd::daemon::publish::PosePublisher;
+use avi_htd::fusion::ekf::{EkfFrame, EkfSettings, FingerEkf, STATE};
+use avi_htd::inference::{ContractModel, InferenceSettings, load_runtime};
+use avi_htd::sources::camera_ingest::FrameMeta;
+use avi_htd::sources::{CameraFrame, CameraIngest};
+use avi_htd::tracker::{FrameInput, Models, Tracker, TrackerCalibration, TrackerSettings};
 use criterion::{Criterion, criterion_group, criterion_main};
 
 fn session() -> SimSession {
@@ -99,7 +99,7 @@ fn stages(c: &mut Criterion) {
     let mut window = ImuWindow::default();
     builder.window(frame_time, 0, &mut window).expect("window");
     let imu_window = window.features;
-    let imu_valid = [true; avi_ht::glove::NUM_SENSORS];
+    let imu_valid = [true; avi_ht_core::glove::NUM_SENSORS];
     let vision = state.angles;
     let mut t = 0.0;
     c.bench_function("fusion: one EKF frame (vision + 11 gravity measurements)", |b| {

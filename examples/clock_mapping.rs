@@ -6,13 +6,13 @@
 //! first 2 s (the mapping settles after its first 1-s block). "Naive" is what a tracker without
 //! a mapping would use: the receive time of the sample's first report minus the same fixed latency.
 
-use avi_ht::camera::CameraRig;
-use avi_ht::dataset::SIM_GLOVE_FIXED_LATENCY_NS;
-use avi_ht::features::{ImuScales, ImuStream};
-use avi_ht::glove::GloveCalibration;
-use avi_ht::hand::default_left_hand;
-use avi_ht::sim::clock::ClockSpec;
-use avi_ht::sim::session::{SessionConfig, SimSession};
+use avi_ht_core::camera::CameraRig;
+use avi_ht_core::features::{ImuScales, ImuStream};
+use avi_ht_core::glove::GloveCalibration;
+use avi_ht_core::hand::default_left_hand;
+use avi_ht_sim::clock::ClockSpec;
+use avi_ht_sim::session::{SessionConfig, SimSession};
+use avi_ht_tools::dataset::SIM_GLOVE_FIXED_LATENCY_NS;
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * p / 100.0).round() as usize]

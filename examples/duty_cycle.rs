@@ -5,7 +5,7 @@
 
 use std::time::{Duration, Instant};
 
-use avi_ht::inference::{ContractModel, InferenceSettings, ModelInputs, ModelOutputs, load_runtime};
+use avi_htd::inference::{ContractModel, InferenceSettings, ModelInputs, ModelOutputs, load_runtime};
 
 fn main() {
     let env = load_runtime(None).expect("ONNX Runtime (scripts/fetch-onnxruntime)");

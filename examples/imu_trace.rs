@@ -9,15 +9,15 @@
 
 use std::path::PathBuf;
 
-use avi_ht::camera::CameraRig;
-use avi_ht::dataset::SIM_GLOVE_FIXED_LATENCY_NS;
-use avi_ht::features::{ImuFeatureBuilder, ImuScales, ImuStream};
-use avi_ht::glove::{GloveCalibration, NUM_SENSORS};
-use avi_ht::hand::{HandSide, default_left_hand};
-use avi_ht::npz::NpzWriter;
-use avi_ht::sim::activities::activities;
-use avi_ht::sim::imu::{GRAVITY_IN_WORLD, sensor_poses};
-use avi_ht::sim::session::{SessionConfig, SimSession};
+use avi_ht_core::camera::CameraRig;
+use avi_ht_core::features::{ImuFeatureBuilder, ImuScales, ImuStream};
+use avi_ht_core::glove::{GloveCalibration, NUM_SENSORS};
+use avi_ht_core::hand::{HandSide, default_left_hand};
+use avi_ht_sim::activities::activities;
+use avi_ht_sim::imu::{GRAVITY_IN_WORLD, sensor_poses};
+use avi_ht_sim::session::{SessionConfig, SimSession};
+use avi_ht_tools::dataset::SIM_GLOVE_FIXED_LATENCY_NS;
+use avi_ht_tools::npz::NpzWriter;
 
 /// (activity, subject, side, seconds): one of each kind of manipulation, both hands.
 const SESSIONS: [(usize, u32, HandSide, f64); 6] = [

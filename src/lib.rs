@@ -1,31 +1,13 @@
-//! AVI-HT: vision + IMU hand tracking.
+//! `avi-htd`, the AVI-HT headset daemon (`docs/daemon.md`).
 //!
-//! Layout: `hand` (model and kinematics), `glove` (sensor sites on the hand), `camera`
-//! (camera model and rig), `sim` (the simulated capture rig), `features` (IMU window),
-//! `crop` (perspective crops), `recording` (MCAP channels), `dataset` (training shards),
-//! `render` (pictures for people).
+//! Data flows one way through these modules: `sources` (device threads and the replay, into
+//! rings) -> `daemon::fusion` (pairing, stale frames) -> `tracker` (mode, crops, `inference`,
+//! `fusion`'s EKF) -> `daemon::publish` (iceoryx2). `daemon` wires them; nothing below it
+//! imports it. The shared vocabulary (hand model, calibration, crops, IMU features, recordings,
+//! rings, the clock) is `avi_ht_core`.
 
-pub mod bench;
-pub mod calibrate;
-pub mod camera;
-pub mod contract;
-pub mod crop;
 pub mod daemon;
-pub mod dataset;
-pub mod eval;
-pub mod features;
 pub mod fusion;
-pub mod glove;
-pub mod hand;
 pub mod inference;
-pub mod inspect;
-pub mod npz;
-pub mod plot;
-pub mod recording;
-pub mod ring;
-pub mod rng;
-pub mod sim;
 pub mod sources;
-pub mod timing;
 pub mod tracker;
-pub mod viz;

@@ -13,19 +13,19 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use avi_ht::camera::CameraRig;
-use avi_ht::daemon::fusion::{FusionLoop, FusionSettings};
-use avi_ht::daemon::publish::PosePublisher;
-use avi_ht::features::{ImuFeatureBuilder, ImuSample, ReceivedHeadPose};
-use avi_ht::glove::GloveCalibration;
-use avi_ht::hand::default_left_hand;
-use avi_ht::inference::{ContractModel, InferenceSettings, load_runtime};
-use avi_ht::ring::ring;
-use avi_ht::sim::session::{SessionConfig, SimSession};
-use avi_ht::sources::camera_ingest::FrameMeta;
-use avi_ht::sources::{CameraFrame, CameraIngest, GloveIngest};
-use avi_ht::tracker::{Models, Tracker, TrackerCalibration, TrackerSettings};
 use avi_ht_client::{Hand, PoseSubscriber};
+use avi_ht_core::camera::CameraRig;
+use avi_ht_core::features::{ImuFeatureBuilder, ImuSample, ReceivedHeadPose};
+use avi_ht_core::glove::GloveCalibration;
+use avi_ht_core::hand::default_left_hand;
+use avi_ht_core::ring::ring;
+use avi_ht_sim::session::{SessionConfig, SimSession};
+use avi_htd::daemon::fusion::{FusionLoop, FusionSettings};
+use avi_htd::daemon::publish::PosePublisher;
+use avi_htd::inference::{ContractModel, InferenceSettings, load_runtime};
+use avi_htd::sources::camera_ingest::FrameMeta;
+use avi_htd::sources::{CameraFrame, CameraIngest, GloveIngest};
+use avi_htd::tracker::{Models, Tracker, TrackerCalibration, TrackerSettings};
 
 struct Counting;
 

@@ -1,8 +1,9 @@
+use avi_ht_core::json::JsonFile;
 use std::path::Path;
 
-use avi_ht::camera::CameraRig;
-use avi_ht::glove::{GloveCalibration, NUM_SENSORS, SENSOR_NAMES};
-use avi_ht::hand::{HandModel, HandSide, default_left_hand};
+use avi_ht_core::camera::CameraRig;
+use avi_ht_core::glove::{GloveCalibration, NUM_SENSORS, SENSOR_NAMES};
+use avi_ht_core::hand::{HandModel, HandSide, default_left_hand};
 use glam::{DAffine3, DVec2, DVec3};
 
 fn calib(name: &str) -> std::path::PathBuf {
@@ -96,13 +97,13 @@ fn invalid_calibration_names_the_problem() {
 }
 
 mod gyro_bias {
-    use avi_ht::calibrate::{CalibrateError, estimate_gyro_bias};
-    use avi_ht::camera::CameraRig;
-    use avi_ht::glove::GloveCalibration;
-    use avi_ht::hand::default_left_hand;
-    use avi_ht::recording::Recording;
-    use avi_ht::sim::export::write_recording;
-    use avi_ht::sim::session::{SessionConfig, SimSession};
+    use avi_ht_core::camera::CameraRig;
+    use avi_ht_core::glove::GloveCalibration;
+    use avi_ht_core::hand::default_left_hand;
+    use avi_ht_core::recording::Recording;
+    use avi_ht_sim::export::write_recording;
+    use avi_ht_sim::session::{SessionConfig, SimSession};
+    use avi_ht_tools::calibrate::{CalibrateError, estimate_gyro_bias};
     use std::path::PathBuf;
 
     fn recorded(name: &str, config: SessionConfig) -> (SimSession, PathBuf) {

@@ -1,10 +1,10 @@
 //! Perspective crops: framing, upright roll, mirroring, sampling, refusal when out of view.
 
-use avi_ht::camera::CameraRig;
-use avi_ht::crop::{CROP_PIXELS, CROP_PRINCIPAL_POINT, CropCamera, hand_points};
-use avi_ht::glove::GloveCalibration;
-use avi_ht::hand::{HandSide, WRIST_LANDMARK, default_left_hand};
-use avi_ht::sim::session::{SessionConfig, SimSession};
+use avi_ht_core::camera::CameraRig;
+use avi_ht_core::crop::{CROP_PIXELS, CROP_PRINCIPAL_POINT, CropCamera, hand_points};
+use avi_ht_core::glove::GloveCalibration;
+use avi_ht_core::hand::{HandSide, WRIST_LANDMARK, default_left_hand};
+use avi_ht_sim::session::{SessionConfig, SimSession};
 use glam::{DAffine3, DVec3};
 
 fn session(side: HandSide) -> SimSession {

@@ -11,8 +11,8 @@ use std::time::{Duration, Instant};
 
 use glam::{DAffine3, DVec3};
 
-use avi_ht::recording::{GroundTruthMessage, Recording, topics};
 use avi_ht_client::{FusionMode, Hand, HandPose, PoseSubscriber, status};
+use avi_ht_core::recording::{GroundTruthMessage, Recording, topics};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -26,7 +26,7 @@ fn scratch(name: &str) -> PathBuf {
 
 /// A simulated recording (made once per test binary run and name; tests run in parallel, so
 /// the lock keeps one test from rewriting a file another daemon is replaying).
-fn recording(name: &str, extra: &[&str]) -> PathBuf {
+fn recording(name: &str, faults: common::SimFaults) -> PathBuf {
     static MADE: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
     let mut made = MADE.lock().unwrap_or_else(|e| e.into_inner());
     let path = scratch("recordings").join(format!("{name}.mcap"));
@@ -34,7 +34,7 @@ fn recording(name: &str, extra: &[&str]) -> PathBuf {
         return path;
     }
     made.push(name.to_string());
-    common::simulate_session(&path, extra);
+    common::simulate_session(&path, &faults);
     path
 }
 
@@ -174,7 +174,7 @@ fn assert_in_order(poses: &[HandPose]) {
 fn a_replayed_session_reaches_a_subscriber_in_another_process_every_frame_in_order() {
     let _serial = one_daemon_at_a_time();
     let dir = scratch("realtime");
-    let rec = recording("plain", &[]);
+    let rec = recording("plain", Default::default());
     let cfg = config(&dir, &rec, "realtime", "");
     let prefix = format!("t{}a", std::process::id());
     let subscriber = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
@@ -265,7 +265,7 @@ fn t_of(p: &HandPose, first: &HandPose) -> f64 {
 #[test]
 fn an_unplugged_glove_degrades_to_vision_only_and_recovers_on_replug() {
     let _serial = one_daemon_at_a_time();
-    let rec = recording("plain", &[]);
+    let rec = recording("plain", Default::default());
     let (poses, report) = run_with("unplug", &rec, "# source\nglove_unplugged_s = [[1.2, 2.0]]\n", "b");
     assert_eq!(report["glove_connects"], 2, "{report}");
     let first = poses[0];
@@ -288,7 +288,7 @@ fn an_unplugged_glove_degrades_to_vision_only_and_recovers_on_replug() {
 #[test]
 fn a_wrist_nearer_than_the_reach_allows_is_a_lost_hand_and_searched_for() {
     let _serial = one_daemon_at_a_time();
-    let rec = recording("plain", &[]);
+    let rec = recording("plain", Default::default());
     // The simulated hands stay 330-500 mm from the headset: with the nearest allowed wrist at
     // 850 mm (and the farthest at 900) the true hand is never in reach, so the tracker keeps
     // searching, and no pose nearer than 850 mm is ever called a hand.
@@ -312,7 +312,7 @@ fn a_wrist_nearer_than_the_reach_allows_is_a_lost_hand_and_searched_for() {
 #[test]
 fn a_missing_camera_tracks_on_one_view_and_says_so() {
     let _serial = one_daemon_at_a_time();
-    let rec = recording("plain", &[]);
+    let rec = recording("plain", Default::default());
     let (poses, report) = run_with("one-camera", &rec, "# source\ncameras_missing = [1]\n", "c");
     assert_eq!(report["camera_frames"][1], 0, "{report}");
     let f = &report["fusion"];
@@ -341,7 +341,7 @@ fn a_missing_camera_tracks_on_one_view_and_says_so() {
 #[test]
 fn with_both_cameras_dark_the_glove_alone_keeps_the_fingers_and_vision_reacquires_after() {
     let _serial = one_daemon_at_a_time();
-    let rec = recording("plain", &[]);
+    let rec = recording("plain", Default::default());
     let (poses, report) = run_with("dark", &rec, "# source\ncameras_dark_s = [[1.0, 2.0]]\n", "d");
     assert!(report["fusion"]["imu_only_poses"].as_u64().unwrap() >= 40, "{report}");
     let first = poses[0];
@@ -364,7 +364,7 @@ fn with_both_cameras_dark_the_glove_alone_keeps_the_fingers_and_vision_reacquire
 #[test]
 fn lost_glove_reports_are_bridged_and_every_frame_is_still_tracked() {
     let _serial = one_daemon_at_a_time();
-    let rec = recording("lossy", &["--report-loss", "0.03"]);
+    let rec = recording("lossy", common::SimFaults { report_loss: Some(0.03), ..Default::default() });
     let (poses, report) = run_with("lossy", &rec, "", "e");
     assert!(report["glove_missing_samples"].as_u64().unwrap() > 0, "{report}");
     // Every camera frame gives a pose; so does a rare wait past `cameras.timeout_ms` (IMU-only).
@@ -379,7 +379,7 @@ fn lost_glove_reports_are_bridged_and_every_frame_is_still_tracked() {
 #[test]
 fn the_headset_gravity_reaches_a_model_that_reads_it_and_its_loss_is_flagged() {
     let _serial = one_daemon_at_a_time();
-    let rec = recording("head-lost", &["--head-tracking-lost", "1.2-2.0"]);
+    let rec = recording("head-lost", common::SimFaults { head_tracking_lost: vec![(1.2, 2.0)], ..Default::default() });
     let dir = scratch("head-gravity");
     let cfg = config(&dir, &rec, "fast", "");
     // The fused model is the contract fixture that reads gravity_in_rig (contract version 2); the
@@ -412,7 +412,7 @@ fn the_headset_gravity_reaches_a_model_that_reads_it_and_its_loss_is_flagged() {
 #[test]
 fn a_failed_sensor_is_flagged_and_fusion_continues() {
     let _serial = one_daemon_at_a_time();
-    let rec = recording("sensor5", &["--drop-sensor", "5@1-2"]);
+    let rec = recording("sensor5", common::SimFaults { sensor_dropouts: vec![(5, 1.0, 2.0)], ..Default::default() });
     let (poses, _) = run_with("sensor", &rec, "", "f");
     let first = poses[0];
     let during: Vec<_> = poses.iter().filter(|p| (1.2..1.9).contains(&t_of(p, &first))).collect();
@@ -427,7 +427,7 @@ fn a_failed_sensor_is_flagged_and_fusion_continues() {
 #[test]
 fn every_fusion_mode_runs_through_the_daemon() {
     let _serial = one_daemon_at_a_time();
-    let rec = recording("plain", &[]);
+    let rec = recording("plain", Default::default());
     for (i, mode) in ["vision", "ekf", "imu"].iter().enumerate() {
         let (poses, report) =
             run_with(&format!("mode-{mode}"), &rec, &format!("mode = \"{mode}\"\n"), &format!("g{i}"));
@@ -465,7 +465,7 @@ fn run_to_report(cfg: &Path, dir: &Path, prefix_suffix: &str) -> serde_json::Val
 fn the_fast_pace_is_lossless() {
     let _serial = one_daemon_at_a_time();
     let dir = scratch("fast");
-    let rec = recording("plain", &[]);
+    let rec = recording("plain", Default::default());
     let cfg = config(&dir, &rec, "fast", "");
     let report = run_to_report(&cfg, &dir, "h");
     assert_eq!(report["fusion"]["frames"], report["camera_frames"][0], "{report}");
@@ -489,7 +489,7 @@ fn daemon_error(cfg: &Path) -> String {
 #[test]
 fn a_missing_or_wrong_model_stops_the_start_with_an_error_naming_it() {
     let _serial = one_daemon_at_a_time();
-    let rec = recording("plain", &[]);
+    let rec = recording("plain", Default::default());
     let dir = scratch("missing-model");
     let cfg = config(&dir, &rec, "fast", "# inference\n");
     let text = std::fs::read_to_string(&cfg).unwrap().replace("avi_ht_ume.onnx", "no_such_model.onnx");
@@ -509,7 +509,7 @@ fn a_missing_or_wrong_model_stops_the_start_with_an_error_naming_it() {
 #[test]
 fn a_missing_onnx_runtime_is_an_error_naming_where_it_looked() {
     let _serial = one_daemon_at_a_time();
-    let rec = recording("plain", &[]);
+    let rec = recording("plain", Default::default());
     let dir = scratch("missing-runtime");
     let cfg = config(&dir, &rec, "fast", "# inference\nonnxruntime = \"/nonexistent/libonnxruntime.so.1.31.1\"\n");
     let err = daemon_error(&cfg);
@@ -522,7 +522,7 @@ fn a_missing_onnx_runtime_is_an_error_naming_where_it_looked() {
 #[test]
 fn a_bad_config_value_is_an_error_naming_the_key_and_value() {
     let _serial = one_daemon_at_a_time();
-    let rec = recording("plain", &[]);
+    let rec = recording("plain", Default::default());
     let dir = scratch("bad-config");
     let cfg = config(&dir, &rec, "fast", "mode = \"turbo\"\n");
     let err = daemon_error(&cfg);
@@ -548,7 +548,7 @@ fn subscriber_helper_process() {
 #[test]
 fn a_crashed_subscriber_does_not_disturb_the_daemon_or_other_subscribers() {
     let _serial = one_daemon_at_a_time();
-    let rec = recording("plain", &[]);
+    let rec = recording("plain", Default::default());
     let dir = scratch("crash");
     let cfg = config(&dir, &rec, "realtime", "");
     let prefix = format!("t{}i", std::process::id());
@@ -589,7 +589,7 @@ fn a_crashed_subscriber_does_not_disturb_the_daemon_or_other_subscribers() {
 #[test]
 fn under_systemd_the_daemon_notifies_ready_status_watchdog_and_stopping() {
     let _serial = one_daemon_at_a_time();
-    let rec = recording("plain", &[]);
+    let rec = recording("plain", Default::default());
     let dir = scratch("notify");
     let cfg = config(&dir, &rec, "realtime", "");
     // Play the service manager: a datagram socket in $NOTIFY_SOCKET, a 200-ms watchdog.
@@ -638,7 +638,7 @@ fn under_systemd_the_daemon_notifies_ready_status_watchdog_and_stopping() {
 fn a_looped_replay_plays_every_pass_and_reconnects_the_glove_each_time() {
     let _serial = one_daemon_at_a_time();
     let dir = scratch("loops");
-    let rec = recording("plain", &[]);
+    let rec = recording("plain", Default::default());
     let cfg = config(&dir, &rec, "fast", "# source\nloops = 3\n");
     let report = run_to_report(&cfg, &dir, "l");
     let per_pass = report["replay"]["camera_frames"].as_u64().unwrap() / 2 / 3;

@@ -3,11 +3,11 @@
 use std::collections::BTreeMap;
 use std::io::Read;
 
-use avi_ht::camera::CameraRig;
-use avi_ht::dataset::{DatasetConfig, Split, export_session, generate, split_of};
-use avi_ht::glove::GloveCalibration;
-use avi_ht::hand::default_left_hand;
-use avi_ht::sim::session::SessionConfig;
+use avi_ht_core::camera::CameraRig;
+use avi_ht_core::glove::GloveCalibration;
+use avi_ht_core::hand::default_left_hand;
+use avi_ht_sim::session::SessionConfig;
+use avi_ht_tools::dataset::{DatasetConfig, Split, export_session, generate, split_of};
 
 /// Minimal .npy reader: (descr, shape, data bytes).
 fn read_npz(path: &std::path::Path) -> BTreeMap<String, (String, Vec<usize>, Vec<u8>)> {
@@ -33,8 +33,8 @@ fn read_npz(path: &std::path::Path) -> BTreeMap<String, (String, Vec<usize>, Vec
 
 #[test]
 fn a_shard_holds_the_documented_arrays() {
-    let dir = std::env::temp_dir().join(format!("avi-ht-shard-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().to_path_buf();
     let glove = GloveCalibration::default_for(&default_left_hand());
     let summary =
         export_session(SessionConfig::new(14, 3, 0, 3.0), &CameraRig::default_rig(), &glove, 6, Split::Val, &dir)
@@ -96,7 +96,8 @@ fn splits_are_by_subject_and_the_manifest_lists_every_shard() {
     assert_eq!(split_of(5, &[4], &[5]), Split::Test);
     assert_eq!(split_of(4, &[4], &[5]), Split::Val);
     assert_eq!(split_of(0, &[4], &[5]), Split::Train);
-    let dir = std::env::temp_dir().join(format!("avi-ht-dataset-{}", std::process::id()));
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().to_path_buf();
     let config = DatasetConfig {
         subjects: 2,
         val_subjects: vec![],

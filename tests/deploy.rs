@@ -3,8 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-use avi_ht::daemon::Config;
 use avi_ht_drivers::glove::protocol::{PRODUCT_ID, VENDOR_ID};
+use avi_htd::daemon::Config;
 
 fn deploy(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy").join(name)

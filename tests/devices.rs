@@ -12,16 +12,16 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use avi_ht::daemon::Config;
-use avi_ht::recording::ImageHeader;
-use avi_ht::recording::{Recording, topics};
-use avi_ht::sources::monotonic_ns;
-use avi_ht::sources::replay::recorded_calibration;
-use avi_ht::tracker::TrackerCalibration;
 use avi_ht_client::{FusionMode, Hand, HandPose, PoseSubscriber, status};
+use avi_ht_core::clock::monotonic_ns;
+use avi_ht_core::recording::ImageHeader;
+use avi_ht_core::recording::{Recording, topics};
 use avi_ht_drivers::glove::protocol::{CONFIG_FEATURE_ID, DeviceConfig, INFO_FEATURE_ID};
 use avi_ht_drivers::glove::usb::HotplugCounters;
 use avi_ht_drivers::link::{CameraConnector, CameraLink, FrameInfo, GloveConnector, GloveLink, LinkError};
+use avi_htd::daemon::Config;
+use avi_htd::sources::replay::recorded_calibration;
+use avi_htd::tracker::TrackerCalibration;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -43,7 +43,7 @@ fn session() -> Session {
     {
         let mut made = MADE.lock().unwrap_or_else(|e| e.into_inner());
         if !*made {
-            common::simulate_session(&path, &[]);
+            common::simulate_session(&path, &Default::default());
             *made = true;
         }
     }
@@ -233,7 +233,7 @@ impl CameraLink for FakeCamera {
 
 struct Run {
     poses: Vec<HandPose>,
-    report: avi_ht::daemon::RunReport,
+    report: avi_htd::daemon::RunReport,
     glove: Arc<Mutex<GloveScript>>,
     clock: Clock,
     /// Frames each camera recorded.
@@ -333,7 +333,7 @@ fn run(
             hotplug.arrivals.fetch_add(1, Ordering::Release);
         })
     });
-    let report = avi_ht::sources::devices::run_links(
+    let report = avi_htd::daemon::live::run_links(
         &config,
         s.calibration,
         Box::new(FakeGloveConnector(glove.clone())),

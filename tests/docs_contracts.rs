@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 
-use avi_ht::contract::{Dim, INPUTS, OUTPUTS};
+use avi_ht_core::contract::{Dim, INPUTS, OUTPUTS};
 
 fn doc(name: &str) -> String {
     std::fs::read_to_string(format!("{}/docs/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap()
@@ -47,22 +47,22 @@ fn model_contract_tensors_match_the_document() {
             assert_eq!(row[1], spec.dtype, "{} dtype", spec.name);
         }
     }
-    assert!(text.contains(&format!("Contract version: `{}`", avi_ht::contract::CONTRACT_VERSION)));
+    assert!(text.contains(&format!("Contract version: `{}`", avi_ht_core::contract::CONTRACT_VERSION)));
 }
 
 #[test]
 fn shard_arrays_match_the_document() {
     let rows = table(&doc("dataset.md"), "## Arrays of a shard");
-    let dir = std::env::temp_dir().join(format!("avi-ht-doc-shard-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let glove = avi_ht::glove::GloveCalibration::default_for(&avi_ht::hand::default_left_hand());
-    let config = avi_ht::sim::session::SessionConfig::new(3, 0, 0, 1.5);
-    let summary = avi_ht::dataset::export_session(
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().to_path_buf();
+    let glove = avi_ht_core::glove::GloveCalibration::default_for(&avi_ht_core::hand::default_left_hand());
+    let config = avi_ht_sim::session::SessionConfig::new(3, 0, 0, 1.5);
+    let summary = avi_ht_tools::dataset::export_session(
         config,
-        &avi_ht::camera::CameraRig::default_rig(),
+        &avi_ht_core::camera::CameraRig::default_rig(),
         &glove,
         10,
-        avi_ht::dataset::Split::Train,
+        avi_ht_tools::dataset::Split::Train,
         &dir,
     )
     .unwrap();
@@ -95,7 +95,7 @@ fn shard_arrays_match_the_document() {
 
 #[test]
 fn recording_channels_match_the_document() {
-    use avi_ht::recording::topics;
+    use avi_ht_core::recording::topics;
     let text = doc("recording.md");
     let start = text.find("## Channels").unwrap();
     let rows: Vec<Vec<String>> = text[start..]
@@ -120,7 +120,7 @@ fn recording_channels_match_the_document() {
 
 #[test]
 fn daemon_config_keys_and_defaults_match_the_document() {
-    use avi_ht::daemon::Config;
+    use avi_htd::daemon::Config;
     let rows = table(&doc("daemon.md"), "## Config (TOML)");
     let config = Config::from_toml("hand = \"left\"", "defaults", std::path::Path::new("")).unwrap();
     // Every key the code has (unset options are not serialised), with its default as TOML.
@@ -173,6 +173,6 @@ fn eval_frames_csv_columns_match_the_document() {
         .filter(|l| l.starts_with("| `"))
         .map(|l| l.trim_start_matches("| `").split('`').next().unwrap())
         .collect();
-    let written: Vec<&str> = avi_ht::eval::frames::HEADER.split(',').collect();
+    let written: Vec<&str> = avi_ht_tools::eval::frames::HEADER.split(',').collect();
     assert_eq!(documented, written);
 }

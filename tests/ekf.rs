@@ -1,12 +1,12 @@
 //! The EKF fusion baseline: gravity measurements must pull noisy vision angles towards the truth,
 //! missing sensors must be ignored, and the offline runner must reject mismatched inputs.
 
-use avi_ht::features::{FEATURES, WINDOW_LEN};
-use avi_ht::fusion::ekf::{EkfFrame, EkfSettings, FingerEkf, STATE};
-use avi_ht::glove::{GloveCalibration, NUM_SENSORS};
-use avi_ht::hand::{HandSide, NUM_DOFS, default_left_hand};
-use avi_ht::npz::{NpzReader, NpzWriter};
-use avi_ht::rng::Rng;
+use avi_ht_core::features::{FEATURES, WINDOW_LEN};
+use avi_ht_core::glove::{GloveCalibration, NUM_SENSORS};
+use avi_ht_core::hand::{HandSide, NUM_DOFS, default_left_hand};
+use avi_ht_core::rng::Rng;
+use avi_ht_tools::npz::{NpzReader, NpzWriter};
+use avi_htd::fusion::ekf::{EkfFrame, EkfSettings, FingerEkf, STATE};
 use glam::{DAffine3, DVec3};
 
 type Window = [[[f32; 3]; FEATURES]; WINDOW_LEN];
@@ -110,8 +110,8 @@ fn without_the_glove_the_filter_follows_vision() {
 
 #[test]
 fn npz_round_trip_and_errors() {
-    let dir = std::env::temp_dir().join(format!("avi-ht-npz-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().to_path_buf();
     let path = dir.join("a.npz");
     let mut w = NpzWriter::create(&path).unwrap();
     w.add("x", &[2, 3], &[1.5f32, -2.0, 3.25, 0.0, 1e-3, 7.0]).unwrap();
@@ -128,13 +128,12 @@ fn npz_round_trip_and_errors() {
     assert!(err.contains("no array `missing`"), "{err}");
     std::fs::write(dir.join("bad.npz"), b"not a zip").unwrap();
     assert!(NpzReader::open(&dir.join("bad.npz")).is_err());
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
 fn offline_runner_rejects_predictions_of_the_wrong_length() {
-    let dir = std::env::temp_dir().join(format!("avi-ht-ekf-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().to_path_buf();
     let shard = dir.join("shard.npz");
     let mut w = NpzWriter::create(&shard).unwrap();
     w.add("imu_window", &[2, WINDOW_LEN, FEATURES, 3], &vec![0f32; 2 * WINDOW_LEN * FEATURES * 3]).unwrap();
@@ -148,7 +147,7 @@ fn offline_runner_rejects_predictions_of_the_wrong_length() {
     w.finish().unwrap();
     let model = default_left_hand();
     let glove = GloveCalibration::default_for(&model);
-    let err = avi_ht::fusion::offline::fuse_shard(
+    let err = avi_ht_tools::ekf_offline::fuse_shard(
         &shard,
         &pred,
         &dir.join("out.npz"),
@@ -160,14 +159,13 @@ fn offline_runner_rejects_predictions_of_the_wrong_length() {
     .unwrap_err()
     .to_string();
     assert!(err.contains("3 predictions for the 2 frames"), "{err}");
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
 fn with_the_headset_gravity_the_offline_ekf_turns_a_right_wrist_to_the_gloves_tilt() {
     use glam::{DMat3, DQuat};
-    let dir = std::env::temp_dir().join(format!("avi-ht-ekf-tilt-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().to_path_buf();
     let model = default_left_hand();
     let glove = GloveCalibration::default_for(&model);
     let mirror = DMat3::from_diagonal(DVec3::new(-1.0, 1.0, 1.0));
@@ -202,7 +200,7 @@ fn with_the_headset_gravity_the_offline_ekf_turns_a_right_wrist_to_the_gloves_ti
     let tilt_error = |share: f64| {
         let out = dir.join(format!("out-{share}.npz"));
         let settings = EkfSettings { wrist_tilt_share: share, ..EkfSettings::default() };
-        avi_ht::fusion::offline::fuse_shard(&shard, &pred, &out, &model, &glove, settings, &[0.01; STATE]).unwrap();
+        avi_ht_tools::ekf_offline::fuse_shard(&shard, &pred, &out, &model, &glove, settings, &[0.01; STATE]).unwrap();
         let r = NpzReader::open(&out).unwrap().read("rig_from_wrist").unwrap().data;
         let got =
             DMat3::from_cols(DVec3::new(r[0], r[4], r[8]), DVec3::new(r[1], r[5], r[9]), DVec3::new(r[2], r[6], r[10]));
@@ -212,5 +210,4 @@ fn with_the_headset_gravity_the_offline_ekf_turns_a_right_wrist_to_the_gloves_ti
     assert!(before > 3.0, "vision's tilt is off: {before} degrees");
     assert!(tilt_error(1.0) < 0.01, "share 1: the glove's tilt ({} degrees left)", tilt_error(1.0));
     assert!((tilt_error(0.5) - before / 2.0).abs() < 0.01, "share 0.5: half the angle");
-    std::fs::remove_dir_all(&dir).ok();
 }

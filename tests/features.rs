@@ -1,13 +1,13 @@
 //! The IMU feature window: gravity accuracy on simulated motion, layout, alignment, gaps,
 //! faults and handedness.
 
-use avi_ht::camera::CameraRig;
-use avi_ht::dataset::SIM_GLOVE_FIXED_LATENCY_NS;
-use avi_ht::features::{FEATURES, ImuFeatureBuilder, ImuScales, ImuStream, ImuWindow, WINDOW_LEN, WindowError};
-use avi_ht::glove::GloveCalibration;
-use avi_ht::hand::{HandSide, default_left_hand};
-use avi_ht::sim::imu::{GRAVITY_IN_WORLD, sensor_poses, true_imu};
-use avi_ht::sim::session::{SessionConfig, SimSession};
+use avi_ht_core::camera::CameraRig;
+use avi_ht_core::features::{FEATURES, ImuFeatureBuilder, ImuScales, ImuStream, ImuWindow, WINDOW_LEN, WindowError};
+use avi_ht_core::glove::GloveCalibration;
+use avi_ht_core::hand::{HandSide, default_left_hand};
+use avi_ht_sim::imu::{GRAVITY_IN_WORLD, sensor_poses, true_imu};
+use avi_ht_sim::session::{SessionConfig, SimSession};
+use avi_ht_tools::dataset::SIM_GLOVE_FIXED_LATENCY_NS;
 use glam::{DVec3, Vec3};
 
 fn session(activity: usize, seconds: f64, side: HandSide, tweak: impl FnOnce(&mut SessionConfig)) -> SimSession {

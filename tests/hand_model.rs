@@ -1,4 +1,5 @@
-use avi_ht::hand::*;
+use avi_ht_core::hand::*;
+use avi_ht_core::json::JsonFile;
 use glam::{DAffine3, DQuat, DVec3};
 
 struct Lcg(u64);
@@ -173,7 +174,7 @@ fn limits_clamp_and_neutral_pose_is_their_midpoint() {
 
 #[test]
 fn committed_fk_parity_fixture_matches_the_code() {
-    use avi_ht::hand::parity::{FK_PARITY_FIXTURE, fk_parity_cases};
+    use avi_ht_core::hand::parity::{FK_PARITY_FIXTURE, fk_parity_cases};
     let root = env!("CARGO_MANIFEST_DIR");
     let committed: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(format!("{root}/{FK_PARITY_FIXTURE}")).unwrap()).unwrap();

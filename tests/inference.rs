@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use avi_ht::inference::{ContractModel, InferenceError, InferenceSettings, ModelInputs, ModelOutputs, load_runtime};
-use avi_ht::npz::NpzReader;
+use avi_ht_tools::npz::NpzReader;
+use avi_htd::inference::{ContractModel, InferenceError, InferenceSettings, ModelInputs, ModelOutputs, load_runtime};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -131,7 +131,7 @@ fn a_state_stride_steps_each_frame_from_the_state_of_the_frame_a_stride_back() {
 
 #[test]
 fn the_stride_follows_the_camera_and_state_rates() {
-    use avi_ht::tracker::state_stride;
+    use avi_htd::tracker::state_stride;
     assert_eq!(state_stride(60.0, 10.0), 6);
     assert_eq!(state_stride(60.0, 60.0), 1);
     assert_eq!(state_stride(90.0, 10.0), 9);
@@ -139,7 +139,7 @@ fn the_stride_follows_the_camera_and_state_rates() {
     assert_eq!(state_stride(60.0, 0.0), 1, "a nonsense rate falls back to frame to frame");
 }
 
-fn to_f32(a: &avi_ht::npz::NpyArray) -> Vec<f32> {
+fn to_f32(a: &avi_ht_tools::npz::NpyArray) -> Vec<f32> {
     a.data.iter().map(|&v| v as f32).collect()
 }
 

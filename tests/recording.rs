@@ -3,19 +3,19 @@
 
 use std::path::PathBuf;
 
-use avi_ht::camera::CameraRig;
-use avi_ht::glove::GloveCalibration;
-use avi_ht::hand::default_left_hand;
-use avi_ht::recording::{
+use avi_ht_core::camera::CameraRig;
+use avi_ht_core::glove::GloveCalibration;
+use avi_ht_core::hand::default_left_hand;
+use avi_ht_core::recording::{
     CalibrationMessage, GroundTruthMessage, HeadPoseError, HeadPoseMessage, ImageError, ImageHeader, Recording, topics,
 };
-use avi_ht::sim::export::write_recording;
-use avi_ht::sim::session::{SessionConfig, SimSession};
+use avi_ht_sim::export::write_recording;
+use avi_ht_sim::session::{SessionConfig, SimSession};
 use glam::{DAffine3, DVec3};
 
 fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("avi-ht-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().to_path_buf();
     dir.join(name)
 }
 
@@ -125,7 +125,7 @@ fn every_channel_reads_back_and_matches_its_contract() {
 #[test]
 fn inspect_reports_rates_and_finds_gaps() {
     let (clean, _) = simulate("clean.mcap", |c| c.clock.report_loss = 0.0);
-    let report = avi_ht::inspect::inspect(&Recording::open(&clean).unwrap()).unwrap();
+    let report = avi_ht_tools::inspect::inspect(&Recording::open(&clean).unwrap()).unwrap();
     let glove = report.glove.as_ref().unwrap();
     assert!((glove.sample_rate_hz - 200.0).abs() < 0.1, "{}", glove.sample_rate_hz);
     assert_eq!((glove.stream.gap_events, glove.stream.corrupt, glove.stream.truncated), (0, 0, 0));
@@ -138,7 +138,7 @@ fn inspect_reports_rates_and_finds_gaps() {
     assert!(format!("{report}").contains("/glove/hid_report"));
 
     let (lossy, _) = simulate("lossy.mcap", |c| c.clock.report_loss = 0.05);
-    let report = avi_ht::inspect::inspect(&Recording::open(&lossy).unwrap()).unwrap();
+    let report = avi_ht_tools::inspect::inspect(&Recording::open(&lossy).unwrap()).unwrap();
     let glove = report.glove.unwrap();
     assert!(glove.stream.gap_events > 0 && glove.stream.incomplete > 0, "{glove:?}");
 }
@@ -150,12 +150,12 @@ fn a_cut_off_recording_is_inspected_up_to_the_cut() {
     let bytes = std::fs::read(&path).unwrap();
     let cut = temp("cut-half.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
-    let report = avi_ht::inspect::inspect(&Recording::open(&cut).unwrap()).unwrap();
+    let report = avi_ht_tools::inspect::inspect(&Recording::open(&cut).unwrap()).unwrap();
     let error = report.read_error.as_deref().unwrap_or_default();
     assert!(error.contains("reading stopped after"), "{error}");
     assert!(report.ground_truth_frames > 10 && report.ground_truth_frames < 119, "{}", report.ground_truth_frames);
     assert!(format!("{report}").contains("WARNING"));
-    let complete = avi_ht::inspect::inspect(&Recording::open(&path).unwrap()).unwrap();
+    let complete = avi_ht_tools::inspect::inspect(&Recording::open(&path).unwrap()).unwrap();
     assert!(complete.read_error.is_none());
 }
 
@@ -167,7 +167,7 @@ fn bad_files_and_bad_image_bytes_get_named_errors() {
     assert!(err.contains("garbage.mcap") && err.contains("not an MCAP file"), "{err}");
     // The magic and nothing after it: an empty report that says the file ends early.
     std::fs::write(&path, mcap::MAGIC).unwrap();
-    let report = avi_ht::inspect::inspect(&Recording::open(&path).unwrap()).unwrap();
+    let report = avi_ht_tools::inspect::inspect(&Recording::open(&path).unwrap()).unwrap();
     assert!(report.channels.is_empty() && report.read_error.is_some(), "{report}");
     let missing = Recording::open(&temp("missing.mcap")).err().unwrap().to_string();
     assert!(missing.contains("missing.mcap"), "{missing}");

@@ -1,14 +1,14 @@
 //! The simulated rig: IMU physics through the real byte path, clocks, faults, determinism,
 //! activities and occlusion.
 
-use avi_ht::camera::CameraRig;
-use avi_ht::features::{ImuScales, ImuStream};
-use avi_ht::glove::GloveCalibration;
-use avi_ht::hand::default_left_hand;
-use avi_ht::sim::activities::{activities, activity_names};
-use avi_ht::sim::imu::true_imu;
-use avi_ht::sim::session::{SessionConfig, SimSession};
+use avi_ht_core::camera::CameraRig;
+use avi_ht_core::features::{ImuScales, ImuStream};
+use avi_ht_core::glove::GloveCalibration;
+use avi_ht_core::hand::default_left_hand;
 use avi_ht_drivers::glove::Reassembler;
+use avi_ht_sim::activities::{activities, activity_names};
+use avi_ht_sim::imu::true_imu;
+use avi_ht_sim::session::{SessionConfig, SimSession};
 
 fn session(activity: usize, seconds: f64) -> SimSession {
     let glove = GloveCalibration::default_for(&default_left_hand());
@@ -91,7 +91,7 @@ fn reports_arrive_in_order_with_realistic_latency_and_rate() {
     assert!((590.0..610.0).contains(&rate), "report rate {rate}");
     // The clock mapper recovers sample instants to well under a sample period.
     let mut stream =
-        ImuStream::new(ImuScales::new(&s.device_info(), &s.glove), avi_ht::dataset::SIM_GLOVE_FIXED_LATENCY_NS);
+        ImuStream::new(ImuScales::new(&s.device_info(), &s.glove), avi_ht_tools::dataset::SIM_GLOVE_FIXED_LATENCY_NS);
     let mut errors = Vec::new();
     for r in &reports {
         if let Some(sample) = stream.push_report(&r.bytes, r.host_receive_ns) {
@@ -116,7 +116,7 @@ fn reports_arrive_in_order_with_realistic_latency_and_rate() {
     assert!(q(95) - q(5) < 300.0, "clock mapping spread {} us", q(95) - q(5));
 }
 
-fn reports_first_sequence(reports: &[avi_ht::sim::session::TimedReport]) -> u64 {
+fn reports_first_sequence(reports: &[avi_ht_sim::session::TimedReport]) -> u64 {
     u16::from_le_bytes([reports[0].bytes[2], reports[0].bytes[3]]) as u64
 }
 
@@ -230,8 +230,8 @@ fn bad_session_configs_are_refused_with_the_reason() {
 
 #[test]
 fn fingers_lift_off_a_held_object_only_while_it_is_manipulated() {
-    use avi_ht::sim::motion::Phase;
-    use avi_ht::sim::session::SessionError;
+    use avi_ht_sim::motion::Phase;
+    use avi_ht_sim::session::SessionError;
     let glove = GloveCalibration::default_for(&default_left_hand());
     let rig = CameraRig::default_rig();
     let with_lift = |lift: f64| {
@@ -272,7 +272,7 @@ fn fingers_lift_off_a_held_object_only_while_it_is_manipulated() {
 
 #[test]
 fn distal_joints_flex_apart_from_the_knuckle_unless_set_to_lockstep() {
-    use avi_ht::sim::session::{DEFAULT_DISTAL_FLEX_RAD, SessionError};
+    use avi_ht_sim::session::{DEFAULT_DISTAL_FLEX_RAD, SessionError};
     // On by default: what the committed models are trained on (docs/simulator.md).
     assert_eq!(SessionConfig::new(3, 2, 0, 20.0).distal_flex_rad, DEFAULT_DISTAL_FLEX_RAD);
     assert!(DEFAULT_DISTAL_FLEX_RAD > 0.0);

@@ -122,8 +122,8 @@ fn docs_service_settings_match_the_rust_ones() {
 fn c_header_matches_the_rust_payload() {
     let fields = rust_layout();
     let include = Path::new(env!("CARGO_MANIFEST_DIR")).join("include");
-    let dir = std::env::temp_dir().join(format!("avi-ht-c-layout-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().to_path_buf();
     let mut program = String::from(
         "#include <stdio.h>\n#include <stddef.h>\n#include <stdalign.h>\n#include \"avi_ht_pose.h\"\nint main(void) {\n",
     );
@@ -157,7 +157,6 @@ fn c_header_matches_the_rust_payload() {
     // No implicit padding: the fields tile the struct.
     let covered: usize = fields.iter().map(|f| f.2).sum();
     assert_eq!(covered, size_of::<HandPose>(), "the payload has padding");
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

@@ -2,6 +2,7 @@
 //! devices implement them (`glove::hid`, `camera::v4l2`); tests implement them with recorded or
 //! simulated bytes, so everything above this line runs the same code with and without hardware.
 
+use std::sync::atomic::AtomicU64;
 use std::time::Duration;
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -63,4 +64,12 @@ pub trait CameraConnector: Send {
     fn connect(&mut self) -> Result<Box<dyn CameraLink>, LinkError>;
     /// For logs: which device this is.
     fn describe(&self) -> String;
+}
+
+/// USB hotplug events seen (`glove::usb` counts them where it is built): counts arrivals and
+/// removals; the glove thread compares `arrivals` to know a device came.
+#[derive(Debug, Default)]
+pub struct HotplugCounters {
+    pub arrivals: AtomicU64,
+    pub removals: AtomicU64,
 }

@@ -60,8 +60,8 @@ fn rust_values() -> Vec<(&'static str, u64)> {
 #[test]
 fn structs_ioctls_and_flags_match_the_kernel_header() {
     let values = rust_values();
-    let dir = std::env::temp_dir().join(format!("avi-ht-v4l2-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().to_path_buf();
     let mut c =
         String::from("#include <stdio.h>\n#include <stddef.h>\n#include <linux/videodev2.h>\nint main(void) {\n");
     for (expr, _) in &values {
@@ -85,7 +85,6 @@ fn structs_ioctls_and_flags_match_the_kernel_header() {
     for ((expr, ours), theirs) in values.iter().zip(kernel) {
         assert_eq!(*ours, theirs, "{expr}");
     }
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 fn tv(sec: i64, usec: i64) -> libc::timeval {

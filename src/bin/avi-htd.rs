@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::{Context, Result};
 use clap::Parser;
 
-use avi_ht::daemon::{self, Config};
+use avi_htd::daemon::{self, Config};
 
 #[derive(Parser)]
 #[command(name = "avi-htd", version, about = "AVI-HT hand-tracking daemon")]

@@ -9,12 +9,13 @@ use avi_ht_client::HandPose;
 
 use super::publish::PosePublisher;
 use super::timings::StageHistograms;
-use crate::features::{HeadPoseTrack, ImuFeatureBuilder, ImuSample, ReceivedHeadPose};
-use crate::ring::Consumer;
+use crate::sources::CameraFrame;
 use crate::sources::glove_ingest::GloveStatus;
-use crate::sources::replay::TruthPrior;
-use crate::sources::{CameraFrame, monotonic_ns};
-use crate::tracker::{FrameInput, TrackError, Tracker, VIEWS};
+use crate::sources::replay::TruthPose;
+use crate::tracker::{FrameInput, Prior, TrackError, Tracker, VIEWS};
+use avi_ht_core::clock::monotonic_ns;
+use avi_ht_core::features::{HeadPoseTrack, ImuFeatureBuilder, ImuSample, ReceivedHeadPose};
+use avi_ht_core::ring::Consumer;
 
 /// How long a frame waits for its stereo partner after arriving (live pacing).
 const PARTNER_WAIT_NS: u64 = 4_000_000;
@@ -74,7 +75,7 @@ pub struct FusionLoop {
     pub timings: StageHistograms,
     /// Evaluation only: the recorded true pose of every frame; each frame is cropped around
     /// the truth of the frame before it, as the training shards are.
-    pub truth_priors: Option<Consumer<TruthPrior>>,
+    pub truth_priors: Option<Consumer<TruthPose>>,
     /// The head tracker's poses (empty without one) and the newest few of them.
     pub head_poses: Consumer<ReceivedHeadPose>,
     head: HeadPoseTrack,
@@ -322,7 +323,7 @@ impl FusionLoop {
                 // The truth of the newest frame before this one.
                 let mut before = None;
                 while let Some(t) = truth.front().filter(|t| t.capture_ns < capture) {
-                    before = Some(t.prior);
+                    before = Some(Prior { rig_from_wrist: t.rig_from_wrist, angles: t.angles });
                     truth.pop();
                 }
                 if let Some(prior) = before {

@@ -5,10 +5,12 @@
 
 pub mod config;
 pub mod fusion;
+pub mod live;
 pub mod publish;
 pub mod systemd;
 pub mod timings;
 
+use avi_ht_core::json::JsonFile;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -20,18 +22,19 @@ pub use config::{Config, ConfigError};
 use fusion::{FusionLoop, FusionSettings, FusionStats};
 use publish::PosePublisher;
 
-use crate::camera::CameraRig;
-use crate::features::ReceivedHeadPose;
-use crate::features::{ImuFeatureBuilder, ImuSample};
 use crate::fusion::ekf::{EkfSettings, STATE};
-use crate::glove::GloveCalibration;
-use crate::hand::{HandModel, HandSide};
 use crate::inference::{ContractModel, InferenceError, InferenceSettings, load_runtime};
-use crate::recording::{Recording, topics};
-use crate::ring::{Producer, ring};
-use crate::sources::replay::{Pace, ReplayFaults, ReplayStats, TruthPrior, recorded_calibration, replay};
+use crate::sources::replay::{Pace, ReplayFaults, ReplayStats, TruthPose, recorded_calibration, replay};
 use crate::sources::{CameraFrame, CameraIngest, GloveIngest};
 use crate::tracker::{Models, Tracker, TrackerCalibration, TrackerSettings};
+use avi_ht_core::camera::CameraRig;
+use avi_ht_core::contract::VIEWS;
+use avi_ht_core::features::ReceivedHeadPose;
+use avi_ht_core::features::{ImuFeatureBuilder, ImuSample};
+use avi_ht_core::glove::GloveCalibration;
+use avi_ht_core::hand::{HandModel, HandSide};
+use avi_ht_core::recording::{Recording, topics};
+use avi_ht_core::ring::{Producer, ring};
 
 /// IMU samples in flight (2.5 s at 200 Hz): the glove never waits on the fusion thread.
 const IMU_RING: usize = 512;
@@ -45,7 +48,7 @@ pub enum DaemonError {
     #[error(transparent)]
     Config(#[from] ConfigError),
     #[error(transparent)]
-    Recording(#[from] crate::recording::RecordingError),
+    Recording(#[from] avi_ht_core::recording::RecordingError),
     #[error("calibration: {0}")]
     Calibration(String),
     #[error(transparent)]
@@ -229,7 +232,10 @@ pub fn check(config: &Config) -> Result<(), DaemonError> {
 /// iteration (the systemd watchdog).
 pub fn run(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -> Result<RunReport, DaemonError> {
     if config.source.kind != "replay" {
-        return crate::sources::devices::run_devices(config, stop, tick);
+        #[cfg(feature = "devices")]
+        return live::run_devices(config, stop, tick);
+        #[cfg(not(feature = "devices"))]
+        return Err(DaemonError::Source("this build has no device drivers (feature `devices`): replay only".into()));
     }
     let path = config.resolve(config.source.recording.as_deref().unwrap_or(Path::new("")));
     let recording = Recording::open(&path)?;
@@ -246,7 +252,7 @@ pub fn run(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -> Result
     let parts = Pipeline::build(config, calibration, lossless)?;
     let Pipeline { mut fusion, mut glove, mut cameras, mut head_poses } = parts;
     let mut truth = if config.source.crops_from_ground_truth {
-        let (tx, rx) = ring(TRUTH_RING, TruthPrior::empty);
+        let (tx, rx) = ring(TRUTH_RING, TruthPose::empty);
         fusion.truth_priors = Some(rx);
         Some(tx)
     } else {
@@ -337,7 +343,7 @@ impl Pipeline {
         );
         let mut cameras = Vec::new();
         let mut consumers = Vec::new();
-        for camera in calibration.rig.cameras.iter().take(crate::tracker::VIEWS) {
+        for camera in calibration.rig.cameras.iter().take(VIEWS) {
             let (w, h) = (camera.width, camera.height);
             let (tx, rx) = ring(config.cameras.ring_frames, || CameraFrame::with_capacity(w, h));
             let mut ingest = CameraIngest::new(w, h, config.cameras.readout_delay_us as u64 * 1000, tx, lossless);

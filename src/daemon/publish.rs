@@ -7,7 +7,7 @@ use iceoryx2::prelude::*;
 
 use avi_ht_client::{Hand, HandPose, HandServices, POSE_EVENT, ServiceError};
 
-use crate::sources::monotonic_ns;
+use avi_ht_core::clock::monotonic_ns;
 
 pub struct PosePublisher {
     name: String,

@@ -16,9 +16,9 @@
 
 use glam::{DAffine3, DMat3, DVec3};
 
-use crate::features::{FEATURES, WINDOW_LEN};
-use crate::glove::{GloveCalibration, HAND_BACK, NUM_SENSORS};
-use crate::hand::{HandModel, HandSide, NUM_DOFS};
+use avi_ht_core::features::{FEATURES, WINDOW_LEN};
+use avi_ht_core::glove::{GloveCalibration, HAND_BACK, NUM_SENSORS};
+use avi_ht_core::hand::{HandModel, HandSide, NUM_DOFS};
 
 /// Finger DoFs in the state (the two wrist DoFs are excluded).
 pub const STATE: usize = 20;

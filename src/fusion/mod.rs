@@ -1,5 +1,4 @@
 //! Fusing the vision model's output with the glove outside the network.
 
 pub mod ekf;
-pub mod offline;
 pub mod tilt;

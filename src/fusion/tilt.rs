@@ -5,7 +5,7 @@
 
 use glam::{DMat3, DVec3};
 
-use crate::hand::HandSide;
+use avi_ht_core::hand::HandSide;
 
 /// `canon_from_wrist` turned so that the gravity it implies in the wrist frame moves `share` of
 /// the way towards `gravity_in_back` (the hand-back sensor's, in its frame) seen through

@@ -12,13 +12,13 @@ use ort::session::builder::GraphOptimizationLevel;
 use ort::session::{IoBinding, Session};
 use ort::value::{Tensor, TensorElementType, ValueType};
 
-use crate::contract::{
+use avi_ht_core::contract::{
     CONTRACT_METADATA_KEY, Dim, INPUTS, OUTPUTS, SUPPORTED_VERSIONS, TensorSpec, UNUSED_INPUTS_METADATA_KEY, declares,
 };
-use crate::crop::CROP_SIZE;
-use crate::features::{FEATURES, WINDOW_LEN};
-use crate::glove::NUM_SENSORS;
-use crate::hand::{NUM_DOFS, NUM_LANDMARKS};
+use avi_ht_core::crop::CROP_SIZE;
+use avi_ht_core::features::{FEATURES, WINDOW_LEN};
+use avi_ht_core::glove::NUM_SENSORS;
+use avi_ht_core::hand::{NUM_DOFS, NUM_LANDMARKS};
 
 /// The ONNX Runtime release the tracker is built against (`ort` 2.0.0-rc.15, API 31).
 pub const ONNXRUNTIME_LIBRARY: &str = "libonnxruntime.so.1.31.1";

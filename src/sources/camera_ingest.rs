@@ -4,8 +4,8 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
-use crate::recording::ImageHeader;
-use crate::ring::Producer;
+use avi_ht_core::recording::ImageHeader;
+use avi_ht_core::ring::Producer;
 
 /// One camera frame in a ring slot.
 #[derive(Debug)]
@@ -176,7 +176,7 @@ impl CameraIngest {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ring::{Consumer, ring};
+    use avi_ht_core::ring::{Consumer, ring};
 
     fn ingest(slots: usize) -> (CameraIngest, Consumer<CameraFrame>) {
         let (tx, rx) = ring(slots, || CameraFrame::with_capacity(4, 2));

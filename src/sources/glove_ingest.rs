@@ -7,10 +7,10 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use avi_ht_drivers::glove::{DeviceInfo, FeatureError, GloveSide};
 
-use crate::features::{ImuSample, ImuScales, ImuStream};
-use crate::glove::GloveCalibration;
-use crate::hand::HandSide;
-use crate::ring::Producer;
+use avi_ht_core::features::{ImuSample, ImuScales, ImuStream};
+use avi_ht_core::glove::GloveCalibration;
+use avi_ht_core::hand::HandSide;
+use avi_ht_core::ring::Producer;
 
 /// Counters and state the glove's driver thread shares with the rest of the daemon.
 #[derive(Debug, Default)]
@@ -87,7 +87,7 @@ impl GloveIngest {
         if info.side != expected {
             return Err(GloveConnectError::WrongSide { glove: info.side, configured: self.side });
         }
-        if info.sensor_count as usize != crate::glove::NUM_SENSORS {
+        if info.sensor_count as usize != avi_ht_core::glove::NUM_SENSORS {
             return Err(GloveConnectError::SensorCount(info.sensor_count));
         }
         self.stream = Some(ImuStream::new(ImuScales::new(&info, &self.calibration), self.fixed_latency_ns));
@@ -153,8 +153,8 @@ impl GloveIngest {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::hand::default_left_hand;
-    use crate::ring::{Consumer, ring};
+    use avi_ht_core::hand::default_left_hand;
+    use avi_ht_core::ring::{Consumer, ring};
     use avi_ht_drivers::glove::protocol::{PROTOCOL_VERSION, SENSOR_COUNT};
     use avi_ht_drivers::glove::{DeviceSample, RawSensor, encode_sample};
 

@@ -8,26 +8,29 @@ use std::time::Duration;
 
 use super::camera_ingest::CameraIngest;
 use super::glove_ingest::GloveIngest;
-use super::monotonic_ns;
-use crate::features::ReceivedHeadPose;
-use crate::recording::{CalibrationMessage, GroundTruthMessage, HeadPoseMessage, Recording, RecordingError, topics};
-use crate::ring::Producer;
-use crate::tracker::Prior;
+use avi_ht_core::clock::monotonic_ns;
+use avi_ht_core::features::ReceivedHeadPose;
+use avi_ht_core::recording::{
+    CalibrationMessage, GroundTruthMessage, HeadPoseMessage, Recording, RecordingError, topics,
+};
+use avi_ht_core::ring::Producer;
 
 /// The recorded ground-truth pose of a frame, for evaluation runs that crop from the truth
-/// (`source.crops_from_ground_truth`): `capture_ns` is the frame's mid-exposure on the replay
+/// (`avi-ht eval --crops-from-truth`): `capture_ns` is the frame's mid-exposure on the replay
 /// clock.
 #[derive(Debug, Clone, Copy)]
-pub struct TruthPrior {
+pub struct TruthPose {
     pub capture_ns: u64,
-    pub prior: Prior,
+    pub rig_from_wrist: glam::DAffine3,
+    pub angles: [f64; avi_ht_core::hand::NUM_DOFS],
 }
 
-impl TruthPrior {
+impl TruthPose {
     pub fn empty() -> Self {
-        TruthPrior {
+        TruthPose {
             capture_ns: 0,
-            prior: Prior { rig_from_wrist: glam::DAffine3::IDENTITY, angles: [0.0; crate::hand::NUM_DOFS] },
+            rig_from_wrist: glam::DAffine3::IDENTITY,
+            angles: [0.0; avi_ht_core::hand::NUM_DOFS],
         }
     }
 }
@@ -111,7 +114,7 @@ pub fn replay(
     cameras: &mut [CameraIngest],
     camera_topics: &[String],
     head_poses: &mut Producer<ReceivedHeadPose>,
-    mut truth: Option<&mut Producer<TruthPrior>>,
+    mut truth: Option<&mut Producer<TruthPose>>,
     stop: &AtomicBool,
 ) -> Result<ReplayStats, RecordingError> {
     let mut stats = ReplayStats::default();
@@ -172,7 +175,7 @@ fn replay_inner(
     cameras: &mut [CameraIngest],
     camera_topics: &[String],
     head_poses: &mut Producer<ReceivedHeadPose>,
-    mut truth: Option<&mut Producer<TruthPrior>>,
+    mut truth: Option<&mut Producer<TruthPose>>,
     stop: &AtomicBool,
     stats: &mut ReplayStats,
 ) -> Result<(), RecordingError> {
@@ -205,9 +208,10 @@ fn replay_inner(
         if topic == topics::GROUND_TRUTH {
             if let Some(ring) = truth.as_deref_mut() {
                 let gt: GroundTruthMessage = serde_json::from_slice(&message.data).map_err(RecordingError::Json)?;
-                let item = TruthPrior {
+                let item = TruthPose {
                     capture_ns: (gt.exposure_mid_ns as i64 + stats.shift_ns).max(0) as u64,
-                    prior: Prior { rig_from_wrist: gt.rig_from_wrist.into(), angles: gt.joint_angles_rad },
+                    rig_from_wrist: gt.rig_from_wrist.into(),
+                    angles: gt.joint_angles_rad,
                 };
                 // Lossless: the fusion thread takes one per frame; wait for it rather than drop.
                 push_lossless(ring, Pace::Fast, stop, item);

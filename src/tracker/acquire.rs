@@ -4,13 +4,13 @@
 
 use glam::{DAffine3, DMat3, DQuat, DVec3};
 
-use crate::hand::HandSide;
+use avi_ht_core::hand::HandSide;
 
 /// A pose to crop around: the wrist in the rig and the finger angles.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Prior {
     pub rig_from_wrist: DAffine3,
-    pub angles: [f64; crate::hand::NUM_DOFS],
+    pub angles: [f64; avi_ht_core::hand::NUM_DOFS],
 }
 
 /// Wrist positions (rig frame, mm, right hand; x is mirrored for a left hand) and orientations
@@ -48,7 +48,7 @@ impl Default for AcquisitionGrid {
 
 impl AcquisitionGrid {
     /// The candidate priors for `side`, with the fingers at `neutral`.
-    pub fn candidates(&self, side: HandSide, neutral: [f64; crate::hand::NUM_DOFS]) -> Vec<Prior> {
+    pub fn candidates(&self, side: HandSide, neutral: [f64; avi_ht_core::hand::NUM_DOFS]) -> Vec<Prior> {
         // The grid is for a right hand; a left hand is its image in the rig's x = 0 plane.
         let mirror = match side {
             HandSide::Right => DMat3::IDENTITY,

@@ -13,17 +13,17 @@ use glam::{DAffine3, DMat3, DQuat, DVec3};
 
 use avi_ht_client::{FusionMode, HandPose, status};
 
-use crate::camera::CameraRig;
-use crate::crop::{CROP_PIXELS, crop_view, hand_points};
-use crate::features::{ImuFeatureBuilder, ImuWindow, WindowError, model_gravity};
 use crate::fusion::ekf::{EkfFrame, EkfSettings, FingerEkf, STATE};
-use crate::glove::{GloveCalibration, HAND_BACK, NUM_SENSORS};
-use crate::hand::{HandModel, HandSide, NUM_DOFS};
 use crate::inference::{ContractModel, InferenceError, ModelInputs, ModelOutputs};
-use crate::sources::{CameraFrame, monotonic_ns};
+use crate::sources::CameraFrame;
+use avi_ht_core::camera::CameraRig;
+use avi_ht_core::clock::monotonic_ns;
+use avi_ht_core::crop::{CROP_PIXELS, crop_view, hand_points};
+use avi_ht_core::features::{ImuFeatureBuilder, ImuWindow, WindowError, model_gravity};
+use avi_ht_core::glove::{GloveCalibration, HAND_BACK, NUM_SENSORS};
+use avi_ht_core::hand::{HandModel, HandSide, NUM_DOFS};
 
-/// Views the model takes (the first two cameras of the rig).
-pub const VIEWS: usize = 2;
+pub use avi_ht_core::contract::VIEWS;
 
 /// crop_intrinsics of a view without a crop (docs/model-contract.md).
 pub const PLACEHOLDER_INTRINSICS: [f32; 3] = [100.0, 47.5, 47.5];
@@ -396,7 +396,7 @@ impl Tracker {
                     self.inputs.crop_intrinsics[3 * v..3 * v + 3].copy_from_slice(&PLACEHOLDER_INTRINSICS);
                     let rig_from_camera = c.rig.cameras.get(v).map_or(DAffine3::IDENTITY, |cam| cam.rig_from_camera());
                     self.inputs.rig_from_crop[16 * v..16 * v + 16]
-                        .copy_from_slice(&crate::crop::affine_to_row_major(rig_from_camera));
+                        .copy_from_slice(&avi_ht_core::crop::affine_to_row_major(rig_from_camera));
                     self.inputs.crop_valid[v] = 0.0;
                 }
             }

@@ -1,28 +1,37 @@
 //! Shared by the daemon's integration tests.
 
 use std::path::Path;
-use std::process::{Command, Stdio};
+
+use avi_ht_core::camera::CameraRig;
+use avi_ht_core::glove::GloveCalibration;
+use avi_ht_core::hand::{HandSide, default_left_hand};
+use avi_ht_sim::activities::activity_names;
+use avi_ht_sim::session::{SessionConfig, SimSession};
+
+/// Faults to simulate into the tests' standard session.
+#[derive(Debug, Clone, Default)]
+pub struct SimFaults {
+    /// Share of glove reports lost on the wire (`avi-ht sim --report-loss`).
+    pub report_loss: Option<f64>,
+    /// The headset's tracking lost over these seconds (`--head-tracking-lost A-B`).
+    pub head_tracking_lost: Vec<(f64, f64)>,
+    /// Sensor N silent over A..B s (`--drop-sensor N@A-B`).
+    pub sensor_dropouts: Vec<(usize, f64, f64)>,
+}
 
 /// Simulates the tests' standard session (3 s of pouring, subject 5, right hand; the test
-/// subject) into `path` with `avi-ht sim`, plus `extra` arguments (faults).
-pub fn simulate_session(path: &Path, extra: &[&str]) {
-    let status = Command::new(env!("CARGO_BIN_EXE_avi-ht"))
-        .args([
-            "sim",
-            "--activity",
-            "pouring_from_bottle",
-            "--subject",
-            "5",
-            "--duration",
-            "3",
-            "--hand",
-            "right",
-            "-o",
-        ])
-        .arg(path)
-        .args(extra)
-        .stdout(Stdio::null())
-        .status()
-        .expect("run avi-ht sim");
-    assert!(status.success(), "avi-ht sim failed");
+/// subject) into `path`, with the default rig and glove as `avi-ht sim` uses them, plus
+/// `faults`.
+pub fn simulate_session(path: &Path, faults: &SimFaults) {
+    let activity = activity_names().iter().position(|n| *n == "pouring_from_bottle").expect("activity exists");
+    let mut config = SessionConfig::new(activity, 5, 0, 3.0);
+    config.side = HandSide::Right;
+    if let Some(loss) = faults.report_loss {
+        config.clock.report_loss = loss;
+    }
+    config.head_tracking_lost = faults.head_tracking_lost.clone();
+    config.sensor_dropouts = faults.sensor_dropouts.clone();
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let sim = SimSession::new(config, &CameraRig::default_rig(), &glove).expect("a valid session");
+    avi_ht_sim::export::write_recording(&sim, path).expect("write the recording");
 }

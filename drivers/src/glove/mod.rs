@@ -1,8 +1,10 @@
 //! The AVI-HT glove: 12 six-axis IMUs behind a USB full-speed HID interface.
 
+#[cfg(feature = "hid")]
 pub mod hid;
 pub mod protocol;
 pub mod reassembler;
+#[cfg(feature = "usb")]
 pub mod usb;
 
 pub use protocol::{

@@ -3,7 +3,7 @@
 //! the log names which physical device came and went.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use rusb::{Device, Hotplug, HotplugBuilder, UsbContext};
@@ -49,12 +49,7 @@ fn identity<T: UsbContext>(device: &Device<T>) -> Option<UsbIdentity> {
     })
 }
 
-/// Counts arrivals and removals; the glove thread compares `arrivals` to know a device came.
-#[derive(Debug, Default)]
-pub struct HotplugCounters {
-    pub arrivals: AtomicU64,
-    pub removals: AtomicU64,
-}
+pub use crate::link::HotplugCounters;
 
 struct Handler {
     counters: Arc<HotplugCounters>,

@@ -1,0 +1,87 @@
+//! Host time. Every timestamp in AVI-HT is host CLOCK_MONOTONIC in ns (`docs/timing.md`):
+//! device clocks are mapped onto it at the driver edge, recordings store it, poses carry it.
+//!
+//! Code that *decides* on time (how long a frame waits for its partner, when a pose is
+//! published) takes a [`Clock`] so that tests and replays control it; code that only *measures*
+//! a stage's duration calls [`monotonic_ns`] directly.
+//!
+//! ```
+//! use avi_ht_core::clock::{Clock, ManualClock};
+//! let clock = ManualClock::new(1_000);
+//! clock.advance_ns(500);
+//! assert_eq!(clock.now_ns(), 1_500);
+//! ```
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Host CLOCK_MONOTONIC now, ns.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime writes the timespec we pass; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// A source of host time in ns, on CLOCK_MONOTONIC's scale.
+pub trait Clock: Send + Sync {
+    fn now_ns(&self) -> u64;
+}
+
+/// The real clock: CLOCK_MONOTONIC.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct HostClock;
+
+impl Clock for HostClock {
+    fn now_ns(&self) -> u64 {
+        monotonic_ns()
+    }
+}
+
+/// A clock that moves only when told to (tests, simulated time).
+#[derive(Debug, Default)]
+pub struct ManualClock {
+    now_ns: AtomicU64,
+}
+
+impl ManualClock {
+    pub fn new(now_ns: u64) -> Self {
+        ManualClock { now_ns: AtomicU64::new(now_ns) }
+    }
+
+    pub fn set_ns(&self, now_ns: u64) {
+        self.now_ns.store(now_ns, Ordering::Release);
+    }
+
+    pub fn advance_ns(&self, by_ns: u64) {
+        self.now_ns.fetch_add(by_ns, Ordering::AcqRel);
+    }
+}
+
+impl Clock for ManualClock {
+    fn now_ns(&self) -> u64 {
+        self.now_ns.load(Ordering::Acquire)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn host_clock_never_goes_back() {
+        let clock = HostClock;
+        let a = clock.now_ns();
+        let b = clock.now_ns();
+        assert!(a > 0 && b >= a);
+    }
+
+    #[test]
+    fn manual_clock_moves_only_when_told() {
+        let clock = ManualClock::new(7);
+        assert_eq!(clock.now_ns(), 7);
+        clock.advance_ns(3);
+        assert_eq!(clock.now_ns(), 10);
+        clock.set_ns(2);
+        assert_eq!(clock.now_ns(), 2);
+    }
+}

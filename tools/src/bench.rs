@@ -1,0 +1,351 @@
+//! `avi-ht bench`: the latency harness. It runs the real daemon (`avi-htd`, another process) on
+//! a recording replayed at the recorded 60 Hz / 200 Hz, with subscribers in further processes
+//! (`avi-ht bench-subscriber`), and gathers: end-to-end latency from mid-exposure to a
+//! subscriber holding the pose, publish-to-receive latency, each stage of the daemon (from its
+//! run report), poses lost, and the daemon's CPU and memory.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use hdrhistogram::Histogram;
+use serde::{Deserialize, Serialize};
+
+use avi_ht_client::{Hand, PoseSubscriber, ServiceError};
+
+use avi_ht_core::clock::monotonic_ns;
+use avi_htd::daemon::timings::LatencySummary;
+
+/// How a bench subscriber waits for poses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Wait {
+    /// Spins on `try_receive` (a game loop polling each frame, at its lowest latency; a core).
+    Busy,
+    /// Sleeps on the daemon's event between poses (no busy CPU; adds an OS wake-up).
+    Event,
+}
+
+impl Wait {
+    /// The name `avi-ht bench --subscriber` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Wait::Busy => "busy",
+            Wait::Event => "event",
+        }
+    }
+}
+
+/// What one subscriber measured.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SubscriberReport {
+    pub wait: Wait,
+    pub received: u64,
+    /// Poses missing between received ones (sequence jumps: this subscriber's buffer overflowed).
+    pub sequence_gaps: u64,
+    /// Camera frames the daemon said it dropped (sum of `dropped_frames`).
+    pub daemon_dropped_frames: u64,
+    /// Mid-exposure to this process holding the pose.
+    pub capture_to_receive: LatencySummary,
+    /// The daemon's publish to this process holding the pose (the IPC itself).
+    pub publish_to_receive: LatencySummary,
+}
+
+fn histogram() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("valid histogram bounds")
+}
+
+/// Receives poses until none has come for `idle` after the first one (or `give_up` passes
+/// without any). Records the latencies of every pose.
+pub fn run_subscriber(
+    prefix: &str,
+    hand: Hand,
+    wait: Wait,
+    idle: Duration,
+    give_up: Duration,
+    ready: impl FnOnce(),
+) -> Result<SubscriberReport, ServiceError> {
+    let poses = PoseSubscriber::open(prefix, hand)?;
+    ready();
+    let (mut capture, mut ipc) = (histogram(), histogram());
+    let (mut received, mut gaps, mut dropped) = (0u64, 0u64, 0u64);
+    let mut last_sequence: Option<u64> = None;
+    let started = Instant::now();
+    let mut last_pose = Instant::now();
+    loop {
+        let pose = match wait {
+            Wait::Busy => poses.try_receive()?,
+            Wait::Event => poses.wait(Duration::from_millis(50))?,
+        };
+        let Some(p) = pose else {
+            let quiet = if received > 0 { last_pose.elapsed() > idle } else { started.elapsed() > give_up };
+            if quiet {
+                break;
+            }
+            if wait == Wait::Busy {
+                std::hint::spin_loop();
+            }
+            continue;
+        };
+        let now = monotonic_ns();
+        last_pose = Instant::now();
+        received += 1;
+        capture.saturating_record(now.saturating_sub(p.capture_time_ns));
+        ipc.saturating_record(now.saturating_sub(p.publish_time_ns));
+        dropped += p.dropped_frames as u64;
+        if let Some(last) = last_sequence {
+            gaps += p.sequence.saturating_sub(last + 1);
+        }
+        last_sequence = Some(p.sequence);
+    }
+    Ok(SubscriberReport {
+        wait,
+        received,
+        sequence_gaps: gaps,
+        daemon_dropped_frames: dropped,
+        capture_to_receive: LatencySummary::of(&capture),
+        publish_to_receive: LatencySummary::of(&ipc),
+    })
+}
+
+/// CPU time and memory of a process, from `/proc`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ProcessSample {
+    /// User + system CPU time, seconds.
+    pub cpu_s: f64,
+    /// Resident set size, bytes (includes touched pages of memory-mapped files: a replay's
+    /// recording).
+    pub rss_bytes: u64,
+    /// Resident anonymous memory (heap, stacks): the process's own memory, bytes.
+    pub rss_anon_bytes: u64,
+}
+
+/// User + system CPU seconds from a `/proc/.../stat` file.
+fn cpu_seconds(stat_path: &str) -> Option<f64> {
+    let stat = std::fs::read_to_string(stat_path).ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let after = &stat[stat.rfind(')')? + 2..];
+    let fields: Vec<&str> = after.split_whitespace().collect();
+    // SAFETY: sysconf is always safe to call.
+    let ticks = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+    let utime: f64 = fields.get(11)?.parse().ok()?;
+    let stime: f64 = fields.get(12)?.parse().ok()?;
+    Some((utime + stime) / ticks)
+}
+
+/// CPU seconds of each thread of `pid`, by thread name (threads of one name are added up).
+pub fn thread_cpu(pid: u32) -> std::collections::BTreeMap<String, f64> {
+    let mut out = std::collections::BTreeMap::new();
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else { return out };
+    for task in tasks.flatten() {
+        let dir = task.path();
+        let name = std::fs::read_to_string(dir.join("comm")).unwrap_or_default().trim().to_string();
+        if let Some(cpu) = cpu_seconds(&dir.join("stat").display().to_string()) {
+            *out.entry(name).or_insert(0.0) += cpu;
+        }
+    }
+    out
+}
+
+pub fn sample_process(pid: u32) -> Option<ProcessSample> {
+    let cpu_s = cpu_seconds(&format!("/proc/{pid}/stat"))?;
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let kib = |key: &str| -> u64 {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(key))
+            .and_then(|v| v.split_whitespace().next())
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0)
+    };
+    Some(ProcessSample { cpu_s, rss_bytes: kib("VmRSS:") * 1024, rss_anon_bytes: kib("RssAnon:") * 1024 })
+}
+
+/// The daemon's CPU use over a steady stretch and its peak memory.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct ProcessReport {
+    /// Share of one core used between `steady_from_s` and the end of the replay.
+    pub cpu_percent_of_one_core: f64,
+    pub steady_from_s: f64,
+    pub steady_s: f64,
+    /// Peak resident memory, including the memory-mapped recording a replay reads.
+    pub peak_rss_mib: f64,
+    /// Peak resident anonymous memory: what the daemon itself holds.
+    pub peak_rss_anon_mib: f64,
+    /// Share of one core per thread name over the same stretch (the replay thread's MCAP
+    /// decoding is work a live daemon does not have).
+    pub cpu_percent_by_thread: std::collections::BTreeMap<String, f64>,
+}
+
+/// Samples `pid` every 100 ms until it exits; CPU is measured from `steady_after` on (the start
+/// loads the models and searches for the hand).
+pub fn watch_process(pid: u32, steady_after: Duration, mut exited: impl FnMut() -> bool) -> ProcessReport {
+    let started = Instant::now();
+    let mut first: Option<(Instant, ProcessSample, std::collections::BTreeMap<String, f64>)> = None;
+    let mut last: Option<(Instant, ProcessSample, std::collections::BTreeMap<String, f64>)> = None;
+    let (mut peak, mut peak_anon) = (0u64, 0u64);
+    while !exited() {
+        if let Some(s) = sample_process(pid) {
+            peak = peak.max(s.rss_bytes);
+            peak_anon = peak_anon.max(s.rss_anon_bytes);
+            let now = Instant::now();
+            let threads = thread_cpu(pid);
+            if now.duration_since(started) >= steady_after && first.is_none() {
+                first = Some((now, s, threads.clone()));
+            }
+            // A thread that ended (the replay) keeps its last reading.
+            let mut seen = last.map(|l| l.2).unwrap_or_default();
+            seen.extend(threads);
+            last = Some((now, s, seen));
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
+    let mut report = ProcessReport { peak_rss_mib: mib(peak), peak_rss_anon_mib: mib(peak_anon), ..Default::default() };
+    if let (Some((t0, a, ta)), Some((t1, b, tb))) = (first, last) {
+        let wall = t1.duration_since(t0).as_secs_f64();
+        if wall > 0.0 {
+            report.cpu_percent_of_one_core = 100.0 * (b.cpu_s - a.cpu_s) / wall;
+            for (name, end) in &tb {
+                let begin = ta.get(name).copied().unwrap_or(0.0);
+                report.cpu_percent_by_thread.insert(name.clone(), 100.0 * (end - begin) / wall);
+            }
+            report.steady_from_s = t0.duration_since(started).as_secs_f64();
+            report.steady_s = wall;
+        }
+    }
+    report
+}
+
+/// ONNX Runtime settings a bench run tries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BenchInference {
+    pub intra_threads: usize,
+    pub spinning: bool,
+}
+
+/// Replay settings of a bench run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BenchReplay {
+    /// The recording played this many times over (a long soak from a short recording).
+    pub loops: u32,
+}
+
+/// The daemon config for a harness run: `recording` replayed at `pace` ("realtime" for the
+/// bench, "fast" for `avi-ht eval`), the models in `models`.
+pub fn daemon_config(
+    recording: &Path,
+    models: &Path,
+    hand: Hand,
+    mode: &str,
+    pace: &str,
+    replay: BenchReplay,
+    inference: BenchInference,
+) -> String {
+    format!(
+        "hand = \"{}\"\nmode = \"{mode}\"\n[source]\nkind = \"replay\"\nrecording = {:?}\npace = \"{pace}\"\nloops = {}\n\
+         [inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\nintra_threads = {}\nspinning = {}\n",
+        hand.name(),
+        recording,
+        replay.loops,
+        models.join("avi_ht_ume.onnx"),
+        models.join("umetrack_vision.onnx"),
+        models.join("imu_tracker.onnx"),
+        inference.intra_threads,
+        inference.spinning,
+    )
+}
+
+/// What the IPC comparison measured: the same 560-byte pose over iceoryx2 and over a Unix-domain
+/// datagram socket, sent alternately by one process and polled by another.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct IpcComparison {
+    pub messages: u64,
+    pub rate_hz: f64,
+    pub iceoryx2: LatencySummary,
+    pub unix_socket: LatencySummary,
+    pub iceoryx2_received: u64,
+    pub unix_socket_received: u64,
+}
+
+/// The pose's bytes, as they travel over the socket (the payload has no padding: `docs/ipc.md`).
+fn pose_bytes(p: &avi_ht_client::HandPose) -> &[u8] {
+    // SAFETY: HandPose is repr(C), Copy, with no implicit padding (client/tests/layout.rs), so
+    // every byte is initialised; the slice lives no longer than the borrow of `p`.
+    unsafe { std::slice::from_raw_parts((p as *const avi_ht_client::HandPose).cast::<u8>(), size_of_val(p)) }
+}
+
+/// Sender side: `messages` poses at `rate_hz`, each over both transports (alternating which goes
+/// first), stamped just before each send.
+pub fn ipc_send(prefix: &str, socket: &Path, messages: u64, rate_hz: f64) -> Result<(), String> {
+    let mut publisher = avi_htd::daemon::publish::PosePublisher::new(prefix, Hand::Right).map_err(|e| e.to_string())?;
+    let uds = std::os::unix::net::UnixDatagram::unbound().map_err(|e| e.to_string())?;
+    let mut pose = avi_ht_client::HandPose::empty();
+    let period = Duration::from_secs_f64(1.0 / rate_hz);
+    let start = Instant::now();
+    for k in 0..messages {
+        let due = start + period * k as u32;
+        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        let send_uds = |pose: &mut avi_ht_client::HandPose| -> Result<(), String> {
+            pose.sequence = k;
+            pose.publish_time_ns = monotonic_ns();
+            uds.send_to(pose_bytes(pose), socket).map(|_| ()).map_err(|e| format!("unix socket: {e}"))
+        };
+        if k % 2 == 0 {
+            publisher.publish(&mut pose)?;
+            send_uds(&mut pose)?;
+        } else {
+            send_uds(&mut pose)?;
+            publisher.publish(&mut pose)?;
+        }
+    }
+    Ok(())
+}
+
+/// Receiver side: polls both transports in one loop until `messages` came on each or `give_up`.
+pub fn ipc_receive(
+    prefix: &str,
+    socket: &Path,
+    messages: u64,
+    rate_hz: f64,
+    give_up: Duration,
+    ready: impl FnOnce(),
+) -> Result<IpcComparison, String> {
+    let poses = PoseSubscriber::open(prefix, Hand::Right).map_err(|e| e.to_string())?;
+    std::fs::remove_file(socket).ok();
+    let uds = std::os::unix::net::UnixDatagram::bind(socket).map_err(|e| format!("{}: {e}", socket.display()))?;
+    uds.set_nonblocking(true).map_err(|e| e.to_string())?;
+    ready();
+    let (mut h_iox, mut h_uds) = (histogram(), histogram());
+    let (mut n_iox, mut n_uds) = (0u64, 0u64);
+    let mut buf = [0u8; 1024];
+    let started = Instant::now();
+    while (n_iox < messages || n_uds < messages) && started.elapsed() < give_up {
+        if let Some(p) = poses.try_receive().map_err(|e| e.to_string())? {
+            h_iox.saturating_record(monotonic_ns().saturating_sub(p.publish_time_ns));
+            n_iox += 1;
+        }
+        match uds.recv(&mut buf) {
+            Ok(n) if n == size_of::<avi_ht_client::HandPose>() => {
+                let now = monotonic_ns();
+                let at = std::mem::offset_of!(avi_ht_client::HandPose, publish_time_ns);
+                let sent = u64::from_ne_bytes(buf[at..at + 8].try_into().expect("8 bytes"));
+                h_uds.saturating_record(now.saturating_sub(sent));
+                n_uds += 1;
+            }
+            Ok(n) => return Err(format!("unix socket: a {n}-byte datagram")),
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => std::hint::spin_loop(),
+            Err(e) => return Err(format!("unix socket: {e}")),
+        }
+    }
+    std::fs::remove_file(socket).ok();
+    Ok(IpcComparison {
+        messages,
+        rate_hz,
+        iceoryx2: LatencySummary::of(&h_iox),
+        unix_socket: LatencySummary::of(&h_uds),
+        iceoryx2_received: n_iox,
+        unix_socket_received: n_uds,
+    })
+}

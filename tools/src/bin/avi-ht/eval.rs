@@ -1,0 +1,104 @@
+//! `avi-ht eval`: Accuracy through the daemon: the test split's sessions replayed through the daemon in each fusion mode, the published poses scored with the paper's Table 1.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+
+use crate::args::{load_glove, load_rig, parse_activity};
+
+#[derive(clap::Args)]
+pub struct EvalArgs {
+    /// Test subjects (comma separated; the dataset's test split is subject 5).
+    #[arg(long, value_delimiter = ',', default_value = "5")]
+    pub subjects: Vec<u32>,
+    /// Only these activities (names or indices, comma separated; default all 18).
+    #[arg(long, value_delimiter = ',')]
+    pub activities: Vec<String>,
+    /// Seconds per session (the dataset's is 30).
+    #[arg(long, default_value_t = 30.0)]
+    pub seconds: f64,
+    /// Fusion modes to evaluate (comma separated).
+    #[arg(long, value_delimiter = ',', default_value = "vision,ekf,imu,avi-ht")]
+    pub modes: Vec<String>,
+    /// Folder with the models.
+    #[arg(long, default_value = "models")]
+    pub models: PathBuf,
+    /// Where the simulated recordings are kept and reused.
+    #[arg(long, default_value = "out/eval/recordings")]
+    pub recordings: PathBuf,
+    /// A daemon setting for the run, section.key=value (docs/daemon.md; repeatable), e.g.
+    /// --set inference.state_rate_hz=60.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// `models/evaluate`'s results, for the side-by-side table (skipped if missing).
+    #[arg(long, default_value = "models/eval/results.json")]
+    pub python_results: PathBuf,
+    /// Also write every scored frame of every mode as CSV, into OUTPUT/frames.csv
+    /// (columns: docs/daemon.md, "Per-frame table").
+    #[arg(long)]
+    pub frames_csv: bool,
+    #[arg(short, long, default_value = "out/eval-daemon")]
+    pub output: PathBuf,
+}
+
+pub fn run(args: EvalArgs) -> Result<()> {
+    let EvalArgs { subjects, activities, seconds, modes, models, recordings, set, python_results, frames_csv, output } =
+        args;
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    if !(seconds > 2.0 && seconds <= 3600.0) {
+        bail!("--seconds must be more than 2 (the first second is warm-up) and at most 3600, got {seconds}");
+    }
+    let config = avi_ht_tools::eval::EvalConfig {
+        subjects,
+        activities: activities.iter().map(|a| parse_activity(a)).collect::<Result<_>>()?,
+        seconds,
+        modes,
+        models,
+        recordings,
+        overrides: set
+            .iter()
+            .map(|kv| match kv.split_once('=') {
+                Some((k, v)) => Ok((k.trim().to_string(), v.trim().to_string())),
+                None => bail!("--set {kv:?}: expected section.key=value"),
+            })
+            .collect::<Result<_>>()?,
+        frames_csv: frames_csv.then(|| output.join("frames.csv")),
+        ..Default::default()
+    };
+    if frames_csv {
+        std::fs::create_dir_all(&output).with_context(|| format!("creating {}", output.display()))?;
+    }
+    let started = Instant::now();
+    let report = avi_ht_tools::eval::evaluate(&config, &load_rig(None)?, &load_glove(None)?, |line| {
+        eprintln!("{:>7.1} s  {line}", started.elapsed().as_secs_f64())
+    })?;
+    // Python's tables score the dataset's test split, which the defaults are: compare only
+    // on the same frames.
+    let split = avi_ht_tools::eval::EvalConfig::default();
+    let same_frames =
+        (&config.subjects, &config.activities, config.seconds) == (&split.subjects, &split.activities, split.seconds);
+    let python = std::fs::read_to_string(&python_results).ok().and_then(|text| {
+        let tables = serde_json::from_str::<serde_json::Value>(&text).ok().and_then(|v| {
+            avi_ht_tools::eval::report::PythonTables::from_json(&python_results.display().to_string(), &v)
+        });
+        if tables.is_none() {
+            eprintln!(
+                "warning: {} has no models/evaluate tables (test_frames, table, table_heavy): not compared",
+                python_results.display()
+            );
+        }
+        tables.filter(|_| same_frames)
+    });
+    let command = format!("avi-ht {}", std::env::args().skip(1).collect::<Vec<_>>().join(" "));
+    let md = avi_ht_tools::eval::report::markdown(&report, python.as_ref(), &command);
+    std::fs::create_dir_all(&output).with_context(|| format!("creating {}", output.display()))?;
+    std::fs::write(output.join("results.md"), &md)?;
+    std::fs::write(output.join("results.json"), serde_json::to_string_pretty(&report)?)?;
+    print!("{md}");
+    println!("wrote {} and results.json", output.join("results.md").display());
+    if let Some(e) = &report.frames_csv_error {
+        bail!("--frames-csv: {e} (results.md and results.json were written)");
+    }
+    Ok(())
+}

@@ -1,0 +1,70 @@
+//! `avi-ht`: the project's command-line tool. One module per subcommand; what they do lives in
+//! the `avi_ht_tools` library (and `avi_ht_sim`, `avi_htd`), so tests can call it too.
+
+mod args;
+mod bench;
+mod dataset;
+mod ekf;
+mod eval;
+mod gyro_bias;
+mod inspect;
+mod render;
+mod sim;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "avi-ht", version, about = "AVI-HT vision + IMU hand tracking tools")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Simulate a capture session (glove HID reports, camera frames, ground truth) into an MCAP file.
+    Sim(sim::SimArgs),
+    /// Draw frames of a recording with the ground-truth skeleton, and a contact sheet of crops.
+    Render(render::RenderArgs),
+    /// Generate training shards (.npz) with crops, IMU windows and ground truth.
+    Dataset(dataset::DatasetArgs),
+    /// Run the EKF fusion baseline over a split's shards, given the vision model's predictions.
+    Ekf(ekf::EkfArgs),
+    /// Estimate the glove's gyro biases from a recording of the glove lying still (10 s is
+    /// plenty) and write the glove calibration with them.
+    GyroBias(gyro_bias::GyroBiasArgs),
+    /// The latency harness: run avi-htd on a recording replayed in real time with subscribers
+    /// in other processes; end-to-end and per-stage latency, lost poses, CPU and memory.
+    Bench(bench::BenchArgs),
+    /// One bench subscriber (started by `avi-ht bench`): receives poses, writes what it measured.
+    #[command(hide = true)]
+    BenchSubscriber(bench::SubscriberArgs),
+    /// The receiving end of the IPC comparison (started by `avi-ht bench`).
+    #[command(hide = true)]
+    BenchIpcPeer(bench::IpcPeerArgs),
+    /// Accuracy through the daemon: the test split's sessions replayed through the daemon in
+    /// each fusion mode, the published poses scored with the paper's Table 1.
+    Eval(eval::EvalArgs),
+    /// Print a recording's channels, rates, gaps and duration.
+    Inspect(inspect::InspectArgs),
+}
+
+fn main() -> Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .init();
+    match Cli::parse().command {
+        Command::Sim(args) => sim::run(args),
+        Command::Render(args) => render::run(args),
+        Command::Dataset(args) => dataset::run(args),
+        Command::Ekf(args) => ekf::run(args),
+        Command::GyroBias(args) => gyro_bias::run(args),
+        Command::Bench(args) => bench::run(&args),
+        Command::BenchSubscriber(args) => bench::run_subscriber(args),
+        Command::BenchIpcPeer(args) => bench::run_ipc_peer(args),
+        Command::Eval(args) => eval::run(args),
+        Command::Inspect(args) => inspect::run(args),
+    }
+}

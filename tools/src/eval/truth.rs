@@ -1,0 +1,90 @@
+//! Ground truth of a recording (`/ground_truth`, `/calibration`) and the errors of a published
+//! pose against it.
+
+use std::collections::HashMap;
+
+use glam::{DAffine3, DVec3};
+
+use super::metrics::FrameErrors;
+use avi_ht_core::hand::{HandModel, HandSide, NUM_DOFS, NUM_LANDMARKS};
+use avi_ht_core::recording::{GroundTruthMessage, Recording, RecordingError, topics};
+use avi_htd::sources::replay::recorded_calibration;
+
+/// What a frame's pose is scored against.
+#[derive(Debug, Clone)]
+pub struct TruthFrame {
+    pub frame_index: u32,
+    pub angles: [f64; NUM_DOFS],
+    pub rig_from_wrist: DAffine3,
+    pub landmarks_in_rig: [DVec3; NUM_LANDMARKS],
+    pub occlusion_ratio: f64,
+}
+
+impl TruthFrame {
+    fn from_message(m: &GroundTruthMessage) -> Self {
+        let rig_from_world = DAffine3::from(m.world_from_rig).inverse();
+        TruthFrame {
+            frame_index: m.frame_index,
+            angles: m.joint_angles_rad,
+            rig_from_wrist: m.rig_from_wrist.into(),
+            landmarks_in_rig: m.landmarks_world_mm.map(|p| rig_from_world.transform_point3(DVec3::from_array(p))),
+            occlusion_ratio: m.occlusion_ratio,
+        }
+    }
+}
+
+/// A recording's ground truth, by recorded mid-exposure time, and the hand it shows.
+pub struct SessionTruth {
+    pub by_exposure_ns: HashMap<u64, TruthFrame>,
+    pub hand: HandModel,
+    pub side: HandSide,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum TruthError {
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
+    #[error("{0}: no /calibration message (not a simulated recording?)")]
+    NoCalibration(String),
+    #[error("{0}: no /ground_truth messages (only simulated recordings can be evaluated)")]
+    NoGroundTruth(String),
+}
+
+impl SessionTruth {
+    pub fn load(recording: &Recording) -> Result<Self, TruthError> {
+        let path = recording.path().to_string();
+        let calibration = recorded_calibration(recording)?.ok_or_else(|| TruthError::NoCalibration(path.clone()))?;
+        let mut by_exposure_ns = HashMap::new();
+        for message in recording.messages()? {
+            let message = message.map_err(|source| RecordingError::Mcap { path: path.clone(), source })?;
+            if message.channel.topic == topics::GROUND_TRUTH {
+                let m: GroundTruthMessage = serde_json::from_slice(&message.data).map_err(RecordingError::Json)?;
+                by_exposure_ns.insert(m.exposure_mid_ns, TruthFrame::from_message(&m));
+            }
+        }
+        if by_exposure_ns.is_empty() {
+            return Err(TruthError::NoGroundTruth(path));
+        }
+        Ok(SessionTruth { by_exposure_ns, hand: calibration.hand_model, side: calibration.hand_side })
+    }
+
+    /// Errors of a pose: its published landmarks, and the landmarks of its joint angles on the
+    /// true wrist (the `.T` metrics). `with_wrist` is false for a mode that has no wrist.
+    pub fn errors(
+        &self,
+        truth: &TruthFrame,
+        angles: &[f32; NUM_DOFS],
+        landmarks_mm: &[[f32; 3]; NUM_LANDMARKS],
+        with_wrist: bool,
+    ) -> FrameErrors {
+        let angles: [f64; NUM_DOFS] = angles.map(f64::from);
+        let aligned_landmarks = self.hand.landmarks(&angles, truth.rig_from_wrist, self.side);
+        let aligned = std::array::from_fn(|l| (aligned_landmarks[l] - truth.landmarks_in_rig[l]).length() as f32);
+        let full = with_wrist.then(|| {
+            std::array::from_fn(|l| {
+                (DVec3::from_array(landmarks_mm[l].map(f64::from)) - truth.landmarks_in_rig[l]).length() as f32
+            })
+        });
+        FrameErrors { full, aligned }
+    }
+}
