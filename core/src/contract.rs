@@ -2,7 +2,7 @@
 //! takes and returns. Training, export checks and the tracker use these; a test holds them
 //! to the document.
 
-use crate::crop::CROP_SIZE;
+use crate::crop::{CROP_PRINCIPAL_POINT, CROP_SIZE};
 use crate::features::{FEATURES, WINDOW_LEN};
 use crate::glove::NUM_SENSORS;
 use crate::hand::{NUM_DOFS, NUM_LANDMARKS};
@@ -34,6 +34,8 @@ use Dim::{Fixed as F, Model as M};
 
 /// Camera views a model takes (the stereo pair).
 pub const VIEWS: usize = 2;
+/// crop_intrinsics (focal, cx, cy in crop pixels) of a view without a crop.
+pub const PLACEHOLDER_INTRINSICS: [f32; 3] = [100.0, CROP_PRINCIPAL_POINT as f32, CROP_PRINCIPAL_POINT as f32];
 const STATE: &[Dim] = &[F(1), M("C"), M("H"), M("W")];
 
 pub const INPUTS: [TensorSpec; 8] = [

@@ -10,7 +10,7 @@ use thiserror::Error;
 
 use crate::hand::{HandModel, HandSide, SkinningFrames};
 
-pub const NUM_SENSORS: usize = 12;
+pub const NUM_SENSORS: usize = avi_ht_drivers::glove::protocol::SENSOR_COUNT;
 /// The hand-back sensor: the reference of the wrist-relative gyro features.
 pub const HAND_BACK: usize = 0;
 

@@ -8,10 +8,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-IMU_SENSORS = 12
-CROP_SIZE = 96
-# crop_intrinsics of a view without a crop (docs/model-contract.md; src/tracker PLACEHOLDER_INTRINSICS).
-PLACEHOLDER_INTRINSICS = [100.0, 47.5, 47.5]
+from .constants import CROP_SIZE, PLACEHOLDER_INTRINSICS
+from .constants import NUM_SENSORS as IMU_SENSORS
+
 # Sensor groups for dropout and the per-finger ablation: the hand back (0) is shared, since every
 # wrist-relative gyro feature is relative to it.
 SENSOR_GROUPS = {

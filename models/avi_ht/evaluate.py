@@ -22,7 +22,7 @@ from .export import MODELS_DIR, session_options
 from .hand import DOF_NAMES, FINGER_LANDMARKS, HandKinematics
 from .losses import landmarks_in_rig, table_row
 from .nets import OUTPUT_NAMES
-from .pipeline import CONTROL_NAME
+from .names import CONTROL_NAME
 
 REPO = MODELS_DIR.parent
 EVAL_DIR = MODELS_DIR / "eval"

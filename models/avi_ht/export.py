@@ -16,9 +16,9 @@ import onnxruntime as ort
 import torch
 
 from . import data as D
+from .constants import CONTRACT_VERSION
 from .nets import INPUT_NAMES, OUTPUT_NAMES, TrackerModel, Widths
 
-CONTRACT_VERSION = "2"  # version 2 added the input gravity_in_rig
 OPSET = 17
 MODELS_DIR = Path(__file__).resolve().parents[1]
 

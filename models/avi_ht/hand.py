@@ -12,12 +12,8 @@ from pathlib import Path
 
 import torch
 
-NONE = 255
-NUM_DOFS = 22
-NUM_LANDMARKS = 21
-NUM_FRAMES = 17
-FINGERTIPS = [0, 1, 2, 3, 4]
-WRIST_LANDMARK = 5
+from .constants import DOF_NAMES, FINGERTIPS, NONE, NUM_DOFS, NUM_FRAMES, NUM_LANDMARKS, WRIST_LANDMARK  # noqa: F401
+
 # Landmarks of each finger (thumb..pinky), for per-finger errors.
 FINGER_LANDMARKS = [
     [6, 7, 0],
@@ -25,14 +21,6 @@ FINGER_LANDMARKS = [
     [11, 12, 13, 2],
     [14, 15, 16, 3],
     [17, 18, 19, 4],
-]
-DOF_NAMES = [
-    "thumb_cmc_fe", "thumb_cmc_aa", "thumb_mcp_fe", "thumb_ip_fe",
-    "index_mcp_aa", "index_mcp_fe", "index_pip_fe", "index_dip_fe",
-    "middle_mcp_aa", "middle_mcp_fe", "middle_pip_fe", "middle_dip_fe",
-    "ring_mcp_aa", "ring_mcp_fe", "ring_pip_fe", "ring_dip_fe",
-    "pinky_mcp_aa", "pinky_mcp_fe", "pinky_pip_fe", "pinky_dip_fe",
-    "wrist_y", "wrist_z",
 ]
 
 REPO = Path(__file__).resolve().parents[2]

@@ -13,9 +13,8 @@ import torch
 from torch import nn
 import torch.nn.functional as F
 
+from .constants import NUM_SENSORS
 from .hand import REPO, HandKinematics
-
-NUM_SENSORS = 12
 WINDOW = 14
 FEATURES = 23
 CROP = 96

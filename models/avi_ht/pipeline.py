@@ -17,6 +17,8 @@ import sys
 import time
 from pathlib import Path
 
+from .names import CONTROL_NAME, NAMES
+
 REPO = Path(__file__).resolve().parents[2]
 MODELS = REPO / "models"
 
@@ -33,9 +35,6 @@ EPOCHS = {
     "cpu-small": {"vision": 18, "fused": 12, "imu": 20},
     "gpu": {"vision": 40, "fused": 40, "imu": 40},
 }
-# Exported file name of each model.
-NAMES = {"vision": "umetrack_vision", "fused": "avi_ht_ume", "imu": "imu_tracker"}
-CONTROL_NAME = "umetrack_vision_control"
 # Pipeline profiles that are an epoch schedule for one of train.py's profiles (widths, batch).
 TRAIN_PROFILE = {"cpu-long": "cpu"}
 # The fused stage's articulation settings (train.py --aligned-weight, --imu-lr-scale; models/README.md,

@@ -386,16 +386,15 @@ impl FusionLoop {
                 let start = monotonic_ns();
                 let sent = self.publisher.publish(&mut self.pose);
                 self.timings.publish.saturating_record(monotonic_ns() - start);
+                // The publisher counts its failures (sends and wake-ups); the stats show its count.
+                self.stats.publish_errors = self.publisher.publish_errors();
                 match sent {
                     Ok(()) => {
                         self.stats.published += 1;
                         self.dropped_since_publish = 0;
                         published = true;
                     }
-                    Err(e) => {
-                        self.stats.publish_errors += 1;
-                        tracing::warn!("publishing failed: {e}");
-                    }
+                    Err(e) => tracing::warn!("publishing failed: {e}"),
                 }
             }
             Err(e) => {
@@ -448,7 +447,7 @@ impl FusionLoop {
                 std::thread::park_timeout(Duration::from_millis(1));
             }
         }
-        self.stats.publish_errors = self.publisher.publish_errors;
+        self.stats.publish_errors = self.publisher.publish_errors();
         self.stats.clone()
     }
 }

@@ -16,8 +16,6 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use avi_ht_client::FusionMode;
-
 pub use config::{Config, ConfigError};
 use fusion::{FusionLoop, FusionSettings, FusionStats};
 use publish::PosePublisher;
@@ -26,7 +24,7 @@ use crate::fusion::ekf::{EkfSettings, STATE};
 use crate::inference::{ContractModel, InferenceError, InferenceSettings, load_runtime};
 use crate::sources::replay::{Pace, ReplayFaults, ReplayStats, TruthPose, recorded_calibration, replay};
 use crate::sources::{CameraFrame, CameraIngest, GloveIngest};
-use crate::tracker::{Models, Tracker, TrackerCalibration, TrackerSettings};
+use crate::tracker::{ModelKind, Models, Tracker, TrackerCalibration, TrackerSettings};
 use avi_ht_core::camera::CameraRig;
 use avi_ht_core::contract::VIEWS;
 use avi_ht_core::features::ReceivedHeadPose;
@@ -167,21 +165,17 @@ fn load_models(config: &Config) -> Result<Models, DaemonError> {
     let i = &config.inference;
     let env = load_runtime(i.onnxruntime.as_ref().map(|p| config.resolve(p)).as_deref())?;
     let settings = InferenceSettings { intra_threads: i.intra_threads, spinning: i.spinning };
-    let mode = config.fusion_mode();
-    let required = |which: &str| match mode {
-        FusionMode::AviHt => which == "fused",
-        FusionMode::Vision | FusionMode::Ekf => which == "vision",
-        FusionMode::Imu => which == "imu",
-    };
-    let load = |which: &'static str, path: &Option<PathBuf>| -> Result<Option<ContractModel>, DaemonError> {
+    let required = ModelKind::for_mode(config.fusion_mode());
+    let load = |kind: ModelKind, path: &Option<PathBuf>| -> Result<Option<ContractModel>, DaemonError> {
         let Some(path) = path else { return Ok(None) };
         let path = config.resolve(path);
+        let which = kind.name();
         match ContractModel::load(&env, &path, settings) {
             Ok(m) => {
                 tracing::info!("{which} model {}", path.display());
                 Ok(Some(m))
             }
-            Err(e) if required(which) => Err(e.into()),
+            Err(e) if kind == required => Err(e.into()),
             Err(e) => {
                 tracing::warn!("{which} model unavailable, its fall-back mode is off: {e}");
                 Ok(None)
@@ -189,9 +183,9 @@ fn load_models(config: &Config) -> Result<Models, DaemonError> {
         }
     };
     Ok(Models {
-        fused: load("fused", &i.fused_model)?,
-        vision: load("vision", &i.vision_model)?,
-        imu: load("imu", &i.imu_model)?,
+        fused: load(ModelKind::Fused, &i.fused_model)?,
+        vision: load(ModelKind::Vision, &i.vision_model)?,
+        imu: load(ModelKind::Imu, &i.imu_model)?,
     })
 }
 

@@ -9,12 +9,31 @@ use avi_ht_client::{Hand, HandPose, HandServices, POSE_EVENT, ServiceError};
 
 use avi_ht_core::clock::monotonic_ns;
 
+// The payload's sizes are the core's. The client cannot import them (it depends on nothing of
+// ours, README "Layout"), so they are checked here, where both meet.
+const _: () = {
+    assert!(avi_ht_client::NUM_DOFS == avi_ht_core::hand::NUM_DOFS);
+    assert!(avi_ht_client::NUM_LANDMARKS == avi_ht_core::hand::NUM_LANDMARKS);
+    assert!(avi_ht_client::NUM_SENSORS == avi_ht_core::glove::NUM_SENSORS);
+};
+
+/// Why one pose was not published (the next frame tries again).
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum PublishError {
+    #[error("no sample to loan from the service (are subscribers holding every buffer?): {0:?}")]
+    Loan(iceoryx2::port::LoanError),
+    #[error("sending the pose failed: {0:?}")]
+    Send(iceoryx2::port::SendError),
+}
+
 pub struct PosePublisher {
     name: String,
     publisher: Publisher<ipc::Service, HandPose, ()>,
     notifier: Notifier<ipc::Service>,
     sequence: u64,
-    pub publish_errors: u64,
+    /// Poses that could not be sent, and wake-ups that failed (a sleeping subscriber then
+    /// sees the pose at its next timeout instead): both count as publish errors.
+    publish_errors: u64,
     // Declared last: ports must drop before their node.
     _node: Node<ipc::Service>,
 }
@@ -32,15 +51,15 @@ impl PosePublisher {
     }
 
     /// Stamps sequence and publish time into `pose`, sends it and wakes listeners. A failure is
-    /// counted and reported, never fatal: the next frame tries again. Allocation-free.
-    pub fn publish(&mut self, pose: &mut HandPose) -> Result<(), String> {
+    /// counted and returned, never fatal: the next frame tries again. Allocation-free.
+    pub fn publish(&mut self, pose: &mut HandPose) -> Result<(), PublishError> {
         pose.sequence = self.sequence;
         pose.publish_time_ns = monotonic_ns();
         let sent = self
             .publisher
             .loan_uninit()
-            .map_err(|e| format!("loan: {e:?}"))
-            .and_then(|sample| sample.write_payload(*pose).send().map_err(|e| format!("send: {e:?}")));
+            .map_err(PublishError::Loan)
+            .and_then(|sample| sample.write_payload(*pose).send().map_err(PublishError::Send));
         if let Err(e) = sent {
             self.publish_errors += 1;
             return Err(e);
@@ -56,5 +75,10 @@ impl PosePublisher {
     /// Poses published so far.
     pub fn published(&self) -> u64 {
         self.sequence
+    }
+
+    /// Failed sends and failed wake-ups so far.
+    pub fn publish_errors(&self) -> u64 {
+        self.publish_errors
     }
 }

@@ -6,8 +6,10 @@
 //! only, the wrist is held); no camera and no glove -> nothing to track.
 
 mod acquire;
+pub mod modes;
 
 pub use acquire::{AcquisitionGrid, Prior};
+pub use modes::{ModelKind, Models};
 
 use glam::{DAffine3, DMat3, DQuat, DVec3};
 
@@ -25,8 +27,7 @@ use avi_ht_core::hand::{HandModel, HandSide, NUM_DOFS};
 
 pub use avi_ht_core::contract::VIEWS;
 
-/// crop_intrinsics of a view without a crop (docs/model-contract.md).
-pub const PLACEHOLDER_INTRINSICS: [f32; 3] = [100.0, 47.5, 47.5];
+pub use avi_ht_core::contract::PLACEHOLDER_INTRINSICS;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrackerSettings {
@@ -72,14 +73,6 @@ impl Default for TrackerSettings {
     }
 }
 
-/// The models a tracker may run; each is optional, the configured mode's is required.
-#[derive(Default)]
-pub struct Models {
-    pub fused: Option<ContractModel>,
-    pub vision: Option<ContractModel>,
-    pub imu: Option<ContractModel>,
-}
-
 /// What the tracker is told about the hardware.
 #[derive(Debug, Clone)]
 pub struct TrackerCalibration {
@@ -95,15 +88,6 @@ pub enum TrackerError {
     ModelNeeded { mode: &'static str, which: &'static str },
     #[error("the camera rig has {0} cameras; the tracker needs at least 1 and uses the first 2")]
     Cameras(usize),
-}
-
-/// The model that runs in `mode` (a free function: it borrows only the models).
-fn model_for_mut(models: &mut Models, mode: FusionMode) -> Option<&mut ContractModel> {
-    match mode {
-        FusionMode::AviHt => models.fused.as_mut(),
-        FusionMode::Vision | FusionMode::Ekf => models.vision.as_mut(),
-        FusionMode::Imu => models.imu.as_mut(),
-    }
 }
 
 /// One frame to track: up to two views (missing cameras are None), its times, and the
@@ -191,13 +175,9 @@ impl Tracker {
         settings: TrackerSettings,
     ) -> Result<Self, TrackerError> {
         let mode = settings.mode;
-        let need = |present: bool, which| {
-            if present { Ok(()) } else { Err(TrackerError::ModelNeeded { mode: mode.name(), which }) }
-        };
-        match mode {
-            FusionMode::AviHt => need(models.fused.is_some(), "fused")?,
-            FusionMode::Vision | FusionMode::Ekf => need(models.vision.is_some(), "vision")?,
-            FusionMode::Imu => need(models.imu.is_some(), "IMU")?,
+        let kind = ModelKind::for_mode(mode);
+        if !models.has(kind) {
+            return Err(TrackerError::ModelNeeded { mode: mode.name(), which: kind.name() });
         }
         if calibration.rig.cameras.is_empty() {
             return Err(TrackerError::Cameras(0));
@@ -205,7 +185,7 @@ impl Tracker {
         let ekf = FingerEkf::new(&calibration.hand, &calibration.glove, settings.ekf);
         let mut models = models;
         let stride = state_stride(calibration.rig.frame_rate_hz, settings.state_rate_hz);
-        for m in [&mut models.fused, &mut models.vision, &mut models.imu].into_iter().flatten() {
+        for m in models.iter_mut() {
             m.set_state_stride(stride);
         }
         let candidates = settings.acquisition.candidates(calibration.side, calibration.hand.neutral_pose());
@@ -249,7 +229,7 @@ impl Tracker {
     pub fn reset(&mut self) {
         self.prior = None;
         self.lost_frames = 0;
-        for m in [&mut self.models.fused, &mut self.models.vision, &mut self.models.imu].into_iter().flatten() {
+        for m in self.models.iter_mut() {
             m.reset_state();
         }
         self.ekf.reset();
@@ -258,22 +238,7 @@ impl Tracker {
 
     /// The mode that runs with these sensors, if any.
     fn choose_mode(&self, have_view: bool, glove_ok: bool) -> Option<FusionMode> {
-        let wanted = self.settings.mode;
-        let available = |m: FusionMode| match m {
-            FusionMode::AviHt => self.models.fused.is_some() && have_view && glove_ok,
-            FusionMode::Vision => self.models.vision.is_some() && have_view,
-            FusionMode::Ekf => self.models.vision.is_some() && have_view && glove_ok,
-            FusionMode::Imu => self.models.imu.is_some() && glove_ok,
-        };
-        let order: &[FusionMode] = match wanted {
-            FusionMode::AviHt => &[FusionMode::AviHt, FusionMode::Vision, FusionMode::Imu],
-            FusionMode::Ekf => &[FusionMode::Ekf, FusionMode::Vision, FusionMode::Imu],
-            FusionMode::Vision => &[FusionMode::Vision, FusionMode::AviHt, FusionMode::Imu],
-            FusionMode::Imu => &[FusionMode::Imu, FusionMode::Vision],
-        };
-        // IMU-only as configured runs IMU-only (the evaluation's "IMU-Tracker" row; the wrist is
-        // held); it falls back to vision only when the glove is gone.
-        order.iter().copied().find(|&m| available(m))
+        modes::choose_mode(self.settings.mode, |k| self.models.has(k), have_view, glove_ok)
     }
 
     /// Tracks one frame into `out` (every field written). `glove_connected`: the glove driver
@@ -406,16 +371,12 @@ impl Tracker {
 
     /// The model that runs in `mode`.
     fn model_for(&self, mode: FusionMode) -> Option<&ContractModel> {
-        match mode {
-            FusionMode::AviHt => self.models.fused.as_ref(),
-            FusionMode::Vision | FusionMode::Ekf => self.models.vision.as_ref(),
-            FusionMode::Imu => self.models.imu.as_ref(),
-        }
+        self.models.for_mode(mode)
     }
 
     fn run_model(&mut self, mode: FusionMode) -> Result<(), TrackError> {
         let _s = tracing::trace_span!("inference").entered();
-        let model = model_for_mut(&mut self.models, mode).ok_or(TrackError::NoModel(mode.name()))?;
+        let model = self.models.for_mode_mut(mode).ok_or(TrackError::NoModel(mode.name()))?;
         self.inferences += 1;
         let t0 = monotonic_ns();
         let result = model.run(&self.inputs, &mut self.outputs);
@@ -425,7 +386,7 @@ impl Tracker {
     }
 
     fn model_state_reset(&mut self, mode: FusionMode) {
-        if let Some(m) = model_for_mut(&mut self.models, mode) {
+        if let Some(m) = self.models.for_mode_mut(mode) {
             m.reset_state();
         }
     }

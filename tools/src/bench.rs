@@ -274,11 +274,25 @@ fn pose_bytes(p: &avi_ht_client::HandPose) -> &[u8] {
     unsafe { std::slice::from_raw_parts((p as *const avi_ht_client::HandPose).cast::<u8>(), size_of_val(p)) }
 }
 
+/// Why the IPC comparison could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcBenchError {
+    #[error(transparent)]
+    Service(#[from] avi_ht_client::ServiceError),
+    #[error(transparent)]
+    Publish(#[from] avi_htd::daemon::publish::PublishError),
+    #[error("unix socket {path}: {source}")]
+    Socket { path: String, source: std::io::Error },
+    #[error("unix socket: a {0}-byte datagram, not a pose")]
+    Datagram(usize),
+}
+
 /// Sender side: `messages` poses at `rate_hz`, each over both transports (alternating which goes
 /// first), stamped just before each send.
-pub fn ipc_send(prefix: &str, socket: &Path, messages: u64, rate_hz: f64) -> Result<(), String> {
-    let mut publisher = avi_htd::daemon::publish::PosePublisher::new(prefix, Hand::Right).map_err(|e| e.to_string())?;
-    let uds = std::os::unix::net::UnixDatagram::unbound().map_err(|e| e.to_string())?;
+pub fn ipc_send(prefix: &str, socket: &Path, messages: u64, rate_hz: f64) -> Result<(), IpcBenchError> {
+    let socket_error = |source| IpcBenchError::Socket { path: socket.display().to_string(), source };
+    let mut publisher = avi_htd::daemon::publish::PosePublisher::new(prefix, Hand::Right)?;
+    let uds = std::os::unix::net::UnixDatagram::unbound().map_err(socket_error)?;
     let mut pose = avi_ht_client::HandPose::empty();
     let period = Duration::from_secs_f64(1.0 / rate_hz);
     let start = Instant::now();
@@ -287,10 +301,10 @@ pub fn ipc_send(prefix: &str, socket: &Path, messages: u64, rate_hz: f64) -> Res
         if let Some(wait) = due.checked_duration_since(Instant::now()) {
             std::thread::sleep(wait);
         }
-        let send_uds = |pose: &mut avi_ht_client::HandPose| -> Result<(), String> {
+        let send_uds = |pose: &mut avi_ht_client::HandPose| -> Result<(), IpcBenchError> {
             pose.sequence = k;
             pose.publish_time_ns = monotonic_ns();
-            uds.send_to(pose_bytes(pose), socket).map(|_| ()).map_err(|e| format!("unix socket: {e}"))
+            uds.send_to(pose_bytes(pose), socket).map(|_| ()).map_err(socket_error)
         };
         if k % 2 == 0 {
             publisher.publish(&mut pose)?;
@@ -311,18 +325,19 @@ pub fn ipc_receive(
     rate_hz: f64,
     give_up: Duration,
     ready: impl FnOnce(),
-) -> Result<IpcComparison, String> {
-    let poses = PoseSubscriber::open(prefix, Hand::Right).map_err(|e| e.to_string())?;
+) -> Result<IpcComparison, IpcBenchError> {
+    let socket_error = |source| IpcBenchError::Socket { path: socket.display().to_string(), source };
+    let poses = PoseSubscriber::open(prefix, Hand::Right)?;
     std::fs::remove_file(socket).ok();
-    let uds = std::os::unix::net::UnixDatagram::bind(socket).map_err(|e| format!("{}: {e}", socket.display()))?;
-    uds.set_nonblocking(true).map_err(|e| e.to_string())?;
+    let uds = std::os::unix::net::UnixDatagram::bind(socket).map_err(socket_error)?;
+    uds.set_nonblocking(true).map_err(socket_error)?;
     ready();
     let (mut h_iox, mut h_uds) = (histogram(), histogram());
     let (mut n_iox, mut n_uds) = (0u64, 0u64);
     let mut buf = [0u8; 1024];
     let started = Instant::now();
     while (n_iox < messages || n_uds < messages) && started.elapsed() < give_up {
-        if let Some(p) = poses.try_receive().map_err(|e| e.to_string())? {
+        if let Some(p) = poses.try_receive()? {
             h_iox.saturating_record(monotonic_ns().saturating_sub(p.publish_time_ns));
             n_iox += 1;
         }
@@ -334,9 +349,9 @@ pub fn ipc_receive(
                 h_uds.saturating_record(now.saturating_sub(sent));
                 n_uds += 1;
             }
-            Ok(n) => return Err(format!("unix socket: a {n}-byte datagram")),
+            Ok(n) => return Err(IpcBenchError::Datagram(n)),
             Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => std::hint::spin_loop(),
-            Err(e) => return Err(format!("unix socket: {e}")),
+            Err(e) => return Err(socket_error(e)),
         }
     }
     std::fs::remove_file(socket).ok();

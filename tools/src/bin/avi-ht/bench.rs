@@ -111,8 +111,7 @@ pub fn run_ipc_peer(args: IpcPeerArgs) -> Result<()> {
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     let give_up = std::time::Duration::from_secs_f64(messages as f64 / IPC_RATE_HZ + 30.0);
     let report =
-        avi_ht_tools::bench::ipc_receive(&prefix, &socket, messages, IPC_RATE_HZ, give_up, || println!("ready"))
-            .map_err(anyhow::Error::msg)?;
+        avi_ht_tools::bench::ipc_receive(&prefix, &socket, messages, IPC_RATE_HZ, give_up, || println!("ready"))?;
     std::fs::write(&output, serde_json::to_string_pretty(&report)?)?;
     Ok(())
 }
@@ -236,7 +235,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                 .arg(&ipc_out),
             "the IPC peer",
         )?;
-        avi_ht_tools::bench::ipc_send(&ipc_prefix, &socket, ipc_messages, IPC_RATE_HZ).map_err(anyhow::Error::msg)?;
+        avi_ht_tools::bench::ipc_send(&ipc_prefix, &socket, ipc_messages, IPC_RATE_HZ)?;
         if !peer.wait()?.success() {
             bail!("the IPC peer failed");
         }
