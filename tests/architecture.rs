@@ -43,6 +43,11 @@ fn assert_none_of(package: &str, forbidden: &[&str]) {
 fn rule_1_the_daemon_builds_without_simulator_renderer_png_zip_or_rayon() {
     // The renderer (`viz`, `plot`) lives in the tools crate.
     assert_none_of("avi-htd", &["avi-ht-sim", "avi-ht-tools", "png", "zip", "rayon"]);
+    // The check sees them where they are.
+    let tools = closure("avi-ht-tools");
+    for present in ["avi-ht-sim", "avi-htd", "png", "zip", "rayon"] {
+        assert!(tools.contains(present), "cargo tree -p avi-ht-tools lacks {present}: {tools:?}");
+    }
 }
 
 #[test]
@@ -65,6 +70,9 @@ fn rule_2_the_simulator_and_the_tools_need_no_usb_stack() {
     assert_none_of("avi-ht-sim", &["hidapi", "rusb", "libusb1-sys", "ort", "iceoryx2"]);
     assert_none_of("avi-ht-core", &["hidapi", "rusb", "libusb1-sys", "ort", "iceoryx2"]);
     assert_none_of("avi-ht-tools", &["hidapi", "rusb", "libusb1-sys"]);
+    // The daemon, with its default `devices` feature, has them.
+    let daemon = closure("avi-htd");
+    assert!(daemon.contains("hidapi") && daemon.contains("rusb"), "{daemon:?}");
 }
 
 #[test]
@@ -73,30 +81,28 @@ fn rule_4_the_client_depends_only_on_the_payload_definition() {
     assert_eq!(ours, ["avi-ht-client"], "the client pulls in other workspace crates");
 }
 
-/// Every `pub fn` of these core files is defined nowhere else in the workspace's Rust sources:
+/// Every free function and type of these core files is defined nowhere outside the core:
 /// dataset export and the runtime call the one implementation.
 #[test]
 fn rule_3_one_implementation_each_of_crops_and_imu_features() {
     let owners = ["core/src/crop.rs", "core/src/features/window.rs", "core/src/features/orientation.rs"];
     let mut names = BTreeMap::new();
     for owner in owners {
-        for name in pub_fns(&read(&root().join(owner))) {
+        for name in pub_items(&read(&root().join(owner))) {
             names.insert(name, owner);
         }
     }
-    assert!(names.len() > 3, "found too few functions to check: {names:?}");
+    assert!(names.contains_key("crop_view") && names.contains_key("ImuFeatureBuilder"), "{names:?}");
     for file in rust_files(&root()) {
         let rel = file.strip_prefix(root()).unwrap().to_string_lossy().to_string();
-        if owners.contains(&rel.as_str()) {
+        if rel.starts_with("core/") {
             continue;
         }
         let text = read(&file);
         for (name, owner) in &names {
-            // `fn new(` and friends are everyone's; only the distinctive names count.
-            if ["new", "default", "len", "is_empty", "push", "reset", "clear"].contains(&name.as_str()) {
-                continue;
+            for definition in [format!("fn {name}("), format!("struct {name} "), format!("struct {name}<")] {
+                assert!(!text.contains(&definition), "{rel} defines `{name}` again (the one is in {owner})");
             }
-            assert!(!text.contains(&format!("fn {name}(")), "{rel} defines `{name}` again (the one is in {owner})");
         }
     }
     // Both users import the core's.
@@ -161,10 +167,12 @@ fn rust_files(dir: &Path) -> Vec<PathBuf> {
     out
 }
 
-fn pub_fns(text: &str) -> Vec<String> {
+/// The free functions and types a file defines (column 0: methods are the types' own).
+fn pub_items(text: &str) -> Vec<String> {
     text.lines()
-        .filter_map(|l| l.trim_start().strip_prefix("pub fn "))
-        .filter_map(|rest| rest.split(['(', '<']).next())
+        .filter_map(|l| ["pub fn ", "pub struct ", "pub enum "].iter().find_map(|k| l.strip_prefix(k)))
+        .filter_map(|rest| rest.split(['(', '<', ' ', '{', ';']).next())
+        .filter(|name| !name.is_empty())
         .map(str::to_string)
         .collect()
 }
@@ -190,11 +198,13 @@ fn module_graph(src: &Path) -> BTreeMap<String, BTreeSet<String>> {
         }
         parts
     };
+    // Binaries are crates of their own (`src/bin`, `tools/src/bin`).
+    let files: Vec<PathBuf> = files.into_iter().filter(|f| !f.components().any(|c| c.as_os_str() == "bin")).collect();
     let modules: BTreeSet<Vec<String>> = files.iter().map(|f| module_of(f)).filter(|m| !m.is_empty()).collect();
     let is_module = |path: &[String]| modules.contains(path);
     for file in &files {
         let me = module_of(file);
-        if me.is_empty() || file.components().any(|c| c.as_os_str() == "bin") {
+        if me.is_empty() {
             continue;
         }
         let text = code_only(&read(file));

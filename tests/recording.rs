@@ -13,9 +13,10 @@ use avi_ht_sim::export::write_recording;
 use avi_ht_sim::session::{SessionConfig, SimSession};
 use glam::{DAffine3, DVec3};
 
+/// A scratch file under cargo's target/tmp (rewritten each run, removed by `cargo clean`).
 fn temp(name: &str) -> PathBuf {
-    let tmp = tempfile::tempdir().unwrap();
-    let dir = tmp.path().to_path_buf();
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("recording-tests");
+    std::fs::create_dir_all(&dir).unwrap();
     dir.join(name)
 }
 

@@ -1,4 +1,4 @@
-"""Differentiable forward kinematics of our hand model (the same maths as src/hand/kinematics.rs).
+"""Differentiable forward kinematics of our hand model (the same maths as core/src/hand/kinematics.rs).
 
 Joint j rotates by theta_j about its rest axis a_j through its rest point p_j (both in the rest
 wrist frame); a joint's wrist_from_joint transform is the product of these local transforms from

@@ -61,7 +61,7 @@ BONE_EDGES = [("palm", "thumb_meta"), ("thumb_meta", "thumb_prox"), ("thumb_prox
     e for f in ("index", "middle", "ring", "pinky")
     for e in (("palm", f"{f}_prox"), (f"{f}_prox", f"{f}_inter"), (f"{f}_inter", f"{f}_dist"))
 ]
-# Which bone each of the 12 sensors (wire order, src/glove.rs SENSOR_NAMES) is mounted on.
+# Which bone each of the 12 sensors (wire order, core/src/glove.rs SENSOR_NAMES) is mounted on.
 SENSOR_BONES = ["palm", "thumb_meta", "thumb_prox", "thumb_dist"] + [
     f"{f}_{s}" for f in ("index", "middle", "ring", "pinky") for s in ("prox", "dist")
 ]

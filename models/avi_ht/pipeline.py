@@ -23,7 +23,7 @@ REPO = Path(__file__).resolve().parents[2]
 MODELS = REPO / "models"
 
 # Epochs per model and profile. `cpu` is sized for issue 3's 90 minutes on this project's slower 2-core
-# VM (AMD EPYC): on 2026-12-18 the dataset took 10.7 min, vision-only 37.2 (beside IMU-only), fused
+# VM (AMD EPYC): the dataset took 10.7 min, vision-only 37.2 (beside IMU-only), fused
 # 37.6 (beside the control), with the exports 87 min from scratch (BENCHMARKS.md, "The 90-minute set");
 # the IMU finger base since adds about 5% to the fused stage ("The IMU finger base").
 # `cpu-long` is the schedule of the set before it (16 / 12 epochs, ~2 h 15 min there): in the one pair
@@ -38,16 +38,16 @@ EPOCHS = {
 # Pipeline profiles that are an epoch schedule for one of train.py's profiles (widths, batch).
 TRAIN_PROFILE = {"cpu-long": "cpu"}
 # The fused stage's articulation settings (train.py --aligned-weight, --imu-lr-scale; models/README.md,
-# "Losses"): chosen on validation MKPE.T on 2026-12-16 (BENCHMARKS.md).
+# "Losses"): chosen on validation MKPE.T (BENCHMARKS.md, "The fused stage's articulation settings").
 FUSED_ALIGNED_WEIGHT = 0.5
 FUSED_IMU_LR_SCALE = 0.1
 # The fused model's fingers start as the IMU-only model's (train.py --imu-finger-base, nets.FingerBase):
-# chosen on validation on 2026-12-18 (BENCHMARKS.md, "The IMU finger base").
+# chosen on validation (BENCHMARKS.md, "The IMU finger base").
 FUSED_IMU_FINGER_BASE = True
 # train.CROP_RECIPES' names, spelled out so that parsing the arguments does not import torch;
 # tests/test_pipeline.py holds them equal.
 CROP_RECIPE_NAMES = ["shard", "tracker", "shard-half", "plain"]
-# The simulator's default distal flexion (src/sim/session.rs DEFAULT_DISTAL_FLEX_RAD, rad), which the
+# The simulator's default distal flexion (sim/src/session.rs DEFAULT_DISTAL_FLEX_RAD, rad), which the
 # committed models are trained on; tests/test_pipeline.py holds them equal.
 DISTAL_FLEX_RAD = 0.5
 

@@ -31,7 +31,8 @@ EPS = 1e-8
 CROP_RECIPES = {
     # The committed models: crop errors of up to 6 deg / 12% only, hand_present = 1 on every shard frame.
     "shard": {"p_wide": 0.0, "fill_background": False, "view_dropout": 0.0, "graded_presence": False},
-    # Trained and measured on 2026-12-15 (BENCHMARKS.md): 40% of the views aimed far off, one view
+    # Trained and measured (BENCHMARKS.md, "Experiment ...: smaller models trained on the tracker's
+    # crop errors"): 40% of the views aimed far off, one view
     # dropped in 10% of frames, hand_present = share of the hand inside the crops.
     "tracker": {"p_wide": 0.4, "fill_background": True, "view_dropout": 0.1, "graded_presence": True},
     # Diagnosis only (BENCHMARKS.md, "The shards' crops say where the hand is"): the committed loop

@@ -38,9 +38,9 @@ def test_the_fused_stage_starts_its_fingers_from_the_imu_only_model(tmp_path):
 
 
 def test_the_pipeline_trains_on_the_simulators_default_distal_flexion():
-    source = (REPO / "src" / "sim" / "session.rs").read_text()
+    source = (REPO / "sim" / "src" / "session.rs").read_text()
     found = re.search(r"pub const DEFAULT_DISTAL_FLEX_RAD: f64 = ([0-9.]+);", source)
-    assert found, "DEFAULT_DISTAL_FLEX_RAD not found in src/sim/session.rs"
+    assert found, "DEFAULT_DISTAL_FLEX_RAD not found in sim/src/session.rs"
     assert float(found.group(1)) == DISTAL_FLEX_RAD
 
 

@@ -59,8 +59,8 @@ pub enum SessionError {
     BadDistalFlex(f64),
 }
 
-/// The lift-off every simulated session gets unless told otherwise: none. 0.45 was tried on
-/// 2026-12-17 (BENCHMARKS.md, "Finger lift-off") and did not make occlusion cost vision more.
+/// The lift-off every simulated session gets unless told otherwise: none. 0.45 was tried
+/// (BENCHMARKS.md, "Finger lift-off") and did not make occlusion cost vision more.
 pub const DEFAULT_FINGER_LIFT_RAD: f64 = 0.0;
 
 /// The distal flexion every simulated session gets unless told otherwise, and what the committed

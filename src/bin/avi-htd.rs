@@ -57,16 +57,16 @@ fn main() -> Result<()> {
     let mut overridden = false;
     let cwd = std::env::current_dir()?;
     if let Some(r) = &args.replay {
-        config.source.kind = "replay".into();
+        config.source.kind = daemon::SourceKind::Replay;
         config.source.recording = Some(cwd.join(r));
         overridden = true;
     }
     if let Some(p) = &args.pace {
-        config.source.pace = p.clone();
+        config.source.pace = p.parse()?;
         overridden = true;
     }
     if let Some(m) = &args.mode {
-        config.mode = m.clone();
+        config.mode = daemon::config::parse_mode(m)?;
         overridden = true;
     }
     if let Some(p) = &args.service_prefix {
@@ -103,7 +103,11 @@ fn main() -> Result<()> {
         if !ready.get() {
             ready.set(true);
             notify.ready();
-            notify.status(&format!("tracking the {} hand ({} mode) on {service}", config.hand, config.mode));
+            notify.status(&format!(
+                "tracking the {} hand ({} mode) on {service}",
+                config.hand.name(),
+                config.mode.name()
+            ));
         }
         notify.watchdog();
     });

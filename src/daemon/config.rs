@@ -4,18 +4,19 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-use avi_ht_client::FusionMode;
+use avi_ht_client::{FusionMode, Hand};
 
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
     /// "left" or "right".
-    pub hand: String,
+    #[serde(with = "hand_name")]
+    pub hand: Hand,
     /// "avi-ht" (default), "vision", "imu" or "ekf".
-    #[serde(default = "default_mode")]
-    pub mode: String,
+    #[serde(default = "default_mode", with = "mode_name")]
+    pub mode: FusionMode,
     #[serde(default)]
     pub source: SourceConfig,
     #[serde(default)]
@@ -39,8 +40,96 @@ pub struct Config {
     pub base_dir: PathBuf,
 }
 
-fn default_mode() -> String {
-    "avi-ht".into()
+fn default_mode() -> FusionMode {
+    FusionMode::AviHt
+}
+
+/// Where sensor data comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SourceKind {
+    /// The USB glove and the V4L2 cameras.
+    Devices,
+    /// A recording.
+    Replay,
+}
+
+/// How a replay is paced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ReplayPace {
+    /// The recorded timing: what a headset sees.
+    Realtime,
+    /// As fast as the fusion thread takes it; lossless (evaluation, tests).
+    Fast,
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error("unknown {what} `{given}`, expected one of {allowed}")]
+pub struct UnknownName {
+    pub what: &'static str,
+    pub given: String,
+    pub allowed: String,
+}
+
+impl std::str::FromStr for ReplayPace {
+    type Err = UnknownName;
+
+    /// For command-line overrides: the config's names.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "realtime" => Ok(ReplayPace::Realtime),
+            "fast" => Ok(ReplayPace::Fast),
+            _ => Err(UnknownName { what: "pace", given: s.into(), allowed: "`realtime`, `fast`".into() }),
+        }
+    }
+}
+
+/// A fusion mode by its config name, for command-line overrides.
+pub fn parse_mode(name: &str) -> Result<FusionMode, UnknownName> {
+    FusionMode::from_name(name).ok_or_else(|| UnknownName {
+        what: "fusion mode",
+        given: name.into(),
+        allowed: FusionMode::ALL.map(|m| format!("`{}`", m.name())).join(", "),
+    })
+}
+
+/// A named choice (`FusionMode`, `Hand`: the client's types, which carry no serde) read and
+/// written by its name; a bad name is an error listing the allowed ones.
+fn by_name<'de, D: Deserializer<'de>, T: Copy>(
+    d: D,
+    all: &[T],
+    name: impl Fn(T) -> &'static str,
+) -> Result<T, D::Error> {
+    let given = String::deserialize(d)?;
+    all.iter().copied().find(|v| name(*v) == given).ok_or_else(|| {
+        let allowed: Vec<String> = all.iter().map(|v| format!("`{}`", name(*v))).collect();
+        serde::de::Error::custom(format!("unknown value `{given}`, expected one of {}", allowed.join(", ")))
+    })
+}
+
+mod mode_name {
+    use super::*;
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<FusionMode, D::Error> {
+        by_name(d, &FusionMode::ALL, FusionMode::name)
+    }
+
+    pub fn serialize<S: Serializer>(mode: &FusionMode, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(mode.name())
+    }
+}
+
+mod hand_name {
+    use super::*;
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Hand, D::Error> {
+        by_name(d, &[Hand::Left, Hand::Right], Hand::name)
+    }
+
+    pub fn serialize<S: Serializer>(hand: &Hand, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(hand.name())
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
@@ -48,11 +137,11 @@ fn default_mode() -> String {
 #[serde(deny_unknown_fields)]
 pub struct SourceConfig {
     /// "devices" (USB glove + V4L2 cameras) or "replay".
-    pub kind: String,
+    pub kind: SourceKind,
     /// Replay: the MCAP recording.
     pub recording: Option<PathBuf>,
     /// Replay: "realtime" or "fast".
-    pub pace: String,
+    pub pace: ReplayPace,
     /// Replay: play the recording this many times over, back to back (a long soak run).
     pub loops: u32,
     /// Replay: glove unplugged over these recording-time intervals [[start_s, end_s], ...].
@@ -69,9 +158,9 @@ pub struct SourceConfig {
 impl Default for SourceConfig {
     fn default() -> Self {
         SourceConfig {
-            kind: "devices".into(),
+            kind: SourceKind::Devices,
             recording: None,
-            pace: "realtime".into(),
+            pace: ReplayPace::Realtime,
             loops: 1,
             glove_unplugged_s: Vec::new(),
             cameras_missing: Vec::new(),
@@ -235,9 +324,9 @@ impl Default for EkfConfig {
         // models/eval/results.json; `avi-ht eval --subjects 4 --modes vision --set
         // source.crops_from_ground_truth=true` prints the same through the daemon); the process
         // noise and tilt share are the best of the settings models/evaluate tried on validation
-        // (BENCHMARKS.md). Measured for the vision model committed on 2026-12-18 (distal flexion:
-        // its PIP variances are about 10x its MCP flexions', the DIPs' 5x); measure again after
-        // retraining it.
+        // (BENCHMARKS.md). Measured for the committed vision model (`models/umetrack_vision.md`;
+        // distal flexion: its PIP variances are about 10x its MCP flexions', the DIPs' 5x);
+        // measure again after retraining it.
         let vision_var = vec![
             0.00161618,
             0.00170599,
@@ -316,33 +405,14 @@ impl Config {
             value,
             problem: problem.into(),
         };
-        if !["left", "right"].contains(&self.hand.as_str()) {
-            return Err(bad("hand", format!("{:?}", self.hand), "must be \"left\" or \"right\""));
-        }
-        if FusionMode::from_name(&self.mode).is_none() {
-            return Err(bad(
-                "mode",
-                format!("{:?}", self.mode),
-                "must be one of \"avi-ht\", \"vision\", \"imu\", \"ekf\"",
-            ));
-        }
         let s = &self.source;
-        match s.kind.as_str() {
-            "devices" => {}
-            "replay" => {
-                if s.recording.is_none() {
-                    return Err(bad("source.recording", "(missing)".into(), "a replay needs a recording"));
-                }
-            }
-            _ => return Err(bad("source.kind", format!("{:?}", s.kind), "must be \"devices\" or \"replay\"")),
-        }
-        if !["realtime", "fast"].contains(&s.pace.as_str()) {
-            return Err(bad("source.pace", format!("{:?}", s.pace), "must be \"realtime\" or \"fast\""));
+        if s.kind == SourceKind::Replay && s.recording.is_none() {
+            return Err(bad("source.recording", "(missing)".into(), "a replay needs a recording"));
         }
         if !(1..=10_000).contains(&s.loops) {
             return Err(bad("source.loops", s.loops.to_string(), "must be 1..=10000"));
         }
-        if s.crops_from_ground_truth && s.kind != "replay" {
+        if s.crops_from_ground_truth && s.kind != SourceKind::Replay {
             return Err(bad(
                 "source.crops_from_ground_truth",
                 "true".into(),
@@ -455,11 +525,11 @@ impl Config {
     }
 
     pub fn fusion_mode(&self) -> FusionMode {
-        FusionMode::from_name(&self.mode).unwrap_or(FusionMode::AviHt)
+        self.mode
     }
 
-    pub fn hand(&self) -> avi_ht_client::Hand {
-        if self.hand == "right" { avi_ht_client::Hand::Right } else { avi_ht_client::Hand::Left }
+    pub fn hand(&self) -> Hand {
+        self.hand
     }
 }
 
@@ -475,7 +545,7 @@ mod tests {
     fn defaults_fill_everything_but_the_hand() {
         let c = parse("hand = \"left\"").unwrap();
         assert_eq!(c.fusion_mode(), FusionMode::AviHt);
-        assert_eq!(c.source.kind, "devices");
+        assert_eq!(c.source.kind, SourceKind::Devices);
         assert_eq!(c.glove.sample_rate_hz, 200);
         assert_eq!(c.resolve(Path::new("models/x.onnx")), Path::new("/etc/avi-ht/models/x.onnx"));
         assert_eq!(c.resolve(Path::new("/abs/x.onnx")), Path::new("/abs/x.onnx"));
@@ -486,12 +556,8 @@ mod tests {
     #[test]
     fn every_bad_value_is_named_with_its_key_and_value() {
         for (text, key, value) in [
-            ("hand = \"middle\"", "`hand`", "\"middle\""),
-            ("hand = \"left\"\nmode = \"fast\"", "`mode`", "\"fast\""),
-            ("hand = \"left\"\n[source]\nkind = \"usb\"", "`source.kind`", "\"usb\""),
             ("hand = \"left\"\n[source]\ncrops_from_ground_truth = true", "`source.crops_from_ground_truth`", "true"),
             ("hand = \"left\"\n[source]\nkind = \"replay\"", "`source.recording`", "(missing)"),
-            ("hand = \"left\"\n[source]\npace = \"slow\"", "`source.pace`", "\"slow\""),
             ("hand = \"left\"\n[source]\nglove_unplugged_s = [[2.0, 1.0]]", "`source.glove_unplugged_s`", "[2.0, 1.0]"),
             ("hand = \"left\"\n[glove]\nsample_rate_hz = 150", "`glove.sample_rate_hz`", "150"),
             ("hand = \"left\"\n[glove]\naccel_range_g = 3", "`glove.accel_range_g`", "3"),
@@ -516,6 +582,42 @@ mod tests {
             assert!(e.starts_with("config t.toml: "), "{e}");
             assert!(e.contains(&format!("{key} = {value}:")), "{text:?} gave {e}");
         }
+    }
+
+    #[test]
+    fn a_bad_choice_is_a_parse_error_naming_the_key_and_the_allowed_values() {
+        for (text, key, allowed) in [
+            ("hand = \"middle\"", "hand", "`left`, `right`"),
+            ("hand = \"left\"\nmode = \"fast\"", "mode", "`avi-ht`, `vision`, `imu`, `ekf`"),
+            ("hand = \"left\"\n[source]\nkind = \"usb\"", "kind", "`devices`, `replay`"),
+            ("hand = \"left\"\n[source]\npace = \"slow\"", "pace", "`realtime`, `fast`"),
+        ] {
+            let e = parse(text).unwrap_err().to_string();
+            assert!(e.starts_with("config t.toml: "), "{e}");
+            // The parser shows the line (the key and its value) and says what is allowed.
+            assert!(e.contains(&format!("{key} = ")), "{text:?} gave {e}");
+            for value in allowed.split(", ") {
+                assert!(e.contains(value), "{text:?} gave {e}");
+            }
+        }
+    }
+
+    #[test]
+    fn choices_round_trip_through_their_names() {
+        let c = parse(
+            "hand = \"right\"\nmode = \"ekf\"\n[source]\nkind = \"replay\"\nrecording = \"r.mcap\"\npace = \"fast\"",
+        )
+        .unwrap();
+        assert_eq!(
+            (c.hand, c.mode, c.source.kind, c.source.pace),
+            (Hand::Right, FusionMode::Ekf, SourceKind::Replay, ReplayPace::Fast)
+        );
+        let text = toml::to_string(&c).unwrap();
+        assert!(
+            text.contains("hand = \"right\"") && text.contains("mode = \"ekf\"") && text.contains("pace = \"fast\""),
+            "{text}"
+        );
+        assert_eq!(Config::from_toml(&text, "again", Path::new("/etc/avi-ht")).unwrap().mode, FusionMode::Ekf);
     }
 
     #[test]

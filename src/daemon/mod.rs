@@ -16,7 +16,9 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-pub use config::{Config, ConfigError};
+use avi_ht_client::Hand;
+
+pub use config::{Config, ConfigError, ReplayPace, SourceKind};
 use fusion::{FusionLoop, FusionSettings, FusionStats};
 use publish::PosePublisher;
 
@@ -111,7 +113,10 @@ impl From<&ReplayStats> for ReplayReport {
 }
 
 fn side_of(config: &Config) -> HandSide {
-    if config.hand == "right" { HandSide::Right } else { HandSide::Left }
+    match config.hand {
+        Hand::Right => HandSide::Right,
+        Hand::Left => HandSide::Left,
+    }
 }
 
 /// The calibration: files named in the config win; a replay falls back to its recording's.
@@ -148,7 +153,8 @@ fn load_calibration(config: &Config, recording: Option<&Recording>) -> Result<Tr
     {
         return Err(DaemonError::Calibration(format!(
             "the recording is of a {:?} hand but the config says hand = {:?}",
-            r.hand_side, config.hand
+            r.hand_side,
+            config.hand.name()
         )));
     }
     Ok(TrackerCalibration { rig, glove, hand, side })
@@ -225,7 +231,7 @@ pub fn check(config: &Config) -> Result<(), DaemonError> {
 /// Runs the daemon until `stop` or the end of a replay. `tick` runs every fusion-loop
 /// iteration (the systemd watchdog).
 pub fn run(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -> Result<RunReport, DaemonError> {
-    if config.source.kind != "replay" {
+    if config.source.kind == SourceKind::Devices {
         #[cfg(feature = "devices")]
         return live::run_devices(config, stop, tick);
         #[cfg(not(feature = "devices"))]
@@ -234,7 +240,10 @@ pub fn run(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -> Result
     let path = config.resolve(config.source.recording.as_deref().unwrap_or(Path::new("")));
     let recording = Recording::open(&path)?;
     let calibration = load_calibration(config, Some(&recording))?;
-    let pace = if config.source.pace == "fast" { Pace::Fast } else { Pace::RealTime };
+    let pace = match config.source.pace {
+        ReplayPace::Fast => Pace::Fast,
+        ReplayPace::Realtime => Pace::RealTime,
+    };
     let lossless = pace == Pace::Fast;
     let loops = config.source.loops;
     let faults = ReplayFaults {
@@ -295,7 +304,7 @@ pub(crate) fn report(
     let (malformed, missing) = glove.parser_counts();
     RunReport {
         service: fusion.publisher.service_name().to_string(),
-        mode: config.mode.clone(),
+        mode: config.mode.name().to_string(),
         fusion: stats,
         replay,
         glove_connects: glove.status.connects.load(Relaxed),
