@@ -157,7 +157,7 @@ fn steady_state_frames_allocate_nothing_but_the_iceoryx2_sample_handle() {
             received += 1;
         }
     }
-    let stats = &fusion.stats;
+    let stats = fusion.stats();
     assert_eq!(stats.paired_frames as usize, frames.len(), "{stats:?}");
     assert_eq!(received, frames.len(), "every pose published and received");
     assert!(stats.acquisitions >= 1);
@@ -166,7 +166,7 @@ fn steady_state_frames_allocate_nothing_but_the_iceoryx2_sample_handle() {
     let mut pose = avi_ht_client::HandPose::empty();
     let (_, per_publish) = counted(|| {
         for _ in 0..10 {
-            fusion.publisher.publish(&mut pose).unwrap();
+            fusion.publisher_mut().publish(&mut pose).unwrap();
         }
     });
     assert_eq!(per_publish % 10, 0, "{per_publish} allocations in 10 publishes");

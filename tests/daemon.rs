@@ -1,18 +1,23 @@
 //! The daemon end to end: `avi-htd` replays a simulated recording through the real parsers,
 //! rings, features, crops, ONNX Runtime and iceoryx2; subscribers run in this (another)
 //! process. Also every degraded path: glove unplugged and back, a camera missing, both cameras
-//! dark, a missing or wrong model, a bad config, a subscriber that crashes.
+//! dark (faults injected into the replay, the pipeline in this process), a missing or wrong
+//! model, a bad config, a subscriber that crashes.
 
 mod common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use glam::{DAffine3, DVec3};
 
 use avi_ht_client::{FusionMode, Hand, HandPose, PoseSubscriber, status};
 use avi_ht_core::recording::{GroundTruthMessage, Recording, topics};
+use avi_htd::daemon::{Config, ReplayExtras};
+use avi_htd::sources::replay::ReplayFaults;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -257,6 +262,36 @@ fn run_with(name: &str, rec: &Path, extra: &str, suffix: &str) -> (Vec<HandPose>
     (poses, report)
 }
 
+/// Like `run_with`, with `faults` injected into the replay: the daemon's pipeline runs in this
+/// process (`daemon::run_replay`: faults are not a daemon setting), the subscriber beside it.
+fn run_with_faults(name: &str, rec: &Path, faults: ReplayFaults, suffix: &str) -> (Vec<HandPose>, serde_json::Value) {
+    let dir = scratch(name);
+    let config = Config::load(&config(&dir, rec, "realtime", "")).unwrap();
+    let prefix = format!("t{}{suffix}", std::process::id());
+    let subscriber = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
+    let mut config = config;
+    config.publish.service_prefix = prefix;
+    let stop = Arc::new(AtomicBool::new(false));
+    let extras = ReplayExtras { faults, ..Default::default() };
+    let daemon = std::thread::spawn(move || avi_htd::daemon::run_replay(&config, extras, stop, || {}));
+    let mut poses = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !daemon.is_finished() && Instant::now() < deadline {
+        while let Some(p) = subscriber.try_receive().unwrap() {
+            poses.push(p);
+        }
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    let report = daemon.join().expect("the daemon thread").expect("the replay runs");
+    while let Some(p) = subscriber.try_receive().unwrap() {
+        poses.push(p);
+    }
+    let report = serde_json::to_value(&report).unwrap();
+    assert_in_order(&poses);
+    assert_eq!(poses.len() as u64, report["fusion"]["published"].as_u64().unwrap());
+    (poses, report)
+}
+
 /// Seconds of the pose after the first pose.
 fn t_of(p: &HandPose, first: &HandPose) -> f64 {
     (p.capture_time_ns - first.capture_time_ns) as f64 * 1e-9
@@ -266,7 +301,12 @@ fn t_of(p: &HandPose, first: &HandPose) -> f64 {
 fn an_unplugged_glove_degrades_to_vision_only_and_recovers_on_replug() {
     let _serial = one_daemon_at_a_time();
     let rec = recording("plain", Default::default());
-    let (poses, report) = run_with("unplug", &rec, "# source\nglove_unplugged_s = [[1.2, 2.0]]\n", "b");
+    let (poses, report) = run_with_faults(
+        "unplug",
+        &rec,
+        ReplayFaults { glove_unplugged_s: vec![(1.2, 2.0)], ..Default::default() },
+        "b",
+    );
     assert_eq!(report["glove_connects"], 2, "{report}");
     let first = poses[0];
     let during: Vec<_> = poses.iter().filter(|p| (1.4..1.9).contains(&t_of(p, &first))).collect();
@@ -313,7 +353,8 @@ fn a_wrist_nearer_than_the_reach_allows_is_a_lost_hand_and_searched_for() {
 fn a_missing_camera_tracks_on_one_view_and_says_so() {
     let _serial = one_daemon_at_a_time();
     let rec = recording("plain", Default::default());
-    let (poses, report) = run_with("one-camera", &rec, "# source\ncameras_missing = [1]\n", "c");
+    let (poses, report) =
+        run_with_faults("one-camera", &rec, ReplayFaults { cameras_missing: vec![1], ..Default::default() }, "c");
     assert_eq!(report["camera_frames"][1], 0, "{report}");
     let f = &report["fusion"];
     let dropped = f["stale_frames_dropped"].as_u64().unwrap() + report["camera_dropped_frames"][0].as_u64().unwrap();
@@ -342,7 +383,8 @@ fn a_missing_camera_tracks_on_one_view_and_says_so() {
 fn with_both_cameras_dark_the_glove_alone_keeps_the_fingers_and_vision_reacquires_after() {
     let _serial = one_daemon_at_a_time();
     let rec = recording("plain", Default::default());
-    let (poses, report) = run_with("dark", &rec, "# source\ncameras_dark_s = [[1.0, 2.0]]\n", "d");
+    let (poses, report) =
+        run_with_faults("dark", &rec, ReplayFaults { cameras_dark_s: vec![(1.0, 2.0)], ..Default::default() }, "d");
     assert!(report["fusion"]["imu_only_poses"].as_u64().unwrap() >= 40, "{report}");
     let first = poses[0];
     let dark: Vec<_> = poses.iter().filter(|p| (1.3..1.9).contains(&t_of(p, &first))).collect();

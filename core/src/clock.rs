@@ -25,6 +25,9 @@ pub fn monotonic_ns() -> u64 {
 /// A source of host time in ns, on CLOCK_MONOTONIC's scale.
 pub trait Clock: Send + Sync {
     fn now_ns(&self) -> u64;
+
+    /// Returns at `t_ns` or later (at once when it has passed).
+    fn sleep_until_ns(&self, t_ns: u64);
 }
 
 /// The real clock: CLOCK_MONOTONIC.
@@ -35,9 +38,17 @@ impl Clock for HostClock {
     fn now_ns(&self) -> u64 {
         monotonic_ns()
     }
+
+    fn sleep_until_ns(&self, t_ns: u64) {
+        let now = monotonic_ns();
+        if t_ns > now {
+            std::thread::sleep(std::time::Duration::from_nanos(t_ns - now));
+        }
+    }
 }
 
-/// A clock that moves only when told to (tests, simulated time).
+/// A clock that moves only when told to (tests, simulated time): sleeping moves it to the
+/// wake-up time at once, so a paced replay runs flat out with exact timestamps.
 #[derive(Debug, Default)]
 pub struct ManualClock {
     now_ns: AtomicU64,
@@ -61,6 +72,10 @@ impl Clock for ManualClock {
     fn now_ns(&self) -> u64 {
         self.now_ns.load(Ordering::Acquire)
     }
+
+    fn sleep_until_ns(&self, t_ns: u64) {
+        self.now_ns.fetch_max(t_ns, Ordering::AcqRel);
+    }
 }
 
 #[cfg(test)]
@@ -81,7 +96,22 @@ mod tests {
         assert_eq!(clock.now_ns(), 7);
         clock.advance_ns(3);
         assert_eq!(clock.now_ns(), 10);
+        clock.sleep_until_ns(25);
+        assert_eq!(clock.now_ns(), 25);
+        // Waking up in the past does not turn the clock back.
+        clock.sleep_until_ns(5);
+        assert_eq!(clock.now_ns(), 25);
         clock.set_ns(2);
         assert_eq!(clock.now_ns(), 2);
+    }
+
+    #[test]
+    fn host_clock_sleeps_until_the_time() {
+        let clock = HostClock;
+        let until = clock.now_ns() + 2_000_000;
+        clock.sleep_until_ns(until);
+        assert!(clock.now_ns() >= until);
+        // A time in the past returns at once.
+        clock.sleep_until_ns(0);
     }
 }

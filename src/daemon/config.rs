@@ -144,29 +144,11 @@ pub struct SourceConfig {
     pub pace: ReplayPace,
     /// Replay: play the recording this many times over, back to back (a long soak run).
     pub loops: u32,
-    /// Replay: glove unplugged over these recording-time intervals [[start_s, end_s], ...].
-    pub glove_unplugged_s: Vec<[f64; 2]>,
-    /// Replay: these cameras (rig index) send nothing.
-    pub cameras_missing: Vec<usize>,
-    /// Replay: every camera is dark over these intervals.
-    pub cameras_dark_s: Vec<[f64; 2]>,
-    /// Replay, evaluation only: crop every frame around the recording's true pose of the frame
-    /// before (as the training shards are), not around the tracked pose.
-    pub crops_from_ground_truth: bool,
 }
 
 impl Default for SourceConfig {
     fn default() -> Self {
-        SourceConfig {
-            kind: SourceKind::Devices,
-            recording: None,
-            pace: ReplayPace::Realtime,
-            loops: 1,
-            glove_unplugged_s: Vec::new(),
-            cameras_missing: Vec::new(),
-            cameras_dark_s: Vec::new(),
-            crops_from_ground_truth: false,
-        }
+        SourceConfig { kind: SourceKind::Devices, recording: None, pace: ReplayPace::Realtime, loops: 1 }
     }
 }
 
@@ -321,8 +303,8 @@ impl Default for EkfConfig {
     fn default() -> Self {
         // Per finger DoF, the variance of `models/umetrack_vision.onnx`'s angles on the validation
         // subject, truth crops (`models/evaluate` writes it as `ekf_vision_var` in
-        // models/eval/results.json; `avi-ht eval --subjects 4 --modes vision --set
-        // source.crops_from_ground_truth=true` prints the same through the daemon); the process
+        // models/eval/results.json; `avi-ht eval --subjects 4 --modes vision --crops-from-truth`
+        // prints the same through the daemon); the process
         // noise and tilt share are the best of the settings models/evaluate tried on validation
         // (BENCHMARKS.md). Measured for the committed vision model (`models/umetrack_vision.md`;
         // distal flexion: its PIP variances are about 10x its MCP flexions', the DIPs' 5x);
@@ -411,24 +393,6 @@ impl Config {
         }
         if !(1..=10_000).contains(&s.loops) {
             return Err(bad("source.loops", s.loops.to_string(), "must be 1..=10000"));
-        }
-        if s.crops_from_ground_truth && s.kind != SourceKind::Replay {
-            return Err(bad(
-                "source.crops_from_ground_truth",
-                "true".into(),
-                "only a replayed recording has a ground truth (an evaluation setting)",
-            ));
-        }
-        for key_intervals in
-            [("source.glove_unplugged_s", &s.glove_unplugged_s), ("source.cameras_dark_s", &s.cameras_dark_s)]
-        {
-            if let Some(iv) = key_intervals.1.iter().find(|[a, b]| !(a.is_finite() && b.is_finite() && a < b)) {
-                return Err(bad(
-                    key_intervals.0,
-                    format!("{iv:?}"),
-                    "each interval must be [start, end] with start < end",
-                ));
-            }
         }
         let g = &self.glove;
         if !avi_ht_drivers::glove::protocol::SUPPORTED_RATES_HZ.contains(&g.sample_rate_hz) {
@@ -556,9 +520,7 @@ mod tests {
     #[test]
     fn every_bad_value_is_named_with_its_key_and_value() {
         for (text, key, value) in [
-            ("hand = \"left\"\n[source]\ncrops_from_ground_truth = true", "`source.crops_from_ground_truth`", "true"),
             ("hand = \"left\"\n[source]\nkind = \"replay\"", "`source.recording`", "(missing)"),
-            ("hand = \"left\"\n[source]\nglove_unplugged_s = [[2.0, 1.0]]", "`source.glove_unplugged_s`", "[2.0, 1.0]"),
             ("hand = \"left\"\n[glove]\nsample_rate_hz = 150", "`glove.sample_rate_hz`", "150"),
             ("hand = \"left\"\n[glove]\naccel_range_g = 3", "`glove.accel_range_g`", "3"),
             ("hand = \"left\"\n[glove]\ngyro_range_dps = 4000", "`glove.gyro_range_dps`", "4000"),
@@ -628,5 +590,10 @@ mod tests {
         assert!(e.contains("timeout_ms") || e.contains("invalid type"), "{e}");
         let e = parse("hand = \"left\"\n[gloves]\n").unwrap_err().to_string();
         assert!(e.contains("gloves"), "{e}");
+        // Evaluation and fault injection are not daemon settings (`daemon::ReplayExtras`).
+        for key in ["crops_from_ground_truth = true", "glove_unplugged_s = [[1.0, 2.0]]", "cameras_missing = [1]"] {
+            let e = parse(&format!("hand = \"left\"\n[source]\n{key}")).unwrap_err().to_string();
+            assert!(e.contains("unknown field"), "{key}: {e}");
+        }
     }
 }

@@ -11,9 +11,8 @@ use super::publish::PosePublisher;
 use super::timings::StageHistograms;
 use crate::sources::CameraFrame;
 use crate::sources::glove_ingest::GloveStatus;
-use crate::sources::replay::TruthPose;
-use crate::tracker::{FrameInput, Prior, TrackError, Tracker, VIEWS};
-use avi_ht_core::clock::monotonic_ns;
+use crate::tracker::{FrameInput, TrackError, Tracker, VIEWS};
+use avi_ht_core::clock::{Clock, HostClock, monotonic_ns};
 use avi_ht_core::features::{HeadPoseTrack, ImuFeatureBuilder, ImuSample, ReceivedHeadPose};
 use avi_ht_core::ring::Consumer;
 
@@ -62,22 +61,28 @@ pub struct FusionStats {
     pub non_finite_outputs: u64,
 }
 
+/// Runs on the fusion thread just before a frame is tracked, with the frame's capture time
+/// (host ns) and the tracker. Production sets none; evaluation crops from the recorded truth
+/// with one (`avi_ht_tools::eval::truth_crops`).
+pub type BeforeTrack = Box<dyn FnMut(u64, &mut Tracker) + Send>;
+
 pub struct FusionLoop {
-    pub imu: Consumer<ImuSample>,
-    pub cameras: Vec<Consumer<CameraFrame>>,
-    pub builder: ImuFeatureBuilder,
-    pub tracker: Tracker,
-    pub publisher: PosePublisher,
-    pub glove: Arc<GloveStatus>,
-    pub settings: FusionSettings,
-    pub stats: FusionStats,
+    imu: Consumer<ImuSample>,
+    cameras: Vec<Consumer<CameraFrame>>,
+    builder: ImuFeatureBuilder,
+    tracker: Tracker,
+    publisher: PosePublisher,
+    glove: Arc<GloveStatus>,
+    settings: FusionSettings,
+    stats: FusionStats,
     /// Per-stage latencies of tracked frames.
-    pub timings: StageHistograms,
-    /// Evaluation only: the recorded true pose of every frame; each frame is cropped around
-    /// the truth of the frame before it, as the training shards are.
-    pub truth_priors: Option<Consumer<TruthPose>>,
+    timings: StageHistograms,
+    /// Decides how long frames wait (for a partner, for glove samples); stage timings measure
+    /// with the host clock directly.
+    clock: Arc<dyn Clock>,
+    before_track: Option<BeforeTrack>,
     /// The head tracker's poses (empty without one) and the newest few of them.
-    pub head_poses: Consumer<ReceivedHeadPose>,
+    head_poses: Consumer<ReceivedHeadPose>,
     head: HeadPoseTrack,
     /// Newest data time seen on the glove and on each camera (host ns).
     last_imu_ns: Option<u64>,
@@ -116,7 +121,8 @@ impl FusionLoop {
             settings,
             stats: FusionStats::default(),
             timings: StageHistograms::default(),
-            truth_priors: None,
+            clock: Arc::new(HostClock),
+            before_track: None,
             head_poses,
             head: HeadPoseTrack::default(),
             last_imu_ns: None,
@@ -129,6 +135,33 @@ impl FusionLoop {
             pose: HandPose::empty(),
             last_error: None,
         }
+    }
+
+    /// Waits are decided on `clock` instead of the host's (tests, simulated time).
+    pub fn with_clock(mut self, clock: Arc<dyn Clock>) -> Self {
+        self.clock = clock;
+        self
+    }
+
+    /// `hook` runs before each frame is tracked (see `BeforeTrack`).
+    pub fn set_before_track(&mut self, hook: BeforeTrack) {
+        self.before_track = Some(hook);
+    }
+
+    pub fn stats(&self) -> &FusionStats {
+        &self.stats
+    }
+
+    pub fn timings(&self) -> &StageHistograms {
+        &self.timings
+    }
+
+    pub fn publisher(&self) -> &PosePublisher {
+        &self.publisher
+    }
+
+    pub fn publisher_mut(&mut self) -> &mut PosePublisher {
+        &mut self.publisher
     }
 
     /// The stream's present: the newest time any sensor reported.
@@ -226,7 +259,7 @@ impl FusionLoop {
             return true;
         }
         // Live: wait at most 4 ms after arrival for the partner's transfer.
-        !self.settings.lossless && monotonic_ns().saturating_sub(receive) > PARTNER_WAIT_NS
+        !self.settings.lossless && self.clock.now_ns().saturating_sub(receive) > PARTNER_WAIT_NS
     }
 
     fn note_frame_times(&mut self) {
@@ -300,7 +333,7 @@ impl FusionLoop {
         if !late {
             return false;
         }
-        let waiting = monotonic_ns().saturating_sub(receive) < IMU_WAIT_NS;
+        let waiting = self.clock.now_ns().saturating_sub(receive) < IMU_WAIT_NS;
         if !waiting {
             self.stats.imu_wait_timeouts += 1;
         }
@@ -319,16 +352,8 @@ impl FusionLoop {
                 std::array::from_fn(|v| if use_view[v] { self.cameras.get(v).and_then(|c| c.front()) } else { None });
             self.last_tracked_ns = Some(capture);
             let input = FrameInput { views: fronts, capture_ns: capture, receive_ns: receive, gravity_in_rig };
-            if let Some(truth) = self.truth_priors.as_mut() {
-                // The truth of the newest frame before this one.
-                let mut before = None;
-                while let Some(t) = truth.front().filter(|t| t.capture_ns < capture) {
-                    before = Some(Prior { rig_from_wrist: t.rig_from_wrist, angles: t.angles });
-                    truth.pop();
-                }
-                if let Some(prior) = before {
-                    self.tracker.set_prior(prior);
-                }
+            if let Some(hook) = self.before_track.as_mut() {
+                hook(capture, &mut self.tracker);
             }
             let start = monotonic_ns();
             let result = self.tracker.track(&input, &self.builder, glove, &mut self.pose);

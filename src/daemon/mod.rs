@@ -11,7 +11,7 @@ pub mod systemd;
 pub mod timings;
 
 use avi_ht_core::json::JsonFile;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
@@ -19,7 +19,7 @@ use std::time::Duration;
 use avi_ht_client::Hand;
 
 pub use config::{Config, ConfigError, ReplayPace, SourceKind};
-use fusion::{FusionLoop, FusionSettings, FusionStats};
+use fusion::{BeforeTrack, FusionLoop, FusionSettings, FusionStats};
 use publish::PosePublisher;
 
 use crate::fusion::ekf::{EkfSettings, STATE};
@@ -28,6 +28,7 @@ use crate::sources::replay::{Pace, ReplayFaults, ReplayStats, TruthPose, recorde
 use crate::sources::{CameraFrame, CameraIngest, GloveIngest};
 use crate::tracker::{ModelKind, Models, Tracker, TrackerCalibration, TrackerSettings};
 use avi_ht_core::camera::CameraRig;
+use avi_ht_core::clock::{Clock, HostClock};
 use avi_ht_core::contract::VIEWS;
 use avi_ht_core::features::ReceivedHeadPose;
 use avi_ht_core::features::{ImuFeatureBuilder, ImuSample};
@@ -38,8 +39,6 @@ use avi_ht_core::ring::{Producer, ring};
 
 /// IMU samples in flight (2.5 s at 200 Hz): the glove never waits on the fusion thread.
 const IMU_RING: usize = 512;
-/// Ground-truth poses in flight from the replay to the fusion thread (evaluation only).
-const TRUTH_RING: usize = 64;
 /// Head-tracker poses in flight (320 ms at 200 Hz).
 const HEAD_POSE_RING: usize = 64;
 
@@ -59,6 +58,8 @@ pub enum DaemonError {
     Publish(#[from] avi_ht_client::ServiceError),
     #[error("source: {0}")]
     Source(String),
+    #[error(transparent)]
+    ReplayFaults(#[from] crate::sources::replay::ReplayFaultError),
 }
 
 /// What a run did (printed at exit, written by `--report`).
@@ -219,48 +220,67 @@ fn tracker_settings(config: &Config) -> TrackerSettings {
     }
 }
 
-fn intervals(v: &[[f64; 2]]) -> Vec<(f64, f64)> {
-    v.iter().map(|[a, b]| (*a, *b)).collect()
-}
-
 /// Loads the runtime and the models the config names, as a start would, and stops there.
 pub fn check(config: &Config) -> Result<(), DaemonError> {
     load_models(config).map(|_| ())
 }
 
+/// What a replay can do beyond what a headset sees, for tests and evaluation (never set by
+/// `avi-htd`): faults injected into the recorded streams, the recording's ground truth handed
+/// to a hook on the fusion thread (`avi-ht eval --crops-from-truth`), another clock.
+#[derive(Default)]
+pub struct ReplayExtras {
+    pub faults: ReplayFaults,
+    /// Receives every recorded ground-truth pose, stamped on the replay's clock; the replay
+    /// waits for room in it (lossless), so its consumer must keep up (`before_track`).
+    pub ground_truth: Option<Producer<TruthPose>>,
+    pub before_track: Option<BeforeTrack>,
+    /// The replay's pacing and the fusion loop's waits run on this clock (default: the host's).
+    pub clock: Option<Arc<dyn Clock>>,
+}
+
 /// Runs the daemon until `stop` or the end of a replay. `tick` runs every fusion-loop
 /// iteration (the systemd watchdog).
 pub fn run(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -> Result<RunReport, DaemonError> {
-    if config.source.kind == SourceKind::Devices {
+    match config.source.kind {
         #[cfg(feature = "devices")]
-        return live::run_devices(config, stop, tick);
+        SourceKind::Devices => live::run_devices(config, stop, tick),
         #[cfg(not(feature = "devices"))]
-        return Err(DaemonError::Source("this build has no device drivers (feature `devices`): replay only".into()));
+        SourceKind::Devices => {
+            Err(DaemonError::Source("this build has no device drivers (feature `devices`): replay only".into()))
+        }
+        SourceKind::Replay => run_replay(config, ReplayExtras::default(), stop, tick),
     }
-    let path = config.resolve(config.source.recording.as_deref().unwrap_or(Path::new("")));
+}
+
+/// Replays the config's recording through the daemon, with `extras`.
+pub fn run_replay(
+    config: &Config,
+    extras: ReplayExtras,
+    stop: Arc<AtomicBool>,
+    tick: impl FnMut(),
+) -> Result<RunReport, DaemonError> {
+    let path = match (config.source.kind, &config.source.recording) {
+        (SourceKind::Replay, Some(p)) => config.resolve(p),
+        _ => return Err(DaemonError::Source("not a replay: set source.kind = \"replay\" and source.recording".into())),
+    };
     let recording = Recording::open(&path)?;
     let calibration = load_calibration(config, Some(&recording))?;
+    let ReplayExtras { faults, mut ground_truth, before_track, clock } = extras;
+    faults.validate(calibration.rig.cameras.len().min(VIEWS))?;
+    let clock = clock.unwrap_or_else(|| Arc::new(HostClock));
     let pace = match config.source.pace {
         ReplayPace::Fast => Pace::Fast,
         ReplayPace::Realtime => Pace::RealTime,
     };
     let lossless = pace == Pace::Fast;
     let loops = config.source.loops;
-    let faults = ReplayFaults {
-        glove_unplugged_s: intervals(&config.source.glove_unplugged_s),
-        cameras_missing: config.source.cameras_missing.clone(),
-        cameras_dark_s: intervals(&config.source.cameras_dark_s),
-    };
     let camera_topics: Vec<String> = calibration.rig.cameras.iter().map(|c| topics::camera_image(&c.name)).collect();
-    let parts = Pipeline::build(config, calibration, lossless)?;
-    let Pipeline { mut fusion, mut glove, mut cameras, mut head_poses } = parts;
-    let mut truth = if config.source.crops_from_ground_truth {
-        let (tx, rx) = ring(TRUTH_RING, TruthPose::empty);
-        fusion.truth_priors = Some(rx);
-        Some(tx)
-    } else {
-        None
-    };
+    let Pipeline { fusion, mut glove, mut cameras, mut head_poses } = Pipeline::build(config, calibration, lossless)?;
+    let mut fusion = fusion.with_clock(clock.clone());
+    if let Some(hook) = before_track {
+        fusion.set_before_track(hook);
+    }
     let replay_stop = stop.clone();
     let source = std::thread::Builder::new()
         .name("avi-htd-replay".into())
@@ -274,8 +294,9 @@ pub fn run(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -> Result
                 &mut cameras,
                 &camera_topics,
                 &mut head_poses,
-                truth.as_mut(),
+                ground_truth.as_mut(),
                 &replay_stop,
+                clock.as_ref(),
             );
             (stats, glove, cameras)
         })
@@ -303,7 +324,7 @@ pub(crate) fn report(
     use std::sync::atomic::Ordering::Relaxed;
     let (malformed, missing) = glove.parser_counts();
     RunReport {
-        service: fusion.publisher.service_name().to_string(),
+        service: fusion.publisher().service_name().to_string(),
         mode: config.mode.name().to_string(),
         fusion: stats,
         replay,
@@ -314,7 +335,7 @@ pub(crate) fn report(
         camera_frames: cameras.iter().map(|c| c.status.frames.load(Relaxed)).collect(),
         camera_dropped_frames: cameras.iter().map(|c| c.status.dropped_frames.load(Relaxed)).collect(),
         camera_malformed_frames: cameras.iter().map(|c| c.status.malformed_frames.load(Relaxed)).collect(),
-        timings: fusion.timings.summaries(),
+        timings: fusion.timings().summaries(),
     }
 }
 

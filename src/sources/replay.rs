@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use super::camera_ingest::CameraIngest;
 use super::glove_ingest::GloveIngest;
-use avi_ht_core::clock::monotonic_ns;
+use avi_ht_core::clock::Clock;
 use avi_ht_core::features::ReceivedHeadPose;
 use avi_ht_core::recording::{
     CalibrationMessage, GroundTruthMessage, HeadPoseMessage, Recording, RecordingError, topics,
@@ -53,6 +53,32 @@ pub struct ReplayFaults {
     pub cameras_missing: Vec<usize>,
     /// Intervals during which every camera's frames are withheld.
     pub cameras_dark_s: Vec<(f64, f64)>,
+}
+
+/// A replay fault that cannot be applied.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ReplayFaultError {
+    #[error("replay fault `{what}`: [{start}, {end}] s must be finite with start < end")]
+    Interval { what: &'static str, start: f64, end: f64 },
+    #[error("replay fault `cameras_missing`: camera {index} is not in the rig (it has {cameras})")]
+    Camera { index: usize, cameras: usize },
+}
+
+impl ReplayFaults {
+    /// Checks the faults against a rig of `cameras` cameras.
+    pub fn validate(&self, cameras: usize) -> Result<(), ReplayFaultError> {
+        for (what, intervals) in
+            [("glove_unplugged_s", &self.glove_unplugged_s), ("cameras_dark_s", &self.cameras_dark_s)]
+        {
+            if let Some(&(start, end)) = intervals.iter().find(|(a, b)| !(a.is_finite() && b.is_finite() && a < b)) {
+                return Err(ReplayFaultError::Interval { what, start, end });
+            }
+        }
+        if let Some(&index) = self.cameras_missing.iter().find(|&&i| i >= cameras) {
+            return Err(ReplayFaultError::Camera { index, cameras });
+        }
+        Ok(())
+    }
 }
 
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -116,9 +142,10 @@ pub fn replay(
     head_poses: &mut Producer<ReceivedHeadPose>,
     mut truth: Option<&mut Producer<TruthPose>>,
     stop: &AtomicBool,
+    clock: &dyn Clock,
 ) -> Result<ReplayStats, RecordingError> {
     let mut stats = ReplayStats::default();
-    let mut start_ns = monotonic_ns() + 20_000_000;
+    let mut start_ns = clock.now_ns() + 20_000_000;
     let mut total_s = 0.0;
     let mut result = Ok(());
     for _ in 0..loops.max(1) {
@@ -136,6 +163,7 @@ pub fn replay(
             head_poses,
             truth.as_deref_mut(),
             stop,
+            clock,
             &mut stats,
         );
         if result.is_err() {
@@ -148,8 +176,7 @@ pub fn replay(
         start_ns += pass_ns;
         total_s += stats.duration_s;
         if pace == Pace::RealTime {
-            let now = monotonic_ns();
-            start_ns = start_ns.max(now);
+            start_ns = start_ns.max(clock.now_ns());
         }
     }
     stats.duration_s = total_s.max(stats.duration_s);
@@ -177,6 +204,7 @@ fn replay_inner(
     head_poses: &mut Producer<ReceivedHeadPose>,
     mut truth: Option<&mut Producer<TruthPose>>,
     stop: &AtomicBool,
+    clock: &dyn Clock,
     stats: &mut ReplayStats,
 ) -> Result<(), RecordingError> {
     let mut first_log: Option<u64> = None;
@@ -195,12 +223,8 @@ fn replay_inner(
         stats.shift_ns = start_ns as i64 - t0 as i64;
         let receive_ns = match pace {
             Pace::RealTime => {
-                let due = start_ns + since_start_ns;
-                let now = monotonic_ns();
-                if due > now {
-                    std::thread::sleep(Duration::from_nanos(due - now));
-                }
-                monotonic_ns()
+                clock.sleep_until_ns(start_ns + since_start_ns);
+                clock.now_ns()
             }
             Pace::Fast => start_ns + since_start_ns,
         };
@@ -268,4 +292,27 @@ fn replay_inner(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn faults_are_checked_against_the_rig() {
+        assert_eq!(ReplayFaults::default().validate(2), Ok(()));
+        let ok = ReplayFaults {
+            glove_unplugged_s: vec![(1.0, 2.0)],
+            cameras_missing: vec![1],
+            cameras_dark_s: vec![(0.5, 0.6)],
+        };
+        assert_eq!(ok.validate(2), Ok(()));
+        let camera = ReplayFaults { cameras_missing: vec![5], ..Default::default() };
+        assert_eq!(camera.validate(2), Err(ReplayFaultError::Camera { index: 5, cameras: 2 }));
+        let backwards = ReplayFaults { glove_unplugged_s: vec![(2.0, 1.0)], ..Default::default() };
+        let e = backwards.validate(2).unwrap_err();
+        assert!(e.to_string().contains("glove_unplugged_s") && e.to_string().contains("[2, 1]"), "{e}");
+        let infinite = ReplayFaults { cameras_dark_s: vec![(0.0, f64::INFINITY)], ..Default::default() };
+        assert!(matches!(infinite.validate(2), Err(ReplayFaultError::Interval { what: "cameras_dark_s", .. })));
+    }
 }

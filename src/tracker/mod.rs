@@ -6,6 +6,7 @@
 //! only, the wrist is held); no camera and no glove -> nothing to track.
 
 mod acquire;
+pub mod decisions;
 pub mod modes;
 
 pub use acquire::{AcquisitionGrid, Prior};
@@ -133,7 +134,7 @@ pub struct Tracker {
     window: ImuWindow,
     crop: [u8; CROP_PIXELS],
     prior: Option<Prior>,
-    lost_frames: u32,
+    loss: decisions::LossCounter,
     /// Last wrist pose from vision, held in IMU-only mode.
     held_wrist: DAffine3,
     candidates: Vec<Prior>,
@@ -197,7 +198,7 @@ impl Tracker {
             window: ImuWindow::default(),
             crop: [0; CROP_PIXELS],
             prior: None,
-            lost_frames: 0,
+            loss: decisions::LossCounter::new(settings.lost_after_frames),
             held_wrist: DAffine3::IDENTITY,
             candidates,
             acquisitions: 0,
@@ -222,13 +223,13 @@ impl Tracker {
     /// Crop the next frame around `prior` (evaluation with crops from the ground truth).
     pub fn set_prior(&mut self, prior: Prior) {
         self.prior = Some(prior);
-        self.lost_frames = 0;
+        self.loss.reset();
     }
 
     /// Forget the tracked pose and every model's recurrent state (start, loss, a long gap).
     pub fn reset(&mut self) {
         self.prior = None;
-        self.lost_frames = 0;
+        self.loss.reset();
         for m in self.models.iter_mut() {
             m.reset_state();
         }
@@ -428,7 +429,7 @@ impl Tracker {
             let answer = self.output_prior();
             // An answer out of reach is no hand, however sure the model is (it always is, when
             // it has lost the hand: BENCHMARKS.md); it still beats no candidate at all.
-            let score = if self.within_reach(&answer) { self.outputs.hand_present } else { -1.0 };
+            let score = decisions::candidate_score(self.outputs.hand_present, self.within_reach(&answer));
             if best.as_ref().is_none_or(|(s, _)| score > *s) {
                 best = Some((score, answer));
             }
@@ -474,17 +475,20 @@ impl Tracker {
         // a view lost to a stale prior means search again (a one-view wrist is not reliable).
         let available = frame.views.iter().enumerate().filter(|(_, v)| v.is_some()).fold(0, |m, (i, _)| m | 1 << i);
         let mut pose = self.output_prior();
-        let present = used != 0
-            && used == available
-            && self.outputs.hand_present >= self.settings.presence_threshold
-            && self.within_reach(&pose);
+        let present = decisions::track_holds(
+            used,
+            available,
+            self.outputs.hand_present,
+            self.settings.presence_threshold,
+            self.within_reach(&pose),
+        );
         if mode == FusionMode::Ekf {
             pose.angles = self.ekf_step(frame.capture_ns, &pose.angles);
             pose.rig_from_wrist.matrix3 = self.ekf_wrist(pose.rig_from_wrist.matrix3);
         }
         if present {
             self.prior = Some(pose);
-            self.lost_frames = 0;
+            self.loss.hand_seen();
             self.held_wrist = pose.rig_from_wrist;
             out.status |= status::HAND_PRESENT | status::FINGERS_VALID;
             // One view gives the wrist's depth only from the crop's scale, which the current
@@ -493,8 +497,7 @@ impl Tracker {
                 out.status |= status::WRIST_VALID;
             }
         } else {
-            self.lost_frames += 1;
-            if self.lost_frames >= self.settings.lost_after_frames {
+            if self.loss.hand_missed() {
                 self.reset();
             }
         }
@@ -505,9 +508,11 @@ impl Tracker {
     /// Whether the pose's wrist is where a hand of the headset's wearer can be (between the
     /// settings' nearest and farthest distance from the rig).
     fn within_reach(&self, pose: &Prior) -> bool {
-        let distance = pose.rig_from_wrist.translation.length();
-        let (near, far) = (self.settings.min_wrist_distance_mm, self.settings.max_wrist_distance_mm);
-        (far <= 0.0 || distance <= far) && distance >= near
+        let reach = decisions::Reach {
+            min_mm: self.settings.min_wrist_distance_mm,
+            max_mm: self.settings.max_wrist_distance_mm,
+        };
+        reach.contains(&pose.rig_from_wrist)
     }
 
     fn ekf_step(&mut self, capture_ns: u64, vision: &[f64; NUM_DOFS]) -> [f64; NUM_DOFS] {

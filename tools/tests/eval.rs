@@ -153,7 +153,7 @@ fn a_short_evaluation_scores_every_frame_of_every_mode_through_the_daemon() {
 }
 
 #[test]
-fn crops_from_the_ground_truth_are_an_evaluation_setting_of_a_replay() {
+fn crops_from_the_ground_truth_are_an_evaluation_option_not_a_daemon_setting() {
     let dir = scratch("eval-truth-crops");
     let (recordings, out) = (dir.join("recordings"), dir.join("out"));
     let args = ["--activities", "cutting_with_knife", "--seconds", "3", "--modes", "vision"];
@@ -164,18 +164,19 @@ fn crops_from_the_ground_truth_are_an_evaluation_setting_of_a_replay() {
     };
     let tracked = read();
     let mut with_truth = args.to_vec();
-    with_truth.extend(["--set", "source.crops_from_ground_truth=true"]);
+    with_truth.push("--crops-from-truth");
     let run = eval(&with_truth, &recordings, &out);
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     let truth = read();
-    assert_eq!(truth["overrides"][0][0], "source.crops_from_ground_truth");
+    assert_eq!(truth["crops_from_truth"], true);
+    assert_eq!(tracked["crops_from_truth"], false);
     let md = std::fs::read_to_string(out.join("results.md")).unwrap();
-    assert!(md.contains("`source.crops_from_ground_truth = true`"), "{md}");
+    assert!(md.contains("`--crops-from-truth`"), "{md}");
     // From the truth, the first frames need no search: the wrist is close from the start.
     let p90 = |r: &serde_json::Value| r["modes"][0]["wrist_error"]["p90_mm"].as_f64().unwrap();
     assert!(p90(&truth) < 40.0, "{truth}");
     assert!(p90(&truth) < p90(&tracked), "truth {} vs tracked {}", p90(&truth), p90(&tracked));
-    // Live devices have no ground truth: the daemon refuses the setting.
+    // It is not a daemon setting: the daemon refuses it in a config.
     let config = dir.join("live.toml");
     std::fs::write(&config, "hand = \"right\"\n[source]\ncrops_from_ground_truth = true\n").unwrap();
     let refused = Command::new(Path::new(env!("CARGO_BIN_EXE_avi-ht")).with_file_name("avi-htd"))
@@ -186,7 +187,7 @@ fn crops_from_the_ground_truth_are_an_evaluation_setting_of_a_replay() {
         .unwrap();
     let stderr = String::from_utf8_lossy(&refused.stderr);
     assert!(!refused.status.success());
-    assert!(stderr.contains("source.crops_from_ground_truth") && stderr.contains("ground truth"), "{stderr}");
+    assert!(stderr.contains("crops_from_ground_truth") && stderr.contains("unknown field"), "{stderr}");
 }
 
 #[test]

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use avi_ht_client::{Hand, HandPose, PoseSubscriber};
 
 use crate::bench::{BenchInference, BenchReplay, daemon_config};
-use avi_htd::daemon::{Config, RunReport};
+use avi_htd::daemon::{Config, ReplayExtras, RunReport};
 
 #[derive(Debug, thiserror::Error)]
 pub enum DaemonRunError {
@@ -62,13 +62,14 @@ pub fn with_overrides(text: &str, overrides: &[(String, String)]) -> Result<Stri
 
 /// Replays `recording` through the daemon in `mode` with the models in `models`, publishing on
 /// `avi-ht/<prefix>/right/pose`. `overrides` are config settings `section.key = TOML value`
-/// (`docs/daemon.md`), applied on top.
+/// (`docs/daemon.md`), applied on top; `extras` what a replay may add (faults, truth crops).
 pub fn replay_through_daemon(
     recording: &Path,
     models: &Path,
     mode: &str,
     prefix: &str,
     overrides: &[(String, String)],
+    extras: ReplayExtras,
 ) -> Result<DaemonRun, DaemonRunError> {
     let text = daemon_config(
         recording,
@@ -93,7 +94,7 @@ pub fn replay_through_daemon(
         let stop = stop.clone();
         std::thread::Builder::new()
             .name("avi-ht-eval-daemon".into())
-            .spawn(move || avi_htd::daemon::run(&config, stop, || {}))
+            .spawn(move || avi_htd::daemon::run_replay(&config, extras, stop, || {}))
             .map_err(DaemonRunError::Spawn)?
     };
     let mut poses: Vec<HandPose> = Vec::with_capacity(4096);

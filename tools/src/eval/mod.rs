@@ -10,6 +10,7 @@ pub mod frames;
 pub mod metrics;
 pub mod report;
 pub mod truth;
+pub mod truth_crops;
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -60,6 +61,9 @@ pub struct EvalConfig {
     /// Daemon config settings (`section.key`, TOML value) on top of the defaults, to see what a
     /// setting does.
     pub overrides: Vec<(String, String)>,
+    /// Crop every frame around the recording's true pose of the frame before it, as the
+    /// training shards are (`truth_crops`), instead of around the tracked pose.
+    pub crops_from_truth: bool,
     /// Write every scored frame of every mode here as CSV (`frames::HEADER`), for looking into
     /// where and how a mode loses the hand. A failed write does not lose the run: it is returned
     /// in `EvalReport::frames_csv_error`.
@@ -77,6 +81,7 @@ impl Default for EvalConfig {
             recordings: PathBuf::from("out/eval/recordings"),
             shard_stride: 6,
             overrides: Vec::new(),
+            crops_from_truth: false,
             frames_csv: None,
         }
     }
@@ -341,6 +346,8 @@ pub struct EvalReport {
     pub sessions: Vec<String>,
     /// Daemon settings changed for the run.
     pub overrides: Vec<(String, String)>,
+    /// Crops were planned from the recorded truth (`--crops-from-truth`), not the tracked pose.
+    pub crops_from_truth: bool,
     pub seconds_per_session: f64,
     pub warmup_s: f64,
     pub heavy_occlusion: f64,
@@ -430,14 +437,14 @@ pub fn evaluate(
             for mode in &config.modes {
                 run += 1;
                 let prefix = format!("eval{}x{run}", std::process::id());
-                let daemon =
-                    replay_through_daemon(&path, &models, mode, &prefix, &config.overrides).map_err(|source| {
-                        EvalError::Daemon {
-                            path: path.display().to_string(),
-                            mode: mode.clone(),
-                            source: Box::new(source),
-                        }
-                    })?;
+                let extras = if config.crops_from_truth { truth_crops::truth_crops() } else { Default::default() };
+                let daemon = replay_through_daemon(&path, &models, mode, &prefix, &config.overrides, extras).map_err(
+                    |source| EvalError::Daemon {
+                        path: path.display().to_string(),
+                        mode: mode.clone(),
+                        source: Box::new(source),
+                    },
+                )?;
                 let scored = totals.entry(mode.clone()).or_default().add(&name, &daemon, &truth, &scored_frames, mode);
                 progress(&format!(
                     "{name} {mode:<6} {} poses, {scored} of {} frames scored, {:.0} frames/s",
@@ -461,6 +468,7 @@ pub fn evaluate(
         subjects: config.subjects.clone(),
         sessions,
         overrides: config.overrides.clone(),
+        crops_from_truth: config.crops_from_truth,
         seconds_per_session: config.seconds,
         warmup_s: WARMUP_S,
         heavy_occlusion: HEAVY_OCCLUSION,

@@ -115,6 +115,13 @@ pub fn markdown(report: &EvalReport, python: Option<&PythonTables>, command: &st
         let set: Vec<String> = report.overrides.iter().map(|(k, v)| format!("`{k} = {v}`")).collect();
         let _ = writeln!(out, "\nDaemon settings changed for this run: {}.", set.join(", "));
     }
+    if report.crops_from_truth {
+        let _ = writeln!(
+            out,
+            "\nCrops from the truth (`--crops-from-truth`): every frame cropped around the recorded true pose of the \
+             frame before it, as the training shards are."
+        );
+    }
     if python.is_none() {
         let _ = writeln!(
             out,

@@ -31,6 +31,10 @@ pub struct EvalArgs {
     /// --set inference.state_rate_hz=60.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Crop every frame around the recording's true pose of the frame before it, as the
+    /// training shards are (and as `models/evaluate` scores), instead of around the tracked pose.
+    #[arg(long)]
+    pub crops_from_truth: bool,
     /// `models/evaluate`'s results, for the side-by-side table (skipped if missing).
     #[arg(long, default_value = "models/eval/results.json")]
     pub python_results: PathBuf,
@@ -43,8 +47,19 @@ pub struct EvalArgs {
 }
 
 pub fn run(args: EvalArgs) -> Result<()> {
-    let EvalArgs { subjects, activities, seconds, modes, models, recordings, set, python_results, frames_csv, output } =
-        args;
+    let EvalArgs {
+        subjects,
+        activities,
+        seconds,
+        modes,
+        models,
+        recordings,
+        set,
+        crops_from_truth,
+        python_results,
+        frames_csv,
+        output,
+    } = args;
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     if !(seconds > 2.0 && seconds <= 3600.0) {
         bail!("--seconds must be more than 2 (the first second is warm-up) and at most 3600, got {seconds}");
@@ -63,6 +78,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
                 None => bail!("--set {kv:?}: expected section.key=value"),
             })
             .collect::<Result<_>>()?,
+        crops_from_truth,
         frames_csv: frames_csv.then(|| output.join("frames.csv")),
         ..Default::default()
     };
