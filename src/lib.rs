@@ -2,11 +2,13 @@
 //!
 //! Data flows one way through these modules: `sources` (device threads and the replay, into
 //! rings) -> `daemon::fusion` (pairing, stale frames) -> `tracker` (mode, crops, `inference`,
-//! `fusion`'s EKF) -> `daemon::publish` (iceoryx2). `daemon` wires them; nothing below it
-//! imports it. The shared vocabulary (hand model, calibration, crops, IMU features, recordings,
-//! rings, the clock) is `avi_ht_core`.
+//! `fusion`'s EKF) -> `daemon::publish` (iceoryx2). `frame` is the camera frame that sources
+//! write and the tracker reads. `daemon` wires them; nothing below it imports it. The shared
+//! vocabulary (hand model, calibration, crops, IMU features, recordings, rings, the clock) is
+//! `avi_ht_core`.
 
 pub mod daemon;
+pub mod frame;
 pub mod fusion;
 pub mod inference;
 pub mod sources;

@@ -45,8 +45,7 @@ fn default_mode() -> FusionMode {
 }
 
 /// Where sensor data comes from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SourceKind {
     /// The USB glove and the V4L2 cameras.
     Devices,
@@ -54,14 +53,99 @@ pub enum SourceKind {
     Replay,
 }
 
+impl SourceKind {
+    pub const ALL: [SourceKind; 2] = [SourceKind::Devices, SourceKind::Replay];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            SourceKind::Devices => "devices",
+            SourceKind::Replay => "replay",
+        }
+    }
+}
+
 /// How a replay is paced.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ReplayPace {
     /// The recorded timing: what a headset sees.
     Realtime,
     /// As fast as the fusion thread takes it; lossless (evaluation, tests).
     Fast,
+}
+
+impl ReplayPace {
+    pub const ALL: [ReplayPace; 2] = [ReplayPace::Realtime, ReplayPace::Fast];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            ReplayPace::Realtime => "realtime",
+            ReplayPace::Fast => "fast",
+        }
+    }
+}
+
+/// Serde for a named choice, by its name: a bad name is an error in the config's own form,
+/// naming the key, the value and the allowed values.
+macro_rules! by_name {
+    ($ty:ty, $key:literal, $all:expr, $name:expr) => {
+        impl<'de> Deserialize<'de> for $ty {
+            fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+                by_name_of(d, $key, &$all, $name)
+            }
+        }
+
+        impl Serialize for $ty {
+            fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                s.serialize_str($name(*self))
+            }
+        }
+    };
+}
+
+fn allowed<T: Copy>(all: &[T], name: impl Fn(T) -> &'static str) -> String {
+    all.iter().map(|v| format!("\"{}\"", name(*v))).collect::<Vec<_>>().join(", ")
+}
+
+by_name!(SourceKind, "source.kind", SourceKind::ALL, SourceKind::name);
+by_name!(ReplayPace, "source.pace", ReplayPace::ALL, ReplayPace::name);
+
+/// Reads a choice by its name. (`FusionMode` and `Hand` are the client's, which carries no
+/// serde: they use it through `#[serde(with)]`.)
+fn by_name_of<'de, D: Deserializer<'de>, T: Copy>(
+    d: D,
+    key: &str,
+    all: &[T],
+    name: impl Fn(T) -> &'static str + Copy,
+) -> Result<T, D::Error> {
+    let given = String::deserialize(d)?;
+    all.iter()
+        .copied()
+        .find(|v| name(*v) == given)
+        .ok_or_else(|| serde::de::Error::custom(format!("`{key}` = {given:?}: must be one of {}", allowed(all, name))))
+}
+
+mod mode_name {
+    use super::*;
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<FusionMode, D::Error> {
+        by_name_of(d, "mode", &FusionMode::ALL, FusionMode::name)
+    }
+
+    pub fn serialize<S: Serializer>(mode: &FusionMode, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(mode.name())
+    }
+}
+
+mod hand_name {
+    use super::*;
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Hand, D::Error> {
+        by_name_of(d, "hand", &[Hand::Left, Hand::Right], Hand::name)
+    }
+
+    pub fn serialize<S: Serializer>(hand: &Hand, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(hand.name())
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -77,11 +161,11 @@ impl std::str::FromStr for ReplayPace {
 
     /// For command-line overrides: the config's names.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "realtime" => Ok(ReplayPace::Realtime),
-            "fast" => Ok(ReplayPace::Fast),
-            _ => Err(UnknownName { what: "pace", given: s.into(), allowed: "`realtime`, `fast`".into() }),
-        }
+        ReplayPace::ALL.into_iter().find(|p| p.name() == s).ok_or_else(|| UnknownName {
+            what: "pace",
+            given: s.into(),
+            allowed: allowed(&ReplayPace::ALL, ReplayPace::name),
+        })
     }
 }
 
@@ -90,46 +174,8 @@ pub fn parse_mode(name: &str) -> Result<FusionMode, UnknownName> {
     FusionMode::from_name(name).ok_or_else(|| UnknownName {
         what: "fusion mode",
         given: name.into(),
-        allowed: FusionMode::ALL.map(|m| format!("`{}`", m.name())).join(", "),
+        allowed: allowed(&FusionMode::ALL, FusionMode::name),
     })
-}
-
-/// A named choice (`FusionMode`, `Hand`: the client's types, which carry no serde) read and
-/// written by its name; a bad name is an error listing the allowed ones.
-fn by_name<'de, D: Deserializer<'de>, T: Copy>(
-    d: D,
-    all: &[T],
-    name: impl Fn(T) -> &'static str,
-) -> Result<T, D::Error> {
-    let given = String::deserialize(d)?;
-    all.iter().copied().find(|v| name(*v) == given).ok_or_else(|| {
-        let allowed: Vec<String> = all.iter().map(|v| format!("`{}`", name(*v))).collect();
-        serde::de::Error::custom(format!("unknown value `{given}`, expected one of {}", allowed.join(", ")))
-    })
-}
-
-mod mode_name {
-    use super::*;
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<FusionMode, D::Error> {
-        by_name(d, &FusionMode::ALL, FusionMode::name)
-    }
-
-    pub fn serialize<S: Serializer>(mode: &FusionMode, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(mode.name())
-    }
-}
-
-mod hand_name {
-    use super::*;
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Hand, D::Error> {
-        by_name(d, &[Hand::Left, Hand::Right], Hand::name)
-    }
-
-    pub fn serialize<S: Serializer>(hand: &Hand, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(hand.name())
-    }
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
@@ -548,19 +594,15 @@ mod tests {
 
     #[test]
     fn a_bad_choice_is_a_parse_error_naming_the_key_and_the_allowed_values() {
-        for (text, key, allowed) in [
-            ("hand = \"middle\"", "hand", "`left`, `right`"),
-            ("hand = \"left\"\nmode = \"fast\"", "mode", "`avi-ht`, `vision`, `imu`, `ekf`"),
-            ("hand = \"left\"\n[source]\nkind = \"usb\"", "kind", "`devices`, `replay`"),
-            ("hand = \"left\"\n[source]\npace = \"slow\"", "pace", "`realtime`, `fast`"),
+        for (text, key, value, allowed) in [
+            ("hand = \"middle\"", "hand", "\"middle\"", "\"left\", \"right\""),
+            ("hand = \"left\"\nmode = \"fast\"", "mode", "\"fast\"", "\"avi-ht\", \"vision\", \"imu\", \"ekf\""),
+            ("hand = \"left\"\n[source]\nkind = \"usb\"", "source.kind", "\"usb\"", "\"devices\", \"replay\""),
+            ("hand = \"left\"\n[source]\npace = \"slow\"", "source.pace", "\"slow\"", "\"realtime\", \"fast\""),
         ] {
             let e = parse(text).unwrap_err().to_string();
             assert!(e.starts_with("config t.toml: "), "{e}");
-            // The parser shows the line (the key and its value) and says what is allowed.
-            assert!(e.contains(&format!("{key} = ")), "{text:?} gave {e}");
-            for value in allowed.split(", ") {
-                assert!(e.contains(value), "{text:?} gave {e}");
-            }
+            assert!(e.contains(&format!("`{key}` = {value}: must be one of {allowed}")), "{text:?} gave {e}");
         }
     }
 

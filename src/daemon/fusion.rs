@@ -9,7 +9,7 @@ use avi_ht_client::HandPose;
 
 use super::publish::PosePublisher;
 use super::timings::StageHistograms;
-use crate::sources::CameraFrame;
+use crate::frame::CameraFrame;
 use crate::sources::glove_ingest::GloveStatus;
 use crate::tracker::{FrameInput, TrackError, Tracker, VIEWS};
 use avi_ht_core::clock::{Clock, HostClock, monotonic_ns};

@@ -22,10 +22,11 @@ pub use config::{Config, ConfigError, ReplayPace, SourceKind};
 use fusion::{BeforeTrack, FusionLoop, FusionSettings, FusionStats};
 use publish::PosePublisher;
 
+use crate::frame::CameraFrame;
 use crate::fusion::ekf::{EkfSettings, STATE};
 use crate::inference::{ContractModel, InferenceError, InferenceSettings, load_runtime};
 use crate::sources::replay::{Pace, ReplayFaults, ReplayStats, TruthPose, recorded_calibration, replay};
-use crate::sources::{CameraFrame, CameraIngest, GloveIngest};
+use crate::sources::{CameraIngest, GloveIngest};
 use crate::tracker::{ModelKind, Models, Tracker, TrackerCalibration, TrackerSettings};
 use avi_ht_core::camera::CameraRig;
 use avi_ht_core::clock::{Clock, HostClock};

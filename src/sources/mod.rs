@@ -8,5 +8,6 @@ pub mod devices;
 pub mod glove_ingest;
 pub mod replay;
 
-pub use camera_ingest::{CameraFrame, CameraIngest};
+pub use crate::frame::CameraFrame;
+pub use camera_ingest::CameraIngest;
 pub use glove_ingest::GloveIngest;

@@ -16,9 +16,9 @@ use glam::{DAffine3, DMat3, DQuat, DVec3};
 
 use avi_ht_client::{FusionMode, HandPose, status};
 
+use crate::frame::CameraFrame;
 use crate::fusion::ekf::{EkfFrame, EkfSettings, FingerEkf, STATE};
 use crate::inference::{ContractModel, InferenceError, ModelInputs, ModelOutputs};
-use crate::sources::CameraFrame;
 use avi_ht_core::camera::CameraRig;
 use avi_ht_core::clock::monotonic_ns;
 use avi_ht_core::crop::{CROP_PIXELS, crop_view, hand_points};
