@@ -33,7 +33,7 @@ def test_constants_module_exposes_the_shared_file():
 def test_no_module_retypes_a_shared_constant():
     names = ["NUM_DOFS", "NUM_LANDMARKS", "NUM_FRAMES", "NUM_SENSORS", "IMU_SENSORS", "CROP_SIZE",
              "PLACEHOLDER_INTRINSICS", "CONTRACT_VERSION", "DOF_NAMES", "WRIST_LANDMARK", "FINGERTIPS", "NONE"]
-    assignment = re.compile(r"^(%s)\s*(:[^=]*)?=\s*(?!_SHARED)" % "|".join(names), re.M)
+    assignment = re.compile(r"^(%s)\s*(:[^=]*)?=(?!\s*_SHARED)" % "|".join(names), re.M)
     offenders = []
     for path in sorted(PACKAGE.glob("*.py")):
         for m in assignment.finditer(path.read_text()):
