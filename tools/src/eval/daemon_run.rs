@@ -1,6 +1,7 @@
-//! One recording through the daemon: `daemon::run` (what `avi-htd` runs: replay source ->
-//! parsers -> rings -> features -> crops -> ONNX Runtime -> iceoryx2 publisher) at the fast,
-//! lossless pace, and a subscriber on the caller's thread that keeps every pose it receives.
+//! One recording through the daemon: `daemon::run_replay` (what `avi-htd` runs on a replay:
+//! replay source -> parsers -> rings -> features -> crops -> ONNX Runtime -> iceoryx2
+//! publisher, plus the caller's `ReplayExtras`) at the fast, lossless pace, and a subscriber on
+//! the caller's thread that keeps every pose it receives.
 
 use std::path::Path;
 use std::sync::Arc;
