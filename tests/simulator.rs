@@ -307,3 +307,60 @@ fn distal_joints_flex_apart_from_the_knuckle_unless_set_to_lockstep() {
         assert!(matches!(with_distal(bad), Err(SessionError::BadDistalFlex(_))), "{bad}");
     }
 }
+
+#[test]
+fn a_hand_sent_away_leaves_every_view_and_comes_back() {
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let rig = CameraRig::default_rig();
+    let count = |f: &avi_ht_sim::session::RenderedFrame, visible: bool| -> usize {
+        f.truth.views.iter().flat_map(|v| v.visibility).filter(|v| (*v as u8 == 1) != visible).count()
+    };
+    // Both hands, every subject (their heads pitch differently), a held and a free activity.
+    for (subject, activity, side) in [
+        (0, 0, avi_ht_core::hand::HandSide::Right),
+        (2, 3, avi_ht_core::hand::HandSide::Left),
+        (4, 4, avi_ht_core::hand::HandSide::Right),
+        (5, 12, avi_ht_core::hand::HandSide::Left),
+    ] {
+        let mut config = SessionConfig::new(activity, subject, 0, 6.0);
+        config.side = side;
+        config.hand_away = vec![(2.0, 4.5)];
+        let s = SimSession::new(config, &rig, &glove).unwrap();
+        let (mut before, mut away, mut after) = (0, 0, 0);
+        for t in s.frame_timings() {
+            let (e, f) = (t.exposure_s, || s.render_frame(&t));
+            if e < 1.9 && t.index % 15 == 0 {
+                before += count(&f(), true);
+            } else if (2.7..3.8).contains(&e) && t.index % 5 == 0 {
+                let frame = f();
+                let seen = count(&frame, true);
+                assert_eq!(seen, 0, "subject {subject} {side:?}: {seen} landmark views in sight at {e:.2} s");
+                away += 1;
+            } else if e > 5.0 && t.index % 15 == 0 {
+                after += count(&f(), true);
+            }
+        }
+        assert!(away > 5 && before > 0 && after > 0, "subject {subject}: before {before}, away {away}, after {after}");
+    }
+    // The wrist's path stays smooth: the glove sees a movement, not a jump.
+    let mut config = SessionConfig::new(0, 1, 0, 6.0);
+    config.hand_away = vec![(2.0, 4.5)];
+    let s = SimSession::new(config, &rig, &glove).unwrap();
+    let dt = 0.005;
+    let speed = |t: f64| {
+        let a = s.motion.state_at(t).world_from_wrist.translation;
+        let b = s.motion.state_at(t + dt).world_from_wrist.translation;
+        (b - a).length() / dt / 1000.0
+    };
+    let fastest = (0..1200).map(|k| speed(k as f64 * dt)).fold(0.0, f64::max);
+    assert!(fastest < 4.0, "the wrist moves at up to {fastest:.1} m/s");
+}
+
+#[test]
+fn a_hand_away_interval_too_short_to_go_and_come_back_is_refused() {
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let mut config = SessionConfig::new(0, 0, 0, 5.0);
+    config.hand_away = vec![(2.0, 2.5)];
+    let err = SimSession::new(config, &CameraRig::default_rig(), &glove).err().unwrap().to_string();
+    assert!(err.contains("hand away") && err.contains("2..2.5"), "{err}");
+}

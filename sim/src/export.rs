@@ -62,6 +62,12 @@ pub fn calibration_message(session: &SimSession) -> CalibrationMessage {
     }
 }
 
+/// The hand-away intervals (`SessionConfig::hand_away`) as the `hand_away_s` metadata writes
+/// them: "2-4.5,7-9", empty for none.
+pub fn hand_away_metadata(intervals: &[(f64, f64)]) -> String {
+    intervals.iter().map(|(a, b)| format!("{a}-{b}")).collect::<Vec<_>>().join(",")
+}
+
 /// Simulates the whole session into `path`. Frames render in parallel, in batches.
 pub fn write_recording(session: &SimSession, path: &Path) -> Result<ExportSummary, RecordingError> {
     let names: Vec<String> = session.cameras.rig.cameras.iter().map(|c| c.name.clone()).collect();
@@ -78,6 +84,7 @@ pub fn write_recording(session: &SimSession, path: &Path) -> Result<ExportSummar
         ("hand_scale".to_string(), session.model.hand_scale.to_string()),
         ("finger_lift_rad".to_string(), c.finger_lift_rad.to_string()),
         ("distal_flex_rad".to_string(), c.distal_flex_rad.to_string()),
+        ("hand_away_s".to_string(), hand_away_metadata(&c.hand_away)),
         ("simulator".to_string(), format!("avi-ht {}", env!("CARGO_PKG_VERSION"))),
     ]))?;
     let start = session.clock.host_start_ns;

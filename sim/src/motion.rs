@@ -110,12 +110,23 @@ pub struct Motion {
     subject: Subject,
     /// Some(t): every instant shows the state at t (a glove lying still, for bias calibration).
     frozen_at: Option<f64>,
+    /// (from s, to s): the hand is out of every camera's view (`with_hand_away`).
+    away_s: Vec<(f64, f64)>,
 }
 
 /// Activities are scripted for the right hand. A left-handed session is the exact mirror
 /// image (x -> -x in the world) of the right-handed one: poses are conjugated by the world
 /// mirror, and the hand's own mirror keeps wrist frames proper rotations.
 const WORLD_MIRROR: DMat3 = DMat3::from_cols(DVec3::NEG_X, DVec3::Y, DVec3::Z);
+
+/// Where a right hand goes when it leaves the cameras' view (`Motion::with_hand_away`), from
+/// the head, world frame (mm; y up, -z forward): reaching out to the side and back, a little
+/// below the eyes, past the edge of both fisheyes (every landmark at least 85 degrees off the
+/// nearer camera's axis, for every subject; their field of view ends at 80). A lowered hand
+/// would not do: the cameras look 45-50 degrees down and see the lap.
+const AWAY_FROM_HEAD_MM: DVec3 = DVec3::new(600.0, -200.0, 600.0);
+/// Seconds the hand takes to leave the view, and to come back.
+pub const AWAY_TRANSITION_S: f64 = 0.6;
 
 fn mirror_pose(side: HandSide, world_from_x: DAffine3, x_mirror: DMat3) -> DAffine3 {
     match side {
@@ -284,6 +295,7 @@ impl Motion {
             }),
             subject: subject.clone(),
             frozen_at: None,
+            away_s: Vec::new(),
             // Drawn last: the other noises stay what they were before it existed.
             grip_noise: std::array::from_fn(|_| SmoothNoise::new(n, 1.0, 0.15, 1.0)),
             finger_lift_rad: 0.0,
@@ -307,6 +319,21 @@ impl Motion {
     pub fn with_finger_lift(mut self, rad: f64) -> Self {
         self.finger_lift_rad = rad;
         self
+    }
+
+    /// The hand leaves every camera's view over each interval (from s, to s): it starts to go at
+    /// `from`, is gone `AWAY_TRANSITION_S` later, starts back at `to - AWAY_TRANSITION_S` and
+    /// is back at `to`; meanwhile it relaxes its fingers, and a held object goes with it. The
+    /// path is smooth (C2), so the glove's IMUs read it as a real movement.
+    pub fn with_hand_away(mut self, intervals: &[(f64, f64)]) -> Self {
+        self.away_s = intervals.to_vec();
+        self
+    }
+
+    /// 0 (in view) to 1 (away) at `t`.
+    fn away_weight(&self, t: f64) -> f64 {
+        let d = AWAY_TRANSITION_S;
+        self.away_s.iter().map(|&(a, b)| smooth((t - a) / d) * (1.0 - smooth((t - (b - d)) / d))).fold(0.0, f64::max)
     }
 
     /// The same motion held still at `t`: the hand (and the head) do not move at all.
@@ -426,7 +453,15 @@ impl Motion {
             Phase::Retract
         };
 
-        let world_from_wrist = self.right_handed_wrist_at(t);
+        let mut world_from_wrist = self.right_handed_wrist_at(t);
+        let away = self.away_weight(t);
+        if away > 0.0 {
+            let rest = self.world_from_wrist_rest;
+            let target = self.subject.head_position + AWAY_FROM_HEAD_MM;
+            let q = DQuat::from_mat3(&world_from_wrist.matrix3).slerp(DQuat::from_mat3(&rest.matrix3), away);
+            world_from_wrist =
+                DAffine3::from_mat3_translation(DMat3::from_quat(q), world_from_wrist.translation.lerp(target, away));
+        }
         let m = &self.activity.manipulation;
         let tau = u - 1.8;
         // Fingers: relaxed -> open pre-shape -> grasp, plus activity oscillation and coupled noise.
@@ -466,6 +501,9 @@ impl Motion {
         }
         angles[20] = 0.0;
         angles[21] = 0.0;
+        if away > 0.0 {
+            angles = lerp_angles(&angles, &self.relaxed, away);
+        }
         self.model.clamp_to_limits(&mut angles);
 
         // The held object rides in the hand between grasp and release, and rests where it was

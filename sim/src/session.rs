@@ -7,7 +7,7 @@ use super::capture::{SimCameras, ViewTruth, capture};
 use super::clock::{ClockSpec, DeviceClock, UsbLink};
 use super::head_tracker::{HeadTrackerSpec, TimedHeadPose, head_poses};
 use super::imu::{ImuSimulator, ImuSpec, true_imu};
-use super::motion::{Motion, Phase};
+use super::motion::{AWAY_TRANSITION_S, Motion, Phase};
 use super::subject::Subject;
 use avi_ht_core::camera::CameraRig;
 use avi_ht_core::glove::GloveCalibration;
@@ -37,6 +37,9 @@ pub struct SessionConfig {
     pub head_tracker: HeadTrackerSpec,
     /// (from s, to s): the headset's tracking is lost (its poses say "not tracking").
     pub head_tracking_lost: Vec<(f64, f64)>,
+    /// (from s, to s): the hand leaves every camera's view and comes back
+    /// (`Motion::with_hand_away`); at least `2 * AWAY_TRANSITION_S` long.
+    pub hand_away: Vec<(f64, f64)>,
     /// Fingers lift off a held object while it is manipulated (`Motion::with_finger_lift`), rad
     /// per unit squared noise; 0 (the default, what the committed models are trained on): none.
     pub finger_lift_rad: f64,
@@ -57,6 +60,8 @@ pub enum SessionError {
     BadFingerLift(f64),
     #[error("distal flexion {0} rad is out of range [0, 1]")]
     BadDistalFlex(f64),
+    #[error("hand away over {0}..{1} s: an interval must be finite and at least {min} s long (the hand takes {half} s to go and {half} s to come back)", min = 2.0 * AWAY_TRANSITION_S, half = AWAY_TRANSITION_S)]
+    BadHandAway(f64, f64),
 }
 
 /// The lift-off every simulated session gets unless told otherwise: none. 0.45 was tried
@@ -87,6 +92,7 @@ impl SessionConfig {
             still: false,
             head_tracker: HeadTrackerSpec::default(),
             head_tracking_lost: Vec::new(),
+            hand_away: Vec::new(),
             finger_lift_rad: DEFAULT_FINGER_LIFT_RAD,
             distal_flex_rad: DEFAULT_DISTAL_FLEX_RAD,
         }
@@ -176,9 +182,15 @@ impl SimSession {
         if !(0.0..=1.0).contains(&config.distal_flex_rad) {
             return Err(SessionError::BadDistalFlex(config.distal_flex_rad));
         }
+        if let Some(&(a, b)) =
+            config.hand_away.iter().find(|(a, b)| !(a.is_finite() && b.is_finite() && b - a >= 2.0 * AWAY_TRANSITION_S))
+        {
+            return Err(SessionError::BadHandAway(a, b));
+        }
         let mut motion = Motion::new(&activity, &subject, config.side, &model, config.seed, config.duration_s)
             .with_finger_lift(config.finger_lift_rad)
-            .with_distal_flex(config.distal_flex_rad);
+            .with_distal_flex(config.distal_flex_rad)
+            .with_hand_away(&config.hand_away);
         if config.still {
             motion = motion.frozen_at(0.0);
         }

@@ -163,6 +163,7 @@ fn load_calibration(config: &Config, recording: Option<&Recording>) -> Result<Tr
 }
 
 /// The calibration for live devices: the files named in the config.
+#[cfg(feature = "devices")]
 pub(crate) fn load_device_calibration(config: &Config) -> Result<TrackerCalibration, DaemonError> {
     load_calibration(config, None)
 }

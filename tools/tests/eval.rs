@@ -244,3 +244,33 @@ fn bad_arguments_are_errors_that_name_them() {
     assert_eq!(report["modes"][0]["mode"], "imu", "{report}");
     assert!(std::fs::read_to_string(out.join("results.md")).unwrap().contains("IMU"));
 }
+
+#[test]
+fn a_hand_sent_away_is_scored_apart_with_its_returns() {
+    let dir = scratch("eval-hand-away");
+    let (recordings, out) = (dir.join("recordings"), dir.join("out"));
+    let args = ["--activities", "pouring_from_bottle", "--seconds", "7", "--modes", "vision", "--hand-away", "2.5-5"];
+    let run = eval(&args, &recordings, &out);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(report["hand_away_s"][0][0], 2.5);
+    let away = &report["modes"][0]["hand_away"];
+    // About 1.3 s of the 2.5 s with the hand wholly out of view (it takes 0.6 s to go and 0.6 s
+    // to come back), at 60 Hz.
+    let no_view = away["no_view_frames"].as_u64().unwrap();
+    assert!((60..=110).contains(&no_view), "{away}");
+    assert_eq!(away["returns"], 1, "{away}");
+    let share = away["no_view_reported_as_hand"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&share), "{away}");
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(md.contains("The hand out of every view") && md.contains("2.5-5"), "{md}");
+    // Its recording is kept apart from the plain session's, which has no such figures.
+    let plain = eval(&args[..6], &recordings, &out);
+    assert!(plain.status.success(), "{}", String::from_utf8_lossy(&plain.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert!(report["modes"][0]["hand_away"].is_null(), "{report}");
+    let files = std::fs::read_dir(&recordings).unwrap().count();
+    assert_eq!(files, 2, "one recording with the hand away, one without");
+}

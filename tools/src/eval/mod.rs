@@ -5,6 +5,7 @@
 //! Table 1 metrics. The frames of the training shards (every 6th, 10 Hz) are scored apart, so
 //! the table compares one to one with `models/evaluate`.
 
+pub mod away;
 pub mod daemon_run;
 pub mod frames;
 pub mod metrics;
@@ -64,6 +65,9 @@ pub struct EvalConfig {
     /// Crop every frame around the recording's true pose of the frame before it, as the
     /// training shards are (`truth_crops`), instead of around the tracked pose.
     pub crops_from_truth: bool,
+    /// Send the hand out of every view over these intervals of every session (s; `avi-ht sim
+    /// --hand-away`); the report then has `ModeResult::hand_away`.
+    pub hand_away: Vec<(f64, f64)>,
     /// Write every scored frame of every mode here as CSV (`frames::HEADER`), for looking into
     /// where and how a mode loses the hand. A failed write does not lose the run: it is returned
     /// in `EvalReport::frames_csv_error`.
@@ -82,6 +86,7 @@ impl Default for EvalConfig {
             shard_stride: 6,
             overrides: Vec::new(),
             crops_from_truth: false,
+            hand_away: Vec::new(),
             frames_csv: None,
         }
     }
@@ -115,6 +120,8 @@ struct Scored {
     hand_reported: bool,
     heavy: bool,
     shard_frame: bool,
+    /// Some landmark was in some camera's view.
+    in_view: bool,
     /// What the per-frame table (`frames.rs`) shows of the frame and its pose.
     detail: frames::FrameDetail,
 }
@@ -155,6 +162,9 @@ pub struct ModeResult {
     /// Each session's own figures, in the order run: whether a mode loses the hand on a few
     /// sessions or a little on all of them.
     pub per_session: Vec<SessionResult>,
+    /// With the hand sent out of view (`EvalConfig::hand_away`): what the pose said meanwhile
+    /// and how fast the hand was tracked again (None without a wrist or without such frames).
+    pub hand_away: Option<away::AwayResult>,
 }
 
 /// One session of one mode, all scored frames.
@@ -262,6 +272,7 @@ impl ModeTotals {
                 hand_reported: pose.has(avi_ht_client::status::HAND_PRESENT),
                 heavy: frame.occlusion_ratio >= HEAVY_OCCLUSION,
                 shard_frame,
+                in_view: frame.in_view,
                 detail: frames::FrameDetail::new(frame, pose),
             });
         }
@@ -334,7 +345,24 @@ impl ModeTotals {
             heavy_all_frames: pick(&|s| s.heavy),
             angle_errors: angle_errors(self.scored.iter().filter(|s| s.shard_frame).map(|s| &s.angle_error_rad)),
             per_session: self.sessions.iter().map(|(name, range)| self.session_result(name, range.clone())).collect(),
+            hand_away: self.away_result(),
         }
+    }
+
+    /// Frames with the hand in no view and its returns (only for a mode with a wrist).
+    fn away_result(&self) -> Option<away::AwayResult> {
+        let mut totals = away::AwayTotals::default();
+        for (_, range) in &self.sessions {
+            let frames: Vec<away::FrameView> = self.scored[range.clone()]
+                .iter()
+                .filter_map(|s| {
+                    let wrist_error_mm = s.wrist_error_mm?;
+                    Some(away::FrameView { in_view: s.in_view, hand_reported: s.hand_reported, wrist_error_mm })
+                })
+                .collect();
+            totals.add_session(&frames);
+        }
+        totals.result()
     }
 }
 
@@ -348,6 +376,8 @@ pub struct EvalReport {
     pub overrides: Vec<(String, String)>,
     /// Crops were planned from the recorded truth (`--crops-from-truth`), not the tracked pose.
     pub crops_from_truth: bool,
+    /// The intervals of every session with the hand out of view (`--hand-away`), s.
+    pub hand_away_s: Vec<(f64, f64)>,
     pub seconds_per_session: f64,
     pub warmup_s: f64,
     pub heavy_occlusion: f64,
@@ -375,6 +405,13 @@ fn cached(path: &Path, config: &SessionConfig) -> bool {
         && meta.get("duration_s") == Some(&config.duration_s.to_string())
         && meta.get("finger_lift_rad") == Some(&config.finger_lift_rad.to_string())
         && meta.get("distal_flex_rad") == Some(&config.distal_flex_rad.to_string())
+        // Recordings from before the key existed have no hand away.
+        && meta.get("hand_away_s").map_or("", String::as_str) == hand_away_name(&config.hand_away)
+}
+
+/// The hand-away intervals as the recordings' metadata writes them ("2-4.5,7-9").
+pub fn hand_away_name(intervals: &[(f64, f64)]) -> String {
+    avi_ht_sim::export::hand_away_metadata(intervals)
 }
 
 /// The session's recording in `path`: reused when it was simulated with this seed and length,
@@ -427,9 +464,17 @@ pub fn evaluate(
     let mut run = 0u32;
     for &subject in &config.subjects {
         for &activity in &activities {
-            let sim = SimSession::new(SessionConfig::new(activity, subject, 0, config.seconds), rig, glove)?;
+            let mut session = SessionConfig::new(activity, subject, 0, config.seconds);
+            session.hand_away = config.hand_away.clone();
+            let sim = SimSession::new(session, rig, glove)?;
             let name = format!("{}_s{subject:02}_n00", sim.activity.name);
-            let path = session_recording(&config.recordings.join(format!("{name}.mcap")), &sim, &mut progress)?;
+            // Sessions with the hand sent away are recordings of their own (the cache keeps both).
+            let file = if config.hand_away.is_empty() {
+                format!("{name}.mcap")
+            } else {
+                format!("{name}_away_{}.mcap", hand_away_name(&config.hand_away))
+            };
+            let path = session_recording(&config.recordings.join(file), &sim, &mut progress)?;
             let recording = Recording::open(&path)
                 .map_err(|source| EvalError::Recording { path: path.display().to_string(), source })?;
             let truth = SessionTruth::load(&recording)?;
@@ -469,6 +514,7 @@ pub fn evaluate(
         sessions,
         overrides: config.overrides.clone(),
         crops_from_truth: config.crops_from_truth,
+        hand_away_s: config.hand_away.clone(),
         seconds_per_session: config.seconds,
         warmup_s: WARMUP_S,
         heavy_occlusion: HEAVY_OCCLUSION,

@@ -115,6 +115,14 @@ pub fn markdown(report: &EvalReport, python: Option<&PythonTables>, command: &st
         let set: Vec<String> = report.overrides.iter().map(|(k, v)| format!("`{k} = {v}`")).collect();
         let _ = writeln!(out, "\nDaemon settings changed for this run: {}.", set.join(", "));
     }
+    if !report.hand_away_s.is_empty() {
+        let _ = writeln!(
+            out,
+            "\nThe hand leaves every camera's view in every session over {} s (`--hand-away`). Table 1 and the runs \
+             table score every frame, those with the hand away too; \"The hand out of every view\" separates them.",
+            super::hand_away_name(&report.hand_away_s)
+        );
+    }
     if report.crops_from_truth {
         let _ = writeln!(
             out,
@@ -165,6 +173,7 @@ pub fn markdown(report: &EvalReport, python: Option<&PythonTables>, command: &st
             m.frames_per_s
         );
     }
+    hand_away(&mut out, &report.modes);
     per_session(&mut out, &report.modes);
     let _ = writeln!(out, "\n## Mean absolute joint-angle error per DoF, shard frames (degrees)\n");
     let _ = writeln!(out, "| DoF | {} |", report.modes.iter().map(|m| m.mode.as_str()).collect::<Vec<_>>().join(" | "));
@@ -228,5 +237,43 @@ mod tests {
         assert_eq!(subjects_and_splits(&[5]), "subject 5 (the test split)");
         assert_eq!(subjects_and_splits(&[4, 5]), "subjects 4, 5 (the validation and test splits)");
         assert_eq!(subjects_and_splits(&[0, 1]), "subjects 0, 1 (the training split)");
+    }
+}
+
+/// The hand sent out of view (`--hand-away`): what the poses said meanwhile, and its returns.
+fn hand_away(out: &mut String, modes: &[super::ModeResult]) {
+    let rows: Vec<(&str, &super::away::AwayResult)> =
+        modes.iter().filter_map(|m| m.hand_away.as_ref().map(|a| (m.mode.as_str(), a))).collect();
+    if rows.is_empty() {
+        return;
+    }
+    let _ = writeln!(out, "\n## The hand out of every view (`--hand-away`)\n");
+    let _ = writeln!(
+        out,
+        "A frame is tracked when its pose says `HAND_PRESENT` and its wrist is within {} mm; frames to track \
+         count from the first frame with the hand back in some view (0: tracked on it).\n",
+        super::LOST_MM
+    );
+    let _ = writeln!(
+        out,
+        "| mode | frames with the hand in no view | of those, `HAND_PRESENT` | frames with the hand in view, wrist > {} mm off | returns into view | not tracked again | frames to track p50 / p95 |",
+        super::LOST_MM
+    );
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|");
+    let pct = |v: f64| format!("{:.1}%", 100.0 * v);
+    let frames = |v: Option<u32>| v.map_or("-".to_string(), |n| n.to_string());
+    for (mode, a) in rows {
+        let _ = writeln!(
+            out,
+            "| {mode} | {} | {} | {} of {} | {} | {} | {} / {} |",
+            a.no_view_frames,
+            pct(a.no_view_reported_as_hand),
+            pct(a.in_view_wrist_lost),
+            a.in_view_frames,
+            a.returns,
+            a.returns_not_tracked,
+            frames(a.frames_to_track_p50),
+            frames(a.frames_to_track_p95)
+        );
     }
 }

@@ -18,6 +18,9 @@ pub struct TruthFrame {
     pub rig_from_wrist: DAffine3,
     pub landmarks_in_rig: [DVec3; NUM_LANDMARKS],
     pub occlusion_ratio: f64,
+    /// Some landmark is inside some camera's view (visible or occluded): false while the hand
+    /// is away (`avi-ht sim --hand-away`).
+    pub in_view: bool,
 }
 
 impl TruthFrame {
@@ -29,6 +32,8 @@ impl TruthFrame {
             rig_from_wrist: m.rig_from_wrist.into(),
             landmarks_in_rig: m.landmarks_world_mm.map(|p| rig_from_world.transform_point3(DVec3::from_array(p))),
             occlusion_ratio: m.occlusion_ratio,
+            // 1: out of view (docs/recording.md, ground truth).
+            in_view: m.cameras.iter().any(|c| c.visibility.iter().any(|&v| v != 1)),
         }
     }
 }

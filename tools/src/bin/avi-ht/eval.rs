@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 
-use crate::args::{load_glove, load_rig, parse_activity};
+use crate::args::{load_glove, load_rig, parse_activity, parse_interval};
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
@@ -35,6 +35,11 @@ pub struct EvalArgs {
     /// training shards are (and as `models/evaluate` scores), instead of around the tracked pose.
     #[arg(long)]
     pub crops_from_truth: bool,
+    /// Send the hand out of every camera's view from A to B seconds in every session (`avi-ht
+    /// sim --hand-away`; repeatable): the report adds what the poses said meanwhile and how many
+    /// frames the hand took to be tracked again.
+    #[arg(long = "hand-away", value_name = "A-B")]
+    pub hand_away: Vec<String>,
     /// `models/evaluate`'s results, for the side-by-side table (skipped if missing).
     #[arg(long, default_value = "models/eval/results.json")]
     pub python_results: PathBuf,
@@ -56,6 +61,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         recordings,
         set,
         crops_from_truth,
+        hand_away,
         python_results,
         frames_csv,
         output,
@@ -79,6 +85,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
             })
             .collect::<Result<_>>()?,
         crops_from_truth,
+        hand_away: hand_away.iter().map(|s| parse_interval(s, "--hand-away", s)).collect::<Result<_>>()?,
         frames_csv: frames_csv.then(|| output.join("frames.csv")),
         ..Default::default()
     };
@@ -92,8 +99,9 @@ pub fn run(args: EvalArgs) -> Result<()> {
     // Python's tables score the dataset's test split, which the defaults are: compare only
     // on the same frames.
     let split = avi_ht_tools::eval::EvalConfig::default();
-    let same_frames =
-        (&config.subjects, &config.activities, config.seconds) == (&split.subjects, &split.activities, split.seconds);
+    let same_frames = (&config.subjects, &config.activities, config.seconds)
+        == (&split.subjects, &split.activities, split.seconds)
+        && config.hand_away.is_empty();
     let python = std::fs::read_to_string(&python_results).ok().and_then(|text| {
         let tables = serde_json::from_str::<serde_json::Value>(&text).ok().and_then(|v| {
             avi_ht_tools::eval::report::PythonTables::from_json(&python_results.display().to_string(), &v)

@@ -35,6 +35,10 @@ pub struct SimArgs {
     /// The headset's tracking is lost from A to B seconds: its poses say "not tracking" (repeatable).
     #[arg(long = "head-tracking-lost", value_name = "A-B")]
     pub head_tracking_lost: Vec<String>,
+    /// The hand leaves every camera's view from A to B seconds, reaching out to the side and
+    /// back (it takes 0.6 s to go and 0.6 s to return; repeatable).
+    #[arg(long = "hand-away", value_name = "A-B")]
+    pub hand_away: Vec<String>,
     /// Share of glove reports lost on the wire.
     #[arg(long)]
     pub report_loss: Option<f64>,
@@ -74,6 +78,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         seed,
         drop_sensor,
         head_tracking_lost,
+        hand_away,
         report_loss,
         still,
         rig,
@@ -100,6 +105,7 @@ pub fn run(args: SimArgs) -> Result<()> {
     config.sensor_dropouts = drop_sensor.iter().map(|s| parse_dropout(s)).collect::<Result<_>>()?;
     config.head_tracking_lost =
         head_tracking_lost.iter().map(|s| parse_interval(s, "--head-tracking-lost", s)).collect::<Result<_>>()?;
+    config.hand_away = hand_away.iter().map(|s| parse_interval(s, "--hand-away", s)).collect::<Result<_>>()?;
     if let Some(path) = &hand_model {
         config.hand_model =
             Some(HandModel::load(path).with_context(|| format!("loading hand model {}", path.display()))?);
