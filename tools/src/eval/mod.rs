@@ -551,6 +551,10 @@ mod tests {
         config.distal_flex_rad -= 0.25;
         config.finger_lift_rad += 0.25;
         assert!(!cached(&path, &config), "another finger lift-off is another recording");
+        config.finger_lift_rad -= 0.25;
+        assert!(cached(&path, &config));
+        config.hand_away = vec![(0.2, 0.9)];
+        assert!(!cached(&path, &config), "the hand sent away is another recording");
     }
 
     fn scored(landmark_error_mm: f32, wrist_error_mm: f64) -> Scored {
@@ -562,6 +566,7 @@ mod tests {
             hand_reported: true,
             heavy: false,
             shard_frame: true,
+            in_view: true,
             detail: frames::FrameDetail::default(),
         }
     }
