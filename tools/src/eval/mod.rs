@@ -24,6 +24,7 @@ use avi_ht_core::glove::GloveCalibration;
 use avi_ht_core::hand::NUM_DOFS;
 use avi_ht_core::recording::Recording;
 use avi_ht_sim::activities::activity_names;
+use avi_ht_sim::export::hand_away_metadata;
 use avi_ht_sim::session::{SessionConfig, SimSession};
 use daemon_run::{DaemonRun, DaemonRunError, replay_through_daemon};
 use metrics::{FrameErrors, TableRow, table_row};
@@ -406,12 +407,7 @@ fn cached(path: &Path, config: &SessionConfig) -> bool {
         && meta.get("finger_lift_rad") == Some(&config.finger_lift_rad.to_string())
         && meta.get("distal_flex_rad") == Some(&config.distal_flex_rad.to_string())
         // Recordings from before the key existed have no hand away.
-        && meta.get("hand_away_s").map_or("", String::as_str) == hand_away_name(&config.hand_away)
-}
-
-/// The hand-away intervals as the recordings' metadata writes them ("2-4.5,7-9").
-pub fn hand_away_name(intervals: &[(f64, f64)]) -> String {
-    avi_ht_sim::export::hand_away_metadata(intervals)
+        && meta.get("hand_away_s").map_or("", String::as_str) == hand_away_metadata(&config.hand_away)
 }
 
 /// The session's recording in `path`: reused when it was simulated with this seed and length,
@@ -472,7 +468,7 @@ pub fn evaluate(
             let file = if config.hand_away.is_empty() {
                 format!("{name}.mcap")
             } else {
-                format!("{name}_away_{}.mcap", hand_away_name(&config.hand_away))
+                format!("{name}_away_{}.mcap", hand_away_metadata(&config.hand_away))
             };
             let path = session_recording(&config.recordings.join(file), &sim, &mut progress)?;
             let recording = Recording::open(&path)

@@ -120,7 +120,7 @@ pub fn markdown(report: &EvalReport, python: Option<&PythonTables>, command: &st
             out,
             "\nThe hand leaves every camera's view in every session over {} s (`--hand-away`). Table 1 and the runs \
              table score every frame, those with the hand away too; \"The hand out of every view\" separates them.",
-            super::hand_away_name(&report.hand_away_s)
+            avi_ht_sim::export::hand_away_metadata(&report.hand_away_s)
         );
     }
     if report.crops_from_truth {
