@@ -121,8 +121,9 @@ const WORLD_MIRROR: DMat3 = DMat3::from_cols(DVec3::NEG_X, DVec3::Y, DVec3::Z);
 
 /// Where a right hand goes when it leaves the cameras' view (`Motion::with_hand_away`), from
 /// the head, world frame (mm; y up, -z forward): reaching out to the side and back, a little
-/// below the eyes, past the edge of both fisheyes (every landmark at least 85 degrees off the
-/// nearer camera's axis, for every subject; their field of view ends at 80). A lowered hand
+/// below the eyes, past the edge of both fisheyes (every landmark at least 85 degrees off both
+/// cameras' axes for subjects 0-5 in the one activity measured; their field of view ends at 80;
+/// `tests/simulator.rs` checks that nothing is in view for both hands and four cases). A lowered hand
 /// would not do: the cameras look 45-50 degrees down and see the lap.
 const AWAY_FROM_HEAD_MM: DVec3 = DVec3::new(600.0, -200.0, 600.0);
 /// Seconds the hand takes to leave the view, and to come back.
