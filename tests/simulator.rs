@@ -364,3 +364,47 @@ fn a_hand_away_interval_too_short_to_go_and_come_back_is_refused() {
     let err = SimSession::new(config, &CameraRig::default_rig(), &glove).err().unwrap().to_string();
     assert!(err.contains("hand away") && err.contains("2..2.5"), "{err}");
 }
+
+#[test]
+fn a_session_can_start_with_no_hand_in_view() {
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let mut config = SessionConfig::new(2, 1, 0, 4.0);
+    config.hand_away = vec![(0.0, 2.0)];
+    let s = SimSession::new(config, &CameraRig::default_rig(), &glove).unwrap();
+    let in_sight = |f: &avi_ht_sim::session::RenderedFrame| {
+        f.truth.views.iter().flat_map(|v| v.visibility).filter(|v| *v as u8 != 1).count()
+    };
+    let timings = s.frame_timings();
+    let first = s.render_frame(&timings[0]);
+    assert_eq!(in_sight(&first), 0, "the first frame shows no hand");
+    let late = timings.iter().rev().find(|t| t.exposure_s < 3.5).unwrap();
+    assert!(in_sight(&s.render_frame(late)) > 10, "the hand has come back by 3.5 s");
+}
+
+#[test]
+fn distractors_are_seen_by_the_cameras_and_are_not_the_hand() {
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let rig = CameraRig::default_rig();
+    let frame_with = |distractors: u32| {
+        let mut config = SessionConfig::new(7, 3, 0, 3.0);
+        config.hand_away = vec![(0.0, 3.0)]; // only the scene is in view
+        config.distractors = distractors;
+        let s = SimSession::new(config, &rig, &glove).unwrap();
+        let t = s.frame_timings()[90];
+        s.render_frame(&t)
+    };
+    let (plain, busy) = (frame_with(0), frame_with(6));
+    let changed: usize = plain
+        .images
+        .iter()
+        .zip(&busy.images)
+        .map(|(a, b)| a.iter().zip(b).filter(|(x, y)| (**x as i32 - **y as i32).abs() > 40).count())
+        .sum();
+    assert!(changed > 2000, "distractors changed {changed} pixels");
+    // The ground truth is the hand's alone: the distractors are no landmark.
+    assert_eq!(plain.truth.landmarks_in_world, busy.truth.landmarks_in_world);
+    let mut config = SessionConfig::new(7, 3, 0, 3.0);
+    config.distractors = 7;
+    let err = SimSession::new(config, &rig, &glove).err().unwrap().to_string();
+    assert!(err.contains("7 distractors") && err.contains("at most 6"), "{err}");
+}

@@ -7,6 +7,10 @@ use std::path::Path;
 
 use avi_ht_core::contract::{CONTRACT_VERSION, PLACEHOLDER_INTRINSICS, VIEWS};
 use avi_ht_core::crop::{CROP_PRINCIPAL_POINT, CROP_SIZE};
+use avi_ht_core::detection::{
+    DETECTOR_ANCHOR, DETECTOR_CHANNELS, DETECTOR_DOWNSAMPLE, DETECTOR_GRID_H, DETECTOR_GRID_W, DETECTOR_HEIGHT,
+    DETECTOR_KEYPOINTS, DETECTOR_STRIDE, DETECTOR_WIDTH,
+};
 use avi_ht_core::features::{FEATURES, WINDOW_LEN};
 use avi_ht_core::glove::{NUM_SENSORS, SENSOR_NAMES};
 use avi_ht_core::hand::{DOF_NAMES, FINGERTIPS, NONE, NUM_DOFS, NUM_FRAMES, NUM_LANDMARKS, WRIST_LANDMARK};
@@ -31,6 +35,15 @@ fn expected() -> String {
         "fingertips": FINGERTIPS,
         "wrist_landmark": WRIST_LANDMARK,
         "no_index": NONE,
+        "detector_downsample": DETECTOR_DOWNSAMPLE,
+        "detector_width": DETECTOR_WIDTH,
+        "detector_height": DETECTOR_HEIGHT,
+        "detector_stride": DETECTOR_STRIDE,
+        "detector_grid_w": DETECTOR_GRID_W,
+        "detector_grid_h": DETECTOR_GRID_H,
+        "detector_channels": DETECTOR_CHANNELS,
+        "detector_anchor": DETECTOR_ANCHOR,
+        "detector_keypoints": DETECTOR_KEYPOINTS,
     });
     serde_json::to_string_pretty(&value).unwrap() + "\n"
 }

@@ -85,6 +85,7 @@ pub fn write_recording(session: &SimSession, path: &Path) -> Result<ExportSummar
         ("finger_lift_rad".to_string(), c.finger_lift_rad.to_string()),
         ("distal_flex_rad".to_string(), c.distal_flex_rad.to_string()),
         ("hand_away_s".to_string(), hand_away_metadata(&c.hand_away)),
+        ("distractors".to_string(), c.distractors.to_string()),
         ("simulator".to_string(), format!("avi-ht {}", env!("CARGO_PKG_VERSION"))),
     ]))?;
     let start = session.clock.host_start_ns;

@@ -4,6 +4,7 @@
 pub mod activities;
 pub mod capture;
 pub mod clock;
+pub mod distractors;
 pub mod export;
 pub mod hand_geometry;
 pub mod head_tracker;

@@ -112,6 +112,8 @@ pub struct Motion {
     frozen_at: Option<f64>,
     /// (from s, to s): the hand is out of every camera's view (`with_hand_away`).
     away_s: Vec<(f64, f64)>,
+    /// Hand-like objects that are not the hand, fixed in the world (`with_distractors`).
+    distractors: Vec<(DAffine3, super::scene::ObjectModel)>,
 }
 
 /// Activities are scripted for the right hand. A left-handed session is the exact mirror
@@ -297,6 +299,7 @@ impl Motion {
             subject: subject.clone(),
             frozen_at: None,
             away_s: Vec::new(),
+            distractors: Vec::new(),
             // Drawn last: the other noises stay what they were before it existed.
             grip_noise: std::array::from_fn(|_| SmoothNoise::new(n, 1.0, 0.15, 1.0)),
             finger_lift_rad: 0.0,
@@ -331,10 +334,22 @@ impl Motion {
         self
     }
 
-    /// 0 (in view) to 1 (away) at `t`.
+    /// `count` hand-like distractors (`distractors.rs`) on the surface around the work point,
+    /// drawn from `rng`; mirrored with the rest of the scene for a left hand.
+    pub fn with_distractors(mut self, count: u32, rng: &mut Rng) -> Self {
+        self.distractors = super::distractors::distractors(rng, count, self.grasp_point)
+            .into_iter()
+            .map(|(pose, object)| (mirror_pose(self.side, pose, WORLD_MIRROR), object))
+            .collect();
+        self
+    }
+
+    /// 0 (in view) to 1 (away) at `t`. An interval that starts at or before 0 has the hand
+    /// away from the session's first instant (a session that starts with no hand).
     fn away_weight(&self, t: f64) -> f64 {
         let d = AWAY_TRANSITION_S;
-        self.away_s.iter().map(|&(a, b)| smooth((t - a) / d) * (1.0 - smooth((t - (b - d)) / d))).fold(0.0, f64::max)
+        let going = |a: f64| if a <= 0.0 { 1.0 } else { smooth((t - a) / d) };
+        self.away_s.iter().map(|&(a, b)| going(a) * (1.0 - smooth((t - (b - d)) / d))).fold(0.0, f64::max)
     }
 
     /// The same motion held still at `t`: the hand (and the head) do not move at all.
@@ -369,6 +384,7 @@ impl Motion {
                 let pose = DAffine3::from_rotation_translation(*rotation, self.grasp_point + *offset);
                 (mirror_pose(self.side, pose, WORLD_MIRROR), object)
             })
+            .chain(self.distractors.iter().map(|(pose, object)| (*pose, object)))
             .collect()
     }
 

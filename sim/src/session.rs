@@ -4,6 +4,7 @@ use glam::{DAffine3, DVec3};
 
 use super::activities::{Activity, activities};
 use super::capture::{SimCameras, ViewTruth, capture};
+use super::distractors::MAX_DISTRACTORS;
 use super::clock::{ClockSpec, DeviceClock, UsbLink};
 use super::head_tracker::{HeadTrackerSpec, TimedHeadPose, head_poses};
 use super::imu::{ImuSimulator, ImuSpec, true_imu};
@@ -38,8 +39,12 @@ pub struct SessionConfig {
     /// (from s, to s): the headset's tracking is lost (its poses say "not tracking").
     pub head_tracking_lost: Vec<(f64, f64)>,
     /// (from s, to s): the hand leaves every camera's view and comes back
-    /// (`Motion::with_hand_away`); at least `2 * AWAY_TRANSITION_S` long.
+    /// (`Motion::with_hand_away`); at least `2 * AWAY_TRANSITION_S` long. An interval from 0
+    /// starts the session with no hand in view.
     pub hand_away: Vec<(f64, f64)>,
+    /// Hand-like objects that are not the hand on the work surface (`distractors.rs`), at most
+    /// `MAX_DISTRACTORS`; 0 (the default, what the committed pose models are trained on): none.
+    pub distractors: u32,
     /// Fingers lift off a held object while it is manipulated (`Motion::with_finger_lift`), rad
     /// per unit squared noise; 0 (the default, what the committed models are trained on): none.
     pub finger_lift_rad: f64,
@@ -62,6 +67,8 @@ pub enum SessionError {
     BadDistalFlex(f64),
     #[error("hand away over {0}..{1} s: an interval must be finite and at least {min} s long (the hand takes {half} s to go and {half} s to come back)", min = 2.0 * AWAY_TRANSITION_S, half = AWAY_TRANSITION_S)]
     BadHandAway(f64, f64),
+    #[error("{0} distractors asked for; at most {MAX_DISTRACTORS}")]
+    TooManyDistractors(u32),
 }
 
 /// The lift-off every simulated session gets unless told otherwise: none. 0.45 was tried
@@ -93,6 +100,7 @@ impl SessionConfig {
             head_tracker: HeadTrackerSpec::default(),
             head_tracking_lost: Vec::new(),
             hand_away: Vec::new(),
+            distractors: 0,
             finger_lift_rad: DEFAULT_FINGER_LIFT_RAD,
             distal_flex_rad: DEFAULT_DISTAL_FLEX_RAD,
         }
@@ -187,10 +195,14 @@ impl SimSession {
         {
             return Err(SessionError::BadHandAway(a, b));
         }
+        if config.distractors > MAX_DISTRACTORS {
+            return Err(SessionError::TooManyDistractors(config.distractors));
+        }
         let mut motion = Motion::new(&activity, &subject, config.side, &model, config.seed, config.duration_s)
             .with_finger_lift(config.finger_lift_rad)
             .with_distal_flex(config.distal_flex_rad)
-            .with_hand_away(&config.hand_away);
+            .with_hand_away(&config.hand_away)
+            .with_distractors(config.distractors, &mut rng.fork("distractors"));
         if config.still {
             motion = motion.frozen_at(0.0);
         }

@@ -36,9 +36,13 @@ pub struct SimArgs {
     #[arg(long = "head-tracking-lost", value_name = "A-B")]
     pub head_tracking_lost: Vec<String>,
     /// The hand leaves every camera's view from A to B seconds, reaching out to the side and
-    /// back (it takes 0.6 s to go and 0.6 s to return; repeatable).
+    /// back (it takes 0.6 s to go and 0.6 s to return; repeatable). From 0 (`0-3`): the
+    /// session starts with no hand in view.
     #[arg(long = "hand-away", value_name = "A-B")]
     pub hand_away: Vec<String>,
+    /// Hand-like objects that are not the hand on the work surface (0-6; docs/simulator.md).
+    #[arg(long, default_value_t = 0)]
+    pub distractors: u32,
     /// Share of glove reports lost on the wire.
     #[arg(long)]
     pub report_loss: Option<f64>,
@@ -79,6 +83,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         drop_sensor,
         head_tracking_lost,
         hand_away,
+        distractors,
         report_loss,
         still,
         rig,
@@ -106,6 +111,7 @@ pub fn run(args: SimArgs) -> Result<()> {
     config.head_tracking_lost =
         head_tracking_lost.iter().map(|s| parse_interval(s, "--head-tracking-lost", s)).collect::<Result<_>>()?;
     config.hand_away = hand_away.iter().map(|s| parse_interval(s, "--hand-away", s)).collect::<Result<_>>()?;
+    config.distractors = distractors;
     if let Some(path) = &hand_model {
         config.hand_model =
             Some(HandModel::load(path).with_context(|| format!("loading hand model {}", path.display()))?);
