@@ -48,15 +48,22 @@ fn config(dir: &Path, recording: &Path, pace: &str, extra: &str) -> PathBuf {
     let models = root().join("models");
     let text = format!(
         "hand = \"right\"\n{extra_top}\n[source]\nkind = \"replay\"\nrecording = {rec:?}\npace = \"{pace}\"\n{source_extra}\n\
-         [inference]\nfused_model = {f:?}\nvision_model = {v:?}\nimu_model = {i:?}\n{inference_extra}\n",
+         [inference]\nfused_model = {f:?}\nvision_model = {v:?}\nimu_model = {i:?}\ndetector_model = {d:?}\n{inference_extra}\n",
         extra_top = section(extra, ""),
         rec = recording,
         source_extra = section(extra, "source"),
         f = models.join("avi_ht_ume.onnx"),
         v = models.join("umetrack_vision.onnx"),
         i = models.join("imu_tracker.onnx"),
+        d = models.join("hand_detector.onnx"),
         inference_extra = section(extra, "inference"),
     );
+    // A test that names its own detector replaces the default one.
+    let text = if section(extra, "inference").contains("detector_model") {
+        text.replacen(&format!("detector_model = {:?}\n", models.join("hand_detector.onnx")), "", 1)
+    } else {
+        text
+    };
     let path = dir.join("avi-htd.toml");
     std::fs::write(&path, text).unwrap();
     path
@@ -347,6 +354,42 @@ fn a_wrist_nearer_than_the_reach_allows_is_a_lost_hand_and_searched_for() {
     let (poses, report) = run_with("near-default", &rec, "", "o");
     let present = poses.iter().filter(|p| p.has(status::HAND_PRESENT)).count();
     assert!(present * 10 >= poses.len() * 9, "{present} of {} poses with a hand: {report}", poses.len());
+}
+
+#[test]
+fn a_hand_that_leaves_every_view_is_not_reported_and_is_tracked_again_soon_after_it_returns() {
+    let _serial = one_daemon_at_a_time();
+    // Away over 1.0-3.0 s: gone from 1.6 s, starts back at 2.4 s, in view again by 3.0 s.
+    let faults = common::SimFaults { hand_away: vec![(1.0, 3.0)], duration_s: Some(4.5), ..Default::default() };
+    let rec = recording("away", faults);
+    let (poses, report) = run_with("away", &rec, "", "w");
+    let first = poses[0];
+    let away: Vec<_> = poses.iter().filter(|p| (1.75..2.35).contains(&t_of(p, &first))).collect();
+    assert!(away.len() > 20, "{} poses while away: {report}", away.len());
+    let said = away.iter().filter(|p| p.has(status::HAND_PRESENT)).count();
+    assert_eq!(said, 0, "{said} of {} poses with the hand in no view said HAND_PRESENT: {report}", away.len());
+    // The detector ran on every frame; the pose model on none without a hand (a re-acquisition
+    // runs it twice), so it ran fewer times than there were frames.
+    assert!(report["fusion"]["detections"].as_u64().unwrap() >= poses.len() as u64, "{report}");
+    assert!(report["fusion"]["inferences"].as_u64().unwrap() < poses.len() as u64, "{report}");
+    // Back in view by 3.0 s: tracked within 10 frames, and held from then on.
+    let back: Vec<_> = poses.iter().filter(|p| t_of(p, &first) >= 3.0).collect();
+    let first_tracked = back.iter().position(|p| p.has(status::HAND_PRESENT)).unwrap_or(back.len());
+    assert!(first_tracked <= 10, "tracked {first_tracked} frames after the return: {report}");
+    let held = back[first_tracked..].iter().filter(|p| p.has(status::HAND_PRESENT)).count();
+    assert!(held * 10 >= (back.len() - first_tracked) * 9, "{held} of {} after: {report}", back.len() - first_tracked);
+}
+
+#[test]
+fn without_its_detector_the_daemon_searches_a_grid_and_says_why() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", Default::default());
+    let (poses, report) =
+        run_with("no-detector", &rec, "# inference\ndetector_model = \"/nonexistent/hand_detector.onnx\"\n", "g");
+    assert_eq!(report["fusion"]["detections"].as_u64(), Some(0), "{report}");
+    assert!(report["fusion"]["acquisitions"].as_u64().unwrap() >= 1, "{report}");
+    let present = poses.iter().filter(|p| p.has(status::HAND_PRESENT)).count();
+    assert!(present * 10 >= poses.len() * 8, "{present} of {} tracked by the grid: {report}", poses.len());
 }
 
 #[test]

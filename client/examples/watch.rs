@@ -50,12 +50,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let [x, y, z] = p.wrist_position_mm;
         let index_tip = p.landmarks_mm[1];
         println!(
-            "#{:<5} {:<6} wrist ({x:7.1} {y:7.1} {z:7.1}) mm  index tip ({:7.1} {:7.1} {:7.1})  capture->publish {latency_us:6.0} us  [{}]",
+            "#{:<5} {:<6} wrist ({x:7.1} {y:7.1} {z:7.1}) mm  index tip ({:7.1} {:7.1} {:7.1})  capture->publish {latency_us:6.0} us  confidence {:.2} [{}]",
             p.sequence,
             mode,
             index_tip[0],
             index_tip[1],
             index_tip[2],
+            p.hand_present,
             flags.join(" ")
         );
     }

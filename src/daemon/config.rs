@@ -32,6 +32,8 @@ pub struct Config {
     #[serde(default)]
     pub tracking: TrackingConfig,
     #[serde(default)]
+    pub detector: DetectorConfig,
+    #[serde(default)]
     pub ekf: EkfConfig,
     #[serde(default)]
     pub publish: PublishConfig,
@@ -281,6 +283,9 @@ pub struct InferenceConfig {
     pub fused_model: Option<PathBuf>,
     pub vision_model: Option<PathBuf>,
     pub imu_model: Option<PathBuf>,
+    /// The hand detector (docs/detector.md); re-acquires the hand and checks the track. Without
+    /// it (or if it fails to load) the tracker searches a grid of priors, as before it existed.
+    pub detector_model: Option<PathBuf>,
     pub intra_threads: usize,
     pub spinning: bool,
     /// The rate the models' recurrent state was trained at (Hz): the state is carried from the
@@ -295,6 +300,7 @@ impl Default for InferenceConfig {
             fused_model: Some("models/avi_ht_ume.onnx".into()),
             vision_model: Some("models/umetrack_vision.onnx".into()),
             imu_model: Some("models/imu_tracker.onnx".into()),
+            detector_model: Some("models/hand_detector.onnx".into()),
             intra_threads: 1,
             spinning: false,
             state_rate_hz: 10.0,
@@ -329,6 +335,37 @@ impl Default for TrackingConfig {
             single_view_wrist: false,
             max_wrist_distance_mm: 900.0,
             min_wrist_distance_mm: 200.0,
+        }
+    }
+}
+
+/// How the tracker uses the hand detector (`tracker::DetectionSettings`, docs/detector.md).
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default)]
+#[serde(deny_unknown_fields)]
+pub struct DetectorConfig {
+    /// A view shows a hand to acquire at this presence or above; 0: the threshold the model was
+    /// trained with (its ONNX metadata).
+    pub presence_threshold: f32,
+    /// A view still shows the tracked hand at this presence or above.
+    pub keep_threshold: f32,
+    /// While tracking, check the track every this many frames (1: every frame).
+    pub check_every_frames: u32,
+    /// A track farther than this from the detection (camera pixels) is on the wrong thing.
+    pub max_disagreement_px: f64,
+    /// A keypoint's two rays must pass within this to be triangulated, mm.
+    pub max_ray_gap_mm: f64,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        let d = crate::tracker::DetectionSettings::default();
+        DetectorConfig {
+            presence_threshold: 0.0,
+            keep_threshold: d.keep_threshold,
+            check_every_frames: d.check_every_frames,
+            max_disagreement_px: d.max_disagreement_px,
+            max_ray_gap_mm: d.max_ray_gap_mm,
         }
     }
 }
@@ -505,6 +542,26 @@ impl Config {
                 near.to_string(),
                 "must be 0 (off) or positive and below tracking.max_wrist_distance_mm",
             ));
+        }
+        let d = &self.detector;
+        if !(d.presence_threshold >= 0.0 && d.presence_threshold < 1.0) {
+            return Err(bad(
+                "detector.presence_threshold",
+                d.presence_threshold.to_string(),
+                "must be 0 (the model's own) or in (0, 1)",
+            ));
+        }
+        if !(d.keep_threshold > 0.0 && d.keep_threshold < 1.0) {
+            return Err(bad("detector.keep_threshold", d.keep_threshold.to_string(), "must be in (0, 1)"));
+        }
+        if !(1..=600).contains(&d.check_every_frames) {
+            return Err(bad("detector.check_every_frames", d.check_every_frames.to_string(), "must be 1..=600"));
+        }
+        if !(d.max_disagreement_px.is_finite() && d.max_disagreement_px > 0.0 && d.max_disagreement_px <= 1000.0) {
+            return Err(bad("detector.max_disagreement_px", d.max_disagreement_px.to_string(), "must be in (0, 1000]"));
+        }
+        if !(d.max_ray_gap_mm.is_finite() && d.max_ray_gap_mm > 0.0 && d.max_ray_gap_mm <= 1000.0) {
+            return Err(bad("detector.max_ray_gap_mm", d.max_ray_gap_mm.to_string(), "must be in (0, 1000]"));
         }
         let e = &self.ekf;
         if !(e.process_var_per_s > 0.0 && e.process_var_per_s.is_finite()) {

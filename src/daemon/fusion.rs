@@ -58,6 +58,9 @@ pub struct FusionStats {
     pub imu_wait_timeouts: u64,
     pub acquisitions: u64,
     pub inferences: u64,
+    /// Hand-detector runs, and tracks it found on something else (dropped).
+    pub detections: u64,
+    pub wrong_tracks: u64,
     pub non_finite_outputs: u64,
 }
 
@@ -368,6 +371,9 @@ impl FusionLoop {
             if stages.inference_ns > 0 {
                 t.inference.saturating_record(stages.inference_ns);
             }
+            if stages.detector_ns > 0 {
+                t.detector.saturating_record(stages.detector_ns);
+            }
             let published = self.note_result(result, use_view.iter().filter(|u| **u).count() as u32);
             if published {
                 let p = &self.pose;
@@ -434,6 +440,8 @@ impl FusionLoop {
         }
         self.stats.acquisitions = self.tracker.acquisitions;
         self.stats.inferences = self.tracker.inferences;
+        self.stats.detections = self.tracker.detections;
+        self.stats.wrong_tracks = self.tracker.wrong_tracks;
         self.stats.non_finite_outputs = self.tracker.non_finite_outputs;
         published
     }

@@ -27,7 +27,8 @@ use crate::fusion::ekf::{EkfSettings, STATE};
 use crate::inference::{ContractModel, InferenceError, InferenceSettings, load_runtime};
 use crate::sources::replay::{Pace, ReplayFaults, ReplayStats, TruthPose, recorded_calibration, replay};
 use crate::sources::{CameraIngest, GloveIngest};
-use crate::tracker::{ModelKind, Models, Tracker, TrackerCalibration, TrackerSettings};
+use crate::inference::detector::DetectorModel;
+use crate::tracker::{DetectionSettings, ModelKind, Models, Tracker, TrackerCalibration, TrackerSettings};
 use avi_ht_core::camera::CameraRig;
 use avi_ht_core::clock::{Clock, HostClock};
 use avi_ht_core::contract::VIEWS;
@@ -198,6 +199,26 @@ fn load_models(config: &Config) -> Result<Models, DaemonError> {
     })
 }
 
+/// Loads the hand detector the config names. One that fails to load is logged and the tracker
+/// re-acquires from its grid of priors instead (slower and blind to "no hand", but tracking).
+fn load_detector(config: &Config) -> Result<Option<DetectorModel>, DaemonError> {
+    let i = &config.inference;
+    let Some(path) = &i.detector_model else { return Ok(None) };
+    let env = load_runtime(i.onnxruntime.as_ref().map(|p| config.resolve(p)).as_deref())?;
+    let settings = InferenceSettings { intra_threads: i.intra_threads, spinning: i.spinning };
+    let path = config.resolve(path);
+    match DetectorModel::load(&env, &path, settings) {
+        Ok(m) => {
+            tracing::info!("hand detector {}", path.display());
+            Ok(Some(m))
+        }
+        Err(e) => {
+            tracing::warn!("hand detector unavailable, re-acquiring from a grid of priors instead: {e}");
+            Ok(None)
+        }
+    }
+}
+
 fn tracker_settings(config: &Config) -> TrackerSettings {
     let e = &config.ekf;
     let vision_var: [f64; STATE] =
@@ -218,13 +239,21 @@ fn tracker_settings(config: &Config) -> TrackerSettings {
         state_rate_hz: config.inference.state_rate_hz,
         max_wrist_distance_mm: config.tracking.max_wrist_distance_mm,
         min_wrist_distance_mm: config.tracking.min_wrist_distance_mm,
+        detection: DetectionSettings {
+            presence_threshold: (config.detector.presence_threshold > 0.0).then_some(config.detector.presence_threshold),
+            keep_threshold: config.detector.keep_threshold,
+            check_every_frames: config.detector.check_every_frames,
+            max_disagreement_px: config.detector.max_disagreement_px,
+            max_ray_gap_mm: config.detector.max_ray_gap_mm,
+        },
         ..TrackerSettings::default()
     }
 }
 
 /// Loads the runtime and the models the config names, as a start would, and stops there.
 pub fn check(config: &Config) -> Result<(), DaemonError> {
-    load_models(config).map(|_| ())
+    load_models(config)?;
+    load_detector(config).map(|_| ())
 }
 
 /// What a replay can do beyond what a headset sees, for tests and evaluation (never set by
@@ -380,7 +409,10 @@ impl Pipeline {
         let frame_rate = calibration.rig.frame_rate_hz.max(1.0);
         let publisher = PosePublisher::new(&config.publish.service_prefix, config.hand())?;
         tracing::info!("publishing on {}", publisher.service_name());
-        let tracker = Tracker::new(calibration, models, tracker_settings(config))?;
+        let mut tracker = Tracker::new(calibration, models, tracker_settings(config))?;
+        if let Some(detector) = load_detector(config)? {
+            tracker = tracker.with_detector(detector);
+        }
         let settings = FusionSettings {
             lossless,
             pair_tolerance_ns: config.cameras.pair_tolerance_us as u64 * 1000,

@@ -19,6 +19,8 @@ pub struct StageHistograms {
     pub crop: Histogram<u64>,
     /// ONNX Runtime (every inference of the frame).
     pub inference: Histogram<u64>,
+    /// The hand detector: both views downsampled and run (frames it ran on).
+    pub detector: Histogram<u64>,
     /// The whole tracker call (window, crops, inference, forward kinematics, pose).
     pub track: Histogram<u64>,
     /// Loan, write, send and notify over iceoryx2.
@@ -36,6 +38,7 @@ impl Default for StageHistograms {
             imu_window: histogram(),
             crop: histogram(),
             inference: histogram(),
+            detector: histogram(),
             track: histogram(),
             publish: histogram(),
             receive_to_publish: histogram(),
@@ -76,6 +79,8 @@ pub struct StageSummaries {
     pub imu_window: LatencySummary,
     pub crop: LatencySummary,
     pub inference: LatencySummary,
+    #[serde(default)]
+    pub detector: LatencySummary,
     pub track: LatencySummary,
     pub publish: LatencySummary,
     pub receive_to_publish: LatencySummary,
@@ -89,6 +94,7 @@ impl StageHistograms {
             imu_window: LatencySummary::of(&self.imu_window),
             crop: LatencySummary::of(&self.crop),
             inference: LatencySummary::of(&self.inference),
+            detector: LatencySummary::of(&self.detector),
             track: LatencySummary::of(&self.track),
             publish: LatencySummary::of(&self.publish),
             receive_to_publish: LatencySummary::of(&self.receive_to_publish),

@@ -3,7 +3,10 @@
 //! outputs match the contract, and the recurrent state is carried between frames.
 //!
 //! Per frame the caller fills [`ModelInputs`] (fixed-size arrays, allocated once) and gets
-//! [`ModelOutputs`]; the ConvGRU state stays inside [`ContractModel`].
+//! [`ModelOutputs`]; the ConvGRU state stays inside [`ContractModel`]. The hand detector,
+//! with its own contract (`docs/detector.md`), is `detector::DetectorModel`.
+
+pub mod detector;
 
 use std::path::{Path, PathBuf};
 

@@ -65,6 +65,41 @@ impl LossCounter {
     }
 }
 
+/// What the hand detector says of a track on a frame it ran.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DetectorVerdict {
+    /// It sees the hand where the track is.
+    Agrees,
+    /// It sees no hand in any view: whatever the pose model says, nothing is tracked.
+    NoHand,
+    /// It sees the hand, but the track's keypoints are more than the limit from it (or project
+    /// into no view that sees it): the track is on something else.
+    Elsewhere,
+}
+
+pub fn detector_verdict(seen: bool, disagreement_px: Option<f64>, max_disagreement_px: f64) -> DetectorVerdict {
+    match (seen, disagreement_px) {
+        (false, _) => DetectorVerdict::NoHand,
+        (true, Some(e)) if e <= max_disagreement_px => DetectorVerdict::Agrees,
+        (true, _) => DetectorVerdict::Elsewhere,
+    }
+}
+
+/// The published confidence (`hand_present`) on a frame the detector ran: the lower of the pose
+/// model's and the detector's presence, discounted as the track moves away from the detection
+/// (to a half at `max_disagreement_px`). Lost tracks score low on every one of the three.
+pub fn confidence(model_presence: f32, detector_presence: f32, disagreement_px: Option<f64>, max_px: f64) -> f32 {
+    let agreement = match disagreement_px {
+        Some(e) if max_px > 0.0 => 1.0 / (1.0 + (e / max_px).powi(2)),
+        Some(_) => 1.0,
+        None => 0.5,
+    };
+    if !(model_presence.is_finite() && detector_presence.is_finite()) {
+        return 0.0;
+    }
+    (model_presence.min(detector_presence) as f64 * agreement) as f32
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -116,5 +151,24 @@ mod tests {
         assert!(!loss.hand_missed(), "the count starts over after a loss");
         let mut at_once = LossCounter::new(0);
         assert!(at_once.hand_missed(), "0 is taken as 1");
+    }
+
+    #[test]
+    fn the_detector_vetoes_a_track_with_no_hand_or_a_hand_elsewhere() {
+        assert_eq!(detector_verdict(true, Some(10.0), 40.0), DetectorVerdict::Agrees);
+        assert_eq!(detector_verdict(true, Some(40.0), 40.0), DetectorVerdict::Agrees, "the limit itself agrees");
+        assert_eq!(detector_verdict(true, Some(41.0), 40.0), DetectorVerdict::Elsewhere);
+        assert_eq!(detector_verdict(true, None, 40.0), DetectorVerdict::Elsewhere, "the track is in no view that sees it");
+        assert_eq!(detector_verdict(false, Some(1.0), 40.0), DetectorVerdict::NoHand);
+    }
+
+    #[test]
+    fn confidence_falls_with_either_presence_and_with_disagreement() {
+        let agreed = confidence(0.95, 0.9, Some(0.0), 40.0);
+        assert!((agreed - 0.9).abs() < 1e-6, "the lower presence: {agreed}");
+        assert!((confidence(0.95, 0.9, Some(40.0), 40.0) - 0.45).abs() < 1e-6, "half at the limit");
+        assert!(confidence(0.95, 0.9, Some(200.0), 40.0) < 0.05);
+        assert!(confidence(0.2, 0.9, Some(0.0), 40.0) < agreed);
+        assert_eq!(confidence(f32::NAN, 0.9, Some(0.0), 40.0), 0.0, "NaN is no confidence");
     }
 }

@@ -6,6 +6,7 @@
 //! only, the wrist is held); no camera and no glove -> nothing to track.
 
 mod acquire;
+pub mod detection;
 pub mod decisions;
 pub mod modes;
 
@@ -18,10 +19,13 @@ use avi_ht_client::{FusionMode, HandPose, status};
 
 use crate::frame::CameraFrame;
 use crate::fusion::ekf::{EkfFrame, EkfSettings, FingerEkf, STATE};
+use crate::inference::detector::DetectorModel;
 use crate::inference::{ContractModel, InferenceError, ModelInputs, ModelOutputs};
+use detection::ViewDetection;
 use avi_ht_core::camera::CameraRig;
 use avi_ht_core::clock::monotonic_ns;
 use avi_ht_core::crop::{CROP_PIXELS, crop_view, hand_points};
+use avi_ht_core::detection::downsample_for_detector;
 use avi_ht_core::features::{ImuFeatureBuilder, ImuWindow, WindowError, model_gravity};
 use avi_ht_core::glove::{GloveCalibration, HAND_BACK, NUM_SENSORS};
 use avi_ht_core::hand::{HandModel, HandSide, NUM_DOFS};
@@ -54,6 +58,39 @@ pub struct TrackerSettings {
     /// wrist along the viewing ray towards the cameras): counted as lost, and ranked below every
     /// candidate in reach during re-acquisition, mm. 0: no limit.
     pub min_wrist_distance_mm: f64,
+    /// How the hand detector is used, when one is loaded (`Tracker::with_detector`).
+    pub detection: DetectionSettings,
+}
+
+/// How the tracker uses the hand detector (`docs/detector.md`, `docs/daemon.md`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DetectionSettings {
+    /// A view shows a hand to acquire at this presence or above; None: the threshold the model
+    /// was trained with (its metadata: at most 0.5% of no-hand views pass it), else 0.5.
+    pub presence_threshold: Option<f32>,
+    /// A view still shows the tracked hand at this presence or above (lower than the above: a
+    /// track is already evidence, and a missed view would clear `HAND_PRESENT`).
+    pub keep_threshold: f32,
+    /// While tracking, the detector checks the track every this many frames (1: every frame);
+    /// with no track it runs on every frame.
+    pub check_every_frames: u32,
+    /// A track whose keypoints project farther than this from the detector's (camera pixels,
+    /// mean over keypoints and views) is on the wrong thing: dropped, re-acquired next frame.
+    pub max_disagreement_px: f64,
+    /// A keypoint's two rays must pass within this to be triangulated, mm.
+    pub max_ray_gap_mm: f64,
+}
+
+impl Default for DetectionSettings {
+    fn default() -> Self {
+        DetectionSettings {
+            presence_threshold: None,
+            keep_threshold: 0.5,
+            check_every_frames: 1,
+            max_disagreement_px: 40.0,
+            max_ray_gap_mm: 40.0,
+        }
+    }
 }
 
 impl Default for TrackerSettings {
@@ -70,6 +107,7 @@ impl Default for TrackerSettings {
             state_rate_hz: 10.0,
             max_wrist_distance_mm: 900.0,
             min_wrist_distance_mm: 0.0,
+            detection: DetectionSettings::default(),
         }
     }
 }
@@ -138,8 +176,23 @@ pub struct Tracker {
     /// Last wrist pose from vision, held in IMU-only mode.
     held_wrist: DAffine3,
     candidates: Vec<Prior>,
+    /// The hand detector, if loaded; then it, not the grid of priors, re-acquires the hand.
+    detector: Option<DetectorModel>,
+    /// Its threshold (settings, else the model's own).
+    detector_threshold: f32,
+    /// Its views of the tracked side on the last frame it ran, at or above the keep threshold
+    /// (None: not seen in that view).
+    found: [Option<ViewDetection>; VIEWS],
+    /// The detector's keypoints in the wrist frame of the neutral hand.
+    detector_model_points: [DVec3; avi_ht_core::detection::DETECTOR_KEYPOINTS.len()],
+    frames_since_check: u32,
+    /// The highest presence of the tracked side in any view on the detector's last run.
+    best_presence: f32,
     /// Statistics for the daemon's status log.
     pub acquisitions: u64,
+    /// Detector runs, and tracks it found on the wrong thing.
+    pub detections: u64,
+    pub wrong_tracks: u64,
     pub inferences: u64,
     /// Frames whose model output had a NaN or infinity (published as not tracked).
     pub non_finite_outputs: u64,
@@ -153,6 +206,8 @@ pub struct StageTimes {
     pub imu_window_ns: u64,
     pub crop_ns: u64,
     pub inference_ns: u64,
+    /// Downsampling and running the hand detector.
+    pub detector_ns: u64,
 }
 
 fn affine_from_row_major(m: &[f32; 16]) -> DAffine3 {
@@ -190,7 +245,17 @@ impl Tracker {
             m.set_state_stride(stride);
         }
         let candidates = settings.acquisition.candidates(calibration.side, calibration.hand.neutral_pose());
+        let detector_model_points =
+            detection::keypoints_in_wrist(&calibration.hand, &calibration.hand.neutral_pose(), calibration.side);
         Ok(Tracker {
+            detector: None,
+            detector_threshold: 0.5,
+            found: [None; VIEWS],
+            detector_model_points,
+            frames_since_check: 0,
+            best_presence: 0.0,
+            detections: 0,
+            wrong_tracks: 0,
             ekf,
             last_ekf_time_ns: None,
             inputs: ModelInputs::default(),
@@ -209,6 +274,23 @@ impl Tracker {
             settings,
             models,
         })
+    }
+
+    /// Re-acquire with `detector` (instead of the grid of priors) and check the track with it.
+    pub fn with_detector(mut self, detector: DetectorModel) -> Self {
+        self.detector_threshold =
+            self.settings.detection.presence_threshold.or(detector.trained_threshold).unwrap_or(0.5);
+        self.detector = Some(detector);
+        self
+    }
+
+    pub fn has_detector(&self) -> bool {
+        self.detector.is_some()
+    }
+
+    /// The presence threshold the detector runs with.
+    pub fn detector_threshold(&self) -> f32 {
+        self.detector_threshold
     }
 
     pub fn settings(&self) -> &TrackerSettings {
@@ -449,7 +531,106 @@ impl Tracker {
         Ok(used)
     }
 
+    /// Runs the hand detector on the frame's views into `found` (the tracked side's views at
+    /// or above the threshold) and `best_presence`.
+    fn run_detector(&mut self, frame: &FrameInput) -> Result<(), TrackError> {
+        let side = self.calibration.side;
+        let threshold = self.settings.detection.keep_threshold.min(self.detector_threshold);
+        let Some(detector) = self.detector.as_mut() else { return Ok(()) };
+        let _s = tracing::trace_span!("detector").entered();
+        let t0 = monotonic_ns();
+        let mut delivered = [false; VIEWS];
+        for (v, delivered) in delivered.iter_mut().enumerate() {
+            let input = detector.input_mut(v);
+            *delivered = frame.views[v].is_some_and(|image| {
+                downsample_for_detector(&image.pixels, image.width as usize, image.height as usize, input).is_ok()
+            });
+            if !*delivered {
+                input.fill(0.0);
+            }
+        }
+        let result = detector.run();
+        self.detections += 1;
+        self.frames_since_check = 0;
+        let grid = match result {
+            Ok(grid) => grid,
+            Err(e) => {
+                self.last_stages.detector_ns += monotonic_ns() - t0;
+                return Err(e.into());
+            }
+        };
+        self.best_presence = 0.0;
+        for v in 0..VIEWS {
+            self.found[v] = None;
+            if !delivered[v] {
+                continue;
+            }
+            let d = detection::decode_view(grid, v, side);
+            // A NaN presence is no hand (it fails every comparison).
+            if d.presence > self.best_presence {
+                self.best_presence = d.presence;
+            }
+            if d.presence >= threshold && d.keypoints_px.iter().all(|p| p.is_finite()) {
+                self.found[v] = Some(d);
+            }
+        }
+        self.last_stages.detector_ns += monotonic_ns() - t0;
+        Ok(())
+    }
+
+    /// Re-acquisition from the detector: a prior from its keypoints, cropped, run, and cropped
+    /// again round the model's answer (two inferences). None: no usable detection.
+    fn acquire_from_detections(&mut self, mode: FusionMode, frame: &FrameInput) -> Result<Option<u32>, TrackError> {
+        let _s = tracing::trace_span!("acquire").entered();
+        let neutral = self.calibration.hand.neutral_pose();
+        let max_gap = self.settings.detection.max_ray_gap_mm;
+        // Only views sure enough to start a track from.
+        let sure = self.found.map(|d| d.filter(|d| d.presence >= self.detector_threshold));
+        let Some(mut prior) = detection::prior_from_detections(
+            &self.calibration.rig,
+            &sure,
+            &self.detector_model_points,
+            neutral,
+            max_gap,
+        ) else {
+            return Ok(None);
+        };
+        if !self.within_reach(&prior) {
+            return Ok(None);
+        }
+        self.acquisitions += 1;
+        let mut used = 0;
+        for _ in 0..2 {
+            used = self.fill_crops(frame, &prior);
+            if used == 0 {
+                return Ok(None);
+            }
+            self.model_state_reset(mode);
+            self.run_model(mode)?;
+            prior = self.output_prior();
+        }
+        Ok(Some(used))
+    }
+
+    /// A frame on which the detector finds no hand to acquire: no pose model runs; the last
+    /// wrist is written with `HAND_PRESENT` off, so a subscriber hides it.
+    fn publish_no_hand(&mut self, mode: FusionMode, out: &mut HandPose) {
+        self.outputs = ModelOutputs::default();
+        let held = Prior { rig_from_wrist: self.held_wrist, angles: self.calibration.hand.neutral_pose() };
+        self.write_pose(&held, mode, out);
+        out.hand_present = self.best_presence;
+        out.cameras_used_mask = 0;
+    }
+
     fn track_vision(&mut self, mode: FusionMode, frame: &FrameInput, out: &mut HandPose) -> Result<(), TrackError> {
+        let has_detector = self.detector.is_some();
+        self.frames_since_check = self.frames_since_check.saturating_add(1);
+        let check_due = self.frames_since_check >= self.settings.detection.check_every_frames.max(1);
+        let mut detected = false;
+        if has_detector && (self.prior.is_none() || check_due) {
+            self.run_detector(frame)?;
+            detected = true;
+        }
         let used = match self.prior {
             Some(prior) => self.fill_crops(frame, &prior),
             None => 0,
@@ -457,7 +638,22 @@ impl Tracker {
         let used = if used == 0 {
             // No pose to crop from, or it left every view: search.
             out.status |= status::REACQUIRING;
-            self.acquire(mode, frame)?
+            if has_detector {
+                if !detected {
+                    self.run_detector(frame)?;
+                    detected = true;
+                }
+                match self.acquire_from_detections(mode, frame)? {
+                    Some(used) => used,
+                    None => {
+                        self.prior = None;
+                        self.publish_no_hand(mode, out);
+                        return Ok(());
+                    }
+                }
+            } else {
+                self.acquire(mode, frame)?
+            }
         } else {
             self.run_model(mode)?;
             used
@@ -475,13 +671,41 @@ impl Tracker {
         // a view lost to a stale prior means search again (a one-view wrist is not reliable).
         let available = frame.views.iter().enumerate().filter(|(_, v)| v.is_some()).fold(0, |m, (i, _)| m | 1 << i);
         let mut pose = self.output_prior();
-        let present = decisions::track_holds(
+        let mut present = decisions::track_holds(
             used,
             available,
             self.outputs.hand_present,
             self.settings.presence_threshold,
             self.within_reach(&pose),
         );
+        // The detector's word on this frame: no hand in any view, or a hand elsewhere than the
+        // track, is no track (docs/detector.md, "How the tracker uses it").
+        let mut confidence = self.outputs.hand_present;
+        if detected {
+            let keypoints = self.detector_model_points.map(|p| pose.rig_from_wrist.transform_point3(p));
+            let disagreement = detection::disagreement_px(&self.calibration.rig, &self.found, &keypoints);
+            let verdict = decisions::detector_verdict(
+                self.found.iter().any(Option::is_some),
+                disagreement,
+                self.settings.detection.max_disagreement_px,
+            );
+            confidence = decisions::confidence(
+                self.outputs.hand_present,
+                self.best_presence,
+                disagreement,
+                self.settings.detection.max_disagreement_px,
+            );
+            match verdict {
+                decisions::DetectorVerdict::Agrees => {}
+                decisions::DetectorVerdict::NoHand => present = false,
+                decisions::DetectorVerdict::Elsewhere => {
+                    // On the wrong thing: drop it now, so the next frame re-acquires from the detector.
+                    self.wrong_tracks += 1;
+                    present = false;
+                    self.reset();
+                }
+            }
+        }
         if mode == FusionMode::Ekf {
             pose.angles = self.ekf_step(frame.capture_ns, &pose.angles);
             pose.rig_from_wrist.matrix3 = self.ekf_wrist(pose.rig_from_wrist.matrix3);
@@ -496,12 +720,11 @@ impl Tracker {
             if used == 0b11 || self.settings.single_view_wrist {
                 out.status |= status::WRIST_VALID;
             }
-        } else {
-            if self.loss.hand_missed() {
-                self.reset();
-            }
+        } else if self.loss.hand_missed() {
+            self.reset();
         }
         self.write_pose(&pose, mode, out);
+        out.hand_present = confidence;
         Ok(())
     }
 

@@ -17,6 +17,10 @@ pub struct SimFaults {
     pub head_tracking_lost: Vec<(f64, f64)>,
     /// Sensor N silent over A..B s (`--drop-sensor N@A-B`).
     pub sensor_dropouts: Vec<(usize, f64, f64)>,
+    /// The hand out of every view over these seconds (`--hand-away A-B`).
+    pub hand_away: Vec<(f64, f64)>,
+    /// Seconds of session (None: 3).
+    pub duration_s: Option<f64>,
 }
 
 /// Simulates the tests' standard session (3 s of pouring, subject 5, right hand; the test
@@ -24,7 +28,8 @@ pub struct SimFaults {
 /// `faults`.
 pub fn simulate_session(path: &Path, faults: &SimFaults) {
     let activity = activity_names().iter().position(|n| *n == "pouring_from_bottle").expect("activity exists");
-    let mut config = SessionConfig::new(activity, 5, 0, 3.0);
+    let mut config = SessionConfig::new(activity, 5, 0, faults.duration_s.unwrap_or(3.0));
+    config.hand_away = faults.hand_away.clone();
     config.side = HandSide::Right;
     if let Some(loss) = faults.report_loss {
         config.clock.report_loss = loss;

@@ -243,13 +243,14 @@ pub fn daemon_config(
 ) -> String {
     format!(
         "hand = \"{}\"\nmode = \"{mode}\"\n[source]\nkind = \"replay\"\nrecording = {:?}\npace = \"{pace}\"\nloops = {}\n\
-         [inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\nintra_threads = {}\nspinning = {}\n",
+         [inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\ndetector_model = {:?}\nintra_threads = {}\nspinning = {}\n",
         hand.name(),
         recording,
         replay.loops,
         models.join("avi_ht_ume.onnx"),
         models.join("umetrack_vision.onnx"),
         models.join("imu_tracker.onnx"),
+        models.join("hand_detector.onnx"),
         inference.intra_threads,
         inference.spinning,
     )

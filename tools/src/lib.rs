@@ -1,6 +1,6 @@
 //! The `avi-ht` tool's library: what its subcommands do, usable from tests.
 //!
-//! `dataset` (training shards), `npz` (their file format), `eval` (accuracy through the
+//! `dataset` (training shards), `detector_dataset` (the hand detector's shards), `npz` (their file format), `eval` (accuracy through the
 //! daemon), `bench` (the latency harness), `ekf_offline` (the EKF baseline over shards),
 //! `calibrate` (gyro biases from a still glove), `inspect` (a recording's health), `viz` and
 //! `plot` (pictures for people).
@@ -8,6 +8,7 @@
 pub mod bench;
 pub mod calibrate;
 pub mod dataset;
+pub mod detector_dataset;
 pub mod ekf_offline;
 pub mod eval;
 pub mod inspect;

@@ -97,6 +97,36 @@ pub fn table_row(frames: &[&FrameErrors]) -> TableRow {
     }
 }
 
+/// Area under the ROC curve of a score that should be higher for `positive` than `negative`:
+/// the chance that a random positive scores above a random negative (ties count a half). None
+/// when either is empty.
+pub fn roc_auc(positive: &[f64], negative: &[f64]) -> Option<f64> {
+    if positive.is_empty() || negative.is_empty() {
+        return None;
+    }
+    let mut all: Vec<(f64, bool)> =
+        positive.iter().map(|&s| (s, true)).chain(negative.iter().map(|&s| (s, false))).collect();
+    // NaN scores rank lowest (a NaN confidence is none).
+    all.sort_by(|a, b| {
+        let key = |v: f64| if v.is_nan() { f64::NEG_INFINITY } else { v };
+        key(a.0).total_cmp(&key(b.0))
+    });
+    // Mann-Whitney: the sum of the positives' ranks, ties given their mean rank.
+    let mut rank_sum = 0.0;
+    let mut i = 0;
+    while i < all.len() {
+        let mut j = i;
+        while j + 1 < all.len() && all[j + 1].0 == all[i].0 {
+            j += 1;
+        }
+        let mean_rank = (i + j) as f64 / 2.0 + 1.0;
+        rank_sum += all[i..=j].iter().filter(|x| x.1).count() as f64 * mean_rank;
+        i = j + 1;
+    }
+    let (p, n) = (positive.len() as f64, negative.len() as f64);
+    Some((rank_sum - p * (p + 1.0) / 2.0) / (p * n))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -149,5 +179,17 @@ mod tests {
         assert!((row.mkpe_t - 3.0).abs() < 1e-6);
         assert_eq!(row.get("MKPE"), None);
         assert_eq!(row.get("MKPE.T"), Some(row.mkpe_t));
+    }
+
+    #[test]
+    fn roc_auc_is_one_for_a_perfect_score_a_half_for_ties_and_counts_pairs() {
+        assert_eq!(roc_auc(&[0.9, 0.8], &[0.1, 0.2]), Some(1.0));
+        assert_eq!(roc_auc(&[0.1], &[0.9]), Some(0.0));
+        assert_eq!(roc_auc(&[0.5, 0.5], &[0.5]), Some(0.5));
+        // Pairs: (0.9 > 0.4), (0.9 > 0.6), (0.3 < 0.4), (0.3 < 0.6): 2 of 4.
+        assert_eq!(roc_auc(&[0.9, 0.3], &[0.4, 0.6]), Some(0.5));
+        assert_eq!(roc_auc(&[0.7], &[0.2, 0.8, 0.7]), Some((1.0 + 0.0 + 0.5) / 3.0));
+        assert_eq!(roc_auc(&[], &[0.1]), None);
+        assert_eq!(roc_auc(&[f64::NAN], &[0.0]), Some(0.0), "NaN ranks lowest");
     }
 }

@@ -119,6 +119,8 @@ struct Scored {
     angle_error_rad: [f32; NUM_DOFS],
     /// The pose said a hand is in the crops (`status::HAND_PRESENT`).
     hand_reported: bool,
+    /// The pose's confidence (`hand_present`).
+    confidence: f32,
     heavy: bool,
     shard_frame: bool,
     /// Some landmark was in some camera's view.
@@ -149,6 +151,12 @@ pub struct ModeResult {
     /// hand is present: those never start a re-acquisition (None without a wrist or without lost
     /// frames).
     pub lost_frames_reported_as_hand: Option<f64>,
+    /// How well the published confidence (`hand_present`) tells tracked frames (the hand in
+    /// view, the wrist within `LOST_MM`) from the rest (lost, or no hand in view): the area
+    /// under the ROC curve (1: perfect, 0.5: chance; None without a wrist or one class).
+    pub confidence_auc: Option<f64>,
+    /// The same over the frames with the hand in view only (lost against tracked).
+    pub confidence_auc_in_view: Option<f64>,
     /// Camera frames the daemon tracked per second of wall time (model loading included).
     pub frames_per_s: f64,
     pub wall_s: f64,
@@ -271,6 +279,7 @@ impl ModeTotals {
                 wrist_error_mm: with_wrist.then(|| (wrist - frame.rig_from_wrist.translation).length()),
                 angle_error_rad: std::array::from_fn(|d| pose.joint_angles_rad[d] - frame.angles[d] as f32),
                 hand_reported: pose.has(avi_ht_client::status::HAND_PRESENT),
+                confidence: pose.hand_present,
                 heavy: frame.occlusion_ratio >= HEAVY_OCCLUSION,
                 shard_frame,
                 in_view: frame.in_view,
@@ -338,6 +347,8 @@ impl ModeTotals {
                 let n = lost().count();
                 (n > 0).then(|| lost().filter(|s| s.hand_reported).count() as f64 / n as f64)
             },
+            confidence_auc: self.confidence_auc(false),
+            confidence_auc_in_view: self.confidence_auc(true),
             frames_per_s: self.daemon_frames as f64 / self.wall_s.max(1e-9),
             wall_s: self.wall_s,
             shard_frames: pick(&|s| s.shard_frame),
@@ -348,6 +359,19 @@ impl ModeTotals {
             per_session: self.sessions.iter().map(|(name, range)| self.session_result(name, range.clone())).collect(),
             hand_away: self.away_result(),
         }
+    }
+
+    /// `ModeResult::confidence_auc` (`in_view_only`: `confidence_auc_in_view`).
+    fn confidence_auc(&self, in_view_only: bool) -> Option<f64> {
+        let (mut tracked, mut other) = (Vec::new(), Vec::new());
+        for s in &self.scored {
+            let Some(e) = s.wrist_error_mm else { continue };
+            if in_view_only && !s.in_view {
+                continue;
+            }
+            if s.in_view && e <= LOST_MM { tracked.push(s.confidence as f64) } else { other.push(s.confidence as f64) }
+        }
+        metrics::roc_auc(&tracked, &other)
     }
 
     /// Frames with the hand in no view and its returns (only for a mode with a wrist).

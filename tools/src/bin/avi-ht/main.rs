@@ -4,6 +4,7 @@
 mod args;
 mod bench;
 mod dataset;
+mod detector_dataset;
 mod ekf;
 mod eval;
 mod gyro_bias;
@@ -29,6 +30,9 @@ enum Command {
     Render(render::RenderArgs),
     /// Generate training shards (.npz) with crops, IMU windows and ground truth.
     Dataset(dataset::DatasetArgs),
+    /// Generate the hand detector's training shards (.npz): downsampled full frames, both
+    /// hands, time with no hand in view, distractors (docs/detector.md).
+    DetectorDataset(detector_dataset::DetectorDatasetArgs),
     /// Run the EKF fusion baseline over a split's shards, given the vision model's predictions.
     Ekf(ekf::EkfArgs),
     /// Estimate the glove's gyro biases from a recording of the glove lying still (10 s is
@@ -59,6 +63,7 @@ fn main() -> Result<()> {
         Command::Sim(args) => sim::run(args),
         Command::Render(args) => render::run(args),
         Command::Dataset(args) => dataset::run(args),
+        Command::DetectorDataset(args) => detector_dataset::run(args),
         Command::Ekf(args) => ekf::run(args),
         Command::GyroBias(args) => gyro_bias::run(args),
         Command::Bench(args) => bench::run(&args),

@@ -1,0 +1,71 @@
+//! `avi-ht detector-dataset`: training shards for the hand detector (docs/detector.md).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Result, bail};
+
+use crate::args::{load_glove, load_rig};
+
+#[derive(clap::Args)]
+pub struct DetectorDatasetArgs {
+    #[arg(short, long, default_value = "out/detector-dataset")]
+    pub output: PathBuf,
+    #[arg(long, default_value_t = 6)]
+    pub subjects: u32,
+    /// Subjects held out for validation (comma separated).
+    #[arg(long, value_delimiter = ',', default_value = "4")]
+    pub val_subjects: Vec<u32>,
+    /// Subjects held out for testing (comma separated).
+    #[arg(long, value_delimiter = ',', default_value = "5")]
+    pub test_subjects: Vec<u32>,
+    /// Seconds per session (at least 10: each has time with the hand away).
+    #[arg(long, default_value_t = 20.0)]
+    pub seconds: f64,
+    /// Keep every Nth camera frame.
+    #[arg(long, default_value_t = 6)]
+    pub stride: u32,
+}
+
+pub fn run(args: DetectorDatasetArgs) -> Result<()> {
+    if !(10.0..=600.0).contains(&args.seconds) {
+        bail!("--seconds must be between 10 and 600, got {}", args.seconds);
+    }
+    let config = avi_ht_tools::detector_dataset::DetectorDatasetConfig {
+        subjects: args.subjects,
+        val_subjects: args.val_subjects,
+        test_subjects: args.test_subjects,
+        seconds_per_session: args.seconds,
+        frame_stride: args.stride,
+    };
+    let started = Instant::now();
+    let total = config.subjects as usize * avi_ht_sim::activities::activity_names().len();
+    let mut done = 0;
+    let manifest = avi_ht_tools::detector_dataset::generate_detector_dataset(
+        &config,
+        &load_rig(None)?,
+        &load_glove(None)?,
+        &args.output,
+        |s| {
+            done += 1;
+            let elapsed = started.elapsed().as_secs_f64();
+            println!(
+                "{done:>3}/{total} {elapsed:>6.1} s (about {:.0} s left)  {:<5} {:<44} {:>4} frames, {:>4} views with the hand, {} distractors",
+                elapsed / done as f64 * (total - done) as f64,
+                format!("{:?}", s.split).to_lowercase(),
+                s.file,
+                s.frames,
+                s.views_with_hand,
+                s.distractors
+            );
+        },
+    )?;
+    println!(
+        "wrote {} shards, {} frames to {} in {:.1} s",
+        manifest.shards.len(),
+        manifest.frames,
+        args.output.display(),
+        manifest.wall_s
+    );
+    Ok(())
+}
