@@ -268,9 +268,14 @@ of two, decodes it (`src/detector/`) and re-acquires the hand from the triangula
 | keypoint error p50, detector px (x4 camera px) | {kp(v, 'p50')} | {kp(t, 'p50')} |
 | keypoint error p95 | {kp(v, 'p95')} | {kp(t, 'p95')} |
 
+Thresholds: at the acquisition threshold above, a quarter of the views with a hand are missed
+(a frame has two views: {100 * (1 - v['recall']):.0f}% of views, fewer frames), which only delays a re-acquisition by a frame or
+two; the daemon keeps a track down to 0.5 (`detector.keep_threshold`, docs/detector.md).
+
 Limits: simulated images only (one glove's grey, the simulator's lighting); one hand per view is
 labelled (a second hand is issue 27's); a hand with fewer than 6 landmarks in the image counts as
-none, so a hand at the edge may be missed until more of it is in view.
+none. Hand-like distractors are the hardest negatives: on validation every no-hand view above
+0.7 came from one session's distractor, seen for seconds.
 """)
 
 

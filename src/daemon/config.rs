@@ -353,6 +353,9 @@ pub struct DetectorConfig {
     pub check_every_frames: u32,
     /// A track farther than this from the detection (camera pixels) is on the wrong thing.
     pub max_disagreement_px: f64,
+    /// With both views: a track farther than this from the triangulated detection (mm) is at
+    /// the wrong depth.
+    pub max_disagreement_mm: f64,
     /// A keypoint's two rays must pass within this to be triangulated, mm.
     pub max_ray_gap_mm: f64,
 }
@@ -365,6 +368,7 @@ impl Default for DetectorConfig {
             keep_threshold: d.keep_threshold,
             check_every_frames: d.check_every_frames,
             max_disagreement_px: d.max_disagreement_px,
+            max_disagreement_mm: d.max_disagreement_mm,
             max_ray_gap_mm: d.max_ray_gap_mm,
         }
     }
@@ -559,6 +563,9 @@ impl Config {
         }
         if !(d.max_disagreement_px.is_finite() && d.max_disagreement_px > 0.0 && d.max_disagreement_px <= 1000.0) {
             return Err(bad("detector.max_disagreement_px", d.max_disagreement_px.to_string(), "must be in (0, 1000]"));
+        }
+        if !(d.max_disagreement_mm.is_finite() && d.max_disagreement_mm > 0.0 && d.max_disagreement_mm <= 10_000.0) {
+            return Err(bad("detector.max_disagreement_mm", d.max_disagreement_mm.to_string(), "must be in (0, 10000]"));
         }
         if !(d.max_ray_gap_mm.is_finite() && d.max_ray_gap_mm > 0.0 && d.max_ray_gap_mm <= 1000.0) {
             return Err(bad("detector.max_ray_gap_mm", d.max_ray_gap_mm.to_string(), "must be in (0, 1000]"));

@@ -244,6 +244,7 @@ fn tracker_settings(config: &Config) -> TrackerSettings {
             keep_threshold: config.detector.keep_threshold,
             check_every_frames: config.detector.check_every_frames,
             max_disagreement_px: config.detector.max_disagreement_px,
+            max_disagreement_mm: config.detector.max_disagreement_mm,
             max_ray_gap_mm: config.detector.max_ray_gap_mm,
         },
         ..TrackerSettings::default()

@@ -72,26 +72,37 @@ pub enum DetectorVerdict {
     Agrees,
     /// It sees no hand in any view: whatever the pose model says, nothing is tracked.
     NoHand,
-    /// It sees the hand, but the track's keypoints are more than the limit from it (or project
-    /// into no view that sees it): the track is on something else.
+    /// It sees the hand, but the track is farther from it than the limits (or projects into
+    /// no view that sees it): the track is on something else, or at the wrong depth.
     Elsewhere,
 }
 
-pub fn detector_verdict(seen: bool, disagreement_px: Option<f64>, max_disagreement_px: f64) -> DetectorVerdict {
-    match (seen, disagreement_px) {
+/// How far a track is from the detection, as a share of the limits: the larger of its
+/// reprojection distance over `max_px` and (with both views, triangulated) its 3D distance over
+/// `max_mm`. None: the track projects into no view that sees the hand.
+pub fn disagreement_ratio(px: Option<f64>, mm: Option<f64>, max_px: f64, max_mm: f64) -> Option<f64> {
+    let px = px.map(|e| e / max_px.max(1e-9));
+    let mm = mm.map(|e| e / max_mm.max(1e-9));
+    match (px, mm) {
+        (Some(a), Some(b)) => Some(a.max(b)),
+        (a, b) => a.or(b),
+    }
+}
+
+pub fn detector_verdict(seen: bool, disagreement_ratio: Option<f64>) -> DetectorVerdict {
+    match (seen, disagreement_ratio) {
         (false, _) => DetectorVerdict::NoHand,
-        (true, Some(e)) if e <= max_disagreement_px => DetectorVerdict::Agrees,
+        (true, Some(r)) if r <= 1.0 => DetectorVerdict::Agrees,
         (true, _) => DetectorVerdict::Elsewhere,
     }
 }
 
 /// The published confidence (`hand_present`) on a frame the detector ran: the lower of the pose
 /// model's and the detector's presence, discounted as the track moves away from the detection
-/// (to a half at `max_disagreement_px`). Lost tracks score low on every one of the three.
-pub fn confidence(model_presence: f32, detector_presence: f32, disagreement_px: Option<f64>, max_px: f64) -> f32 {
-    let agreement = match disagreement_px {
-        Some(e) if max_px > 0.0 => 1.0 / (1.0 + (e / max_px).powi(2)),
-        Some(_) => 1.0,
+/// (to a half at the limits: `disagreement_ratio` 1). Lost tracks score low on every factor.
+pub fn confidence(model_presence: f32, detector_presence: f32, disagreement_ratio: Option<f64>) -> f32 {
+    let agreement = match disagreement_ratio {
+        Some(r) => 1.0 / (1.0 + r * r),
         None => 0.5,
     };
     if !(model_presence.is_finite() && detector_presence.is_finite()) {
@@ -155,20 +166,28 @@ mod tests {
 
     #[test]
     fn the_detector_vetoes_a_track_with_no_hand_or_a_hand_elsewhere() {
-        assert_eq!(detector_verdict(true, Some(10.0), 40.0), DetectorVerdict::Agrees);
-        assert_eq!(detector_verdict(true, Some(40.0), 40.0), DetectorVerdict::Agrees, "the limit itself agrees");
-        assert_eq!(detector_verdict(true, Some(41.0), 40.0), DetectorVerdict::Elsewhere);
-        assert_eq!(detector_verdict(true, None, 40.0), DetectorVerdict::Elsewhere, "the track is in no view that sees it");
-        assert_eq!(detector_verdict(false, Some(1.0), 40.0), DetectorVerdict::NoHand);
+        assert_eq!(detector_verdict(true, Some(0.25)), DetectorVerdict::Agrees);
+        assert_eq!(detector_verdict(true, Some(1.0)), DetectorVerdict::Agrees, "the limit itself agrees");
+        assert_eq!(detector_verdict(true, Some(1.01)), DetectorVerdict::Elsewhere);
+        assert_eq!(detector_verdict(true, None), DetectorVerdict::Elsewhere, "the track is in no view that sees it");
+        assert_eq!(detector_verdict(false, Some(0.0)), DetectorVerdict::NoHand);
+    }
+
+    #[test]
+    fn the_disagreement_is_the_worse_of_pixels_and_millimetres() {
+        assert_eq!(disagreement_ratio(Some(20.0), Some(30.0), 40.0, 60.0), Some(0.5));
+        assert_eq!(disagreement_ratio(Some(20.0), Some(90.0), 40.0, 60.0), Some(1.5), "right in the images, wrong in depth");
+        assert_eq!(disagreement_ratio(Some(80.0), None, 40.0, 60.0), Some(2.0), "one view: pixels only");
+        assert_eq!(disagreement_ratio(None, None, 40.0, 60.0), None);
     }
 
     #[test]
     fn confidence_falls_with_either_presence_and_with_disagreement() {
-        let agreed = confidence(0.95, 0.9, Some(0.0), 40.0);
+        let agreed = confidence(0.95, 0.9, Some(0.0));
         assert!((agreed - 0.9).abs() < 1e-6, "the lower presence: {agreed}");
-        assert!((confidence(0.95, 0.9, Some(40.0), 40.0) - 0.45).abs() < 1e-6, "half at the limit");
-        assert!(confidence(0.95, 0.9, Some(200.0), 40.0) < 0.05);
-        assert!(confidence(0.2, 0.9, Some(0.0), 40.0) < agreed);
-        assert_eq!(confidence(f32::NAN, 0.9, Some(0.0), 40.0), 0.0, "NaN is no confidence");
+        assert!((confidence(0.95, 0.9, Some(1.0)) - 0.45).abs() < 1e-6, "half at the limit");
+        assert!(confidence(0.95, 0.9, Some(5.0)) < 0.05);
+        assert!(confidence(0.2, 0.9, Some(0.0)) < agreed);
+        assert_eq!(confidence(f32::NAN, 0.9, Some(0.0)), 0.0, "NaN is no confidence");
     }
 }

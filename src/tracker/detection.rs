@@ -76,6 +76,30 @@ fn closest_point(a: (DVec3, DVec3), b: (DVec3, DVec3)) -> Option<(DVec3, f64)> {
     Some(((qa + qb) * 0.5, (qa - qb).length()))
 }
 
+/// The keypoints triangulated from both views, mm; None unless both views see the hand and
+/// every keypoint's two rays pass within `max_ray_gap_mm`.
+pub fn triangulate(
+    rig: &CameraRig,
+    found: &[Option<ViewDetection>; VIEWS],
+    max_ray_gap_mm: f64,
+) -> Option<[DVec3; KEYPOINTS]> {
+    let (Some(a), Some(b)) = (&found[0], &found[1]) else { return None };
+    let mut points = [DVec3::ZERO; KEYPOINTS];
+    for (k, point) in points.iter_mut().enumerate() {
+        let (ra, rb) = (ray(rig, 0, a.keypoints_px[k])?, ray(rig, 1, b.keypoints_px[k])?);
+        match closest_point(ra, rb) {
+            Some((p, gap)) if gap <= max_ray_gap_mm => *point = p,
+            _ => return None,
+        }
+    }
+    Some(points)
+}
+
+/// Mean distance between two sets of keypoints, mm.
+pub fn mean_distance(a: &[DVec3; KEYPOINTS], b: &[DVec3; KEYPOINTS]) -> f64 {
+    a.iter().zip(b).map(|(p, q)| p.distance(*q)).sum::<f64>() / KEYPOINTS as f64
+}
+
 /// Where the detections put the keypoints in the rig, mm. Two views: triangulated (each
 /// keypoint's two rays must pass within `max_ray_gap_mm`); one view: along its rays at the depth
 /// where the hand's own knuckle spacing (`model_points`) spans the angles seen, taking the least
@@ -86,21 +110,8 @@ pub fn keypoints_in_rig(
     model_points: &[DVec3; KEYPOINTS],
     max_ray_gap_mm: f64,
 ) -> Option<[DVec3; KEYPOINTS]> {
-    if let (Some(a), Some(b)) = (&found[0], &found[1]) {
-        let mut points = [DVec3::ZERO; KEYPOINTS];
-        let mut ok = true;
-        for k in 0..KEYPOINTS {
-            match (ray(rig, 0, a.keypoints_px[k]), ray(rig, 1, b.keypoints_px[k])) {
-                (Some(ra), Some(rb)) => match closest_point(ra, rb) {
-                    Some((p, gap)) if gap <= max_ray_gap_mm => points[k] = p,
-                    _ => ok = false,
-                },
-                _ => ok = false,
-            }
-        }
-        if ok {
-            return Some(points);
-        }
+    if let Some(points) = triangulate(rig, found, max_ray_gap_mm) {
+        return Some(points);
     }
     // One view (or two that do not agree: the surer one).
     let (v, d) = found
@@ -309,5 +320,22 @@ mod tests {
         let moved = points.map(|p| p + DVec3::new(80.0, 0.0, 0.0));
         assert!(disagreement_px(&rig, &found, &moved).unwrap() > 40.0);
         assert_eq!(disagreement_px(&rig, &[None, None], &points), None);
+    }
+
+    #[test]
+    fn a_track_slid_along_the_viewing_ray_projects_near_the_detection_but_triangulates_far() {
+        let rig = rig();
+        let (_, points) = hand_at(a_wrist());
+        let seen = |v: usize| Some(ViewDetection { presence: 0.9, keypoints_px: points.map(|p| project(&rig, v, p)) });
+        let found = [seen(0), seen(1)];
+        // 80 mm farther along the ray from the rig's origin (between the cameras).
+        let slid = points.map(|p| p * (1.0 + 80.0 / p.length()));
+        let px = disagreement_px(&rig, &found, &slid).unwrap();
+        let triangulated = triangulate(&rig, &found, 30.0).unwrap();
+        let mm = mean_distance(&triangulated, &slid);
+        assert!(px < 40.0, "in the images it is {px:.1} px off: within the pixel limit");
+        assert!(mm > 70.0, "in depth it is {mm:.1} mm off");
+        assert!(mean_distance(&triangulated, &points) < 0.5);
+        assert!(triangulate(&rig, &[seen(0), None], 30.0).is_none(), "one view triangulates nothing");
     }
 }

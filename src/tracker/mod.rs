@@ -77,6 +77,9 @@ pub struct DetectionSettings {
     /// A track whose keypoints project farther than this from the detector's (camera pixels,
     /// mean over keypoints and views) is on the wrong thing: dropped, re-acquired next frame.
     pub max_disagreement_px: f64,
+    /// With both views seeing the hand: a track whose keypoints are farther than this from the
+    /// triangulated ones (mean, mm) is at the wrong depth: dropped, re-acquired next frame.
+    pub max_disagreement_mm: f64,
     /// A keypoint's two rays must pass within this to be triangulated, mm.
     pub max_ray_gap_mm: f64,
 }
@@ -88,6 +91,7 @@ impl Default for DetectionSettings {
             keep_threshold: 0.5,
             check_every_frames: 1,
             max_disagreement_px: 40.0,
+            max_disagreement_mm: 60.0,
             max_ray_gap_mm: 40.0,
         }
     }
@@ -682,19 +686,16 @@ impl Tracker {
         // track, is no track (docs/detector.md, "How the tracker uses it").
         let mut confidence = self.outputs.hand_present;
         if detected {
+            let d = &self.settings.detection;
             let keypoints = self.detector_model_points.map(|p| pose.rig_from_wrist.transform_point3(p));
-            let disagreement = detection::disagreement_px(&self.calibration.rig, &self.found, &keypoints);
-            let verdict = decisions::detector_verdict(
-                self.found.iter().any(Option::is_some),
-                disagreement,
-                self.settings.detection.max_disagreement_px,
-            );
-            confidence = decisions::confidence(
-                self.outputs.hand_present,
-                self.best_presence,
-                disagreement,
-                self.settings.detection.max_disagreement_px,
-            );
+            let px = detection::disagreement_px(&self.calibration.rig, &self.found, &keypoints);
+            // Both views: the depth too (a track can slide along the viewing rays and still
+            // project onto the detection).
+            let mm = detection::triangulate(&self.calibration.rig, &self.found, d.max_ray_gap_mm)
+                .map(|seen| detection::mean_distance(&seen, &keypoints));
+            let ratio = decisions::disagreement_ratio(px, mm, d.max_disagreement_px, d.max_disagreement_mm);
+            let verdict = decisions::detector_verdict(self.found.iter().any(Option::is_some), ratio);
+            confidence = decisions::confidence(self.outputs.hand_present, self.best_presence, ratio);
             match verdict {
                 decisions::DetectorVerdict::Agrees => {}
                 decisions::DetectorVerdict::NoHand => present = false,

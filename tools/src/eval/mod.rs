@@ -25,6 +25,7 @@ use avi_ht_core::hand::NUM_DOFS;
 use avi_ht_core::recording::Recording;
 use avi_ht_sim::activities::activity_names;
 use avi_ht_sim::export::hand_away_metadata;
+use avi_htd::daemon::ReplayExtras;
 use avi_ht_sim::session::{SessionConfig, SimSession};
 use daemon_run::{DaemonRun, DaemonRunError, replay_through_daemon};
 use metrics::{FrameErrors, TableRow, table_row};
@@ -69,6 +70,8 @@ pub struct EvalConfig {
     /// Send the hand out of every view over these intervals of every session (s; `avi-ht sim
     /// --hand-away`); the report then has `ModeResult::hand_away`.
     pub hand_away: Vec<(f64, f64)>,
+    /// Withhold this camera's frames for the whole replay (rig index): the one-camera wrist.
+    pub camera_missing: Option<usize>,
     /// Write every scored frame of every mode here as CSV (`frames::HEADER`), for looking into
     /// where and how a mode loses the hand. A failed write does not lose the run: it is returned
     /// in `EvalReport::frames_csv_error`.
@@ -88,6 +91,7 @@ impl Default for EvalConfig {
             overrides: Vec::new(),
             crops_from_truth: false,
             hand_away: Vec::new(),
+            camera_missing: None,
             frames_csv: None,
         }
     }
@@ -403,6 +407,8 @@ pub struct EvalReport {
     pub crops_from_truth: bool,
     /// The intervals of every session with the hand out of view (`--hand-away`), s.
     pub hand_away_s: Vec<(f64, f64)>,
+    /// The camera withheld from every replay (`--camera-missing`).
+    pub camera_missing: Option<usize>,
     pub seconds_per_session: f64,
     pub warmup_s: f64,
     pub heavy_occlusion: f64,
@@ -502,7 +508,9 @@ pub fn evaluate(
             for mode in &config.modes {
                 run += 1;
                 let prefix = format!("eval{}x{run}", std::process::id());
-                let extras = if config.crops_from_truth { truth_crops::truth_crops() } else { Default::default() };
+                let mut extras =
+                    if config.crops_from_truth { truth_crops::truth_crops() } else { ReplayExtras::default() };
+                extras.faults.cameras_missing = config.camera_missing.into_iter().collect();
                 let daemon = replay_through_daemon(&path, &models, mode, &prefix, &config.overrides, extras).map_err(
                     |source| EvalError::Daemon {
                         path: path.display().to_string(),
@@ -535,6 +543,7 @@ pub fn evaluate(
         overrides: config.overrides.clone(),
         crops_from_truth: config.crops_from_truth,
         hand_away_s: config.hand_away.clone(),
+        camera_missing: config.camera_missing,
         seconds_per_session: config.seconds,
         warmup_s: WARMUP_S,
         heavy_occlusion: HEAVY_OCCLUSION,

@@ -123,6 +123,12 @@ pub fn markdown(report: &EvalReport, python: Option<&PythonTables>, command: &st
             avi_ht_sim::export::hand_away_metadata(&report.hand_away_s)
         );
     }
+    if let Some(camera) = report.camera_missing {
+        let _ = writeln!(
+            out,
+            "\nCamera {camera} withheld from every replay (`--camera-missing`): the one-camera figures."
+        );
+    }
     if report.crops_from_truth {
         let _ = writeln!(
             out,

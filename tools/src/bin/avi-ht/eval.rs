@@ -41,6 +41,9 @@ pub struct EvalArgs {
     #[arg(long = "hand-away", value_name = "A-B")]
     pub hand_away: Vec<String>,
     /// `models/evaluate`'s results, for the side-by-side table (skipped if missing).
+    /// Withhold camera N's frames (0 left, 1 right) for every replay: the one-camera figures.
+    #[arg(long, value_name = "N")]
+    pub camera_missing: Option<usize>,
     #[arg(long, default_value = "models/eval/results.json")]
     pub python_results: PathBuf,
     /// Also write every scored frame of every mode as CSV, into OUTPUT/frames.csv
@@ -62,6 +65,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         set,
         crops_from_truth,
         hand_away,
+        camera_missing,
         python_results,
         frames_csv,
         output,
@@ -86,6 +90,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
             .collect::<Result<_>>()?,
         crops_from_truth,
         hand_away: hand_away.iter().map(|s| parse_interval(s, "--hand-away", s)).collect::<Result<_>>()?,
+        camera_missing,
         frames_csv: frames_csv.then(|| output.join("frames.csv")),
         ..Default::default()
     };
