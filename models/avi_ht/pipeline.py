@@ -7,6 +7,7 @@ resumes an interrupted one from its checkpoint.
     models/train --profile cpu-long   # the same models on the longer schedule of the set before (~2 h 15 min)
     models/train --no-imu-finger-base # the fused model without the IMU finger base (nets.FingerBase)
     models/train --profile gpu --gpus 8
+    models/train --skip-detector      # keep the committed hand detector (trained on its own shards)
 """
 
 import argparse
@@ -165,6 +166,10 @@ def parse_args(argv=None):
                    help="rad: make the dataset with `avi-ht dataset --distal-flex`, or check that --data was made so "
                         "(default: the simulator's, %(default)s)")
     p.add_argument("--skip-eval", action="store_true")
+    p.add_argument("--detector-data", type=Path, default=REPO / "out" / "detector-dataset",
+                   help="the hand detector's shards (`avi-ht detector-dataset`; made if missing)")
+    p.add_argument("--skip-detector", action="store_true",
+                   help="keep the committed hand detector (it does not depend on the pose models)")
     p.add_argument("--no-head-gravity", action="store_true",
                    help="a fused model without the headset-gravity tilt correction (nets.TiltCorrection), as before 2026-12-16")
     p.add_argument("--no-imu-finger-base", action="store_true",
@@ -206,6 +211,13 @@ def main(argv=None):
     if not args.skip_eval:
         from . import evaluate
         evaluate.main(["--data", str(args.data), "--runs", str(runs), *control_args])
+    if not args.skip_detector:
+        # The hand detector (docs/detector.md): its own shards, about 11 + 7 min on 2 cores.
+        if not (args.detector_data / "manifest.json").exists():
+            run(["cargo", "build", "--release", "--bin", "avi-ht"], cwd=REPO)
+            run([REPO / "target" / "release" / "avi-ht", "detector-dataset", "-o", args.detector_data], cwd=REPO)
+        run([sys.executable, "-m", "avi_ht.train_detector", "--data", args.detector_data, "--out", MODELS,
+             "--threads", args.threads], cwd=MODELS)
     print(f"pipeline done in {time.time() - t0:.0f} s", flush=True)
 
 

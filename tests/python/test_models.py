@@ -101,3 +101,25 @@ def test_model_reproduces_its_reference_outputs(model):
         assert (got["landmark_sigma"] > 0).all()
         assert 0.0 <= float(got["hand_present"][0, 0]) <= 1.0
         assert float(got["imu_attention"].sum()) <= 1.0 + 1e-5
+
+
+def test_the_hand_detector_keeps_its_contract_and_reference_output():
+    """models/hand_detector.onnx against docs/detector.md: one input `images` [2, 1, 128, 160], one
+    output `detections` [2, 18, 8, 10], its metadata, and the output recorded at export."""
+    constants = json.loads((MODELS / "avi_ht" / "shared_constants.json").read_text())
+    path = MODELS / "hand_detector.onnx"
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    [image_in] = session.get_inputs()
+    h, w = constants["detector_height"], constants["detector_width"]
+    grid = [constants["detector_grid_h"], constants["detector_grid_w"]]
+    assert (image_in.name, image_in.shape, image_in.type) == ("images", [2, 1, h, w], "tensor(float)")
+    [out] = session.get_outputs()
+    assert (out.name, out.shape) == ("detections", [2, constants["detector_channels"], *grid])
+    meta = session.get_modelmeta().custom_metadata_map
+    assert meta["avi_ht_detector"] == "1"
+    assert 0.0 < float(meta["avi_ht_presence_threshold"]) < 1.0
+    doc = (ROOT / "docs" / "detector.md").read_text()
+    assert f"[2, 1, {h}, {w}]" in doc and f"[2, {constants['detector_channels']}, {grid[0]}, {grid[1]}]" in doc
+    ref = np.load(MODELS / "reference" / "hand_detector.npz")
+    got = session.run(None, {"images": ref["images"].astype(np.float32) / 255.0})[0]
+    np.testing.assert_allclose(got, ref["detections"], atol=1e-4)
