@@ -1,6 +1,7 @@
 //! Per-stage costs of the per-frame path: glove report parsing, IMU features, the ring hand-off,
 //! the camera frame copy, crops, the EKF, one whole tracked frame (crops, ONNX Runtime, forward
-//! kinematics), publishing over iceoryx2, and the simulator's frame rendering.
+//! kinematics) with and without the hand detector checking it, the detector alone, publishing
+//! over iceoryx2, and the simulator's frame rendering.
 //! Run: `cargo bench --bench stages`.
 
 use std::hint::black_box;
@@ -8,6 +9,7 @@ use std::hint::black_box;
 use avi_ht_client::{Hand, HandPose};
 use avi_ht_core::camera::CameraRig;
 use avi_ht_core::crop::{CROP_PIXELS, CropCamera, hand_points};
+use avi_ht_core::detection::downsample_for_detector;
 use avi_ht_core::features::ImuSample;
 use avi_ht_core::features::{ImuFeatureBuilder, ImuScales, ImuStream, ImuWindow};
 use avi_ht_core::glove::GloveCalibration;
@@ -18,6 +20,7 @@ use avi_ht_sim::session::{SessionConfig, SimSession};
 use avi_ht_tools::dataset::SIM_GLOVE_FIXED_LATENCY_NS;
 use avi_htd::daemon::publish::PosePublisher;
 use avi_htd::fusion::ekf::{EkfFrame, EkfSettings, FingerEkf, STATE};
+use avi_htd::inference::detector::DetectorModel;
 use avi_htd::inference::{ContractModel, InferenceSettings, load_runtime};
 use avi_htd::sources::camera_ingest::FrameMeta;
 use avi_htd::sources::{CameraFrame, CameraIngest};
@@ -193,6 +196,44 @@ fn daemon_stages(c: &mut Criterion, s: &SimSession, samples: &[ImuSample], image
     tracker.track(&input, &builder, true, &mut pose).expect("tracks");
     c.bench_function("tracker: one stereo frame, AVI-HT mode (window, 2 crops, ONNX Runtime, FK)", |b| {
         b.iter(|| tracker.track(black_box(&input), &builder, true, &mut pose))
+    });
+
+    // The same frame with the hand detector checking the track (the daemon's default), side by
+    // side with the run above; and the detector alone (both views downsampled and run).
+    let detector = || {
+        DetectorModel::load(&env, &models_dir.join("hand_detector.onnx"), InferenceSettings::default())
+            .expect("detector")
+    };
+    let models = Models {
+        fused: Some(load("avi_ht_ume.onnx")),
+        vision: Some(load("umetrack_vision.onnx")),
+        imu: Some(load("imu_tracker.onnx")),
+    };
+    let calibration = TrackerCalibration {
+        rig: s.cameras.rig.clone(),
+        glove: s.glove.clone(),
+        hand: s.model.clone(),
+        side: s.config.side,
+    };
+    let mut checked =
+        Tracker::new(calibration, models, TrackerSettings::default()).expect("tracker").with_detector(detector());
+    checked.track(&input, &builder, true, &mut pose).expect("tracks");
+    c.bench_function("tracker: the same frame, the hand detector checking the track", |b| {
+        b.iter(|| checked.track(black_box(&input), &builder, true, &mut pose))
+    });
+    // Said, so a reader knows the figure above is a checked track and not a re-acquisition per frame.
+    eprintln!(
+        "tracker with the detector: {} detector runs, {} tracks dropped as wrong, {} acquisitions",
+        checked.detections, checked.wrong_tracks, checked.acquisitions
+    );
+    let mut alone = detector();
+    c.bench_function("detector: downsample both views and run the hand detector", |b| {
+        b.iter(|| {
+            for (v, frame) in frames.iter().enumerate() {
+                downsample_for_detector(&frame.pixels, w as usize, h as usize, alone.input_mut(v)).expect("640x512");
+            }
+            alone.run().expect("runs").len()
+        })
     });
 
     let mut publisher = PosePublisher::new(&format!("bench{}", std::process::id()), Hand::Right).expect("publisher");

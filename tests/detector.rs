@@ -48,9 +48,8 @@ fn the_committed_detector_reproduces_its_reference_output() {
     let worst = got.iter().zip(&want.data).map(|(g, w)| (*g as f64 - w).abs()).fold(0.0, f64::max);
     assert!(worst < 1e-3, "the daemon's run differs from the export's by {worst}");
     // The reference pair is a view with a hand and one without: the decoding tells them apart.
-    let best = |v: usize| {
-        decode_view(&got, v, HandSide::Left).presence.max(decode_view(&got, v, HandSide::Right).presence)
-    };
+    let best =
+        |v: usize| decode_view(&got, v, HandSide::Left).presence.max(decode_view(&got, v, HandSide::Right).presence);
     let keep = avi_htd::tracker::DetectionSettings::default().keep_threshold;
     assert!(best(0) >= keep, "the view with a hand: {}", best(0));
     assert!(best(1) < threshold, "the view without: {}", best(1));

@@ -47,5 +47,8 @@ fn hand_like(rng: &mut Rng, albedo: f64) -> ObjectModel {
 /// A forearm-sized rod lying on the surface.
 fn rod(rng: &mut Rng, albedo: f64) -> ObjectModel {
     let at = DAffine3::from_rotation_translation(DQuat::IDENTITY, DVec3::ZERO);
-    ObjectModel { name: "rod distractor", parts: vec![part_at(cylinder(rng.range(18.0, 35.0), rng.range(150.0, 260.0)), albedo, at)] }
+    ObjectModel {
+        name: "rod distractor",
+        parts: vec![part_at(cylinder(rng.range(18.0, 35.0), rng.range(150.0, 260.0)), albedo, at)],
+    }
 }

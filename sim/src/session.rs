@@ -4,8 +4,8 @@ use glam::{DAffine3, DVec3};
 
 use super::activities::{Activity, activities};
 use super::capture::{SimCameras, ViewTruth, capture};
-use super::distractors::MAX_DISTRACTORS;
 use super::clock::{ClockSpec, DeviceClock, UsbLink};
+use super::distractors::MAX_DISTRACTORS;
 use super::head_tracker::{HeadTrackerSpec, TimedHeadPose, head_poses};
 use super::imu::{ImuSimulator, ImuSpec, true_imu};
 use super::motion::{AWAY_TRANSITION_S, Motion, Phase};

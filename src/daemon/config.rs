@@ -356,8 +356,14 @@ pub struct DetectorConfig {
     /// With both views: a track farther than this from the triangulated detection (mm) is at
     /// the wrong depth.
     pub max_disagreement_mm: f64,
+    /// ... on this many frames in a row.
+    pub depth_after_frames: u32,
     /// A keypoint's two rays must pass within this to be triangulated, mm.
     pub max_ray_gap_mm: f64,
+    /// The published confidence halves at this mean landmark sigma of the pose model, mm.
+    pub confidence_sigma_mm: f32,
+    /// With one view, the wrist's depth moves this share of the way to the detector's per frame.
+    pub one_view_depth_gain: f64,
 }
 
 impl Default for DetectorConfig {
@@ -369,7 +375,10 @@ impl Default for DetectorConfig {
             check_every_frames: d.check_every_frames,
             max_disagreement_px: d.max_disagreement_px,
             max_disagreement_mm: d.max_disagreement_mm,
+            depth_after_frames: d.depth_after_frames,
             max_ray_gap_mm: d.max_ray_gap_mm,
+            confidence_sigma_mm: d.confidence_sigma_mm,
+            one_view_depth_gain: d.one_view_depth_gain,
         }
     }
 }
@@ -565,7 +574,20 @@ impl Config {
             return Err(bad("detector.max_disagreement_px", d.max_disagreement_px.to_string(), "must be in (0, 1000]"));
         }
         if !(d.max_disagreement_mm.is_finite() && d.max_disagreement_mm > 0.0 && d.max_disagreement_mm <= 10_000.0) {
-            return Err(bad("detector.max_disagreement_mm", d.max_disagreement_mm.to_string(), "must be in (0, 10000]"));
+            return Err(bad(
+                "detector.max_disagreement_mm",
+                d.max_disagreement_mm.to_string(),
+                "must be in (0, 10000]",
+            ));
+        }
+        if !(d.confidence_sigma_mm.is_finite() && d.confidence_sigma_mm > 0.0 && d.confidence_sigma_mm <= 1000.0) {
+            return Err(bad("detector.confidence_sigma_mm", d.confidence_sigma_mm.to_string(), "must be in (0, 1000]"));
+        }
+        if !(d.one_view_depth_gain.is_finite() && (0.0..=1.0).contains(&d.one_view_depth_gain)) {
+            return Err(bad("detector.one_view_depth_gain", d.one_view_depth_gain.to_string(), "must be in [0, 1]"));
+        }
+        if !(1..=600).contains(&d.depth_after_frames) {
+            return Err(bad("detector.depth_after_frames", d.depth_after_frames.to_string(), "must be 1..=600"));
         }
         if !(d.max_ray_gap_mm.is_finite() && d.max_ray_gap_mm > 0.0 && d.max_ray_gap_mm <= 1000.0) {
             return Err(bad("detector.max_ray_gap_mm", d.max_ray_gap_mm.to_string(), "must be in (0, 1000]"));

@@ -24,10 +24,10 @@ use publish::PosePublisher;
 
 use crate::frame::CameraFrame;
 use crate::fusion::ekf::{EkfSettings, STATE};
+use crate::inference::detector::DetectorModel;
 use crate::inference::{ContractModel, InferenceError, InferenceSettings, load_runtime};
 use crate::sources::replay::{Pace, ReplayFaults, ReplayStats, TruthPose, recorded_calibration, replay};
 use crate::sources::{CameraIngest, GloveIngest};
-use crate::inference::detector::DetectorModel;
 use crate::tracker::{DetectionSettings, ModelKind, Models, Tracker, TrackerCalibration, TrackerSettings};
 use avi_ht_core::camera::CameraRig;
 use avi_ht_core::clock::{Clock, HostClock};
@@ -240,11 +240,15 @@ fn tracker_settings(config: &Config) -> TrackerSettings {
         max_wrist_distance_mm: config.tracking.max_wrist_distance_mm,
         min_wrist_distance_mm: config.tracking.min_wrist_distance_mm,
         detection: DetectionSettings {
-            presence_threshold: (config.detector.presence_threshold > 0.0).then_some(config.detector.presence_threshold),
+            presence_threshold: (config.detector.presence_threshold > 0.0)
+                .then_some(config.detector.presence_threshold),
             keep_threshold: config.detector.keep_threshold,
             check_every_frames: config.detector.check_every_frames,
             max_disagreement_px: config.detector.max_disagreement_px,
             max_disagreement_mm: config.detector.max_disagreement_mm,
+            depth_after_frames: config.detector.depth_after_frames,
+            confidence_sigma_mm: config.detector.confidence_sigma_mm,
+            one_view_depth_gain: config.detector.one_view_depth_gain,
             max_ray_gap_mm: config.detector.max_ray_gap_mm,
         },
         ..TrackerSettings::default()

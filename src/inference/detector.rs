@@ -122,9 +122,8 @@ impl DetectorModel {
             unsafe { (api.RunWithBinding)(self.session.ptr().cast_mut(), std::ptr::null(), self.binding.ptr()) };
         if !status.0.is_null() {
             // SAFETY: a non-null status is a live OrtStatus; released once, after its message is copied.
-            let message = unsafe { std::ffi::CStr::from_ptr((api.GetErrorMessage)(status.0)) }
-                .to_string_lossy()
-                .into_owned();
+            let message =
+                unsafe { std::ffi::CStr::from_ptr((api.GetErrorMessage)(status.0)) }.to_string_lossy().into_owned();
             unsafe { (api.ReleaseStatus)(status.0) };
             return Err(InferenceError::Run(message));
         }

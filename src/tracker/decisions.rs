@@ -3,7 +3,7 @@
 //! whether a wrist is within reach, whether the track holds on a frame, when a track is lost,
 //! and which re-acquisition candidate wins (`docs/daemon.md`, "Fusion modes and fall-backs").
 
-use glam::DAffine3;
+use glam::{DAffine3, DVec3};
 
 /// Where a hand of the headset's wearer can be: its wrist between `min_mm` and `max_mm` from
 /// the rig (`max_mm` 0: no far limit).
@@ -62,6 +62,49 @@ impl LossCounter {
 
     pub fn reset(&mut self) {
         self.missed = 0;
+    }
+}
+
+/// How much the pose model's own uncertainty lowers the confidence: 1 / (1 + (sigma / half)^2),
+/// a half at `half` mm of mean landmark sigma (a non-finite sigma: 0).
+pub fn sigma_factor(mean_sigma_mm: f32, half_mm: f32) -> f32 {
+    if !mean_sigma_mm.is_finite() {
+        return 0.0;
+    }
+    let r = mean_sigma_mm.max(0.0) / half_mm.max(1e-3);
+    1.0 / (1.0 + r * r)
+}
+
+/// With one view the pose model's wrist depth drifts (it was trained on two); the detector's
+/// one-view wrist (`detection::wrist_from_one_view`) is unbiased but noisy per frame. Moves the
+/// wrist along its ray from the camera by `gain` of the way to the detector's depth: the model's
+/// image position stays, and over frames the depth follows the detector's, averaged.
+pub fn pull_depth(camera: DVec3, model_wrist: DVec3, detected_wrist: DVec3, gain: f64) -> DVec3 {
+    let model_depth = (model_wrist - camera).length();
+    let detected_depth = (detected_wrist - camera).length();
+    if !(model_depth > 1e-6 && detected_depth.is_finite()) {
+        return model_wrist;
+    }
+    let depth = model_depth + gain.clamp(0.0, 1.0) * (detected_depth - model_depth);
+    camera + (model_wrist - camera) * (depth / model_depth)
+}
+
+/// Counts frames on which something held, in a row; says when it has held `after` of them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct InARow {
+    held: u32,
+    after: u32,
+}
+
+impl InARow {
+    pub fn new(after: u32) -> Self {
+        InARow { held: 0, after: after.max(1) }
+    }
+
+    /// Counts this frame; true while it has held on the last `after` frames.
+    pub fn count(&mut self, holds: bool) -> bool {
+        self.held = if holds { self.held.saturating_add(1) } else { 0 };
+        self.held >= self.after
     }
 }
 
@@ -174,9 +217,50 @@ mod tests {
     }
 
     #[test]
+    fn the_sigma_factor_halves_at_its_sigma_and_refuses_nan() {
+        assert_eq!(sigma_factor(0.0, 10.0), 1.0);
+        assert!((sigma_factor(10.0, 10.0) - 0.5).abs() < 1e-6);
+        assert!(sigma_factor(40.0, 10.0) < 0.06);
+        assert_eq!(sigma_factor(f32::NAN, 10.0), 0.0);
+    }
+
+    #[test]
+    fn the_depth_pull_keeps_the_direction_and_moves_the_depth_by_its_gain() {
+        let camera = DVec3::new(50.0, 0.0, 0.0);
+        let model = DVec3::new(50.0, -100.0, -400.0);
+        let detected = DVec3::new(60.0, -150.0, -600.0);
+        assert_eq!(pull_depth(camera, model, detected, 0.0), model);
+        let full = pull_depth(camera, model, detected, 1.0);
+        assert!(((full - camera).length() - (detected - camera).length()).abs() < 1e-9);
+        assert!(
+            (full - camera).normalize().abs_diff_eq((model - camera).normalize(), 1e-12),
+            "the direction is the model's"
+        );
+        let half = pull_depth(camera, model, detected, 0.5);
+        let (m, d) = ((model - camera).length(), (detected - camera).length());
+        assert!(((half - camera).length() - (m + d) / 2.0).abs() < 1e-9);
+        assert_eq!(pull_depth(camera, model, DVec3::NAN, 0.5), model, "no detection, no pull");
+    }
+
+    #[test]
+    fn in_a_row_needs_that_many_frames_without_a_break() {
+        let mut depth = InARow::new(3);
+        assert!(!depth.count(true) && !depth.count(true));
+        assert!(depth.count(true), "the third in a row");
+        assert!(depth.count(true), "and on while it holds");
+        assert!(!depth.count(false));
+        assert!(!depth.count(true), "the count starts over");
+        assert!(InARow::new(0).count(true), "0 is taken as 1");
+    }
+
+    #[test]
     fn the_disagreement_is_the_worse_of_pixels_and_millimetres() {
         assert_eq!(disagreement_ratio(Some(20.0), Some(30.0), 40.0, 60.0), Some(0.5));
-        assert_eq!(disagreement_ratio(Some(20.0), Some(90.0), 40.0, 60.0), Some(1.5), "right in the images, wrong in depth");
+        assert_eq!(
+            disagreement_ratio(Some(20.0), Some(90.0), 40.0, 60.0),
+            Some(1.5),
+            "right in the images, wrong in depth"
+        );
         assert_eq!(disagreement_ratio(Some(80.0), None, 40.0, 60.0), Some(2.0), "one view: pixels only");
         assert_eq!(disagreement_ratio(None, None, 40.0, 60.0), None);
     }

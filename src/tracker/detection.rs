@@ -192,6 +192,40 @@ pub fn prior_from_detections(
     Some(Prior { rig_from_wrist, angles })
 }
 
+/// One view's wrist position for a hand whose rotation is known (the tracked pose's): the
+/// translation that puts each keypoint nearest its detected ray (linear least squares, 3x3).
+/// One view cannot triangulate; with the rotation known, the keypoints' spread still fixes the
+/// depth, with every keypoint's foreshortening taken into account. None: the view has no camera,
+/// a keypoint does not unproject, the rays are (near) parallel, or the answer is behind the camera.
+pub fn wrist_from_one_view(
+    rig: &CameraRig,
+    view: usize,
+    detection: &ViewDetection,
+    rig_from_wrist_rotation: DMat3,
+    model_points: &[DVec3; KEYPOINTS],
+) -> Option<DVec3> {
+    let mut a = DMat3::ZERO;
+    let mut b = DVec3::ZERO;
+    let mut rays = [(DVec3::ZERO, DVec3::ZERO); KEYPOINTS];
+    for (k, px) in detection.keypoints_px.iter().enumerate() {
+        let (origin, dir) = ray(rig, view, *px)?;
+        let u = dir.normalize();
+        // Projector onto the plane normal to the ray: P (R m + t - o) = 0 for a point on it.
+        let off_ray = DMat3::IDENTITY - DMat3::from_cols(u * u.x, u * u.y, u * u.z);
+        a += off_ray;
+        b += off_ray * (origin - rig_from_wrist_rotation * model_points[k]);
+        rays[k] = (origin, u);
+    }
+    if a.determinant().abs() < 1e-9 {
+        return None;
+    }
+    let t = a.inverse() * b;
+    // Every keypoint in front of the camera.
+    let in_front =
+        (0..KEYPOINTS).all(|k| (rig_from_wrist_rotation * model_points[k] + t - rays[k].0).dot(rays[k].1) > 0.0);
+    (in_front && t.is_finite()).then_some(t)
+}
+
 /// Mean distance (camera pixels) between the detected keypoints and the pose's keypoints
 /// projected into the same view, over the views with a detection; None when no view has one
 /// or the pose projects into none of them.
@@ -315,7 +349,7 @@ mod tests {
     fn a_pose_far_from_the_detection_disagrees_and_the_same_pose_agrees() {
         let rig = rig();
         let (_, points) = hand_at(a_wrist());
-        let found = [Some(ViewDetection { presence: 0.9, keypoints_px: points.map(|p| project(&rig, 0, p))}), None];
+        let found = [Some(ViewDetection { presence: 0.9, keypoints_px: points.map(|p| project(&rig, 0, p)) }), None];
         assert!(disagreement_px(&rig, &found, &points).unwrap() < 1e-6);
         let moved = points.map(|p| p + DVec3::new(80.0, 0.0, 0.0));
         assert!(disagreement_px(&rig, &found, &moved).unwrap() > 40.0);
@@ -337,5 +371,27 @@ mod tests {
         assert!(mm > 70.0, "in depth it is {mm:.1} mm off");
         assert!(mean_distance(&triangulated, &points) < 0.5);
         assert!(triangulate(&rig, &[seen(0), None], 30.0).is_none(), "one view triangulates nothing");
+    }
+
+    #[test]
+    fn one_view_and_the_rotation_give_back_the_wrist() {
+        let rig = rig();
+        let (model, points) = hand_at(a_wrist());
+        for v in 0..VIEWS {
+            let seen = ViewDetection { presence: 0.9, keypoints_px: points.map(|p| project(&rig, v, p)) };
+            let t = wrist_from_one_view(&rig, v, &seen, a_wrist().matrix3, &model).unwrap();
+            assert!((t - a_wrist().translation).length() < 1e-6, "view {v}: {t}");
+        }
+        // 3 px of noise on every keypoint moves it, but by much less than the one-view grid
+        // search's 35%.
+        let mut noisy = points.map(|p| project(&rig, 0, p));
+        for (k, p) in noisy.iter_mut().enumerate() {
+            *p += DVec2::new(if k % 2 == 0 { 3.0 } else { -3.0 }, 3.0);
+        }
+        let seen = ViewDetection { presence: 0.9, keypoints_px: noisy };
+        let t = wrist_from_one_view(&rig, 0, &seen, a_wrist().matrix3, &model).unwrap();
+        let depth = (a_wrist().translation - rig.cameras[0].rig_from_camera().translation).length();
+        assert!((t - a_wrist().translation).length() < 0.25 * depth, "{t}");
+        assert!(wrist_from_one_view(&rig, 7, &seen, a_wrist().matrix3, &model).is_none(), "no such camera");
     }
 }

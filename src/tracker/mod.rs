@@ -6,8 +6,8 @@
 //! only, the wrist is held); no camera and no glove -> nothing to track.
 
 mod acquire;
-pub mod detection;
 pub mod decisions;
+pub mod detection;
 pub mod modes;
 
 pub use acquire::{AcquisitionGrid, Prior};
@@ -21,7 +21,6 @@ use crate::frame::CameraFrame;
 use crate::fusion::ekf::{EkfFrame, EkfSettings, FingerEkf, STATE};
 use crate::inference::detector::DetectorModel;
 use crate::inference::{ContractModel, InferenceError, ModelInputs, ModelOutputs};
-use detection::ViewDetection;
 use avi_ht_core::camera::CameraRig;
 use avi_ht_core::clock::monotonic_ns;
 use avi_ht_core::crop::{CROP_PIXELS, crop_view, hand_points};
@@ -29,6 +28,7 @@ use avi_ht_core::detection::downsample_for_detector;
 use avi_ht_core::features::{ImuFeatureBuilder, ImuWindow, WindowError, model_gravity};
 use avi_ht_core::glove::{GloveCalibration, HAND_BACK, NUM_SENSORS};
 use avi_ht_core::hand::{HandModel, HandSide, NUM_DOFS};
+use detection::ViewDetection;
 
 pub use avi_ht_core::contract::VIEWS;
 
@@ -80,9 +80,20 @@ pub struct DetectionSettings {
     /// With both views seeing the hand: a track whose keypoints are farther than this from the
     /// triangulated ones (mean, mm) is at the wrong depth: dropped, re-acquired next frame.
     pub max_disagreement_mm: f64,
+    /// ... on this many frames in a row (the triangulated depth is noisy).
+    pub depth_after_frames: u32,
     /// A keypoint's two rays must pass within this to be triangulated, mm.
     pub max_ray_gap_mm: f64,
+    /// The confidence falls with the pose model's own landmark sigma: to a half at this mean
+    /// sigma, mm (`decisions::sigma_factor`; chosen on validation).
+    pub confidence_sigma_mm: f32,
+    /// With one view, the tracked wrist's depth moves this share of the way to the detector's
+    /// one-view depth on every frame (`decisions::pull_depth`; 0: off; chosen on validation).
+    pub one_view_depth_gain: f64,
 }
+
+/// `DetectionSettings::one_view_depth_gain`'s default (BENCHMARKS.md, issue 24's one-camera runs).
+pub const ONE_VIEW_DEPTH_GAIN: f64 = 1.0;
 
 impl Default for DetectionSettings {
     fn default() -> Self {
@@ -92,7 +103,10 @@ impl Default for DetectionSettings {
             check_every_frames: 1,
             max_disagreement_px: 40.0,
             max_disagreement_mm: 60.0,
+            depth_after_frames: 3,
             max_ray_gap_mm: 40.0,
+            confidence_sigma_mm: 10.0,
+            one_view_depth_gain: ONE_VIEW_DEPTH_GAIN,
         }
     }
 }
@@ -192,6 +206,8 @@ pub struct Tracker {
     frames_since_check: u32,
     /// The highest presence of the tracked side in any view on the detector's last run.
     best_presence: f32,
+    /// Frames in a row the track's depth disagreed with the triangulated detection.
+    depth_off: decisions::InARow,
     /// Statistics for the daemon's status log.
     pub acquisitions: u64,
     /// Detector runs, and tracks it found on the wrong thing.
@@ -258,6 +274,7 @@ impl Tracker {
             detector_model_points,
             frames_since_check: 0,
             best_presence: 0.0,
+            depth_off: decisions::InARow::new(settings.detection.depth_after_frames),
             detections: 0,
             wrong_tracks: 0,
             ekf,
@@ -301,6 +318,11 @@ impl Tracker {
         &self.settings
     }
 
+    /// Frames in a row whose track the triangulated detection put at another depth.
+    fn depth_off_reset(&mut self) {
+        self.depth_off = decisions::InARow::new(self.settings.detection.depth_after_frames);
+    }
+
     /// The pose crops are made from, if tracking.
     pub fn prior(&self) -> Option<&Prior> {
         self.prior.as_ref()
@@ -310,12 +332,14 @@ impl Tracker {
     pub fn set_prior(&mut self, prior: Prior) {
         self.prior = Some(prior);
         self.loss.reset();
+        self.depth_off_reset();
     }
 
     /// Forget the tracked pose and every model's recurrent state (start, loss, a long gap).
     pub fn reset(&mut self) {
         self.prior = None;
         self.loss.reset();
+        self.depth_off_reset();
         for m in self.models.iter_mut() {
             m.reset_state();
         }
@@ -622,7 +646,8 @@ impl Tracker {
         self.outputs = ModelOutputs::default();
         let held = Prior { rig_from_wrist: self.held_wrist, angles: self.calibration.hand.neutral_pose() };
         self.write_pose(&held, mode, out);
-        out.hand_present = self.best_presence;
+        // Nothing published is the hand (the detector's presence is not the pose's).
+        out.hand_present = 0.0;
         out.cameras_used_mask = 0;
     }
 
@@ -675,6 +700,9 @@ impl Tracker {
         // a view lost to a stale prior means search again (a one-view wrist is not reliable).
         let available = frame.views.iter().enumerate().filter(|(_, v)| v.is_some()).fold(0, |m, (i, _)| m | 1 << i);
         let mut pose = self.output_prior();
+        if detected {
+            self.pull_one_view_depth(used, &mut pose);
+        }
         let mut present = decisions::track_holds(
             used,
             available,
@@ -693,9 +721,22 @@ impl Tracker {
             // project onto the detection).
             let mm = detection::triangulate(&self.calibration.rig, &self.found, d.max_ray_gap_mm)
                 .map(|seen| detection::mean_distance(&seen, &keypoints));
-            let ratio = decisions::disagreement_ratio(px, mm, d.max_disagreement_px, d.max_disagreement_mm);
-            let verdict = decisions::detector_verdict(self.found.iter().any(Option::is_some), ratio);
-            confidence = decisions::confidence(self.outputs.hand_present, self.best_presence, ratio);
+            // The triangulated depth is noisy (tens of mm per frame): a depth disagreement counts
+            // only after `depth_after_frames` frames in a row; the images' disagreement at once.
+            let depth_off = self.depth_off.count(mm.is_some_and(|e| e > d.max_disagreement_mm));
+            // The confidence from the images' disagreement alone: the per-frame depth noise spread
+            // tracked frames' confidence over lost ones' (validation AUC 0.81 against 0.89).
+            let ratio = decisions::disagreement_ratio(px, None, d.max_disagreement_px, d.max_disagreement_mm);
+            let verdict_ratio = decisions::disagreement_ratio(
+                px,
+                mm.filter(|_| depth_off),
+                d.max_disagreement_px,
+                d.max_disagreement_mm,
+            );
+            let verdict = decisions::detector_verdict(self.found.iter().any(Option::is_some), verdict_ratio);
+            let sigma = self.outputs.landmark_sigma.iter().sum::<f32>() / self.outputs.landmark_sigma.len() as f32;
+            confidence = decisions::confidence(self.outputs.hand_present, self.best_presence, ratio)
+                * decisions::sigma_factor(sigma, d.confidence_sigma_mm);
             match verdict {
                 decisions::DetectorVerdict::Agrees => {}
                 decisions::DetectorVerdict::NoHand => present = false,
@@ -706,6 +747,10 @@ impl Tracker {
                     self.reset();
                 }
             }
+        }
+        if !present {
+            // Not a track: the confidence says so, whatever the presences were.
+            confidence *= 0.5;
         }
         if mode == FusionMode::Ekf {
             pose.angles = self.ekf_step(frame.capture_ns, &pose.angles);
@@ -727,6 +772,30 @@ impl Tracker {
         self.write_pose(&pose, mode, out);
         out.hand_present = confidence;
         Ok(())
+    }
+
+    /// With one view used and the detector seeing the hand in it, the wrist's depth is pulled
+    /// toward the detector's one-view depth (the pose models were trained on two views; their
+    /// one-view depth drifts: docs/detector.md).
+    fn pull_one_view_depth(&self, used: u32, pose: &mut Prior) {
+        let gain = self.settings.detection.one_view_depth_gain;
+        if gain <= 0.0 || used.count_ones() != 1 {
+            return;
+        }
+        let view = used.trailing_zeros() as usize;
+        let (Some(found), Some(camera)) =
+            (self.found.get(view).copied().flatten(), self.calibration.rig.cameras.get(view))
+        else {
+            return;
+        };
+        let rotation = pose.rig_from_wrist.matrix3;
+        if let Some(detected) =
+            detection::wrist_from_one_view(&self.calibration.rig, view, &found, rotation, &self.detector_model_points)
+        {
+            let origin = camera.rig_from_camera().translation;
+            pose.rig_from_wrist.translation =
+                decisions::pull_depth(origin, pose.rig_from_wrist.translation, detected, gain);
+        }
     }
 
     /// Whether the pose's wrist is where a hand of the headset's wearer can be (between the

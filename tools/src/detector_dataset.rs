@@ -95,7 +95,8 @@ fn frame_record(session: &SimSession, timing: &avi_ht_sim::session::FrameTiming)
     };
     let mut input = [0.0f32; DETECTOR_PIXELS];
     for (v, camera) in session.cameras.rig.cameras.iter().enumerate().take(2) {
-        if downsample_for_detector(&frame.images[v], camera.width as usize, camera.height as usize, &mut input).is_ok() {
+        if downsample_for_detector(&frame.images[v], camera.width as usize, camera.height as usize, &mut input).is_ok()
+        {
             for (d, s) in record.images[v * DETECTOR_PIXELS..(v + 1) * DETECTOR_PIXELS].iter_mut().zip(&input) {
                 *d = (s * 255.0).round() as u8;
             }

@@ -1,7 +1,8 @@
 //! The hand out of every camera's view (`avi-ht eval --hand-away`): whether the published pose
 //! says there is no hand, and how many frames the loop takes to track the hand again once it is
 //! back in view (a frame is tracked when its pose says `HAND_PRESENT` and its wrist is within
-//! `LOST_MM` of the truth).
+//! `LOST_MM` of the truth). Two clocks start a return: the first landmark back inside an image
+//! (a fingertip at the edge: nothing can find a hand from it yet), and the wrist back inside one.
 
 use serde::Serialize;
 
@@ -12,6 +13,8 @@ use super::LOST_MM;
 pub struct FrameView {
     /// Some landmark is inside some camera's view (visible or occluded).
     pub in_view: bool,
+    /// The wrist landmark is inside some camera's view (visible or occluded).
+    pub wrist_in_view: bool,
     pub hand_reported: bool,
     pub wrist_error_mm: f64,
 }
@@ -32,6 +35,8 @@ pub struct AwayTotals {
     /// Per return into view: the frames until the hand was tracked (0: on the first frame back),
     /// None when it was not tracked before it left again or the session ended.
     returns: Vec<Option<u32>>,
+    /// The same, counted from the wrist's return into view.
+    wrist_returns: Vec<Option<u32>>,
 }
 
 /// Figures for frames with the hand in no view and for its returns into view.
@@ -50,40 +55,27 @@ pub struct AwayResult {
     /// that were tracked: median and 95th percentile.
     pub frames_to_track_p50: Option<u32>,
     pub frames_to_track_p95: Option<u32>,
+    /// The same, counted from the wrist's return into some view.
+    pub wrist_returns: usize,
+    pub wrist_returns_not_tracked: usize,
+    pub frames_to_track_from_wrist_p50: Option<u32>,
+    pub frames_to_track_from_wrist_p95: Option<u32>,
 }
 
 impl AwayTotals {
     /// Adds one session's frames, in time order.
     pub fn add_session(&mut self, frames: &[FrameView]) {
-        let mut waiting: Option<u32> = None; // frames since the hand came back, until tracked
-        let mut was_in_view = frames.first().is_none_or(|f| f.in_view);
         for f in frames {
             if f.in_view {
                 self.in_view_frames += 1;
                 self.in_view_lost += usize::from(f.wrist_error_mm > LOST_MM);
-                if !was_in_view {
-                    waiting = Some(0);
-                }
-                if let Some(n) = waiting {
-                    if f.tracked() {
-                        self.returns.push(Some(n));
-                        waiting = None;
-                    } else {
-                        waiting = Some(n + 1);
-                    }
-                }
             } else {
                 self.no_view_frames += 1;
                 self.no_view_reported += usize::from(f.hand_reported);
-                if waiting.take().is_some() {
-                    self.returns.push(None); // gone again before it was tracked
-                }
             }
-            was_in_view = f.in_view;
         }
-        if waiting.is_some() {
-            self.returns.push(None);
-        }
+        add_returns(&mut self.returns, frames, |f| f.in_view);
+        add_returns(&mut self.wrist_returns, frames, |f| f.wrist_in_view);
     }
 
     /// None when no frame had the hand out of view (a session without `--hand-away`).
@@ -91,9 +83,6 @@ impl AwayTotals {
         if self.no_view_frames == 0 {
             return None;
         }
-        let mut tracked: Vec<u32> = self.returns.iter().flatten().copied().collect();
-        tracked.sort_unstable();
-        let pct = |p: f64| (!tracked.is_empty()).then(|| tracked[((tracked.len() - 1) as f64 * p).round() as usize]);
         let share = |n: usize, of: usize| if of == 0 { 0.0 } else { n as f64 / of as f64 };
         Some(AwayResult {
             no_view_frames: self.no_view_frames,
@@ -102,10 +91,50 @@ impl AwayTotals {
             in_view_wrist_lost: share(self.in_view_lost, self.in_view_frames),
             returns: self.returns.len(),
             returns_not_tracked: self.returns.iter().filter(|r| r.is_none()).count(),
-            frames_to_track_p50: pct(0.5),
-            frames_to_track_p95: pct(0.95),
+            frames_to_track_p50: percentile(&self.returns, 0.5),
+            frames_to_track_p95: percentile(&self.returns, 0.95),
+            wrist_returns: self.wrist_returns.len(),
+            wrist_returns_not_tracked: self.wrist_returns.iter().filter(|r| r.is_none()).count(),
+            frames_to_track_from_wrist_p50: percentile(&self.wrist_returns, 0.5),
+            frames_to_track_from_wrist_p95: percentile(&self.wrist_returns, 0.95),
         })
     }
+}
+
+/// Appends, per return of `in_view` from false to true, the frames until the hand was tracked
+/// (None when `in_view` ended first, or the session did).
+fn add_returns(returns: &mut Vec<Option<u32>>, frames: &[FrameView], in_view: impl Fn(&FrameView) -> bool) {
+    let mut waiting: Option<u32> = None; // frames since the hand came back, until tracked
+    let mut was_in_view = frames.first().is_none_or(&in_view);
+    for f in frames {
+        let now = in_view(f);
+        if now {
+            if !was_in_view {
+                waiting = Some(0);
+            }
+            if let Some(n) = waiting {
+                if f.tracked() {
+                    returns.push(Some(n));
+                    waiting = None;
+                } else {
+                    waiting = Some(n + 1);
+                }
+            }
+        } else if waiting.take().is_some() {
+            returns.push(None); // gone again before it was tracked
+        }
+        was_in_view = now;
+    }
+    if waiting.is_some() {
+        returns.push(None);
+    }
+}
+
+/// The p-th percentile (nearest rank) of the returns that were tracked.
+fn percentile(returns: &[Option<u32>], p: f64) -> Option<u32> {
+    let mut tracked: Vec<u32> = returns.iter().flatten().copied().collect();
+    tracked.sort_unstable();
+    (!tracked.is_empty()).then(|| tracked[((tracked.len() - 1) as f64 * p).round() as usize])
 }
 
 #[cfg(test)]
@@ -113,7 +142,7 @@ mod tests {
     use super::*;
 
     fn frame(in_view: bool, hand_reported: bool, wrist_error_mm: f64) -> FrameView {
-        FrameView { in_view, hand_reported, wrist_error_mm }
+        FrameView { in_view, wrist_in_view: in_view, hand_reported, wrist_error_mm }
     }
 
     #[test]
@@ -148,5 +177,19 @@ mod tests {
         t.add_session(&[away, lost, away, lost]);
         let r = t.result().unwrap();
         assert_eq!((r.returns, r.returns_not_tracked, r.frames_to_track_p50), (2, 2, None));
+    }
+
+    #[test]
+    fn returns_from_the_wrist_start_when_the_wrist_is_back_in_view() {
+        let mut t = AwayTotals::default();
+        let away = frame(false, false, 300.0);
+        let fingers_only = FrameView { wrist_in_view: false, ..frame(true, false, 90.0) };
+        let (lost, tracked) = (frame(true, false, 90.0), frame(true, true, 5.0));
+        // Fingertips back for 2 frames, the wrist for 1 more, then tracked.
+        t.add_session(&[away, fingers_only, fingers_only, lost, tracked]);
+        let r = t.result().unwrap();
+        assert_eq!((r.returns, r.frames_to_track_p50), (1, Some(3)));
+        assert_eq!((r.wrist_returns, r.frames_to_track_from_wrist_p50), (1, Some(1)));
+        assert_eq!(r.wrist_returns_not_tracked, 0);
     }
 }

@@ -25,8 +25,8 @@ use avi_ht_core::hand::NUM_DOFS;
 use avi_ht_core::recording::Recording;
 use avi_ht_sim::activities::activity_names;
 use avi_ht_sim::export::hand_away_metadata;
-use avi_htd::daemon::ReplayExtras;
 use avi_ht_sim::session::{SessionConfig, SimSession};
+use avi_htd::daemon::ReplayExtras;
 use daemon_run::{DaemonRun, DaemonRunError, replay_through_daemon};
 use metrics::{FrameErrors, TableRow, table_row};
 use truth::{SessionTruth, TruthError};
@@ -129,6 +129,8 @@ struct Scored {
     shard_frame: bool,
     /// Some landmark was in some camera's view.
     in_view: bool,
+    /// The wrist landmark was in some camera's view.
+    wrist_in_view: bool,
     /// What the per-frame table (`frames.rs`) shows of the frame and its pose.
     detail: frames::FrameDetail,
 }
@@ -287,6 +289,7 @@ impl ModeTotals {
                 heavy: frame.occlusion_ratio >= HEAVY_OCCLUSION,
                 shard_frame,
                 in_view: frame.in_view,
+                wrist_in_view: frame.wrist_in_view,
                 detail: frames::FrameDetail::new(frame, pose),
             });
         }
@@ -386,7 +389,12 @@ impl ModeTotals {
                 .iter()
                 .filter_map(|s| {
                     let wrist_error_mm = s.wrist_error_mm?;
-                    Some(away::FrameView { in_view: s.in_view, hand_reported: s.hand_reported, wrist_error_mm })
+                    Some(away::FrameView {
+                        in_view: s.in_view,
+                        wrist_in_view: s.wrist_in_view,
+                        hand_reported: s.hand_reported,
+                        wrist_error_mm,
+                    })
                 })
                 .collect();
             totals.add_session(&frames);
@@ -593,9 +601,11 @@ mod tests {
             wrist_error_mm: Some(wrist_error_mm),
             angle_error_rad: [0.0; NUM_DOFS],
             hand_reported: true,
+            confidence: 1.0,
             heavy: false,
             shard_frame: true,
             in_view: true,
+            wrist_in_view: true,
             detail: frames::FrameDetail::default(),
         }
     }

@@ -124,10 +124,8 @@ pub fn markdown(report: &EvalReport, python: Option<&PythonTables>, command: &st
         );
     }
     if let Some(camera) = report.camera_missing {
-        let _ = writeln!(
-            out,
-            "\nCamera {camera} withheld from every replay (`--camera-missing`): the one-camera figures."
-        );
+        let _ =
+            writeln!(out, "\nCamera {camera} withheld from every replay (`--camera-missing`): the one-camera figures.");
     }
     if report.crops_from_truth {
         let _ = writeln!(
@@ -258,22 +256,23 @@ fn hand_away(out: &mut String, modes: &[super::ModeResult]) {
     let _ = writeln!(out, "\n## The hand out of every view (`--hand-away`)\n");
     let _ = writeln!(
         out,
-        "A frame is tracked when its pose says `HAND_PRESENT` and its wrist is within {} mm; frames to track \
-         count from the first frame with the hand back in some view (0: tracked on it).\n",
+        "A frame is tracked when its pose says `HAND_PRESENT` and its wrist is within {} mm. Frames to track \
+         count from the first frame with some landmark back in some view (a fingertip at an image's edge \
+         counts), or from the first with the wrist back in some view (0: tracked on it).\n",
         super::LOST_MM
     );
     let _ = writeln!(
         out,
-        "| mode | frames with the hand in no view | of those, `HAND_PRESENT` | frames with the hand in view, wrist > {} mm off | returns into view | not tracked again | frames to track p50 / p95 |",
+        "| mode | frames with the hand in no view | of those, `HAND_PRESENT` | frames with the hand in view, wrist > {} mm off | returns into view | not tracked again | frames to track p50 / p95 | wrist returns into view | not tracked again | frames to track from the wrist p50 / p95 |",
         super::LOST_MM
     );
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|");
     let pct = |v: f64| format!("{:.1}%", 100.0 * v);
     let frames = |v: Option<u32>| v.map_or("-".to_string(), |n| n.to_string());
     for (mode, a) in rows {
         let _ = writeln!(
             out,
-            "| {mode} | {} | {} | {} of {} | {} | {} | {} / {} |",
+            "| {mode} | {} | {} | {} of {} | {} | {} | {} / {} | {} | {} | {} / {} |",
             a.no_view_frames,
             pct(a.no_view_reported_as_hand),
             pct(a.in_view_wrist_lost),
@@ -281,7 +280,11 @@ fn hand_away(out: &mut String, modes: &[super::ModeResult]) {
             a.returns,
             a.returns_not_tracked,
             frames(a.frames_to_track_p50),
-            frames(a.frames_to_track_p95)
+            frames(a.frames_to_track_p95),
+            a.wrist_returns,
+            a.wrist_returns_not_tracked,
+            frames(a.frames_to_track_from_wrist_p50),
+            frames(a.frames_to_track_from_wrist_p95)
         );
     }
 }

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use glam::{DAffine3, DVec3};
 
 use super::metrics::FrameErrors;
-use avi_ht_core::hand::{HandModel, HandSide, NUM_DOFS, NUM_LANDMARKS};
+use avi_ht_core::hand::{HandModel, HandSide, NUM_DOFS, NUM_LANDMARKS, WRIST_LANDMARK};
 use avi_ht_core::recording::{GroundTruthMessage, Recording, RecordingError, topics};
 use avi_htd::sources::replay::recorded_calibration;
 
@@ -21,6 +21,8 @@ pub struct TruthFrame {
     /// Some landmark is inside some camera's view (visible or occluded): false while the hand
     /// is away (`avi-ht sim --hand-away`).
     pub in_view: bool,
+    /// The wrist landmark is inside some camera's view (visible or occluded).
+    pub wrist_in_view: bool,
 }
 
 impl TruthFrame {
@@ -34,6 +36,7 @@ impl TruthFrame {
             occlusion_ratio: m.occlusion_ratio,
             // 1: out of view (docs/recording.md, ground truth).
             in_view: m.cameras.iter().any(|c| c.visibility.iter().any(|&v| v != 1)),
+            wrist_in_view: m.cameras.iter().any(|c| c.visibility[WRIST_LANDMARK] != 1),
         }
     }
 }

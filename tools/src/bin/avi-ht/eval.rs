@@ -40,10 +40,10 @@ pub struct EvalArgs {
     /// frames the hand took to be tracked again.
     #[arg(long = "hand-away", value_name = "A-B")]
     pub hand_away: Vec<String>,
-    /// `models/evaluate`'s results, for the side-by-side table (skipped if missing).
     /// Withhold camera N's frames (0 left, 1 right) for every replay: the one-camera figures.
     #[arg(long, value_name = "N")]
     pub camera_missing: Option<usize>,
+    /// `models/evaluate`'s results, for the side-by-side table (skipped if missing).
     #[arg(long, default_value = "models/eval/results.json")]
     pub python_results: PathBuf,
     /// Also write every scored frame of every mode as CSV, into OUTPUT/frames.csv
