@@ -235,8 +235,13 @@ fn a_replayed_session_reaches_a_subscriber_in_another_process_every_frame_in_ord
     assert_eq!(poses.len() as u64, published, "the subscriber got every pose");
     assert_in_order(&poses);
     assert_eq!(poses[0].sequence, 0);
+    // A pose tells the drops since the pose before it; a drop after the last pose has no pose to
+    // tell it (at most the last stereo pair, when the replay ends on a loaded machine).
     let told: u64 = poses.iter().map(|p| p.dropped_frames as u64).sum();
-    assert_eq!(told, stale, "each pose says how many camera frames were dropped before it");
+    assert!(
+        told <= stale && stale - told <= 2,
+        "each pose says how many camera frames were dropped before it: {told} told, {stale} dropped"
+    );
     let truth = ground_truth(&rec);
     let (wrist, landmarks, n) = accuracy(&poses, &truth);
     eprintln!(
