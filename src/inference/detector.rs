@@ -5,7 +5,6 @@
 use std::path::{Path, PathBuf};
 
 use ort::AsPointer;
-use ort::session::builder::GraphOptimizationLevel;
 use ort::session::{IoBinding, Session};
 use ort::value::{Tensor, TensorElementType, ValueType};
 
@@ -34,16 +33,18 @@ pub struct DetectorModel {
     pub trained_threshold: Option<f32>,
 }
 
-fn check_shape(name: &str, dtype: &ValueType, want: &[usize]) -> Result<(), String> {
+/// The contract problem of tensor `name` of the model at `path`, if its type or shape is not `want`.
+fn check_shape(path: &Path, name: &str, dtype: &ValueType, want: &[usize]) -> Result<(), InferenceError> {
+    let problem = |problem: String| Err(InferenceError::Contract { path: path.to_path_buf(), problem });
     let ValueType::Tensor { ty, shape, .. } = dtype else {
-        return Err(format!("`{name}` is not a tensor"));
+        return problem(format!("`{name}` is not a tensor"));
     };
     if *ty != TensorElementType::Float32 {
-        return Err(format!("`{name}` has element type {ty:?}, the detector contract says float32"));
+        return problem(format!("`{name}` has element type {ty:?}, the detector contract says float32"));
     }
     let got: Vec<i64> = shape.iter().copied().collect();
     if got.len() != want.len() || got.iter().zip(want).any(|(g, w)| *g != *w as i64) {
-        return Err(format!("`{name}` has shape {got:?}, the detector contract says {want:?}"));
+        return problem(format!("`{name}` has shape {got:?}, the detector contract says {want:?}"));
     }
     Ok(())
 }
@@ -54,22 +55,10 @@ impl DetectorModel {
         path: &Path,
         settings: InferenceSettings,
     ) -> Result<Self, InferenceError> {
-        if !path.is_file() {
-            return Err(InferenceError::ModelMissing { path: path.to_path_buf() });
-        }
+        let session = super::open_session(env, path, settings)?;
         let load_err =
             |e: &dyn std::fmt::Display| InferenceError::ModelLoad { path: path.to_path_buf(), reason: e.to_string() };
         let contract = |problem: String| InferenceError::Contract { path: path.to_path_buf(), problem };
-        let session = Session::builder(env)
-            .map_err(|e| load_err(&e))?
-            .with_optimization_level(GraphOptimizationLevel::Level3)
-            .and_then(|b| b.with_intra_threads(settings.intra_threads.max(1)))
-            .and_then(|b| b.with_inter_threads(1))
-            .and_then(|b| b.with_intra_op_spinning(settings.spinning))
-            .and_then(|b| b.with_inter_op_spinning(settings.spinning))
-            .map_err(|e| load_err(&e))?
-            .commit_from_file(path)
-            .map_err(|e| load_err(&e))?;
         let metadata = |key: &str| session.metadata().ok().and_then(|m| m.custom(key));
         let declared = metadata(DETECTOR_METADATA_KEY);
         if declared.as_deref() != Some(DETECTOR_CONTRACT_VERSION) {
@@ -82,7 +71,7 @@ impl DetectorModel {
         let input_shape = [VIEWS, 1, DETECTOR_HEIGHT, DETECTOR_WIDTH];
         let output_shape = [VIEWS, DETECTOR_CHANNELS, DETECTOR_GRID_H, DETECTOR_GRID_W];
         match session.inputs() {
-            [only] if only.name() == "images" => check_shape("images", only.dtype(), &input_shape).map_err(contract)?,
+            [only] if only.name() == "images" => check_shape(path, "images", only.dtype(), &input_shape)?,
             other => {
                 let names: Vec<&str> = other.iter().map(|o| o.name()).collect();
                 return Err(contract(format!("inputs are {names:?}; the detector takes one, `images`")));
@@ -91,7 +80,7 @@ impl DetectorModel {
         let Some(output) = session.outputs().iter().find(|o| o.name() == "detections") else {
             return Err(contract("missing output `detections`".to_string()));
         };
-        check_shape("detections", output.dtype(), &output_shape).map_err(contract)?;
+        check_shape(path, "detections", output.dtype(), &output_shape)?;
 
         let bind_err = |e: ort::Error| load_err(&format!("binding tensors: {e}"));
         let mut input = Tensor::<f32>::new(session.allocator(), input_shape.to_vec()).map_err(bind_err)?;

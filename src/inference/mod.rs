@@ -220,27 +220,40 @@ fn check_tensor(spec: &TensorSpec, dtype: &ValueType) -> Result<Vec<usize>, Stri
     Ok(got.iter().map(|&g| g as usize).collect())
 }
 
+/// An ONNX Runtime session on the model file at `path`, with the daemon's threading (one
+/// inter-op thread, `settings.intra_threads` intra-op) and full graph optimisation; shared by
+/// the pose models and the hand detector.
+pub(crate) fn open_session(
+    env: &ort::environment::Environment,
+    path: &Path,
+    settings: InferenceSettings,
+) -> Result<Session, InferenceError> {
+    if !path.is_file() {
+        return Err(InferenceError::ModelMissing { path: path.to_path_buf() });
+    }
+    let load_err =
+        |e: &dyn std::fmt::Display| InferenceError::ModelLoad { path: path.to_path_buf(), reason: e.to_string() };
+    Session::builder(env)
+        .map_err(|e| load_err(&e))?
+        .with_optimization_level(GraphOptimizationLevel::Level3)
+        .and_then(|b| b.with_intra_threads(settings.intra_threads.max(1)))
+        .and_then(|b| b.with_inter_threads(1))
+        .and_then(|b| b.with_intra_op_spinning(settings.spinning))
+        .and_then(|b| b.with_inter_op_spinning(settings.spinning))
+        .map_err(|e| load_err(&e))?
+        .commit_from_file(path)
+        .map_err(|e| load_err(&e))
+}
+
 impl ContractModel {
     pub fn load(
         env: &ort::environment::Environment,
         path: &Path,
         settings: InferenceSettings,
     ) -> Result<Self, InferenceError> {
-        if !path.is_file() {
-            return Err(InferenceError::ModelMissing { path: path.to_path_buf() });
-        }
+        let session = open_session(env, path, settings)?;
         let load_err =
             |e: &dyn std::fmt::Display| InferenceError::ModelLoad { path: path.to_path_buf(), reason: e.to_string() };
-        let session = Session::builder(env)
-            .map_err(|e| load_err(&e))?
-            .with_optimization_level(GraphOptimizationLevel::Level3)
-            .and_then(|b| b.with_intra_threads(settings.intra_threads.max(1)))
-            .and_then(|b| b.with_inter_threads(1))
-            .and_then(|b| b.with_intra_op_spinning(settings.spinning))
-            .and_then(|b| b.with_inter_op_spinning(settings.spinning))
-            .map_err(|e| load_err(&e))?
-            .commit_from_file(path)
-            .map_err(|e| load_err(&e))?;
         let contract = |problem: String| InferenceError::Contract { path: path.to_path_buf(), problem };
 
         let declared = session.metadata().ok().and_then(|m| m.custom(CONTRACT_METADATA_KEY));
