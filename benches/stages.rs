@@ -158,18 +158,22 @@ fn daemon_stages(c: &mut Criterion, s: &SimSession, samples: &[ImuSample], image
     let models_dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
     let load =
         |name: &str| ContractModel::load(&env, &models_dir.join(name), InferenceSettings::default()).expect(name);
-    let models = Models {
-        fused: Some(load("avi_ht_ume.onnx")),
-        vision: Some(load("umetrack_vision.onnx")),
-        imu: Some(load("imu_tracker.onnx")),
+    // A tracker with the committed models and the session's calibration.
+    let new_tracker = || {
+        let models = Models {
+            fused: Some(load("avi_ht_ume.onnx")),
+            vision: Some(load("umetrack_vision.onnx")),
+            imu: Some(load("imu_tracker.onnx")),
+        };
+        let calibration = TrackerCalibration {
+            rig: s.cameras.rig.clone(),
+            glove: s.glove.clone(),
+            hand: s.model.clone(),
+            side: s.config.side,
+        };
+        Tracker::new(calibration, models, TrackerSettings::default()).expect("tracker")
     };
-    let calibration = TrackerCalibration {
-        rig: s.cameras.rig.clone(),
-        glove: s.glove.clone(),
-        hand: s.model.clone(),
-        side: s.config.side,
-    };
-    let mut tracker = Tracker::new(calibration, models, TrackerSettings::default()).expect("tracker");
+    let mut tracker = new_tracker();
     let mut builder = ImuFeatureBuilder::new(&s.glove, s.config.side);
     // Samples up to the frame, so its IMU window exists.
     for x in samples.iter().take_while(|x| x.host_time_ns <= exposure_ns + 5_000_000) {
@@ -204,19 +208,7 @@ fn daemon_stages(c: &mut Criterion, s: &SimSession, samples: &[ImuSample], image
         DetectorModel::load(&env, &models_dir.join("hand_detector.onnx"), InferenceSettings::default())
             .expect("detector")
     };
-    let models = Models {
-        fused: Some(load("avi_ht_ume.onnx")),
-        vision: Some(load("umetrack_vision.onnx")),
-        imu: Some(load("imu_tracker.onnx")),
-    };
-    let calibration = TrackerCalibration {
-        rig: s.cameras.rig.clone(),
-        glove: s.glove.clone(),
-        hand: s.model.clone(),
-        side: s.config.side,
-    };
-    let mut checked =
-        Tracker::new(calibration, models, TrackerSettings::default()).expect("tracker").with_detector(detector());
+    let mut checked = new_tracker().with_detector(detector());
     checked.track(&input, &builder, true, &mut pose).expect("tracks");
     c.bench_function("tracker: the same frame, the hand detector checking the track", |b| {
         b.iter(|| checked.track(black_box(&input), &builder, true, &mut pose))
