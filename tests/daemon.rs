@@ -143,13 +143,23 @@ fn ground_truth(path: &Path) -> Vec<GroundTruthMessage> {
         .collect()
 }
 
+/// The one-camera test's bound on the median wrist error, mm. Measured on its recording
+/// (2026-12-21): 16.9 mm with the detector's one-view depth, 140.5 mm with it off
+/// (`detector.one_view_depth_gain` 0).
+const ONE_VIEW_WRIST_MM: f64 = 60.0;
+
 /// Median wrist position error (mm) and median mean-landmark error (mm) of the poses that
 /// claim a valid wrist, matched to ground truth by relative capture time.
 fn accuracy(poses: &[HandPose], truth: &[GroundTruthMessage]) -> (f64, f64, usize) {
+    accuracy_of(poses, truth, status::WRIST_VALID)
+}
+
+/// `accuracy` over the poses with status bit `flag`.
+fn accuracy_of(poses: &[HandPose], truth: &[GroundTruthMessage], flag: u32) -> (f64, f64, usize) {
     let t0_pose = poses[0].capture_time_ns as i64;
     let t0_truth = truth[0].exposure_mid_ns as i64;
     let (mut wrist, mut landmarks) = (Vec::new(), Vec::new());
-    for p in poses.iter().filter(|p| p.has(status::WRIST_VALID)) {
+    for p in poses.iter().filter(|p| p.has(flag)) {
         let dt = p.capture_time_ns as i64 - t0_pose;
         let Some(gt) = truth.iter().find(|g| (g.exposure_mid_ns as i64 - t0_truth - dt).abs() < 1_000_000) else {
             continue;
@@ -425,6 +435,12 @@ fn a_missing_camera_tracks_on_one_view_and_says_so() {
     for p in &poses {
         assert!(p.landmarks_mm.iter().flatten().chain(&p.joint_angles_rad).all(|v| v.is_finite()), "no NaN published");
     }
+    // The wrist's depth comes from the detector's keypoints in the one view
+    // (`detector.one_view_depth_gain`); the pose models' own one-view depth is off by 150-190 mm
+    // (BENCHMARKS.md, issue 24's one-camera runs).
+    let (wrist, _, n) = accuracy_of(&poses, &ground_truth(&rec), status::FINGERS_VALID);
+    eprintln!("one camera: {n} tracked poses, median wrist error {wrist:.1} mm");
+    assert!(wrist < ONE_VIEW_WRIST_MM, "one-view wrist p50 {wrist:.1} mm over {n} poses");
 }
 
 #[test]
