@@ -119,9 +119,9 @@ pub fn keypoints_in_rig(
         .enumerate()
         .filter_map(|(v, d)| d.map(|d| (v, d)))
         .max_by(|a, b| a.1.presence.total_cmp(&b.1.presence))?;
-    let rays: Vec<(DVec3, DVec3)> = d.keypoints_px.iter().filter_map(|p| ray(rig, v, *p)).collect();
-    if rays.len() != KEYPOINTS {
-        return None;
+    let mut rays = [(DVec3::ZERO, DVec3::ZERO); KEYPOINTS];
+    for (r, p) in rays.iter_mut().zip(&d.keypoints_px) {
+        *r = ray(rig, v, *p)?;
     }
     let mut depth = f64::INFINITY;
     for i in 0..KEYPOINTS {

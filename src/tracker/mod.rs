@@ -725,7 +725,7 @@ impl Tracker {
             // only after `depth_after_frames` frames in a row; the images' disagreement at once.
             let depth_off = self.depth_off.count(mm.is_some_and(|e| e > d.max_disagreement_mm));
             // The confidence from the images' disagreement alone: the per-frame depth noise spread
-            // tracked frames' confidence over lost ones' (validation AUC 0.81 against 0.89).
+            // tracked frames' confidence over lost ones' (validation AUC 0.811 against 0.875).
             let ratio = decisions::disagreement_ratio(px, None, d.max_disagreement_px, d.max_disagreement_mm);
             let verdict_ratio = decisions::disagreement_ratio(
                 px,
