@@ -111,6 +111,24 @@ fn json_round_trip_is_exact_and_bad_files_are_named() {
     assert!(err.to_string().contains("joint_rotation_axes`[6]"), "{err}");
 
     assert!(HandModel::from_json_str("{\"hand_scale\": 1.0}").is_err());
+
+    // Values that would overflow the forward kinematics (an issue-25 finding: x1e30 published
+    // infinite landmarks).
+    let mut huge = model.clone();
+    for p in &mut huge.landmark_rest_positions {
+        p[0] *= 1e30;
+    }
+    let err = huge.validate().unwrap_err();
+    assert!(err.to_string().contains("landmark_rest_positions`[0]"), "{err}");
+    let mut huge_joint = model.clone();
+    huge_joint.joint_rest_positions[2][1] = f64::INFINITY;
+    assert!(huge_joint.validate().unwrap_err().to_string().contains("joint_rest_positions`[2]"));
+    let mut scale = model.clone();
+    scale.hand_scale = 1e30;
+    assert!(scale.validate().unwrap_err().to_string().contains("hand_scale"));
+    let mut limits = model.clone();
+    limits.joint_limits[5] = [-1e9, 1e9];
+    assert!(limits.validate().unwrap_err().to_string().contains("joint_limits`[5]"));
 }
 
 #[test]

@@ -37,7 +37,7 @@ DEFAULT_PREFIX = "headset"
 HISTORY_SIZE = 1
 SUBSCRIBER_MAX_BUFFER_SIZE = 8
 MAX_SUBSCRIBERS = 16
-MAX_PUBLISHERS = 2
+MAX_PUBLISHERS = 1
 MAX_NODES = 20
 MAX_LISTENERS = 16
 MAX_NOTIFIERS = 2
@@ -170,11 +170,19 @@ class PoseSubscriber:
                 return pose
 
     def wait(self, timeout_s: float) -> HandPose | None:
-        """Sleeps until the daemon signals a pose or timeout_s passes; then the oldest unread pose."""
+        """Sleeps until the daemon signals a pose or timeout_s passes; then the oldest unread pose.
+        A signal that interrupts the sleep ends it early."""
         pose = self.try_receive()
         if pose is not None:
             return pose
-        self._listener.timed_wait(iox.Duration.from_secs_f64(timeout_s))
+        try:
+            self._listener.timed_wait(iox.Duration.from_secs_f64(timeout_s))
+        except iox.ListenerWaitError as e:
+            # A signal woke the sleep (SIGCONT after a debugger or a suspended terminal stopped
+            # the process): an early wake-up, not a failure. Ctrl-C still raises
+            # KeyboardInterrupt: Python runs its handler as soon as this returns.
+            if "InterruptSignal" not in repr(e) + str(e):
+                raise
         return self.try_receive()
 
     def close(self) -> None:

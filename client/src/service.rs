@@ -22,8 +22,11 @@ pub mod settings {
     /// Poses a subscriber may leave unread; older ones are overwritten (never blocks the daemon).
     pub const SUBSCRIBER_MAX_BUFFER_SIZE: usize = 8;
     pub const MAX_SUBSCRIBERS: usize = 16;
-    /// 2: a restarted daemon can come up while the old one is still being cleaned up.
-    pub const MAX_PUBLISHERS: usize = 2;
+    /// One daemon per service: a second publisher is refused, so two daemons started on one
+    /// prefix and hand cannot interleave their poses. A daemon killed with SIGKILL leaves a dead
+    /// node whose publisher the next node's creation removes (iceoryx2 cleans dead nodes when a
+    /// node is created), so a restart finds the slot free.
+    pub const MAX_PUBLISHERS: usize = 1;
     pub const MAX_NODES: usize = 20;
     pub const MAX_LISTENERS: usize = 16;
     pub const MAX_NOTIFIERS: usize = 2;
@@ -40,6 +43,11 @@ pub enum ServiceError {
     Open { name: String, reason: String },
     #[error("cannot create a {port} port on {name}: {reason}")]
     Port { name: String, port: &'static str, reason: String },
+    #[error(
+        "{name} already has its publisher: another avi-htd is running with this service prefix and \
+         hand (stop it, or give this one another publish.service_prefix)"
+    )]
+    PublisherTaken { name: String },
     #[error("cannot create the iceoryx2 node: {0}")]
     Node(String),
     #[error("receiving from {name} failed: {reason}")]

@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
@@ -45,14 +45,18 @@ impl PoseSubscriber {
     }
 
     /// Sleeps until the daemon signals a new pose or `timeout` passes; then returns the oldest
-    /// unread pose, if any.
+    /// unread pose, if any. A signal that interrupts the sleep ends it early (`Ok`, maybe `None`).
     pub fn wait(&self, timeout: Duration) -> Result<Option<HandPose>, ServiceError> {
         if let Some(pose) = self.try_receive()? {
             return Ok(Some(pose));
         }
-        self.listener
-            .timed_wait(|_| {}, timeout)
-            .map_err(|e| ServiceError::Receive { name: self.name.clone(), reason: format!("{e:?}") })?;
+        match self.listener.timed_wait(|_| {}, timeout) {
+            // A signal woke the sleep (SIGCONT after a debugger or a suspended terminal stopped
+            // the process, or a signal the application handles): an early wake-up, not a failure.
+            // The application's own handler decides whether to stop.
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+            Err(e) => return Err(ServiceError::Receive { name: self.name.clone(), reason: format!("{e:?}") }),
+        }
         self.try_receive()
     }
 }

@@ -85,6 +85,8 @@ fn main() -> Result<()> {
     unsafe {
         libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
         libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+        // The terminal that started it went away: stop as cleanly as on SIGTERM (report included).
+        libc::signal(libc::SIGHUP, on_signal as *const () as libc::sighandler_t);
     }
     let stop = Arc::new(AtomicBool::new(false));
     {
@@ -112,12 +114,22 @@ fn main() -> Result<()> {
         notify.watchdog();
     });
     notify.stopping();
-    let report = report.context("avi-htd stopped")?;
     stop.store(true, Ordering::Relaxed);
+    // A replay cut short still reports what it tracked before the error, then fails.
+    let (report, failure) = match report {
+        Ok(report) => (report, None),
+        Err(daemon::DaemonError::ReplayCut { source, report }) => (*report, Some(source)),
+        Err(e) => return Err(e).context("avi-htd stopped"),
+    };
     let json = serde_json::to_string_pretty(&report)?;
     eprintln!("{json}");
     if let Some(path) = &args.report {
         std::fs::write(path, &json).with_context(|| format!("writing {}", path.display()))?;
     }
-    Ok(())
+    match failure {
+        None => Ok(()),
+        Some(e) => {
+            Err(e).context("avi-htd stopped: the recording ended in an error (the report counts what came before)")
+        }
+    }
 }

@@ -61,7 +61,11 @@ pub struct FusionStats {
     /// Hand-detector runs, and tracks it found on something else (dropped).
     pub detections: u64,
     pub wrong_tracks: u64,
+    /// Camera frames published with no hand (the detector found none): no crop or pose model ran.
+    pub no_hand_frames: u64,
     pub non_finite_outputs: u64,
+    /// Model outputs outside the contract's ranges (`docs/model-contract.md`), not used.
+    pub out_of_range_outputs: u64,
 }
 
 /// Runs on the fusion thread just before a frame is tracked, with the frame's capture time
@@ -442,7 +446,9 @@ impl FusionLoop {
         self.stats.inferences = self.tracker.inferences;
         self.stats.detections = self.tracker.detections;
         self.stats.wrong_tracks = self.tracker.wrong_tracks;
+        self.stats.no_hand_frames = self.tracker.no_hand_frames;
         self.stats.non_finite_outputs = self.tracker.non_finite_outputs;
+        self.stats.out_of_range_outputs = self.tracker.out_of_range_outputs;
         published
     }
 

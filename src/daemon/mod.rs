@@ -62,6 +62,10 @@ pub enum DaemonError {
     Source(String),
     #[error(transparent)]
     ReplayFaults(#[from] crate::sources::replay::ReplayFaultError),
+    /// The recording ended in an error after the replay began (cut off, a corrupt chunk): what
+    /// came before was tracked and published, and `report` counts it.
+    #[error("the replay stopped early: {source}")]
+    ReplayCut { source: avi_ht_core::recording::RecordingError, report: Box<RunReport> },
 }
 
 /// What a run did (printed at exit, written by `--report`).
@@ -97,6 +101,10 @@ pub struct ReplayReport {
     /// Replay clock minus recorded host time (last pass): a pose's `capture_time_ns` minus this
     /// is the recorded exposure time of its frame (how `avi-ht eval` finds the ground truth).
     pub shift_ns: i64,
+    /// Messages whose log time jumped by more than a second either way (replayed without the gap).
+    pub time_jumps: u64,
+    /// Why the replay stopped before the recording's end (a cut-off file, a corrupt chunk), if it did.
+    pub error: Option<String>,
 }
 
 impl From<&ReplayStats> for ReplayReport {
@@ -111,6 +119,8 @@ impl From<&ReplayStats> for ReplayReport {
             dropped_head_poses: s.dropped_head_poses,
             duration_s: s.duration_s,
             shift_ns: s.shift_ns,
+            time_jumps: s.time_jumps,
+            error: None,
         }
     }
 }
@@ -343,10 +353,18 @@ pub fn run_replay(
     });
     // The replay ends on its own; when the fusion loop stopped first, stop the replay too.
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    let (replayed, glove, cameras) =
+    let ((replayed, ended), glove, cameras) =
         source.join().map_err(|_| DaemonError::Source("the replay thread panicked".into()))?;
-    let replayed = replayed?;
-    Ok(report(config, &fusion, stats, Some(ReplayReport::from(&replayed)), &glove, &cameras))
+    let mut run_report = report(config, &fusion, stats, Some(ReplayReport::from(&replayed)), &glove, &cameras);
+    match ended {
+        Ok(()) => Ok(run_report),
+        Err(source) => {
+            if let Some(r) = run_report.replay.as_mut() {
+                r.error = Some(source.to_string());
+            }
+            Err(DaemonError::ReplayCut { source, report: Box::new(run_report) })
+        }
+    }
 }
 
 pub(crate) fn report(

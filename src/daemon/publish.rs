@@ -2,7 +2,7 @@
 //! wakes sleeping subscribers, with the settings of `avi_ht_client` (defined once for both sides).
 
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::prelude::*;
 
 use avi_ht_client::{Hand, HandPose, HandServices, POSE_EVENT, ServiceError};
@@ -41,7 +41,12 @@ pub struct PosePublisher {
 impl PosePublisher {
     pub fn new(prefix: &str, hand: Hand) -> Result<Self, ServiceError> {
         let s = HandServices::open("avi-htd", prefix, hand)?;
-        let publisher = s.pose.publisher_builder().create().map_err(|e| s.port_error("publisher", &e))?;
+        let publisher = s.pose.publisher_builder().create().map_err(|e| match e {
+            PublisherCreateError::ExceedsMaxSupportedPublishers => {
+                ServiceError::PublisherTaken { name: s.name.clone() }
+            }
+            e => s.port_error("publisher", &e),
+        })?;
         let notifier = s.event.notifier_builder().create().map_err(|e| s.port_error("notifier", &e))?;
         Ok(PosePublisher { name: s.name, publisher, notifier, sequence: 0, publish_errors: 0, _node: s.node })
     }

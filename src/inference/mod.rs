@@ -156,6 +156,72 @@ impl Default for ModelOutputs {
     }
 }
 
+/// How far past a joint's limit a model's angle may be before the output is taken as broken
+/// (rad): models trained on angles within the limits overshoot them by a few degrees, never by
+/// this much.
+pub const ANGLE_LIMIT_MARGIN_RAD: f32 = 0.5;
+/// The farthest a wrist may be from the rig (mm): ten times an arm's reach.
+pub const MAX_WRIST_DISTANCE_MM: f32 = 10_000.0;
+
+/// Why a model's output is not used (`docs/model-io.md`, "Output ranges").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum OutputFault {
+    #[error("an output is NaN or infinite")]
+    NonFinite,
+    #[error("hand_present is outside [0, 1]")]
+    Presence,
+    #[error("a landmark sigma is not positive")]
+    Sigma,
+    #[error("an IMU attention weight is outside [0, 1]")]
+    Attention,
+    #[error("joint angle {0} is beyond its limit by more than the margin")]
+    Angle(usize),
+    #[error("the wrist is implausibly far from the rig, or rig_from_wrist is not a rigid transform")]
+    Wrist,
+}
+
+impl ModelOutputs {
+    /// Checks the ranges the contract promises; `joint_limits` from the hand model (rad).
+    pub fn check(&self, joint_limits: &[[f64; 2]]) -> Result<(), OutputFault> {
+        let all = self
+            .joint_angles
+            .iter()
+            .chain(&self.rig_from_wrist)
+            .chain(&self.landmark_sigma)
+            .chain(&self.imu_attention)
+            .chain(std::iter::once(&self.hand_present));
+        if !all.into_iter().all(|v| v.is_finite()) {
+            return Err(OutputFault::NonFinite);
+        }
+        if !(0.0..=1.0).contains(&self.hand_present) {
+            return Err(OutputFault::Presence);
+        }
+        if self.landmark_sigma.iter().any(|&s| s <= 0.0) {
+            return Err(OutputFault::Sigma);
+        }
+        if self.imu_attention.iter().any(|a| !(0.0..=1.0).contains(a)) {
+            return Err(OutputFault::Attention);
+        }
+        for (i, (&a, &[lo, hi])) in self.joint_angles.iter().zip(joint_limits).enumerate() {
+            let m = ANGLE_LIMIT_MARGIN_RAD;
+            if a < lo as f32 - m || a > hi as f32 + m {
+                return Err(OutputFault::Angle(i));
+            }
+        }
+        // Row-major 4x4: a rotation block with unit-ish columns, a translation within reach,
+        // bottom row (0, 0, 0, 1). Orthonormalised afterwards; this only refuses garbage.
+        let m = &self.rig_from_wrist;
+        let column = |c: usize| (m[c] * m[c] + m[4 + c] * m[4 + c] + m[8 + c] * m[8 + c]).sqrt();
+        let rotation_ok = (0..3).all(|c| (0.5..=1.5).contains(&column(c)));
+        let reach = (m[3] * m[3] + m[7] * m[7] + m[11] * m[11]).sqrt();
+        let bottom_ok = m[12].abs() < 1e-3 && m[13].abs() < 1e-3 && m[14].abs() < 1e-3 && (m[15] - 1.0).abs() < 1e-3;
+        if !(rotation_ok && bottom_ok && reach <= MAX_WRIST_DISTANCE_MM) {
+            return Err(OutputFault::Wrist);
+        }
+        Ok(())
+    }
+}
+
 /// A loaded model that satisfies the contract.
 pub struct ContractModel {
     session: Session,
@@ -445,5 +511,45 @@ impl ContractModel {
             None => state_in_of(&mut self.inputs).copy_from_slice(state),
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plausible() -> ModelOutputs {
+        let mut o = ModelOutputs { hand_present: 0.9, ..Default::default() };
+        // Identity rotation, the wrist 400 mm in front of the rig.
+        o.rig_from_wrist = [1.0, 0.0, 0.0, 10.0, 0.0, 1.0, 0.0, -20.0, 0.0, 0.0, 1.0, 400.0, 0.0, 0.0, 0.0, 1.0];
+        o.landmark_sigma = [8.0; NUM_LANDMARKS];
+        o.imu_attention = [1.0 / 13.0; NUM_SENSORS];
+        o.joint_angles[3] = 1.45; // 0.05 rad past its limit of 1.4: an overshoot, kept
+        o
+    }
+
+    #[test]
+    fn outputs_outside_the_contract_ranges_are_refused() {
+        let limits = avi_ht_core::hand::default_left_hand().joint_limits;
+        assert_eq!(plausible().check(&limits), Ok(()));
+        let cases: [(fn(&mut ModelOutputs), OutputFault); 9] = [
+            (|o| o.hand_present = 7.0, OutputFault::Presence),
+            (|o| o.hand_present = -0.1, OutputFault::Presence),
+            (|o| o.landmark_sigma[4] = -1.0, OutputFault::Sigma),
+            (|o| o.landmark_sigma[0] = 0.0, OutputFault::Sigma),
+            (|o| o.imu_attention[2] = 1.5, OutputFault::Attention),
+            (|o| o.joint_angles[3] = 1.95, OutputFault::Angle(3)),
+            (|o| o.rig_from_wrist[11] = 1e6, OutputFault::Wrist),
+            (|o| o.rig_from_wrist[0] = 30.0, OutputFault::Wrist),
+            (|o| o.joint_angles[7] = f32::NAN, OutputFault::NonFinite),
+        ];
+        for (i, (spoil, fault)) in cases.into_iter().enumerate() {
+            let mut o = plausible();
+            spoil(&mut o);
+            assert_eq!(o.check(&limits), Err(fault), "case {i}");
+        }
+        let mut o = plausible();
+        o.rig_from_wrist[15] = 0.0;
+        assert_eq!(o.check(&limits), Err(OutputFault::Wrist), "a bottom row other than 0 0 0 1");
     }
 }

@@ -8,8 +8,12 @@ use std::time::Duration;
 
 use super::camera_ingest::CameraIngest;
 use super::glove_ingest::GloveIngest;
+use avi_ht_core::camera::CameraRig;
 use avi_ht_core::clock::Clock;
 use avi_ht_core::features::ReceivedHeadPose;
+use avi_ht_core::glove::GloveCalibration;
+use avi_ht_core::hand::HandModel;
+use avi_ht_core::json::JsonFile;
 use avi_ht_core::recording::{
     CalibrationMessage, GroundTruthMessage, HeadPoseMessage, Recording, RecordingError, topics,
 };
@@ -95,17 +99,84 @@ pub struct ReplayStats {
     pub duration_s: f64,
     /// Replay clock minus recorded time: add to a recorded host time to get the replay's.
     pub shift_ns: i64,
+    /// Messages whose log time jumped more than `MAX_MESSAGE_GAP_NS` forward or back from the
+    /// one before (a clock step, a corrupt time, a paused recorder): replayed at once, and the
+    /// timeline goes on from them instead of waiting out the gap.
+    pub time_jumps: u64,
 }
 
-/// The calibration the recording carries (`/calibration`), if any.
+/// The longest gap between consecutive messages that a real-time replay waits out. A recording
+/// has a glove report every 5 ms; a gap of a second is a fault, not data.
+pub const MAX_MESSAGE_GAP_NS: u64 = 1_000_000_000;
+
+/// The longest a real-time replay sleeps before it looks at the stop flag again.
+const STOP_POLL_NS: u64 = 50_000_000;
+
+/// Maps recorded log times onto the replay's timeline: consecutive messages keep their spacing;
+/// a jump beyond `MAX_MESSAGE_GAP_NS` either way (or a small step back: a message written late)
+/// adds nothing, so one bad time can neither stall the replay nor overflow it.
+#[derive(Debug, Clone, Copy, Default)]
+struct Timeline {
+    /// The last log time the timeline followed, and how far the timeline had come there (ns).
+    last_log_ns: Option<u64>,
+    since_start_ns: u64,
+}
+
+impl Timeline {
+    /// Where a message logged at `log_ns` falls, ns from the replay's start, and whether its
+    /// time jumped.
+    fn place(&mut self, log_ns: u64) -> (u64, bool) {
+        let Some(last) = self.last_log_ns else {
+            self.last_log_ns = Some(log_ns);
+            return (0, false);
+        };
+        let step = log_ns as i128 - last as i128;
+        let jumped = step.unsigned_abs() > MAX_MESSAGE_GAP_NS as u128;
+        if jumped {
+            // Follow the new times from here, without the gap.
+            self.last_log_ns = Some(log_ns);
+        } else if step > 0 {
+            self.since_start_ns += step as u64;
+            self.last_log_ns = Some(log_ns);
+        }
+        (self.since_start_ns, jumped)
+    }
+}
+
+/// Sleeps until `t_ns` on `clock`, looking at `stop` at least every `STOP_POLL_NS`, so a stop
+/// request (SIGTERM) is answered within that even in a long wait.
+fn sleep_until_or_stop(clock: &dyn Clock, t_ns: u64, stop: &AtomicBool) {
+    loop {
+        let now = clock.now_ns();
+        if now >= t_ns || stop.load(Ordering::Relaxed) {
+            return;
+        }
+        clock.sleep_until_ns(t_ns.min(now.saturating_add(STOP_POLL_NS)));
+    }
+}
+
+/// The calibration the recording carries (`/calibration`), if any, validated like the same
+/// files given through the config: a recording is outside input.
 pub fn recorded_calibration(recording: &Recording) -> Result<Option<CalibrationMessage>, RecordingError> {
     for message in recording.messages()? {
         let message = message.map_err(|source| RecordingError::Mcap { path: recording.path().to_string(), source })?;
         if message.channel.topic == topics::CALIBRATION {
-            return serde_json::from_slice(&message.data).map(Some).map_err(RecordingError::Json);
+            let calibration: CalibrationMessage =
+                serde_json::from_slice(&message.data).map_err(RecordingError::Json)?;
+            validate_calibration(recording.path(), &calibration)?;
+            return Ok(Some(calibration));
         }
     }
     Ok(None)
+}
+
+fn validate_calibration(path: &str, c: &CalibrationMessage) -> Result<(), RecordingError> {
+    fn check<E: std::fmt::Display>(path: &str, what: &'static str, r: Result<(), E>) -> Result<(), RecordingError> {
+        r.map_err(|e| RecordingError::InvalidCalibration { path: path.into(), what, problem: e.to_string() })
+    }
+    check(path, CameraRig::WHAT, c.camera_rig.validate())?;
+    check(path, GloveCalibration::WHAT, c.glove.validate())?;
+    check(path, HandModel::WHAT, c.hand_model.validate())
 }
 
 /// Pushes `item`; in fast pacing waits for room rather than drop it (the fusion thread takes
@@ -129,7 +200,9 @@ fn within(intervals: &[(f64, f64)], t: f64) -> bool {
 
 /// Replays `recording` into the ingests `loops` times over (back to back, times moving on; a
 /// long soak from a short recording) until the end or `stop`. `camera_topics[i]` is the topic of
-/// camera `i` of the rig. Returns when done; closes every ring.
+/// camera `i` of the rig. Returns when done; closes every ring. The stats count what was
+/// replayed even when the recording ended in an error (cut off, a corrupt chunk): everything
+/// before it was delivered, and the caller's report should say so.
 #[allow(clippy::too_many_arguments)]
 pub fn replay(
     recording: &Recording,
@@ -143,7 +216,7 @@ pub fn replay(
     mut truth: Option<&mut Producer<TruthPose>>,
     stop: &AtomicBool,
     clock: &dyn Clock,
-) -> Result<ReplayStats, RecordingError> {
+) -> (ReplayStats, Result<(), RecordingError>) {
     let mut stats = ReplayStats::default();
     let mut start_ns = clock.now_ns() + 20_000_000;
     let mut total_s = 0.0;
@@ -189,7 +262,7 @@ pub fn replay(
     if let Some(t) = truth {
         t.close();
     }
-    result.map(|_| stats)
+    (stats, result)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -207,7 +280,7 @@ fn replay_inner(
     clock: &dyn Clock,
     stats: &mut ReplayStats,
 ) -> Result<(), RecordingError> {
-    let mut first_log: Option<u64> = None;
+    let mut timeline = Timeline::default();
     let mut info_report: Option<Vec<u8>> = None;
     let mut unplugged = false;
     for message in recording.messages()? {
@@ -216,17 +289,36 @@ fn replay_inner(
         }
         let message = message.map_err(|source| RecordingError::Mcap { path: recording.path().to_string(), source })?;
         let log = message.log_time;
-        let t0 = *first_log.get_or_insert(log);
-        let since_start_ns = log.saturating_sub(t0);
+        let (since_start_ns, jumped) = timeline.place(log);
+        if jumped {
+            if stats.time_jumps == 0 {
+                tracing::warn!(
+                    "{}: message on {} logged at {log} ns jumps more than {} s from the one before; \
+                     replaying on without the gap",
+                    recording.path(),
+                    message.channel.topic,
+                    MAX_MESSAGE_GAP_NS / 1_000_000_000
+                );
+            }
+            stats.time_jumps += 1;
+        }
         let t = since_start_ns as f64 * 1e-9;
         stats.duration_s = t;
-        stats.shift_ns = start_ns as i64 - t0 as i64;
+        let due_ns = start_ns.saturating_add(since_start_ns);
+        // Recorded times inside messages map onto the replay clock by the shift at the last
+        // message whose time was not a jump (its own time may be the corrupt part).
+        if !jumped {
+            stats.shift_ns = (due_ns as i128 - log as i128).clamp(i64::MIN as i128, i64::MAX as i128) as i64;
+        }
         let receive_ns = match pace {
             Pace::RealTime => {
-                clock.sleep_until_ns(start_ns + since_start_ns);
+                sleep_until_or_stop(clock, due_ns, stop);
+                if stop.load(Ordering::Relaxed) {
+                    break;
+                }
                 clock.now_ns()
             }
-            Pace::Fast => start_ns + since_start_ns,
+            Pace::Fast => due_ns,
         };
         let topic = message.channel.topic.as_str();
         if topic == topics::GROUND_TRUTH {
@@ -297,6 +389,51 @@ fn replay_inner(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use avi_ht_core::clock::ManualClock;
+
+    #[test]
+    fn the_timeline_keeps_spacing_and_skips_jumps() {
+        let mut t = Timeline::default();
+        assert_eq!(t.place(1_000), (0, false));
+        assert_eq!(t.place(6_000), (5_000, false));
+        // Written late: delivered now, the timeline does not go back.
+        assert_eq!(t.place(4_000), (5_000, false));
+        assert_eq!(t.place(11_000), (10_000, false));
+        // One corrupt time far ahead, then the recording goes on: no wait either way.
+        assert_eq!(t.place(u64::MAX), (10_000, true));
+        assert_eq!(t.place(16_000), (10_000, true));
+        assert_eq!(t.place(21_000), (15_000, false));
+        // A paused recorder (an hour): the gap is not waited out.
+        let hour = 3_600_000_000_000;
+        assert_eq!(t.place(21_000 + hour), (15_000, true));
+        assert_eq!(t.place(26_000 + hour), (20_000, false));
+        assert_eq!(t.place(0), (20_000, true));
+    }
+
+    #[test]
+    fn a_long_sleep_ends_on_stop() {
+        let clock = ManualClock::new(0);
+        let stop = AtomicBool::new(false);
+        sleep_until_or_stop(&clock, 10 * STOP_POLL_NS + 7, &stop);
+        assert_eq!(clock.now_ns(), 10 * STOP_POLL_NS + 7);
+        stop.store(true, Ordering::Relaxed);
+        sleep_until_or_stop(&clock, u64::MAX, &stop);
+        assert_eq!(clock.now_ns(), 10 * STOP_POLL_NS + 7, "a stopped replay does not wait");
+        // The host clock: a wait of an hour returns soon after stop is set from another thread.
+        let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let setter = {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                std::thread::sleep(Duration::from_millis(100));
+                stop.store(true, Ordering::Relaxed);
+            })
+        };
+        let host = avi_ht_core::clock::HostClock;
+        let start = std::time::Instant::now();
+        sleep_until_or_stop(&host, host.now_ns() + 3_600_000_000_000, &stop);
+        setter.join().unwrap();
+        assert!(start.elapsed() < Duration::from_secs(10), "waited {:?}", start.elapsed());
+    }
 
     #[test]
     fn faults_are_checked_against_the_rig() {

@@ -20,7 +20,7 @@ use avi_ht_client::{FusionMode, HandPose, status};
 use crate::frame::CameraFrame;
 use crate::fusion::ekf::{EkfFrame, EkfSettings, FingerEkf, STATE};
 use crate::inference::detector::DetectorModel;
-use crate::inference::{ContractModel, InferenceError, ModelInputs, ModelOutputs};
+use crate::inference::{ContractModel, InferenceError, ModelInputs, ModelOutputs, OutputFault};
 use avi_ht_core::camera::CameraRig;
 use avi_ht_core::clock::monotonic_ns;
 use avi_ht_core::crop::{CROP_PIXELS, crop_view, hand_points};
@@ -213,9 +213,13 @@ pub struct Tracker {
     /// Detector runs, and tracks it found on the wrong thing.
     pub detections: u64,
     pub wrong_tracks: u64,
+    /// Camera frames on which the detector found no hand to acquire: no crop, no pose model.
+    pub no_hand_frames: u64,
     pub inferences: u64,
-    /// Frames whose model output had a NaN or infinity (published as not tracked).
+    /// Frames whose model output had a NaN or infinity, or a value outside the contract's
+    /// ranges (published as not tracked).
     pub non_finite_outputs: u64,
+    pub out_of_range_outputs: u64,
     /// Where the last `track` call spent its time.
     pub last_stages: StageTimes,
 }
@@ -277,6 +281,7 @@ impl Tracker {
             depth_off: decisions::InARow::new(settings.detection.depth_after_frames),
             detections: 0,
             wrong_tracks: 0,
+            no_hand_frames: 0,
             ekf,
             last_ekf_time_ns: None,
             inputs: ModelInputs::default(),
@@ -290,6 +295,7 @@ impl Tracker {
             acquisitions: 0,
             inferences: 0,
             non_finite_outputs: 0,
+            out_of_range_outputs: 0,
             last_stages: StageTimes::default(),
             calibration,
             settings,
@@ -503,15 +509,19 @@ impl Tracker {
     }
 
     /// Whether every number the model returned is finite (a NaN must never reach a subscriber).
-    fn outputs_finite(&self) -> bool {
-        let o = &self.outputs;
-        o.joint_angles
-            .iter()
-            .chain(&o.rig_from_wrist)
-            .chain(&o.landmark_sigma)
-            .chain(&o.imu_attention)
-            .all(|v| v.is_finite())
-            && o.hand_present.is_finite()
+    /// Whether the model's output is within the contract's ranges (`docs/model-contract.md`,
+    /// "Checks the tracker makes on every output"); counts and, the first time, logs one that is not.
+    fn outputs_usable(&mut self) -> bool {
+        let Err(fault) = self.outputs.check(&self.calibration.hand.joint_limits) else { return true };
+        let count = match fault {
+            OutputFault::NonFinite => &mut self.non_finite_outputs,
+            _ => &mut self.out_of_range_outputs,
+        };
+        if *count == 0 {
+            tracing::warn!("model output not used: {fault} (further ones are counted, not logged)");
+        }
+        *count += 1;
+        false
     }
 
     /// The model's answer as a prior for the next crop.
@@ -643,6 +653,7 @@ impl Tracker {
     /// A frame on which the detector finds no hand to acquire: no pose model runs; the last
     /// wrist is written with `HAND_PRESENT` off, so a subscriber hides it.
     fn publish_no_hand(&mut self, mode: FusionMode, out: &mut HandPose) {
+        self.no_hand_frames += 1;
         self.outputs = ModelOutputs::default();
         let held = Prior { rig_from_wrist: self.held_wrist, angles: self.calibration.hand.neutral_pose() };
         self.write_pose(&held, mode, out);
@@ -688,8 +699,7 @@ impl Tracker {
             used
         };
         out.cameras_used_mask = used;
-        if !self.outputs_finite() {
-            self.non_finite_outputs += 1;
+        if !self.outputs_usable() {
             self.reset();
             let held = Prior { rig_from_wrist: self.held_wrist, angles: self.calibration.hand.neutral_pose() };
             self.outputs = ModelOutputs::default();
@@ -839,8 +849,7 @@ impl Tracker {
         self.inputs.crops.fill(0.0);
         self.inputs.crop_valid.fill(0.0);
         self.run_model(FusionMode::Imu)?;
-        if !self.outputs_finite() {
-            self.non_finite_outputs += 1;
+        if !self.outputs_usable() {
             self.outputs = ModelOutputs::default();
             let held = Prior { rig_from_wrist: self.held_wrist, angles: self.calibration.hand.neutral_pose() };
             self.write_pose(&held, FusionMode::Imu, out);

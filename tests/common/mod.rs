@@ -1,5 +1,7 @@
 //! Shared by the daemon's integration tests.
 
+pub mod daemon;
+
 use std::path::Path;
 
 use avi_ht_core::camera::CameraRig;

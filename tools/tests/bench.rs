@@ -45,12 +45,18 @@ fn the_harness_measures_a_short_real_time_run() {
     }
     // Every pose is a tracked camera frame or, while no camera is there (after a stall that
     // overflowed the camera rings, say), an IMU-only one; the camera stages time the frames.
+    // A frame on which the detector finds no hand is published without a crop or a pose model.
     let stages = &bench["stages"];
     let fusion = &bench["daemon_report"]["fusion"];
     let imu_only = fusion["imu_only_poses"].as_u64().unwrap();
-    assert!(imu_only * 10 < published, "{fusion}");
-    for stage in ["queue", "imu_window", "crop", "inference", "track", "receive_to_publish"] {
-        assert!(stages[stage]["count"].as_u64().unwrap() >= published - imu_only, "{stage}: {stages}");
+    let no_hand = fusion["no_hand_frames"].as_u64().unwrap();
+    assert!(imu_only * 10 < published && no_hand * 10 < published, "{fusion}");
+    let camera_poses = published - imu_only;
+    for stage in ["queue", "imu_window", "detector", "track", "receive_to_publish"] {
+        assert!(stages[stage]["count"].as_u64().unwrap() >= camera_poses, "{stage}: {stages}");
+    }
+    for stage in ["crop", "inference"] {
+        assert!(stages[stage]["count"].as_u64().unwrap() >= camera_poses - no_hand, "{stage}: {stages}");
     }
     assert!(stages["publish"]["count"].as_u64().unwrap() >= published, "{stages}");
     let process = &bench["daemon_process"];

@@ -125,6 +125,11 @@ pub enum HandModelError {
     Value { field: &'static str, index: usize, why: String },
 }
 
+/// The largest `hand_scale` accepted (a hand ten times the canonical one).
+pub const MAX_HAND_SCALE: f64 = 10.0;
+/// The largest rest-position coordinate accepted, mm in the model's frame before scaling.
+pub const MAX_REST_COORDINATE_MM: f64 = 1000.0;
+
 fn check_len<T>(field: &'static str, v: &[T], expected: usize) -> Result<(), HandModelError> {
     if v.len() == expected { Ok(()) } else { Err(HandModelError::Length { field, found: v.len(), expected }) }
 }
@@ -194,8 +199,19 @@ impl JsonFile for HandModel {
         check_len("landmark_rest_bone_weights", &self.landmark_rest_bone_weights, NUM_LANDMARKS)?;
         check_len("landmark_rest_bone_indices", &self.landmark_rest_bone_indices, NUM_LANDMARKS)?;
         check_len("joint_limits", &self.joint_limits, NUM_DOFS)?;
-        if !(self.hand_scale.is_finite() && self.hand_scale > 0.0) {
-            return Err(bad("hand_scale", 0, format!("{} is not a positive number", self.hand_scale)));
+        if !(self.hand_scale.is_finite() && self.hand_scale > 0.0 && self.hand_scale <= MAX_HAND_SCALE) {
+            return Err(bad("hand_scale", 0, format!("{} is not in (0, {MAX_HAND_SCALE}]", self.hand_scale)));
+        }
+        // Finite and hand-sized: a file that passes cannot make the forward kinematics overflow.
+        for (field, points) in [
+            ("joint_rest_positions", &self.joint_rest_positions),
+            ("landmark_rest_positions", &self.landmark_rest_positions),
+        ] {
+            for (i, p) in points.iter().enumerate() {
+                if !p.iter().all(|x| x.is_finite() && x.abs() <= MAX_REST_COORDINATE_MM) {
+                    return Err(bad(field, i, format!("{p:?} is not within +-{MAX_REST_COORDINATE_MM} mm")));
+                }
+            }
         }
         for (i, a) in self.joint_rotation_axes.iter().enumerate() {
             let n = DVec3::from_array(*a).length();
@@ -232,6 +248,9 @@ impl JsonFile for HandModel {
         for (i, [lo, hi]) in self.joint_limits.iter().enumerate() {
             if !(lo <= hi) {
                 return Err(bad("joint_limits", i, format!("min {lo} > max {hi}")));
+            }
+            if !(lo.abs() <= std::f64::consts::TAU && hi.abs() <= std::f64::consts::TAU) {
+                return Err(bad("joint_limits", i, format!("[{lo}, {hi}] is not within +-2 pi rad")));
             }
         }
         Ok(())

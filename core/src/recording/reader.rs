@@ -15,6 +15,8 @@ pub enum RecordingError {
     NotMcap { path: String },
     #[error("no camera channel with index {0}")]
     NoSuchCamera(usize),
+    #[error("{path}: its embedded calibration's {what} is invalid: {problem}")]
+    InvalidCalibration { path: String, what: &'static str, problem: String },
 }
 
 pub struct Recording {
@@ -41,9 +43,11 @@ impl Recording {
     }
 
     /// All messages in file order. A file cut off before its end (a crashed recorder) is read
-    /// up to the cut, where the stream yields an error.
+    /// up to the cut, where the stream yields an error; so does a chunk whose CRC does not match
+    /// its bytes (a corrupt file is an error, not data: `docs/recording.md`).
     pub fn messages(&self) -> Result<mcap::MessageStream<'_>, RecordingError> {
-        mcap::MessageStream::new_with_options(&self.map, mcap::read::Options::IgnoreEndMagic.into())
+        let options = mcap::read::Options::IgnoreEndMagic | mcap::read::Options::ValidateChunkCrcs;
+        mcap::MessageStream::new_with_options(&self.map, options)
             .map_err(|source| RecordingError::Mcap { path: self.path.clone(), source })
     }
 

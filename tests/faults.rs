@@ -1,0 +1,289 @@
+//! Hostile inputs and faults through the real `avi-htd` process (issue 25's findings): a
+//! recording with a corrupt time, a cut-off or corrupt recording, an embedded calibration out of
+//! range, a second daemon on a taken service, a daemon killed with SIGKILL and restarted under a
+//! running subscriber, signals that stop and continue processes. Each says what the daemon does
+//! now; `docs/daemon.md` and `docs/ipc.md` promise it.
+
+mod common;
+
+use std::borrow::Cow;
+use std::io::BufRead;
+use std::path::Path;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use avi_ht_client::{Hand, HandPose, PoseSubscriber};
+use avi_ht_core::recording::{CalibrationMessage, Recording, topics};
+use common::daemon::{config, one_daemon_at_a_time, recording, scratch, start_daemon};
+
+/// Copies `src` to `dst` message by message through `edit` (which may change a message's log
+/// time or bytes), uncompressed: so a flipped byte lands in message data, not in a compressed
+/// stream whose decoder would notice on its own.
+fn rewrite(src: &Path, dst: &Path, mut edit: impl FnMut(usize, &str, &mut u64, &mut Vec<u8>)) {
+    let recording = Recording::open(src).unwrap();
+    let file = std::io::BufWriter::new(std::fs::File::create(dst).unwrap());
+    let mut writer = mcap::WriteOptions::new().compression(None).profile("avi-ht").create(file).unwrap();
+    for (i, message) in recording.messages().unwrap().enumerate() {
+        let message = message.unwrap();
+        let mut log_time = message.log_time;
+        let mut data = message.data.to_vec();
+        edit(i, &message.channel.topic, &mut log_time, &mut data);
+        let out = mcap::Message { log_time, data: Cow::Owned(data), ..message };
+        writer.write(&out).unwrap();
+    }
+    writer.finish().unwrap();
+}
+
+fn run_daemon(cfg: &Path, prefix: &str, extra: &[&str], timeout: Duration) -> (Output, Duration) {
+    let start = Instant::now();
+    let mut child = start_daemon(cfg, prefix, extra);
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed() > timeout {
+            child.kill().unwrap();
+            panic!("avi-htd still running after {timeout:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    (child.wait_with_output().unwrap(), start.elapsed())
+}
+
+fn report_file(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))).unwrap()
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn prefix(tag: &str) -> String {
+    format!("f{}{tag}", std::process::id())
+}
+
+#[test]
+fn a_corrupt_log_time_neither_stalls_nor_overflows_a_real_time_replay() {
+    let _serial = one_daemon_at_a_time();
+    let dir = scratch("future-time");
+    let bad = dir.join("future.mcap");
+    // One glove report a year ahead, one at u64::MAX (the wrap in `start + since_start`), one
+    // camera frame an hour back: each used to sleep for its whole gap.
+    let mut glove_reports = 0;
+    rewrite(&recording("plain", Default::default()), &bad, |_, topic, log_time, _| {
+        if topic == topics::GLOVE_HID {
+            glove_reports += 1;
+            match glove_reports {
+                100 => *log_time += 365 * 24 * 3_600_000_000_000,
+                300 => *log_time = u64::MAX,
+                _ => {}
+            }
+        } else if topic.starts_with("/camera") && glove_reports == 400 {
+            *log_time -= 3_600_000_000_000;
+        }
+    });
+    let report = dir.join("report.json");
+    let cfg = config(&dir, &bad, "realtime", "");
+    let (out, took) = run_daemon(&cfg, &prefix("t"), &["--report", report.to_str().unwrap()], Duration::from_secs(60));
+    assert!(out.status.success(), "{}", stderr(&out));
+    let r = report_file(&report);
+    assert!(r["replay"]["time_jumps"].as_u64().unwrap() >= 4, "{r}");
+    assert!(stderr(&out).contains("replaying on without the gap"), "{}", stderr(&out));
+    // The 3-s session plays in about 3 s, not a year.
+    assert!(took < Duration::from_secs(30), "{took:?}");
+    assert!(r["fusion"]["published"].as_u64().unwrap() > 150, "{r}");
+}
+
+#[test]
+fn sigterm_and_sighup_stop_a_real_time_replay_at_once_with_a_report() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", Default::default());
+    for signal in [libc::SIGTERM, libc::SIGHUP] {
+        let dir = scratch(&format!("signal-{signal}"));
+        let report = dir.join("report.json");
+        std::fs::remove_file(&report).ok();
+        // 100 passes: five minutes of replay, stopped after 1.5 s.
+        let cfg = config(&dir, &rec, "realtime", "# source\nloops = 100");
+        let mut daemon = start_daemon(&cfg, &prefix(&format!("s{signal}")), &["--report", report.to_str().unwrap()]);
+        std::thread::sleep(Duration::from_millis(1500));
+        let sent = Instant::now();
+        // SAFETY: signalling our own child process.
+        assert_eq!(unsafe { libc::kill(daemon.id() as i32, signal) }, 0);
+        while daemon.try_wait().unwrap().is_none() {
+            assert!(sent.elapsed() < Duration::from_secs(10), "signal {signal} did not stop avi-htd");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let out = daemon.wait_with_output().unwrap();
+        assert!(out.status.success(), "signal {signal}: {}", stderr(&out));
+        let r = report_file(&report);
+        assert!(r["fusion"]["published"].as_u64().unwrap() > 0, "{r}");
+    }
+}
+
+#[test]
+fn a_cut_off_recording_is_tracked_to_the_cut_and_its_report_says_why_it_ended() {
+    let _serial = one_daemon_at_a_time();
+    let dir = scratch("cut");
+    let whole = std::fs::read(recording("plain", Default::default())).unwrap();
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &whole[..whole.len() * 6 / 10]).unwrap();
+    let report = dir.join("report.json");
+    std::fs::remove_file(&report).ok();
+    let cfg = config(&dir, &cut, "fast", "");
+    let (out, _) = run_daemon(&cfg, &prefix("c"), &["--report", report.to_str().unwrap()], Duration::from_secs(60));
+    assert!(!out.status.success(), "a damaged recording is a failed run");
+    assert!(stderr(&out).contains("the recording ended in an error"), "{}", stderr(&out));
+    let r = report_file(&report);
+    assert!(r["fusion"]["published"].as_u64().unwrap() > 20, "what came before the cut is tracked: {r}");
+    assert!(r["replay"]["error"].as_str().is_some_and(|e| e.contains("cut.mcap")), "{r}");
+}
+
+#[test]
+fn a_corrupt_byte_in_a_chunk_is_caught_by_its_crc() {
+    let _serial = one_daemon_at_a_time();
+    let dir = scratch("crc");
+    let clean = dir.join("clean.mcap");
+    rewrite(&recording("plain", Default::default()), &clean, |_, _, _, _| {});
+    let mut bytes = std::fs::read(&clean).unwrap();
+    // Halfway through the file: inside a chunk's message data (camera images are most of it).
+    let at = bytes.len() / 2;
+    bytes[at] ^= 0x5A;
+    let corrupt = dir.join("corrupt.mcap");
+    std::fs::write(&corrupt, &bytes).unwrap();
+    let report = dir.join("report.json");
+    std::fs::remove_file(&report).ok();
+    let cfg = config(&dir, &corrupt, "fast", "");
+    let (out, _) = run_daemon(&cfg, &prefix("k"), &["--report", report.to_str().unwrap()], Duration::from_secs(60));
+    assert!(!out.status.success());
+    let r = report_file(&report);
+    assert!(r["replay"]["error"].as_str().is_some_and(|e| e.contains("CRC")), "{r}");
+    // The clean copy replays without an error (the rewrite itself is sound).
+    let cfg = config(&dir, &clean, "fast", "");
+    let (out, _) = run_daemon(&cfg, &prefix("k2"), &[], Duration::from_secs(60));
+    assert!(out.status.success(), "{}", stderr(&out));
+}
+
+#[test]
+fn an_embedded_calibration_out_of_range_is_refused_like_a_config_file() {
+    let _serial = one_daemon_at_a_time();
+    let dir = scratch("embedded-calibration");
+    let bad = dir.join("huge-hand.mcap");
+    rewrite(&recording("plain", Default::default()), &bad, |_, topic, _, data| {
+        if topic == topics::CALIBRATION {
+            let mut c: CalibrationMessage = serde_json::from_slice(data).unwrap();
+            for p in &mut c.hand_model.landmark_rest_positions {
+                p.iter_mut().for_each(|x| *x *= 1e30);
+            }
+            *data = serde_json::to_vec(&c).unwrap();
+        }
+    });
+    let cfg = config(&dir, &bad, "fast", "");
+    let (out, _) = run_daemon(&cfg, &prefix("h"), &[], Duration::from_secs(60));
+    assert!(!out.status.success());
+    let e = stderr(&out);
+    assert!(e.contains("embedded calibration's hand model is invalid") && e.contains("landmark_rest_positions"), "{e}");
+}
+
+/// Receives for `window` and returns what came.
+fn receive_for(subscriber: &PoseSubscriber, window: Duration) -> Vec<HandPose> {
+    let mut poses = Vec::new();
+    let end = Instant::now() + window;
+    while Instant::now() < end {
+        if let Some(p) = subscriber.wait(Duration::from_millis(20)).unwrap() {
+            poses.push(p);
+        }
+    }
+    poses
+}
+
+fn kill_and_reap(mut child: Child, signal: i32) {
+    // SAFETY: signalling our own child process.
+    unsafe { libc::kill(child.id() as i32, signal) };
+    child.wait().unwrap();
+}
+
+#[test]
+fn a_second_daemon_on_a_taken_service_refuses_and_a_killed_one_can_be_restarted() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", Default::default());
+    let dir = scratch("two-daemons");
+    let cfg = config(&dir, &rec, "realtime", "# source\nloops = 100");
+    let prefix = prefix("two");
+    let subscriber = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
+    let first = start_daemon(&cfg, &prefix, &[]);
+    let before = receive_for(&subscriber, Duration::from_secs(2));
+    assert!(before.len() > 30, "the first daemon publishes: {}", before.len());
+
+    let (out, _) = run_daemon(&cfg, &prefix, &[], Duration::from_secs(30));
+    assert!(!out.status.success(), "the second daemon must not start");
+    assert!(stderr(&out).contains("already has its publisher"), "{}", stderr(&out));
+    let during = receive_for(&subscriber, Duration::from_secs(1));
+    let sequences: Vec<u64> = before.iter().chain(&during).map(|p| p.sequence).collect();
+    assert!(sequences.windows(2).all(|w| w[1] > w[0]), "one publisher, one sequence: {sequences:?}");
+
+    // SIGKILL: no clean-up on its side. The next daemon finds the dead node, removes its
+    // publisher and takes the service; the subscriber that stayed receives from it.
+    kill_and_reap(first, libc::SIGKILL);
+    let second = start_daemon(&cfg, &prefix, &[]);
+    let after = receive_for(&subscriber, Duration::from_secs(4));
+    kill_and_reap(second, libc::SIGTERM);
+    assert!(after.len() > 30, "the restarted daemon reaches the old subscriber: {}", after.len());
+    assert!(after.iter().any(|p| p.sequence < 20), "its sequence starts over");
+}
+
+/// Run as a child process by the stop/continue test: receives for 6 s, then prints how many.
+#[test]
+#[ignore = "helper process for a_subscriber_stopped_and_continued_keeps_receiving"]
+fn stopped_subscriber_helper_process() {
+    let Ok(prefix) = std::env::var("AVI_HT_TEST_PREFIX") else { return };
+    let subscriber = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
+    println!("subscribed");
+    let mut received = 0;
+    let end = Instant::now() + Duration::from_secs(6);
+    while Instant::now() < end {
+        // Panics (a failed child) if a signal's wake-up comes back as an error.
+        if subscriber.wait(Duration::from_millis(200)).unwrap().is_some() {
+            received += 1;
+        }
+    }
+    println!("received {received}");
+}
+
+#[test]
+fn a_subscriber_stopped_and_continued_keeps_receiving() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", Default::default());
+    let dir = scratch("stop-continue");
+    let cfg = config(&dir, &rec, "realtime", "# source\nloops = 100");
+    let prefix = prefix("sc");
+    let mut helper = Command::new(std::env::current_exe().unwrap())
+        .args(["--ignored", "--exact", "stopped_subscriber_helper_process", "--nocapture"])
+        .env("AVI_HT_TEST_PREFIX", &prefix)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(helper.stdout.take().unwrap()).lines();
+    // The test harness prints its own lines around the helper's.
+    assert!(lines.by_ref().map_while(Result::ok).any(|l| l.contains("subscribed")));
+    let daemon = start_daemon(&cfg, &prefix, &[]);
+    std::thread::sleep(Duration::from_millis(1000));
+    // A debugger or a suspended terminal: stop and continue the subscriber, then the daemon.
+    for pid in [helper.id(), daemon.id()] {
+        for _ in 0..3 {
+            // SAFETY: signalling our own child processes.
+            unsafe { libc::kill(pid as i32, libc::SIGSTOP) };
+            std::thread::sleep(Duration::from_millis(150));
+            unsafe { libc::kill(pid as i32, libc::SIGCONT) };
+            std::thread::sleep(Duration::from_millis(150));
+        }
+    }
+    let out = helper.wait_with_output().unwrap();
+    let tail: Vec<String> = lines.map_while(Result::ok).collect();
+    kill_and_reap(daemon, libc::SIGTERM);
+    assert!(out.status.success(), "the subscriber died: {}", String::from_utf8_lossy(&out.stderr));
+    let received: u64 = tail
+        .iter()
+        .find_map(|l| l.split("received ").nth(1))
+        .map(|n| n.split_whitespace().next().unwrap_or(""))
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{tail:?}"));
+    assert!(received > 100, "{received} poses in 5 s of a 60-Hz stream with stops");
+}
