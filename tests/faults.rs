@@ -287,3 +287,58 @@ fn a_subscriber_stopped_and_continued_keeps_receiving() {
         .unwrap_or_else(|| panic!("{tail:?}"));
     assert!(received > 100, "{received} poses in 5 s of a 60-Hz stream with stops");
 }
+
+fn check(cfg: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_avi-htd")).arg("--config").arg(cfg).arg("--check").output().unwrap()
+}
+
+#[test]
+fn check_refuses_what_a_start_would_miss_and_states_the_memory() {
+    let rec = recording("plain", Default::default());
+    let dir = scratch("check");
+    let ok = check(&config(&dir, &rec, "fast", ""));
+    let said = String::from_utf8_lossy(&ok.stdout);
+    assert!(ok.status.success(), "{}", stderr(&ok));
+    assert!(said.contains("OK (recording") && said.contains("detector") && said.contains("MiB resident"), "{said}");
+
+    let missing = check(&config(&dir, &dir.join("absent.mcap"), "fast", ""));
+    assert!(!missing.status.success() && stderr(&missing).contains("absent.mcap"), "{}", stderr(&missing));
+
+    // A fall-back model that does not load: a start runs without its mode; --check says so.
+    let broken = dir.join("broken.onnx");
+    std::fs::write(&broken, b"not a model").unwrap();
+    let cfg = config(&dir, &rec, "fast", "");
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    let vision = text.lines().find(|l| l.starts_with("vision_model")).unwrap().to_string();
+    std::fs::write(&cfg, text.replace(&vision, &format!("vision_model = {broken:?}"))).unwrap();
+    let fallback = check(&cfg);
+    assert!(
+        !fallback.status.success() && stderr(&fallback).contains("vision model does not load"),
+        "{}",
+        stderr(&fallback)
+    );
+
+    // Live devices: a camera node that is not there is named.
+    let root = common::daemon::root();
+    let devices = dir.join("devices.toml");
+    std::fs::write(
+        &devices,
+        format!(
+            "hand = \"right\"\n[source]\nkind = \"devices\"\n[cameras]\ndevices = [{a:?}, {b:?}]\n[calibration]\n\
+             camera_rig = {rig:?}\nglove = {glove:?}\nhand_model = {hand:?}\n[inference]\nfused_model = {f:?}\n",
+            a = dir.join("video-absent-0"),
+            b = dir.join("video-absent-1"),
+            rig = root.join("calib/camera_rig_default.json"),
+            glove = root.join("calib/glove_default.json"),
+            hand = root.join("calib/hand_model_default_left.json"),
+            f = root.join("models/avi_ht_ume.onnx"),
+        ),
+    )
+    .unwrap();
+    let camera = check(&devices);
+    assert!(
+        !camera.status.success() && stderr(&camera).contains("video-absent-0 does not exist"),
+        "{}",
+        stderr(&camera)
+    );
+}

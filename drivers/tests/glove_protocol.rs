@@ -125,6 +125,22 @@ fn a_lost_sample_is_counted_as_a_gap_and_a_lost_part_as_incomplete() {
 }
 
 #[test]
+fn with_most_reports_lost_the_samples_that_never_completed_are_counted_missing() {
+    // 100 samples, two of every three reports lost: no sample completes, yet 100 are missing
+    // (an issue-25 finding: 90% report loss said `glove_missing_samples = 0`).
+    let mut rng = Lcg(6);
+    let (_, reports) = stream(100, &mut rng);
+    let kept: Vec<Vec<u8>> = reports.iter().step_by(3).map(|r| r.to_vec()).collect();
+    let mut r = Reassembler::new();
+    let out = feed(&mut r, &kept);
+    assert!(out.is_empty());
+    let st = r.stats();
+    // The last few may still be pending (not yet abandoned): at most PENDING_SLOTS of them.
+    assert!((96..=100).contains(&st.missing_samples), "{st:?}");
+    assert_eq!(st.samples, 0);
+}
+
+#[test]
 fn duplicates_truncations_and_corruption_are_counted_not_emitted() {
     let mut rng = Lcg(5);
     let (_, reports) = stream(3, &mut rng);

@@ -77,8 +77,14 @@ fn main() -> Result<()> {
         config.revalidate(&args.config.display().to_string())?;
     }
     if args.check {
-        daemon::check(&config)?;
-        println!("{}: config and models OK", args.config.display());
+        let report = daemon::check(&config)?;
+        println!(
+            "{}: OK ({}); memory: {:.0} MiB resident with the models loaded, {:.1} MiB of rings at start",
+            args.config.display(),
+            report.checked.join(", "),
+            report.loaded_mib,
+            report.rings_mib
+        );
         return Ok(());
     }
     // SAFETY: installing an async-signal-safe handler (it only stores an atomic).

@@ -523,7 +523,7 @@ impl Config {
         if !(2..=64).contains(&c.ring_frames) {
             return Err(bad("cameras.ring_frames", c.ring_frames.to_string(), "must be 2..=64"));
         }
-        if self.timing.imu_offset_us.abs() > 500_000 {
+        if self.timing.imu_offset_us.unsigned_abs() > 500_000 {
             return Err(bad(
                 "timing.imu_offset_us",
                 self.timing.imu_offset_us.to_string(),
@@ -534,8 +534,10 @@ impl Config {
         if !(1..=16).contains(&i.intra_threads) {
             return Err(bad("inference.intra_threads", i.intra_threads.to_string(), "must be 1..=16"));
         }
-        if !(i.state_rate_hz.is_finite() && i.state_rate_hz > 0.0 && i.state_rate_hz <= 1000.0) {
-            return Err(bad("inference.state_rate_hz", i.state_rate_hz.to_string(), "must be in (0, 1000]"));
+        // The state ring holds frame_rate / state_rate states per model: at least 1 Hz keeps it
+        // to at most 240 (the rig's highest frame rate) whatever the rig.
+        if !(i.state_rate_hz.is_finite() && (1.0..=1000.0).contains(&i.state_rate_hz)) {
+            return Err(bad("inference.state_rate_hz", i.state_rate_hz.to_string(), "must be in [1, 1000]"));
         }
         let t = &self.tracking;
         if !(t.presence_threshold > 0.0 && t.presence_threshold < 1.0) {
@@ -662,6 +664,12 @@ mod tests {
             ("hand = \"left\"\n[timing]\nimu_offset_us = 600000", "`timing.imu_offset_us`", "600000"),
             ("hand = \"left\"\n[inference]\nintra_threads = 0", "`inference.intra_threads`", "0"),
             ("hand = \"left\"\n[inference]\nstate_rate_hz = 0.0", "`inference.state_rate_hz`", "0"),
+            ("hand = \"left\"\n[inference]\nstate_rate_hz = 0.00001", "`inference.state_rate_hz`", "0.00001"),
+            (
+                "hand = \"left\"\n[timing]\nimu_offset_us = -9223372036854775808",
+                "`timing.imu_offset_us`",
+                "-9223372036854775808",
+            ),
             ("hand = \"left\"\n[tracking]\npresence_threshold = 1.5", "`tracking.presence_threshold`", "1.5"),
             ("hand = \"left\"\n[tracking]\nmax_wrist_distance_mm = -1.0", "`tracking.max_wrist_distance_mm`", "-1"),
             ("hand = \"left\"\n[tracking]\nmax_wrist_distance_mm = inf", "`tracking.max_wrist_distance_mm`", "inf"),

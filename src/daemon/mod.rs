@@ -62,6 +62,8 @@ pub enum DaemonError {
     Source(String),
     #[error(transparent)]
     ReplayFaults(#[from] crate::sources::replay::ReplayFaultError),
+    #[error("the {which} model does not load (a start would run without its mode): {source}")]
+    CheckModel { which: &'static str, source: InferenceError },
     /// The recording ended in an error after the replay began (cut off, a corrupt chunk): what
     /// came before was tracked and published, and `report` counts it.
     #[error("the replay stopped early: {source}")]
@@ -265,10 +267,125 @@ fn tracker_settings(config: &Config) -> TrackerSettings {
     }
 }
 
-/// Loads the runtime and the models the config names, as a start would, and stops there.
-pub fn check(config: &Config) -> Result<(), DaemonError> {
-    load_models(config)?;
-    load_detector(config).map(|_| ())
+/// What `avi-htd --check` found: everything a start needs is there.
+#[derive(Debug, Clone)]
+pub struct CheckReport {
+    /// Resident memory with the runtime and every model loaded, MiB (measured).
+    pub loaded_mib: f64,
+    /// The frame and IMU rings a start allocates, MiB (computed from the config and the rig).
+    pub rings_mib: f64,
+    /// What was checked, for the message.
+    pub checked: Vec<String>,
+}
+
+/// Checks what a start needs, stricter than a start: the calibration (a replay's recording
+/// opened and its embedded calibration validated), every model the config names (a fall-back
+/// that does not load is an error here, a warning at start), the devices' nodes and their
+/// permissions. Publishes nothing (a running daemon is not disturbed).
+pub fn check(config: &Config) -> Result<CheckReport, DaemonError> {
+    let mut checked = Vec::new();
+    let calibration = match config.source.kind {
+        SourceKind::Replay => {
+            let path = config.source.recording.as_ref().map(|p| config.resolve(p)).unwrap_or_default();
+            let recording = Recording::open(&path)?;
+            checked.push(format!("recording {}", path.display()));
+            load_calibration(config, Some(&recording))?
+        }
+        SourceKind::Devices => {
+            let calibration = load_calibration(config, None)?;
+            check_devices(config, &calibration, &mut checked)?;
+            calibration
+        }
+    };
+    checked.push("calibration".into());
+    let i = &config.inference;
+    let env = load_runtime(i.onnxruntime.as_ref().map(|p| config.resolve(p)).as_deref())?;
+    let settings = InferenceSettings { intra_threads: i.intra_threads, spinning: i.spinning };
+    let mut models = Vec::new();
+    let mut loaded = Vec::new();
+    for (kind, path) in
+        [(ModelKind::Fused, &i.fused_model), (ModelKind::Vision, &i.vision_model), (ModelKind::Imu, &i.imu_model)]
+    {
+        let Some(path) = path else { continue };
+        let m = ContractModel::load(&env, &config.resolve(path), settings)
+            .map_err(|source| DaemonError::CheckModel { which: kind.name(), source })?;
+        models.push(m);
+        loaded.push(kind);
+        checked.push(format!("{} model", kind.name()));
+    }
+    let required = ModelKind::for_mode(config.fusion_mode());
+    if !loaded.contains(&required) {
+        let mode = config.fusion_mode().name();
+        return Err(crate::tracker::TrackerError::ModelNeeded { mode, which: required.name() }.into());
+    }
+    let detector = match &i.detector_model {
+        Some(path) => Some(
+            DetectorModel::load(&env, &config.resolve(path), settings)
+                .map_err(|source| DaemonError::CheckModel { which: "detector", source })?,
+        ),
+        None => None,
+    };
+    if detector.is_some() {
+        checked.push("detector".into());
+    }
+    let loaded_mib = resident_mib().unwrap_or(0.0);
+    let frame_bytes: usize =
+        calibration.rig.cameras.iter().take(VIEWS).map(|c| c.width as usize * c.height as usize).sum();
+    let rings = frame_bytes * config.cameras.ring_frames
+        + IMU_RING * std::mem::size_of::<ImuSample>()
+        + HEAD_POSE_RING * std::mem::size_of::<ReceivedHeadPose>();
+    drop((models, detector));
+    Ok(CheckReport { loaded_mib, rings_mib: rings as f64 / (1 << 20) as f64, checked })
+}
+
+/// The devices a start opens: each camera's node and the glove's, present and readable and
+/// writable by this user.
+fn check_devices(
+    config: &Config,
+    calibration: &TrackerCalibration,
+    checked: &mut Vec<String>,
+) -> Result<(), DaemonError> {
+    let accessible = |path: &str, what: &str| -> Result<(), DaemonError> {
+        let c =
+            std::ffi::CString::new(path).map_err(|_| DaemonError::Source(format!("{what} {path:?}: not a path")))?;
+        // SAFETY: access(2) reads the NUL-terminated path and nothing else.
+        if unsafe { libc::access(c.as_ptr(), libc::F_OK) } != 0 {
+            return Err(DaemonError::Source(format!("{what} {path} does not exist (plugged in? deploy/README.md)")));
+        }
+        if unsafe { libc::access(c.as_ptr(), libc::R_OK | libc::W_OK) } != 0 {
+            return Err(DaemonError::Source(format!(
+                "{what} {path} exists but this user cannot read and write it (the udev rule in deploy/: deploy/README.md)"
+            )));
+        }
+        Ok(())
+    };
+    for (i, camera) in calibration.rig.cameras.iter().take(VIEWS).enumerate() {
+        let Some(device) = config.cameras.devices.get(i) else {
+            return Err(DaemonError::Source(format!(
+                "cameras.devices has {} entries, the rig has camera {:?} at index {i}",
+                config.cameras.devices.len(),
+                camera.name
+            )));
+        };
+        accessible(device, &format!("camera {:?}", camera.name))?;
+        checked.push(format!("camera {device}"));
+    }
+    #[cfg(feature = "devices")]
+    {
+        let mut glove = avi_ht_drivers::glove::hid::HidGloveConnector::new(&config.glove.serial);
+        let path = glove.locate().map_err(|e| DaemonError::Source(format!("glove: {e}")))?;
+        accessible(&path, "glove")?;
+        checked.push(format!("glove {path}"));
+    }
+    Ok(())
+}
+
+/// This process's resident memory (VmRSS), MiB.
+fn resident_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kib: f64 =
+        status.lines().find_map(|l| l.strip_prefix("VmRSS:"))?.trim().trim_end_matches("kB").trim().parse().ok()?;
+    Some(kib / 1024.0)
 }
 
 /// What a replay can do beyond what a headset sees, for tests and evaluation (never set by

@@ -245,8 +245,12 @@ fn affine_from_row_major(m: &[f32; 16]) -> DAffine3 {
 /// the state steps at `state_rate_hz` with frames at `frame_rate_hz` (at least 1).
 pub fn state_stride(frame_rate_hz: f64, state_rate_hz: f64) -> usize {
     let ratio = frame_rate_hz / state_rate_hz;
-    if ratio.is_finite() { ratio.round().max(1.0) as usize } else { 1 }
+    if ratio.is_finite() { ratio.round().clamp(1.0, MAX_STATE_STRIDE as f64) as usize } else { 1 }
 }
+
+/// The most frames a recurrent state may span (one state kept per frame in between): 240, a
+/// second at the rig's highest frame rate. Bounds the memory whatever the settings say.
+pub const MAX_STATE_STRIDE: usize = 240;
 
 impl Tracker {
     pub fn new(

@@ -29,8 +29,9 @@ fn classify(e: &HidError, what: &str) -> LinkError {
     }
 }
 
-impl GloveConnector for HidGloveConnector {
-    fn connect(&mut self) -> Result<Box<dyn GloveLink>, LinkError> {
+impl HidGloveConnector {
+    /// The glove's device info, enumerating afresh; NotFound when it is not plugged in.
+    fn find(&mut self) -> Result<(&HidApi, hidapi::DeviceInfo), LinkError> {
         if self.api.is_none() {
             self.api = Some(HidApi::new().map_err(|e| LinkError::NotFound(format!("hidapi: {e}")))?);
         }
@@ -41,10 +42,22 @@ impl GloveConnector for HidGloveConnector {
                 && d.product_id() == PRODUCT_ID
                 && (self.serial.is_empty() || d.serial_number() == Some(self.serial.as_str()))
         });
-        let Some(info) = found else {
+        let Some(info) = found.cloned() else {
             let which = if self.serial.is_empty() { String::new() } else { format!(" with serial {}", self.serial) };
             return Err(LinkError::NotFound(format!("no glove {VENDOR_ID:04x}:{PRODUCT_ID:04x}{which}")));
         };
+        Ok((api, info))
+    }
+
+    /// The glove's hidraw path, without opening it (`avi-htd --check` checks its permissions).
+    pub fn locate(&mut self) -> Result<String, LinkError> {
+        self.find().map(|(_, info)| info.path().to_string_lossy().into_owned())
+    }
+}
+
+impl GloveConnector for HidGloveConnector {
+    fn connect(&mut self) -> Result<Box<dyn GloveLink>, LinkError> {
+        let (api, info) = self.find()?;
         let path = info.path().to_string_lossy().into_owned();
         let device = info.open_device(api).map_err(|e| classify(&e, &path))?;
         Ok(Box::new(HidGlove { device, path }))

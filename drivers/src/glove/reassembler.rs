@@ -39,7 +39,10 @@ pub struct StreamStats {
     pub incomplete: u64,
     /// Number of times the sequence jumped forward by more than one.
     pub gap_events: u64,
-    /// Samples never seen at all (sum of the jumps).
+    /// Samples between the first and the newest sequence number seen in any report that never
+    /// came out complete (never seen, or abandoned incomplete), less those still pending. Counted
+    /// from every decoded report, not only from complete samples: with most reports lost, few
+    /// samples complete, and a count between emitted samples alone would say nothing is missing.
     pub missing_samples: u64,
 }
 
@@ -64,6 +67,9 @@ pub struct Reassembler {
     pending: [Option<Pending>; PENDING_SLOTS],
     last_emitted: Option<(u16, u64)>,
     last_device_time: Option<(u32, u64)>,
+    /// The newest sequence number any decoded report carried (raw, unwrapped), and the first.
+    newest_seen: Option<(u16, u64)>,
+    first_seen: u64,
     stats: StreamStats,
 }
 
@@ -78,7 +84,28 @@ impl Reassembler {
     }
 
     pub fn stats(&self) -> StreamStats {
-        self.stats
+        let mut st = self.stats;
+        if let Some((_, newest)) = self.newest_seen {
+            let span = newest - self.first_seen + 1;
+            let pending = self.pending.iter().flatten().count() as u64;
+            st.missing_samples = span.saturating_sub(st.samples + pending);
+        }
+        st
+    }
+
+    fn note_seen(&mut self, sequence: u16) {
+        match self.newest_seen {
+            None => {
+                self.newest_seen = Some((sequence, sequence as u64));
+                self.first_seen = sequence as u64;
+            }
+            Some((newest, unwrapped)) => {
+                let ahead = seq_delta(sequence, newest);
+                if ahead > 0 {
+                    self.newest_seen = Some((sequence, unwrapped + ahead as u64));
+                }
+            }
+        }
     }
 
     /// Feeds one report as read from the device (report id first). Returns a sample when this
@@ -96,6 +123,7 @@ impl Reassembler {
                 return None;
             }
         };
+        self.note_seen(part.sequence);
         if let Some((last, _)) = self.last_emitted
             && seq_delta(part.sequence, last) <= 0
         {
@@ -172,7 +200,6 @@ impl Reassembler {
                 let jump = seq_delta(done.sequence, last) as u64; // > 0, checked in push
                 if jump > 1 {
                     self.stats.gap_events += 1;
-                    self.stats.missing_samples += jump - 1;
                 }
                 last_unwrapped + jump
             }
