@@ -58,7 +58,10 @@ fn the_udev_rules_match_the_glove_usb_identity() {
     for rule in active {
         assert!(rule.contains(&format!("{{idVendor}}==\"{VENDOR_ID:04x}\"")), "{rule}");
         assert!(rule.contains(&format!("{{idProduct}}==\"{PRODUCT_ID:04x}\"")), "{rule}");
-        assert!(rule.contains("TAG+=\"uaccess\"") && rule.contains("MODE=\"0660\""), "{rule}");
+        // The seat's user only: no group, nothing for others (issue 25: plugdev could read the
+        // IMU stream and turn streaming off).
+        assert!(rule.contains("TAG+=\"uaccess\"") && rule.contains("MODE=\"0600\""), "{rule}");
+        assert!(!rule.contains("GROUP="), "{rule}");
     }
 }
 

@@ -8,7 +8,7 @@ mod common;
 
 use std::borrow::Cow;
 use std::io::BufRead;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
@@ -341,4 +341,92 @@ fn check_refuses_what_a_start_would_miss_and_states_the_memory() {
         "{}",
         stderr(&camera)
     );
+}
+
+/// Runs `script` under `sh` as `user` (who has no login); returns its stdout (its stderr holds
+/// the shell's "Permission denied" for each refused redirection).
+fn as_user(user: &str, script: &str) -> String {
+    let out = Command::new("setpriv")
+        .args(["--reuid", user, "--regid", user, "--clear-groups", "--", "sh", "-c", script])
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+#[test]
+fn another_local_user_can_neither_read_nor_inject_nor_deny_service() {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 || Command::new("useradd").arg("--help").output().is_err() {
+        eprintln!("skipped: acting as a second user needs root and useradd");
+        return;
+    }
+    let _serial = one_daemon_at_a_time();
+    let other = "avi-ht-other";
+    if Command::new("id").arg(other).output().is_ok_and(|o| !o.status.success()) {
+        let made = Command::new("useradd")
+            .args(["--system", "--no-create-home", "--shell", "/usr/sbin/nologin", other])
+            .status();
+        assert!(made.is_ok_and(|s| s.success()), "useradd {other}");
+    }
+    // Before the daemon starts, the other user does what denied service in iceoryx2's default
+    // domain: takes /tmp/iceoryx2 and scribbles over the default management segment.
+    // (What it scribbles over is put back at the end: other software may use that domain.)
+    let default_segments: Vec<(PathBuf, Vec<u8>)> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("iox2_"))
+        .filter_map(|p| std::fs::read(&p).ok().map(|bytes| (p, bytes)))
+        .collect();
+    as_user(
+        other,
+        "mkdir -p /tmp/iceoryx2 2>/dev/null; for f in /dev/shm/iox2_*global_mgmt; do printf 0123456789abcdef > \"$f\"; done",
+    );
+    let restore = || {
+        for (path, bytes) in &default_segments {
+            std::fs::write(path, bytes).ok();
+        }
+    };
+
+    let rec = recording("plain", Default::default());
+    let dir = scratch("two-users");
+    let cfg = config(&dir, &rec, "realtime", "# source\nloops = 100");
+    let prefix = prefix("u");
+    let subscriber = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
+    let daemon = start_daemon(&cfg, &prefix, &[]);
+    let before = receive_for(&subscriber, Duration::from_secs(2));
+    assert!(before.len() > 30, "the daemon starts and publishes beside the other user's leftovers");
+
+    // While it runs: read, write or create anything of ours.
+    let domain = avi_ht_client::domain::domain().unwrap();
+    let shm: Vec<String> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .map(|e| e.path().display().to_string())
+        .filter(|p| p.contains(&domain.prefix))
+        .collect();
+    assert!(shm.len() >= 4, "the domain's segments: {shm:?}");
+    let mut script = String::new();
+    for f in &shm {
+        script += &format!(
+            "cat '{f}' > /dev/null 2>&1 && echo READ '{f}'; printf x >> '{f}' 2>/dev/null && echo WROTE '{f}'; "
+        );
+    }
+    let d = domain.dir.display();
+    script += &format!(
+        "ls '{d}' > /dev/null 2>&1 && echo LISTED; cat '{d}/domain' > /dev/null 2>&1 && echo TOKEN; \
+         touch '{d}/x' 2>/dev/null && echo CREATED; echo done"
+    );
+    let said = as_user(other, &script);
+    assert_eq!(said.trim(), "done", "the other user got in: {said}");
+
+    // A node of the other user's own cannot join our domain (it cannot read the token), and our
+    // service goes on: a new subscriber of ours joins, and the first one misses nothing.
+    let late = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
+    let after = receive_for(&subscriber, Duration::from_secs(1));
+    assert!(late.wait(Duration::from_secs(2)).unwrap().is_some(), "a subscriber opened after the attempts receives");
+    kill_and_reap(daemon, libc::SIGTERM);
+    restore();
+    let sequences: Vec<u64> = before.iter().chain(&after).map(|p| p.sequence).collect();
+    assert!(after.len() > 20 && sequences.windows(2).all(|w| w[1] > w[0]), "in order, one stream: {sequences:?}");
 }

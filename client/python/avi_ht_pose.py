@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import os
+import stat
 import sys
 import time
 
@@ -122,18 +124,99 @@ def pose_service_name(prefix: str, hand: str) -> str:
     return f"avi-ht/{prefix}/{hand}/pose"
 
 
+# The private domain (client/src/domain.rs, docs/ipc.md "Who can reach the poses"): the same
+# directory, token and prefix as the daemon, so only this user's processes meet there.
+DOMAIN_DIR_ENV = "AVI_HT_IPC_DIR"
+DOMAIN_TOKEN_FILE = "domain"
+DOMAIN_TOKEN_HEX_LEN = 16
+
+
+class DomainError(RuntimeError):
+    """The private IPC domain cannot be used (its directory or token is not this user's alone)."""
+
+
+def domain_dir() -> str:
+    explicit = os.environ.get(DOMAIN_DIR_ENV)
+    if explicit:
+        return explicit
+    runtime = os.environ.get("XDG_RUNTIME_DIR")
+    if runtime:
+        return os.path.join(runtime, "avi-ht")
+    return f"/tmp/avi-ht-{os.geteuid()}"
+
+
+def _check_private(path: str, want_dir: bool) -> None:
+    st = os.lstat(path)
+    kind_ok = stat.S_ISDIR(st.st_mode) if want_dir else stat.S_ISREG(st.st_mode)
+    if not kind_ok:
+        raise DomainError(f"{path} is not a {'directory' if want_dir else 'regular file'}")
+    if st.st_uid != os.geteuid():
+        raise DomainError(f"{path} belongs to uid {st.st_uid}, not {os.geteuid()}")
+    if st.st_mode & 0o077:
+        raise DomainError(f"{path} has mode {st.st_mode & 0o777:o}; others may use it")
+
+
+def domain_config(directory: str | None = None):
+    """(iceoryx2 config, shared-memory prefix) of this user's private domain, set up on first use
+    (like the Rust client)."""
+    directory = directory or domain_dir()
+    try:
+        os.mkdir(directory, 0o700)
+    except FileExistsError:
+        pass
+    _check_private(directory, True)
+    token_path = os.path.join(directory, DOMAIN_TOKEN_FILE)
+    if not os.path.exists(token_path):
+        temporary = os.path.join(directory, f".{DOMAIN_TOKEN_FILE}.{os.getpid()}")
+        fd = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(os.urandom(DOMAIN_TOKEN_HEX_LEN // 2).hex())
+        try:
+            os.link(temporary, token_path)
+        except FileExistsError:
+            pass
+        finally:
+            os.unlink(temporary)
+    _check_private(token_path, False)
+    with open(token_path) as f:
+        token = f.read().strip()
+    if len(token) != DOMAIN_TOKEN_HEX_LEN or any(c not in "0123456789abcdefABCDEF" for c in token):
+        raise DomainError(f"{token_path} does not hold {DOMAIN_TOKEN_HEX_LEN} hex digits")
+    prefix = f"avht{token}_"
+    config = iox.config.default()
+    config.global_cfg.prefix = iox.FileName.new(prefix)
+    config.global_cfg.root_path = iox.Path.new(os.path.join(directory, "iceoryx2") + "/")
+    config.global_cfg.creation_timeout = iox.Duration.from_secs(1)
+    return config, prefix
+
+
+def _restrict_management_segment(prefix: str) -> None:
+    """iceoryx2 makes the domain's management segment world-writable; ours is this user's only."""
+    for name in os.listdir("/dev/shm"):
+        if name.startswith(prefix) and name.endswith("global_mgmt"):
+            path = os.path.join("/dev/shm", name)
+            st = os.lstat(path)
+            if st.st_uid != os.geteuid():
+                raise DomainError(f"{path} belongs to uid {st.st_uid}: another user knows this domain's token")
+            if st.st_mode & 0o077:
+                os.chmod(path, 0o600)
+
+
 class PoseSubscriber:
     """Subscribes to one hand's poses; works before the daemon starts (it joins the service)."""
 
     def __init__(self, hand: str, prefix: str = DEFAULT_PREFIX):
         self.name = pose_service_name(prefix, hand)
+        config, shm_prefix = domain_config()
         self._node = (
             iox.NodeBuilder.new()
             .name(iox.NodeName.new("avi-ht-python-subscriber"))
+            .config(config)
             # The host application owns its signals (Ctrl-C stays a KeyboardInterrupt).
             .signal_handling_mode(iox.SignalHandlingMode.Disabled)
             .create(iox.ServiceType.Ipc)
         )
+        _restrict_management_segment(shm_prefix)
         service_name = iox.ServiceName.new(self.name)
         pose_service = (
             self._node.service_builder(service_name)

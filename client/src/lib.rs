@@ -12,6 +12,7 @@
 //! # Ok::<(), avi_ht_client::ServiceError>(())
 //! ```
 
+pub mod domain;
 mod payload;
 mod service;
 mod subscriber;

@@ -48,6 +48,8 @@ pub enum ServiceError {
          hand (stop it, or give this one another publish.service_prefix)"
     )]
     PublisherTaken { name: String },
+    #[error(transparent)]
+    Domain(#[from] crate::domain::DomainError),
     #[error("cannot create the iceoryx2 node: {0}")]
     Node(String),
     #[error("receiving from {name} failed: {reason}")]
@@ -110,12 +112,17 @@ impl HandServices {
     }
 }
 
-/// A node that does not install signal handlers (the host application owns its signals).
+/// A node in this user's private domain (`crate::domain`) that does not install signal
+/// handlers (the host application owns its signals).
 pub fn create_node(name: &str) -> Result<Node<ipc::Service>, ServiceError> {
+    let domain = crate::domain::domain()?;
     let node_name = NodeName::new(name).map_err(|e| ServiceError::Node(format!("{e:?}")))?;
-    NodeBuilder::new()
+    let node = NodeBuilder::new()
         .name(&node_name)
+        .config(&domain.config)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|e| ServiceError::Node(format!("{e:?}")))
+        .map_err(|e| ServiceError::Node(format!("{e:?}")))?;
+    crate::domain::restrict_management_segment(domain)?;
+    Ok(node)
 }

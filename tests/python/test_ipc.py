@@ -136,3 +136,35 @@ def test_python_subscriber_receives_every_pose_in_order(recording, tmp_path):
         assert all(math.isfinite(a) for a in p.joint_angles_rad)
     # Some poses leave the printer (the example's own output path).
     assert "wrist" in avi_ht_pose.format_pose(tracked[-1])
+
+
+def test_python_subscriber_survives_stop_and_continue(recording, tmp_path):
+    """SIGSTOP/SIGCONT (a debugger, a suspended terminal) interrupts the subscriber's sleep; the
+    example keeps printing poses instead of dying with InterruptSignal (an issue-25 finding)."""
+    import signal
+
+    prefix = f"pysc{os.getpid()}"
+    config = write_config(tmp_path, recording).read_text().replace('pace = "realtime"', 'pace = "realtime"\nloops = 100')
+    (tmp_path / "loop.toml").write_text(config)
+    watcher = subprocess.Popen(
+        [sys.executable, str(ROOT / "client" / "python" / "avi_ht_pose.py"), "right", "--prefix", prefix,
+         "--idle-timeout", "3"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    daemon = subprocess.Popen(
+        [str(DAEMON), "--config", str(tmp_path / "loop.toml"), "--service-prefix", prefix],
+        env={**os.environ, "RUST_LOG": "warn"}, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(2.0)
+        for _ in range(3):
+            watcher.send_signal(signal.SIGSTOP)
+            time.sleep(0.2)
+            watcher.send_signal(signal.SIGCONT)
+            time.sleep(0.3)
+    finally:
+        daemon.terminate()
+        daemon.wait(timeout=10)
+    out, err = watcher.communicate(timeout=20)
+    assert watcher.returncode == 0, err
+    lines = [line for line in out.splitlines() if "wrist" in line]
+    assert len(lines) > 60, (len(lines), err)
+    assert "no pose for 3 s" in err

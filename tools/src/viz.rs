@@ -141,17 +141,30 @@ pub mod recording_pictures {
         }
     }
 
+    /// What `render` wrote, and why the recording's messages ended early, if they did (a file
+    /// cut off by a crash, a corrupt chunk): what came before the cut is drawn.
+    pub struct Rendered {
+        pub paths: Vec<PathBuf>,
+        pub cut: Option<String>,
+    }
+
     /// Writes `frame_NNNNN.png` for each wanted frame and `crops.png`; returns the paths.
-    /// With no frames given, picks six evenly spaced ones.
-    pub fn render(recording: &Recording, out_dir: &Path, wanted: &[u32]) -> Result<Vec<PathBuf>, RenderError> {
+    /// With no frames given, picks six evenly spaced ones. A frame the recording does not have
+    /// is an error.
+    pub fn render(recording: &Recording, out_dir: &Path, wanted: &[u32]) -> Result<Rendered, RenderError> {
         let mut calibration: Option<CalibrationMessage> = None;
         let mut truths: BTreeMap<u32, GroundTruthMessage> = BTreeMap::new();
         let mut images: BTreeMap<(u32, String), (ImageHeader, Vec<u8>)> = BTreeMap::new();
         let mut total_frames = 0u32;
-        // A recording cut off by a crash is drawn up to the cut (`inspect` says where it is).
-        for m in recording.messages()?.map_while(Result::ok) {
-            if m.channel.topic == topics::GROUND_TRUTH {
-                total_frames += 1;
+        let mut cut = None;
+        for m in recording.messages()? {
+            match m {
+                Ok(m) if m.channel.topic == topics::GROUND_TRUTH => total_frames += 1,
+                Ok(_) => {}
+                Err(e) => {
+                    cut = Some(format!("{}: the messages end after frame {total_frames}: {e}", recording.path()));
+                    break;
+                }
             }
         }
         let chosen: Vec<u32> = if wanted.is_empty() {
@@ -159,6 +172,12 @@ pub mod recording_pictures {
         } else {
             wanted.to_vec()
         };
+        if let Some(&beyond) = chosen.iter().find(|&&f| f >= total_frames) {
+            return Err(RenderError::Content(format!(
+                "frame {beyond} is not in the recording: it has frames 0 to {}",
+                total_frames as i64 - 1
+            )));
+        }
         for m in recording.messages()?.map_while(Result::ok) {
             if m.channel.topic == topics::CALIBRATION {
                 calibration = Some(
@@ -247,6 +266,6 @@ pub mod recording_pictures {
         let path = out_dir.join("crops.png");
         sheet.write_png(&path)?;
         written.push(path);
-        Ok(written)
+        Ok(Rendered { paths: written, cut })
     }
 }

@@ -19,8 +19,12 @@ pub struct RenderArgs {
 pub fn run(args: RenderArgs) -> Result<()> {
     let RenderArgs { recording, frames, output } = args;
     let rec = Recording::open(&recording)?;
-    for path in avi_ht_tools::viz::recording_pictures::render(&rec, &output, &frames)? {
+    let rendered = avi_ht_tools::viz::recording_pictures::render(&rec, &output, &frames)?;
+    for path in &rendered.paths {
         println!("wrote {}", path.display());
+    }
+    if let Some(cut) = rendered.cut {
+        eprintln!("warning: {cut} (drawn up to there)");
     }
     Ok(())
 }
