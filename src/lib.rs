@@ -5,11 +5,12 @@
 //! `fusion`'s EKF) -> `daemon::publish` (iceoryx2). `frame` is the camera frame that sources
 //! write and the tracker reads. `daemon` wires them; nothing below it imports it. The shared
 //! vocabulary (hand model, calibration, crops, IMU features, recordings, rings, the clock) is
-//! `avi_ht_core`.
+//! `avi_ht_core`. `fuzzing` holds one entry point per parser of outside bytes (`fuzz/`).
 
 pub mod daemon;
 pub mod frame;
 pub mod fusion;
+pub mod fuzzing;
 pub mod inference;
 pub mod sources;
 pub mod tracker;

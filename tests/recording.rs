@@ -172,6 +172,26 @@ fn bad_files_and_bad_image_bytes_get_named_errors() {
     assert!(report.channels.is_empty() && report.read_error.is_some(), "{report}");
     let missing = Recording::open(&temp("missing.mcap")).err().unwrap().to_string();
     assert!(missing.contains("missing.mcap"), "{missing}");
+    let directory = Recording::open(&std::env::temp_dir()).err().unwrap().to_string();
+    assert!(directory.contains("is a directory"), "{directory}");
+
+    // A chunk header claiming 2^60 bytes uncompressed (found by fuzzing: the MCAP reader
+    // allocated what it said) is refused when the file is opened.
+    let (good, _) = simulate("oversized-chunk", |c| c.duration_s = 0.2);
+    let mut bytes = std::fs::read(&good).unwrap();
+    let mut at = mcap::MAGIC.len();
+    while bytes[at] != 0x06 {
+        let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+        at += 9 + len;
+    }
+    // Chunk body: message start time, message end time, uncompressed size (u64 each).
+    bytes[at + 9 + 16..at + 9 + 24].copy_from_slice(&(1u64 << 60).to_le_bytes());
+    let oversized = temp("oversized-chunk-bad.mcap");
+    std::fs::write(&oversized, &bytes).unwrap();
+    let err = Recording::open(&oversized).err().unwrap().to_string();
+    assert!(err.contains("chunk 0") && err.contains("1152921504606846976") && err.contains("corrupt"), "{err}");
+    let from_memory = Recording::from_bytes("in-memory", bytes).err().unwrap().to_string();
+    assert!(from_memory.contains("in-memory: chunk 0"), "{from_memory}");
 
     let header = ImageHeader {
         width: 4,

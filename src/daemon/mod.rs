@@ -81,6 +81,11 @@ pub struct RunReport {
     pub glove_malformed_reports: u64,
     pub glove_missing_samples: u64,
     pub glove_dropped_samples: u64,
+    /// The rate the glove claims, the one its samples showed (0: not yet measured), and the
+    /// connections on which they disagreed by more than 25%.
+    pub glove_claimed_rate_hz: u64,
+    pub glove_measured_rate_hz: f64,
+    pub glove_rate_mismatches: u64,
     pub camera_frames: Vec<u64>,
     pub camera_dropped_frames: Vec<u64>,
     pub camera_malformed_frames: Vec<u64>,
@@ -503,6 +508,9 @@ pub(crate) fn report(
         glove_malformed_reports: malformed,
         glove_missing_samples: missing,
         glove_dropped_samples: glove.status.dropped_samples.load(Relaxed),
+        glove_claimed_rate_hz: glove.status.claimed_rate_hz.load(Relaxed),
+        glove_measured_rate_hz: glove.status.measured_rate_mhz.load(Relaxed) as f64 / 1000.0,
+        glove_rate_mismatches: glove.status.rate_mismatches.load(Relaxed),
         camera_frames: cameras.iter().map(|c| c.status.frames.load(Relaxed)).collect(),
         camera_dropped_frames: cameras.iter().map(|c| c.status.dropped_frames.load(Relaxed)).collect(),
         camera_malformed_frames: cameras.iter().map(|c| c.status.malformed_frames.load(Relaxed)).collect(),

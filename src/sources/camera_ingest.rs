@@ -128,7 +128,7 @@ impl CameraIngest {
             self.status.malformed_frames.fetch_add(1, Ordering::Relaxed);
             return false;
         };
-        let device = (header.flags & 1 != 0).then(|| (header.exposure_mid_ns as i64 + shift_ns).max(0) as u64);
+        let device = (header.flags & 1 != 0).then(|| super::replay::to_replay_clock(header.exposure_mid_ns, shift_ns));
         let meta = FrameMeta {
             sequence: header.sequence,
             device_exposure_mid_ns: device,

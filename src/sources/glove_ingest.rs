@@ -26,6 +26,26 @@ pub struct GloveStatus {
     /// Samples refused by a full ring (the fusion thread fell behind).
     pub dropped_samples: AtomicU64,
     pub clock_resets: AtomicU64,
+    /// The sample rate the glove's device-information report claims, and the one its samples
+    /// show (device clock over sequence numbers, mHz; 0 until `RATE_CHECK_SAMPLES` have come).
+    pub claimed_rate_hz: AtomicU64,
+    pub measured_rate_mhz: AtomicU64,
+    /// Connections whose measured rate was more than `RATE_TOLERANCE` off the claimed one.
+    pub rate_mismatches: AtomicU64,
+}
+
+/// Samples after which a connection's rate is measured (one second at 200 Hz).
+pub const RATE_CHECK_SAMPLES: u64 = 200;
+/// How far the measured rate may be from the claimed one (a glove that says 100 Hz and sends
+/// 200 Hz is wrong, one whose crystal is 1% off is not).
+pub const RATE_TOLERANCE: f64 = 0.25;
+
+/// The first sample of a connection (sequence, device time), to measure its rate from.
+#[derive(Debug, Clone, Copy)]
+struct RateProbe {
+    first: Option<(u64, u64)>,
+    claimed_hz: u16,
+    done: bool,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -46,6 +66,7 @@ pub struct GloveIngest {
     producer: Producer<ImuSample>,
     /// Wait for room instead of dropping (as-fast-as-possible replay).
     lossless: bool,
+    rate: RateProbe,
     pub status: Arc<GloveStatus>,
 }
 
@@ -71,6 +92,7 @@ impl GloveIngest {
             stream: None,
             producer,
             lossless,
+            rate: RateProbe { first: None, claimed_hz: 0, done: true },
             status: Arc::new(GloveStatus::default()),
         }
     }
@@ -91,6 +113,9 @@ impl GloveIngest {
             return Err(GloveConnectError::SensorCount(info.sensor_count));
         }
         self.stream = Some(ImuStream::new(ImuScales::new(&info, &self.calibration), self.fixed_latency_ns));
+        self.rate = RateProbe { first: None, claimed_hz: info.sample_rate_hz, done: false };
+        self.status.claimed_rate_hz.store(info.sample_rate_hz as u64, Ordering::Relaxed);
+        self.status.measured_rate_mhz.store(0, Ordering::Relaxed);
         self.status.connects.fetch_add(1, Ordering::Relaxed);
         self.status.connected.store(true, Ordering::Release);
         Ok(info)
@@ -120,6 +145,7 @@ impl GloveIngest {
         let Some(sample) = stream.push_report(bytes, host_receive_ns) else { return Pushed::Nothing };
         self.status.clock_settled.store(stream.clock_settled(), Ordering::Relaxed);
         self.status.samples.fetch_add(1, Ordering::Relaxed);
+        self.check_rate(&sample);
         loop {
             if self.producer.try_push_with(|slot| *slot = sample) {
                 return Pushed::Sample;
@@ -129,6 +155,39 @@ impl GloveIngest {
                 return Pushed::Dropped;
             }
             std::thread::yield_now();
+        }
+    }
+
+    /// Measures the connection's rate once, from its device clock: a glove whose
+    /// device-information report says another rate than it sends is logged (once per
+    /// connection) and counted. Two integer operations per sample until then.
+    fn check_rate(&mut self, sample: &ImuSample) {
+        if self.rate.done {
+            return;
+        }
+        let Some((seq0, t0)) = self.rate.first else {
+            self.rate.first = Some((sample.sequence, sample.device_time_us));
+            return;
+        };
+        let steps = sample.sequence.saturating_sub(seq0);
+        if steps < RATE_CHECK_SAMPLES {
+            return;
+        }
+        self.rate.done = true;
+        let span_us = sample.device_time_us.saturating_sub(t0);
+        if span_us == 0 {
+            return;
+        }
+        let measured_hz = steps as f64 * 1e6 / span_us as f64;
+        self.status.measured_rate_mhz.store((measured_hz * 1000.0) as u64, Ordering::Relaxed);
+        let claimed = self.rate.claimed_hz as f64;
+        if (measured_hz / claimed - 1.0).abs() > RATE_TOLERANCE {
+            self.status.rate_mismatches.fetch_add(1, Ordering::Relaxed);
+            // Once per connection, off the per-frame path (the glove thread, a second in).
+            tracing::error!(
+                "the glove says it samples at {claimed} Hz but its samples come at {measured_hz:.1} Hz \
+                 (its device-information report is wrong: check the firmware)"
+            );
         }
     }
 
@@ -159,13 +218,17 @@ mod tests {
     use avi_ht_drivers::glove::{DeviceSample, RawSensor, encode_sample};
 
     fn info(side: GloveSide, sensors: u8) -> Vec<u8> {
+        info_at(side, sensors, 200)
+    }
+
+    fn info_at(side: GloveSide, sensors: u8, sample_rate_hz: u16) -> Vec<u8> {
         DeviceInfo {
             protocol_version: PROTOCOL_VERSION,
             firmware_version: 0x0100,
             serial: "TEST".into(),
             sensor_count: sensors,
             side,
-            sample_rate_hz: 200,
+            sample_rate_hz,
             accel_range_g: 16,
             gyro_range_dps: 2000,
             device_time_us: 0,
@@ -230,5 +293,22 @@ mod tests {
         g.push_report(&[0xFF; 64], t);
         assert_eq!(g.parser_counts().0, 3);
         assert_eq!(g.status.connects.load(Ordering::Relaxed), 2);
+    }
+
+    #[test]
+    fn a_glove_that_claims_another_rate_than_it_sends_is_counted() {
+        for (claimed, mismatches) in [(200u16, 0u64), (100, 1)] {
+            let (mut g, _rx) = ingest(4);
+            g.connect(&info_at(GloveSide::Left, 12, claimed)).unwrap();
+            // reports(k): 5 ms apart on the device clock, i.e. 200 Hz.
+            for k in 0..=RATE_CHECK_SAMPLES as u16 + 1 {
+                for r in reports(k) {
+                    g.push_report(&r, 1_000_000 + k as u64 * 5_000_000);
+                }
+            }
+            let measured = g.status.measured_rate_mhz.load(Ordering::Relaxed) as f64 / 1000.0;
+            assert!((measured - 200.0).abs() < 0.5, "{measured}");
+            assert_eq!(g.status.rate_mismatches.load(Ordering::Relaxed), mismatches, "claimed {claimed}");
+        }
     }
 }

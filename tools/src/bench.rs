@@ -48,6 +48,9 @@ pub struct SubscriberReport {
     pub capture_to_receive: LatencySummary,
     /// The daemon's publish to this process holding the pose (the IPC itself).
     pub publish_to_receive: LatencySummary,
+    /// Capture to receive, per minute of the run (a soak's latency over time: flat or not).
+    #[serde(default)]
+    pub capture_to_receive_by_minute: Vec<LatencySummary>,
 }
 
 fn histogram() -> Histogram<u64> {
@@ -67,6 +70,7 @@ pub fn run_subscriber(
     let poses = PoseSubscriber::open(prefix, hand)?;
     ready();
     let (mut capture, mut ipc) = (histogram(), histogram());
+    let mut by_minute: Vec<Histogram<u64>> = Vec::new();
     let (mut received, mut gaps, mut dropped) = (0u64, 0u64, 0u64);
     let mut last_sequence: Option<u64> = None;
     let started = Instant::now();
@@ -90,6 +94,12 @@ pub fn run_subscriber(
         last_pose = Instant::now();
         received += 1;
         capture.saturating_record(now.saturating_sub(p.capture_time_ns));
+        let minute = (started.elapsed().as_secs() / 60) as usize;
+        if by_minute.len() <= minute {
+            // Once a minute: the histogram of the minute that starts.
+            by_minute.resize_with(minute + 1, histogram);
+        }
+        by_minute[minute].saturating_record(now.saturating_sub(p.capture_time_ns));
         ipc.saturating_record(now.saturating_sub(p.publish_time_ns));
         dropped += p.dropped_frames as u64;
         if let Some(last) = last_sequence {
@@ -104,6 +114,7 @@ pub fn run_subscriber(
         daemon_dropped_frames: dropped,
         capture_to_receive: LatencySummary::of(&capture),
         publish_to_receive: LatencySummary::of(&ipc),
+        capture_to_receive_by_minute: by_minute.iter().filter(|h| h.len() > 0).map(LatencySummary::of).collect(),
     })
 }
 
@@ -117,6 +128,8 @@ pub struct ProcessSample {
     pub rss_bytes: u64,
     /// Resident anonymous memory (heap, stacks): the process's own memory, bytes.
     pub rss_anon_bytes: u64,
+    /// Open file descriptors.
+    pub fds: u64,
 }
 
 /// User + system CPU seconds from a `/proc/.../stat` file.
@@ -157,7 +170,8 @@ pub fn sample_process(pid: u32) -> Option<ProcessSample> {
             .and_then(|v| v.parse().ok())
             .unwrap_or(0)
     };
-    Some(ProcessSample { cpu_s, rss_bytes: kib("VmRSS:") * 1024, rss_anon_bytes: kib("RssAnon:") * 1024 })
+    let fds = std::fs::read_dir(format!("/proc/{pid}/fd")).map_or(0, |d| d.count() as u64);
+    Some(ProcessSample { cpu_s, rss_bytes: kib("VmRSS:") * 1024, rss_anon_bytes: kib("RssAnon:") * 1024, fds })
 }
 
 /// The daemon's CPU use over a steady stretch and its peak memory.
@@ -174,6 +188,12 @@ pub struct ProcessReport {
     /// Share of one core per thread name over the same stretch (the replay thread's MCAP
     /// decoding is work a live daemon does not have).
     pub cpu_percent_by_thread: std::collections::BTreeMap<String, f64>,
+    /// Resident anonymous memory (MiB) and open file descriptors at the end of each minute of
+    /// the run, the last entry at its end: a soak's leaks show as a climb.
+    #[serde(default)]
+    pub rss_anon_mib_by_minute: Vec<f64>,
+    #[serde(default)]
+    pub fds_by_minute: Vec<u64>,
 }
 
 /// Samples `pid` every 100 ms until it exits; CPU is measured from `steady_after` on (the start
@@ -183,10 +203,21 @@ pub fn watch_process(pid: u32, steady_after: Duration, mut exited: impl FnMut() 
     let mut first: Option<(Instant, ProcessSample, std::collections::BTreeMap<String, f64>)> = None;
     let mut last: Option<(Instant, ProcessSample, std::collections::BTreeMap<String, f64>)> = None;
     let (mut peak, mut peak_anon) = (0u64, 0u64);
+    let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
+    let (mut rss_by_minute, mut fds_by_minute) = (Vec::new(), Vec::new());
+    let mut latest: Option<ProcessSample> = None;
     while !exited() {
         if let Some(s) = sample_process(pid) {
             peak = peak.max(s.rss_bytes);
             peak_anon = peak_anon.max(s.rss_anon_bytes);
+            let minute = (started.elapsed().as_secs() / 60) as usize;
+            if let Some(prev) = latest
+                && minute > rss_by_minute.len()
+            {
+                rss_by_minute.push(mib(prev.rss_anon_bytes));
+                fds_by_minute.push(prev.fds);
+            }
+            latest = Some(s);
             let now = Instant::now();
             let threads = thread_cpu(pid);
             if now.duration_since(started) >= steady_after && first.is_none() {
@@ -199,8 +230,17 @@ pub fn watch_process(pid: u32, steady_after: Duration, mut exited: impl FnMut() 
         }
         std::thread::sleep(Duration::from_millis(100));
     }
-    let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
-    let mut report = ProcessReport { peak_rss_mib: mib(peak), peak_rss_anon_mib: mib(peak_anon), ..Default::default() };
+    if let Some(end) = latest {
+        rss_by_minute.push(mib(end.rss_anon_bytes));
+        fds_by_minute.push(end.fds);
+    }
+    let mut report = ProcessReport {
+        peak_rss_mib: mib(peak),
+        peak_rss_anon_mib: mib(peak_anon),
+        rss_anon_mib_by_minute: rss_by_minute,
+        fds_by_minute,
+        ..Default::default()
+    };
     if let (Some((t0, a, ta)), Some((t1, b, tb))) = (first, last) {
         let wall = t1.duration_since(t0).as_secs_f64();
         if wall > 0.0 {

@@ -13,6 +13,13 @@ pub enum RecordingError {
     Json(serde_json::Error),
     #[error("{path} is not an MCAP file (it does not start with the MCAP magic bytes)")]
     NotMcap { path: String },
+    #[error(
+        "{path}: chunk {index} says it holds {size} bytes uncompressed, more than the {limit} a recording's chunk may \
+         (a corrupt chunk header)"
+    )]
+    OversizedChunk { path: String, index: usize, size: u64, limit: u64 },
+    #[error("{path} is a directory, not a recording (an MCAP file)")]
+    Directory { path: String },
     #[error("no camera channel with index {0}")]
     NoSuchCamera(usize),
     #[error("{path}: its embedded calibration's {what} is invalid: {problem}")]
@@ -21,13 +28,102 @@ pub enum RecordingError {
 
 pub struct Recording {
     path: String,
-    map: memmap2::Mmap,
+    map: Bytes,
+}
+
+/// A recording's bytes: a file mapped read-only, or bytes already in memory (fuzzing, tests).
+enum Bytes {
+    Mapped(memmap2::Mmap),
+    Owned(Vec<u8>),
+}
+
+impl std::ops::Deref for Bytes {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        match self {
+            Bytes::Mapped(m) => m,
+            Bytes::Owned(v) => v,
+        }
+    }
+}
+
+/// The longest record (a message, a schema) a recording may hold: a 4096x4096 image is 16 MiB.
+pub const MAX_RECORD_BYTES: u64 = 64 << 20;
+
+/// A recording's messages in file order (`Recording::messages`); each owns its bytes.
+pub struct Messages<'a> {
+    bytes: &'a [u8],
+    reader: mcap::sans_io::MessageReader,
+}
+
+impl Iterator for Messages<'_> {
+    type Item = Result<mcap::Message<'static>, mcap::McapError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        use mcap::sans_io::MessageReadEvent;
+        loop {
+            match self.reader.next_event()? {
+                Ok(MessageReadEvent::ReadRequest(need)) => {
+                    let n = need.min(self.bytes.len());
+                    self.reader.insert(n).copy_from_slice(&self.bytes[..n]);
+                    self.reader.notify_read(n);
+                    self.bytes = &self.bytes[n..];
+                }
+                Ok(MessageReadEvent::Message(m)) => return Some(Ok(m)),
+                Err(e) => return Some(Err(e)),
+            }
+        }
+    }
+}
+
+/// The most a chunk may hold uncompressed. Ours are 4 MiB (`RecordingWriter`); the MCAP
+/// reader allocates what a chunk's header says before it decompresses, so a corrupt header
+/// must be refused before that.
+pub const MAX_CHUNK_BYTES: u64 = 256 << 20;
+
+/// Refuses a recording whose chunk headers claim more than `MAX_CHUNK_BYTES`. Walks the
+/// records without decompressing them; stops quietly where the file is cut off (reading the
+/// messages reports that, after the ones before it).
+fn check_chunk_sizes(path: &str, bytes: &[u8]) -> Result<(), RecordingError> {
+    let Ok(records) = mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
+    else {
+        return Ok(());
+    };
+    let mut index = 0;
+    for record in records {
+        let Ok(record) = record else { break };
+        if let mcap::records::Record::Chunk { header, .. } = record {
+            if header.uncompressed_size > MAX_CHUNK_BYTES {
+                return Err(RecordingError::OversizedChunk {
+                    path: path.to_string(),
+                    index,
+                    size: header.uncompressed_size,
+                    limit: MAX_CHUNK_BYTES,
+                });
+            }
+            index += 1;
+        }
+    }
+    Ok(())
 }
 
 impl Recording {
+    /// A recording held in memory; `name` stands for its path in messages.
+    pub fn from_bytes(name: &str, bytes: Vec<u8>) -> Result<Self, RecordingError> {
+        if !bytes.starts_with(mcap::MAGIC) {
+            return Err(RecordingError::NotMcap { path: name.to_string() });
+        }
+        check_chunk_sizes(name, &bytes)?;
+        Ok(Recording { path: name.to_string(), map: Bytes::Owned(bytes) })
+    }
+
     pub fn open(path: &Path) -> Result<Self, RecordingError> {
         let io = |source| RecordingError::Io { path: path.display().to_string(), source };
         let file = File::open(path).map_err(io)?;
+        // A directory opens but cannot be mapped ("No such device"): say what it is.
+        if file.metadata().map_err(io)?.is_dir() {
+            return Err(RecordingError::Directory { path: path.display().to_string() });
+        }
         // SAFETY: the file is opened read-only; a recording is not modified while it is read
         // (if another process truncated it, reads would fault, which is why we only read files
         // this project wrote or was handed).
@@ -35,7 +131,8 @@ impl Recording {
         if !map.starts_with(mcap::MAGIC) {
             return Err(RecordingError::NotMcap { path: path.display().to_string() });
         }
-        Ok(Recording { path: path.display().to_string(), map })
+        check_chunk_sizes(&path.display().to_string(), &map)?;
+        Ok(Recording { path: path.display().to_string(), map: Bytes::Mapped(map) })
     }
 
     pub fn path(&self) -> &str {
@@ -44,11 +141,15 @@ impl Recording {
 
     /// All messages in file order. A file cut off before its end (a crashed recorder) is read
     /// up to the cut, where the stream yields an error; so does a chunk whose CRC does not match
-    /// its bytes (a corrupt file is an error, not data: `docs/recording.md`).
-    pub fn messages(&self) -> Result<mcap::MessageStream<'_>, RecordingError> {
-        let options = mcap::read::Options::IgnoreEndMagic | mcap::read::Options::ValidateChunkCrcs;
-        mcap::MessageStream::new_with_options(&self.map, options)
-            .map_err(|source| RecordingError::Mcap { path: self.path.clone(), source })
+    /// its bytes, and a record longer than `MAX_RECORD_BYTES` (a corrupt length, which the
+    /// reader would otherwise allocate): a corrupt file is an error, not data
+    /// (`docs/recording.md`).
+    pub fn messages(&self) -> Result<Messages<'_>, RecordingError> {
+        let options = mcap::sans_io::LinearReaderOptions::default()
+            .with_skip_end_magic(true)
+            .with_validate_chunk_crcs(true)
+            .with_record_length_limit(MAX_RECORD_BYTES as usize);
+        Ok(Messages { bytes: &self.map, reader: mcap::sans_io::MessageReader::new_with_options(options) })
     }
 
     pub fn summary(&self) -> Result<Option<mcap::Summary>, RecordingError> {

@@ -260,6 +260,29 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         .map(|(name, p)| format!("{name} {p:.1}%"))
         .collect();
     println!("daemon threads: {}", threads.join(", "));
+    if process.rss_anon_mib_by_minute.len() >= 3 {
+        // A soak: what the first and the last minute held (a leak climbs between them).
+        let (rss, fds) = (&process.rss_anon_mib_by_minute, &process.fds_by_minute);
+        println!(
+            "soak, {} minutes: daemon's own RSS {:.1} -> {:.1} MiB (max {:.1}), open fds {} -> {} (max {})",
+            rss.len(),
+            rss[0],
+            rss[rss.len() - 1],
+            rss.iter().cloned().fold(0.0, f64::max),
+            fds[0],
+            fds[fds.len() - 1],
+            fds.iter().max().unwrap_or(&0)
+        );
+        for (i, s) in subscriber_reports.iter().enumerate() {
+            let m = &s.capture_to_receive_by_minute;
+            if let (Some(first), Some(last)) = (m.first(), m.last()) {
+                println!(
+                    "soak, sub {i}: capture->recv p50 {:.0} -> {:.0} us, p99 {:.0} -> {:.0} us (first -> last minute)",
+                    first.p50_us, last.p50_us, first.p99_us, last.p99_us
+                );
+            }
+        }
+    }
     println!(
         "{:<28} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "latency (us)", "count", "p50", "p90", "p99", "p99.9", "max"

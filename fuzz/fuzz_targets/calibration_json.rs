@@ -1,0 +1,4 @@
+//! `avi_htd::fuzzing::calibration_json` under libFuzzer (`scripts/fuzz`).
+#![no_main]
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| avi_htd::fuzzing::calibration_json(data));

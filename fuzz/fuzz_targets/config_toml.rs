@@ -1,0 +1,4 @@
+//! `avi_htd::fuzzing::config_toml` under libFuzzer (`scripts/fuzz`).
+#![no_main]
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| avi_htd::fuzzing::config_toml(data));
