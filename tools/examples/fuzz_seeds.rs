@@ -39,9 +39,9 @@ fn main() {
     let scratch = std::env::temp_dir().join("avi-ht-fuzz-seed.mcap");
     avi_ht_sim::export::write_recording(&sim, &scratch).unwrap();
     let recording_bytes = std::fs::read(&scratch).unwrap();
-    write(&out.join("recording"), "seed-session.mcap", &recording_bytes);
+    write(&out.join("recording"), "seed-session", &recording_bytes);
     // Cut off halfway: the replay's error path.
-    write(&out.join("recording"), "seed-cut.mcap", &recording_bytes[..recording_bytes.len() / 2]);
+    write(&out.join("recording"), "seed-cut", &recording_bytes[..recording_bytes.len() / 2]);
 
     let recording = Recording::open(&scratch).unwrap();
     let (mut info, mut reports, mut images, mut head, mut json) =
