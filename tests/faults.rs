@@ -341,6 +341,82 @@ fn check_refuses_what_a_start_would_miss_and_states_the_memory() {
         "{}",
         stderr(&camera)
     );
+    // Live devices with no camera rig named: a start could not track.
+    let text = std::fs::read_to_string(&devices).unwrap();
+    let without: String = text.lines().filter(|l| !l.starts_with("camera_rig")).map(|l| format!("{l}\n")).collect();
+    std::fs::write(&devices, without).unwrap();
+    let calibration = check(&devices);
+    assert!(
+        !calibration.status.success() && stderr(&calibration).contains("no camera_rig"),
+        "{}",
+        stderr(&calibration)
+    );
+}
+
+/// Run as a child process by the churn test: subscribes, reads, waits to be killed.
+#[test]
+#[ignore = "helper process for subscribers_killed_in_churn_disturb_neither_the_daemon_nor_the_others"]
+fn churning_subscriber_helper_process() {
+    let Ok(prefix) = std::env::var("AVI_HT_TEST_PREFIX") else { return };
+    let subscriber = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
+    println!("subscribed");
+    loop {
+        let _ = subscriber.wait(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn subscribers_killed_in_churn_disturb_neither_the_daemon_nor_the_others() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", Default::default());
+    let dir = scratch("churn");
+    let report = dir.join("report.json");
+    std::fs::remove_file(&report).ok();
+    let cfg = config(&dir, &rec, "realtime", "# source\nloops = 2");
+    let prefix = prefix("ch");
+    let subscriber = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
+    let daemon = start_daemon(&cfg, &prefix, &["--report", report.to_str().unwrap()]);
+    let churn_prefix = prefix.clone();
+    let churn = std::thread::spawn(move || {
+        // Eight subscribers in turn, each killed (SIGKILL: no clean-up) a moment after it joined.
+        for k in 0..8u64 {
+            let mut helper = Command::new(std::env::current_exe().unwrap())
+                .args(["--ignored", "--exact", "churning_subscriber_helper_process", "--nocapture"])
+                .env("AVI_HT_TEST_PREFIX", &churn_prefix)
+                .stdout(Stdio::piped())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap();
+            let mut lines = std::io::BufReader::new(helper.stdout.take().unwrap()).lines();
+            assert!(lines.by_ref().map_while(Result::ok).any(|l| l.contains("subscribed")));
+            std::thread::sleep(Duration::from_millis(150 + 40 * k));
+            helper.kill().unwrap();
+            helper.wait().unwrap();
+        }
+    });
+    let mut daemon = daemon;
+    let mut poses = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while daemon.try_wait().unwrap().is_none() && Instant::now() < deadline {
+        while let Some(p) = subscriber.try_receive().unwrap() {
+            poses.push(p);
+        }
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    while let Some(p) = subscriber.try_receive().unwrap() {
+        poses.push(p);
+    }
+    churn.join().unwrap();
+    let out = daemon.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let r = report_file(&report);
+    assert_eq!(
+        poses.len() as u64,
+        r["fusion"]["published"].as_u64().unwrap(),
+        "every pose reached the one that stayed"
+    );
+    assert!(poses.windows(2).all(|w| w[1].sequence == w[0].sequence + 1), "in order, no gaps");
+    assert_eq!(r["fusion"]["publish_errors"], 0, "{r}");
 }
 
 /// Runs `script` under `sh` as `user` (who has no login); returns its stdout (its stderr holds
@@ -429,4 +505,42 @@ fn another_local_user_can_neither_read_nor_inject_nor_deny_service() {
     restore();
     let sequences: Vec<u64> = before.iter().chain(&after).map(|p| p.sequence).collect();
     assert!(after.len() > 20 && sequences.windows(2).all(|w| w[1] > w[0]), "in order, one stream: {sequences:?}");
+}
+
+#[test]
+fn a_non_root_daemon_starts_where_root_owns_the_default_iceoryx2_directory() {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 || Command::new("useradd").arg("--help").output().is_err() {
+        eprintln!("skipped: acting as a second user needs root and useradd");
+        return;
+    }
+    let other = "avi-ht-other";
+    if Command::new("id").arg(other).output().is_ok_and(|o| !o.status.success()) {
+        let made = Command::new("useradd")
+            .args(["--system", "--no-create-home", "--shell", "/usr/sbin/nologin", other])
+            .status();
+        assert!(made.is_ok_and(|s| s.success()), "useradd {other}");
+    }
+    // iceoryx2's default domain would need this directory; ours does not use it.
+    std::fs::create_dir_all("/tmp/iceoryx2").unwrap();
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", Default::default());
+    let dir = scratch("non-root");
+    let cfg = config(&dir, &rec, "fast", "");
+    let report = std::env::temp_dir().join(format!("avi-ht-non-root-{}.json", std::process::id()));
+    std::fs::remove_file(&report).ok();
+    let daemon = env!("CARGO_BIN_EXE_avi-htd");
+    let said = as_user(
+        other,
+        &format!(
+            "unset XDG_RUNTIME_DIR AVI_HT_IPC_DIR; HOME=/nonexistent RUST_LOG=error '{daemon}' --config '{}' \
+             --service-prefix nonroot --report '{}' 2>&1 | tail -3; echo \"rc=$?\"; ls -ld /tmp/avi-ht-$(id -u)",
+            cfg.display(),
+            report.display()
+        ),
+    );
+    let r = report_file(&report);
+    std::fs::remove_file(&report).ok();
+    assert!(r["fusion"]["published"].as_u64().unwrap() > 150, "{said}\n{r}");
+    assert!(said.contains("drwx------") && said.contains(other), "its own private domain: {said}");
 }

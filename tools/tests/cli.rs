@@ -34,6 +34,15 @@ fn simulate_inspect_and_render_a_short_session() {
         assert_eq!(&bytes[1..4], b"PNG", "{f}");
     }
     assert!(out.contains("crops.png"));
+    // A frame the recording does not have is an error, not a black picture.
+    let (ok, _, err) = avi_ht(&["render", m, "--frame", "9999", "-o", pictures.to_str().unwrap()]);
+    assert!(!ok && err.contains("frame 9999 is not in the recording") && err.contains("0 to 88"), "{err}");
+    // A recording cut off by a crash: drawn up to the cut, with a warning that says so.
+    let whole = std::fs::read(&mcap).unwrap();
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &whole[..whole.len() / 2]).unwrap();
+    let (ok, _, err) = avi_ht(&["render", cut.to_str().unwrap(), "--frame", "3", "-o", pictures.to_str().unwrap()]);
+    assert!(ok && err.contains("warning:") && err.contains("the messages end after frame"), "{err}");
 }
 
 #[test]
