@@ -193,6 +193,15 @@ fn receive_for(subscriber: &PoseSubscriber, window: Duration) -> Vec<HandPose> {
     poses
 }
 
+/// What a test of a long-running daemon starts from: the one-daemon lock, a config that plays
+/// the standard session 100 times in real time (five minutes), and a service prefix of its own.
+fn long_replay(name: &str, tag: &str) -> (std::sync::MutexGuard<'static, ()>, PathBuf, String) {
+    let serial = one_daemon_at_a_time();
+    let rec = recording("plain", Default::default());
+    let cfg = config(&scratch(name), &rec, "realtime", "# source\nloops = 100");
+    (serial, cfg, prefix(tag))
+}
+
 fn kill_and_reap(mut child: Child, signal: i32) {
     // SAFETY: signalling our own child process.
     unsafe { libc::kill(child.id() as i32, signal) };
@@ -201,11 +210,7 @@ fn kill_and_reap(mut child: Child, signal: i32) {
 
 #[test]
 fn a_second_daemon_on_a_taken_service_refuses_and_a_killed_one_can_be_restarted() {
-    let _serial = one_daemon_at_a_time();
-    let rec = recording("plain", Default::default());
-    let dir = scratch("two-daemons");
-    let cfg = config(&dir, &rec, "realtime", "# source\nloops = 100");
-    let prefix = prefix("two");
+    let (_serial, cfg, prefix) = long_replay("two-daemons", "two");
     let subscriber = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
     let first = start_daemon(&cfg, &prefix, &[]);
     let before = receive_for(&subscriber, Duration::from_secs(2));
@@ -228,6 +233,22 @@ fn a_second_daemon_on_a_taken_service_refuses_and_a_killed_one_can_be_restarted(
     assert!(after.iter().any(|p| p.sequence < 20), "its sequence starts over");
 }
 
+/// Starts this test binary's helper test `name` as a subscriber process on `prefix`; returns
+/// once it has subscribed, with the rest of its output to read.
+fn subscriber_helper(name: &str, prefix: &str) -> (Child, std::io::Lines<std::io::BufReader<std::process::ChildStdout>>) {
+    let mut helper = Command::new(std::env::current_exe().unwrap())
+        .args(["--ignored", "--exact", name, "--nocapture"])
+        .env("AVI_HT_TEST_PREFIX", prefix)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(helper.stdout.take().unwrap()).lines();
+    // The test harness prints its own lines around the helper's.
+    assert!(lines.by_ref().map_while(Result::ok).any(|l| l.contains("subscribed")));
+    (helper, lines)
+}
+
 /// Run as a child process by the stop/continue test: receives for 6 s, then prints how many.
 #[test]
 #[ignore = "helper process for a_subscriber_stopped_and_continued_keeps_receiving"]
@@ -248,21 +269,8 @@ fn stopped_subscriber_helper_process() {
 
 #[test]
 fn a_subscriber_stopped_and_continued_keeps_receiving() {
-    let _serial = one_daemon_at_a_time();
-    let rec = recording("plain", Default::default());
-    let dir = scratch("stop-continue");
-    let cfg = config(&dir, &rec, "realtime", "# source\nloops = 100");
-    let prefix = prefix("sc");
-    let mut helper = Command::new(std::env::current_exe().unwrap())
-        .args(["--ignored", "--exact", "stopped_subscriber_helper_process", "--nocapture"])
-        .env("AVI_HT_TEST_PREFIX", &prefix)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut lines = std::io::BufReader::new(helper.stdout.take().unwrap()).lines();
-    // The test harness prints its own lines around the helper's.
-    assert!(lines.by_ref().map_while(Result::ok).any(|l| l.contains("subscribed")));
+    let (_serial, cfg, prefix) = long_replay("stop-continue", "sc");
+    let (helper, lines) = subscriber_helper("stopped_subscriber_helper_process", &prefix);
     let daemon = start_daemon(&cfg, &prefix, &[]);
     std::thread::sleep(Duration::from_millis(1000));
     // A debugger or a suspended terminal: stop and continue the subscriber, then the daemon.
@@ -380,15 +388,7 @@ fn subscribers_killed_in_churn_disturb_neither_the_daemon_nor_the_others() {
     let churn = std::thread::spawn(move || {
         // Eight subscribers in turn, each killed (SIGKILL: no clean-up) a moment after it joined.
         for k in 0..8u64 {
-            let mut helper = Command::new(std::env::current_exe().unwrap())
-                .args(["--ignored", "--exact", "churning_subscriber_helper_process", "--nocapture"])
-                .env("AVI_HT_TEST_PREFIX", &churn_prefix)
-                .stdout(Stdio::piped())
-                .stderr(Stdio::null())
-                .spawn()
-                .unwrap();
-            let mut lines = std::io::BufReader::new(helper.stdout.take().unwrap()).lines();
-            assert!(lines.by_ref().map_while(Result::ok).any(|l| l.contains("subscribed")));
+            let (mut helper, _lines) = subscriber_helper("churning_subscriber_helper_process", &churn_prefix);
             std::thread::sleep(Duration::from_millis(150 + 40 * k));
             helper.kill().unwrap();
             helper.wait().unwrap();
@@ -429,14 +429,14 @@ fn as_user(user: &str, script: &str) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
-#[test]
-fn another_local_user_can_neither_read_nor_inject_nor_deny_service() {
+/// A second local user with no login, made if missing (`avi-ht-other`); None (the test is
+/// skipped, and says so) where this process is not root or `useradd` is missing.
+fn second_user() -> Option<&'static str> {
     // SAFETY: geteuid has no preconditions.
     if unsafe { libc::geteuid() } != 0 || Command::new("useradd").arg("--help").output().is_err() {
         eprintln!("skipped: acting as a second user needs root and useradd");
-        return;
+        return None;
     }
-    let _serial = one_daemon_at_a_time();
     let other = "avi-ht-other";
     if Command::new("id").arg(other).output().is_ok_and(|o| !o.status.success()) {
         let made = Command::new("useradd")
@@ -444,6 +444,12 @@ fn another_local_user_can_neither_read_nor_inject_nor_deny_service() {
             .status();
         assert!(made.is_ok_and(|s| s.success()), "useradd {other}");
     }
+    Some(other)
+}
+
+#[test]
+fn another_local_user_can_neither_read_nor_inject_nor_deny_service() {
+    let Some(other) = second_user() else { return };
     // Before the daemon starts, the other user does what denied service in iceoryx2's default
     // domain: takes /tmp/iceoryx2 and scribbles over the default management segment.
     // (What it scribbles over is put back at the end: other software may use that domain.)
@@ -464,10 +470,7 @@ fn another_local_user_can_neither_read_nor_inject_nor_deny_service() {
         }
     };
 
-    let rec = recording("plain", Default::default());
-    let dir = scratch("two-users");
-    let cfg = config(&dir, &rec, "realtime", "# source\nloops = 100");
-    let prefix = prefix("u");
+    let (_serial, cfg, prefix) = long_replay("two-users", "u");
     let subscriber = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
     let daemon = start_daemon(&cfg, &prefix, &[]);
     let before = receive_for(&subscriber, Duration::from_secs(2));
@@ -509,18 +512,7 @@ fn another_local_user_can_neither_read_nor_inject_nor_deny_service() {
 
 #[test]
 fn a_non_root_daemon_starts_where_root_owns_the_default_iceoryx2_directory() {
-    // SAFETY: geteuid has no preconditions.
-    if unsafe { libc::geteuid() } != 0 || Command::new("useradd").arg("--help").output().is_err() {
-        eprintln!("skipped: acting as a second user needs root and useradd");
-        return;
-    }
-    let other = "avi-ht-other";
-    if Command::new("id").arg(other).output().is_ok_and(|o| !o.status.success()) {
-        let made = Command::new("useradd")
-            .args(["--system", "--no-create-home", "--shell", "/usr/sbin/nologin", other])
-            .status();
-        assert!(made.is_ok_and(|s| s.success()), "useradd {other}");
-    }
+    let Some(other) = second_user() else { return };
     // iceoryx2's default domain would need this directory; ours does not use it.
     std::fs::create_dir_all("/tmp/iceoryx2").unwrap();
     let _serial = one_daemon_at_a_time();

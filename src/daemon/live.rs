@@ -24,14 +24,7 @@ pub fn run_devices(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -
     let glove_connector: Box<dyn GloveConnector> =
         Box::new(avi_ht_drivers::glove::hid::HidGloveConnector::new(&config.glove.serial));
     let mut camera_connectors: Vec<Box<dyn CameraConnector>> = Vec::new();
-    for (i, camera) in calibration.rig.cameras.iter().take(VIEWS).enumerate() {
-        let Some(device) = config.cameras.devices.get(i) else {
-            return Err(DaemonError::Source(format!(
-                "cameras.devices has {} entries, the rig has camera {:?} at index {i}",
-                config.cameras.devices.len(),
-                camera.name
-            )));
-        };
+    for (device, camera) in super::camera_devices(config, &calibration)? {
         camera_connectors.push(Box::new(avi_ht_drivers::camera::v4l2::V4l2Connector::new(
             device,
             camera.width,

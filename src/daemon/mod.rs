@@ -343,6 +343,26 @@ pub fn check(config: &Config) -> Result<CheckReport, DaemonError> {
     Ok(CheckReport { loaded_mib, rings_mib: rings as f64 / (1 << 20) as f64, checked })
 }
 
+/// Each tracked camera of the rig with its V4L2 device from the config, in rig order; a rig
+/// camera with no device named is an error.
+pub(crate) fn camera_devices<'a>(
+    config: &'a Config,
+    calibration: &'a TrackerCalibration,
+) -> Result<Vec<(&'a str, &'a avi_ht_core::camera::FisheyeCamera)>, DaemonError> {
+    let mut out = Vec::new();
+    for (i, camera) in calibration.rig.cameras.iter().take(VIEWS).enumerate() {
+        let Some(device) = config.cameras.devices.get(i) else {
+            return Err(DaemonError::Source(format!(
+                "cameras.devices has {} entries, the rig has camera {:?} at index {i}",
+                config.cameras.devices.len(),
+                camera.name
+            )));
+        };
+        out.push((device.as_str(), camera));
+    }
+    Ok(out)
+}
+
 /// The devices a start opens: each camera's node and the glove's, present and readable and
 /// writable by this user.
 fn check_devices(
@@ -364,14 +384,7 @@ fn check_devices(
         }
         Ok(())
     };
-    for (i, camera) in calibration.rig.cameras.iter().take(VIEWS).enumerate() {
-        let Some(device) = config.cameras.devices.get(i) else {
-            return Err(DaemonError::Source(format!(
-                "cameras.devices has {} entries, the rig has camera {:?} at index {i}",
-                config.cameras.devices.len(),
-                camera.name
-            )));
-        };
+    for (device, camera) in camera_devices(config, calibration)? {
         accessible(device, &format!("camera {:?}", camera.name))?;
         checked.push(format!("camera {device}"));
     }
