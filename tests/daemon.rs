@@ -160,6 +160,13 @@ fn a_replayed_session_reaches_a_subscriber_in_another_process_every_frame_in_ord
     assert_eq!(poses.len() as u64, published, "the subscriber got every pose");
     assert_in_order(&poses);
     assert_eq!(poses[0].sequence, 0);
+    // CLOCK_SETTLING only while the first IMU window fills after the glove connects
+    // (docs/ipc.md): never past the first 200 ms.
+    let settling_until = poses[0].capture_time_ns + 200_000_000;
+    assert!(
+        poses.iter().all(|p| p.status & status::CLOCK_SETTLING == 0 || p.capture_time_ns < settling_until),
+        "CLOCK_SETTLING after the first window"
+    );
     // A pose tells the drops since the pose before it; a drop after the last pose has no pose to
     // tell it (at most the last stereo pair, when the replay ends on a loaded machine).
     let told: u64 = poses.iter().map(|p| p.dropped_frames as u64).sum();

@@ -235,7 +235,10 @@ fn a_second_daemon_on_a_taken_service_refuses_and_a_killed_one_can_be_restarted(
 
 /// Starts this test binary's helper test `name` as a subscriber process on `prefix`; returns
 /// once it has subscribed, with the rest of its output to read.
-fn subscriber_helper(name: &str, prefix: &str) -> (Child, std::io::Lines<std::io::BufReader<std::process::ChildStdout>>) {
+fn subscriber_helper(
+    name: &str,
+    prefix: &str,
+) -> (Child, std::io::Lines<std::io::BufReader<std::process::ChildStdout>>) {
     let mut helper = Command::new(std::env::current_exe().unwrap())
         .args(["--ignored", "--exact", name, "--nocapture"])
         .env("AVI_HT_TEST_PREFIX", prefix)

@@ -252,6 +252,17 @@ class PoseSubscriber:
             if pose.layout_version == LAYOUT_VERSION:
                 return pose
 
+    def latest(self) -> tuple[HandPose, int] | None:
+        """(the newest unread pose, how many older unread ones it skipped), or None. A render loop
+        that reads the hand once per frame wants this: the oldest buffered pose can be eight
+        camera frames old."""
+        newest, skipped = None, -1
+        while True:
+            pose = self.try_receive()
+            if pose is None:
+                return None if newest is None else (newest, skipped)
+            newest, skipped = pose, skipped + 1
+
     def wait(self, timeout_s: float) -> HandPose | None:
         """Sleeps until the daemon signals a pose or timeout_s passes; then the oldest unread pose.
         A signal that interrupts the sleep ends it early."""

@@ -22,4 +22,4 @@ pub use service::{
     DEFAULT_PREFIX, EventService, HandServices, POSE_EVENT, PoseService, ServiceError, create_node, open_event_service,
     open_pose_service, pose_service_name, settings,
 };
-pub use subscriber::PoseSubscriber;
+pub use subscriber::{Latest, PoseSubscriber};

@@ -1,5 +1,6 @@
-//! A subscriber for one hand: poll with [`PoseSubscriber::try_receive`] (lowest latency, for a
-//! game loop), or sleep until the daemon's event with [`PoseSubscriber::wait`].
+//! A subscriber for one hand: take the newest pose with [`PoseSubscriber::latest`] (a render
+//! loop, once per display frame), every pose in order with [`PoseSubscriber::try_receive`]
+//! (recording, filtering), or sleep until the daemon's event with [`PoseSubscriber::wait`].
 
 use std::time::Duration;
 
@@ -9,6 +10,13 @@ use iceoryx2::prelude::*;
 
 use crate::payload::{Hand, HandPose, LAYOUT_VERSION};
 use crate::service::{HandServices, ServiceError};
+
+/// The newest pose and how many unread older ones were dropped to reach it.
+#[derive(Debug, Clone, Copy)]
+pub struct Latest {
+    pub pose: HandPose,
+    pub skipped: u64,
+}
 
 pub struct PoseSubscriber {
     name: String,
@@ -42,6 +50,18 @@ impl PoseSubscriber {
                 Some(_) => continue,
             }
         }
+    }
+
+    /// The newest unread pose, if any, with how many older unread ones it skipped (they are
+    /// dropped). A renderer that reads the hand once per display frame wants this: the oldest
+    /// buffered pose (`try_receive`) can be up to eight camera frames old (`docs/ipc.md`).
+    pub fn latest(&self) -> Result<Option<Latest>, ServiceError> {
+        let mut newest: Option<Latest> = None;
+        while let Some(pose) = self.try_receive()? {
+            let skipped = newest.map_or(0, |n| n.skipped + 1);
+            newest = Some(Latest { pose, skipped });
+        }
+        Ok(newest)
     }
 
     /// Sleeps until the daemon signals a new pose or `timeout` passes; then returns the oldest

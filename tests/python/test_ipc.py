@@ -168,3 +168,27 @@ def test_python_subscriber_survives_stop_and_continue(recording, tmp_path):
     lines = [line for line in out.splitlines() if "wrist" in line]
     assert len(lines) > 60, (len(lines), err)
     assert "no pose for 3 s" in err
+
+
+def test_latest_is_the_newest_pose_and_says_what_it_skipped(recording, tmp_path):
+    """A render loop that reads once per frame: latest() gives the newest of the buffered poses
+    (try_receive would give the oldest) and how many it dropped."""
+    prefix = f"pylatest{os.getpid()}"
+    config = write_config(tmp_path, recording).read_text().replace('pace = "realtime"', 'pace = "realtime"\nloops = 100')
+    (tmp_path / "loop.toml").write_text(config)
+    with PoseSubscriber("right", prefix) as poses:
+        daemon = subprocess.Popen(
+            [str(DAEMON), "--config", str(tmp_path / "loop.toml"), "--service-prefix", prefix],
+            env={**os.environ, "RUST_LOG": "warn"}, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            assert poses.wait(20.0) is not None, "the daemon publishes"
+            time.sleep(0.5)  # a slow frame: 30 poses come, the buffer keeps the newest 8
+            pose, skipped = poses.latest()
+            assert skipped == 7, skipped
+            assert poses.try_receive() is None, "latest() drained the older ones"
+            time.sleep(0.1)
+            newer, skipped = poses.latest()
+            assert newer.sequence > pose.sequence and 3 <= skipped <= 7, (newer.sequence, skipped)
+        finally:
+            daemon.terminate()
+            daemon.wait(timeout=10)
