@@ -1,20 +1,46 @@
-//! Prints a hand's poses as they arrive: `cargo run -p avi-ht-client --example watch -- [left|right] [prefix] [count]`.
-//! Sleeps on the daemon's event between poses (no busy polling).
+//! Prints a hand's poses as they arrive:
+//! `cargo run -p avi-ht-client --example watch -- <left|right> [--prefix P] [--count N]`
+//! (the same arguments as `client/python/avi_ht_pose.py`). Sleeps on the daemon's event between
+//! poses (no busy polling).
 
 use std::time::Duration;
 
 use avi_ht_client::{DEFAULT_PREFIX, FusionMode, Hand, PoseSubscriber, status};
 
+const USAGE: &str = "usage: watch <left|right> [--prefix PREFIX] [--count N]";
+
+/// (hand, prefix, count) from the command line, or the message to print and exit with.
+fn parse(args: &[String]) -> Result<(Hand, String, Option<u64>), String> {
+    let (mut hand, mut prefix, mut count) = (None, DEFAULT_PREFIX.to_string(), None);
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "-h" | "--help" => return Err(USAGE.into()),
+            "left" if hand.is_none() => hand = Some(Hand::Left),
+            "right" if hand.is_none() => hand = Some(Hand::Right),
+            "--prefix" => prefix = it.next().ok_or(format!("--prefix needs a value\n{USAGE}"))?.clone(),
+            "--count" => {
+                let n = it.next().ok_or(format!("--count needs a value\n{USAGE}"))?;
+                count = Some(n.parse().map_err(|_| format!("--count {n:?} is not a number\n{USAGE}"))?);
+            }
+            other => return Err(format!("unexpected argument {other:?} (the hand is left or right)\n{USAGE}")),
+        }
+    }
+    Ok((hand.ok_or(format!("which hand?\n{USAGE}"))?, prefix, count))
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     // iceoryx2 logs at info to stdout; only its errors concern someone watching poses.
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let hand = match args.first().map(String::as_str) {
-        Some("right") => Hand::Right,
-        _ => Hand::Left,
+    let (hand, prefix, count) = match parse(&args) {
+        Ok(parsed) => parsed,
+        Err(message) => {
+            eprintln!("{message}");
+            std::process::exit(if args.iter().any(|a| a == "-h" || a == "--help") { 0 } else { 2 });
+        }
     };
-    let prefix = args.get(1).map(String::as_str).unwrap_or(DEFAULT_PREFIX);
-    let count: Option<u64> = args.get(2).and_then(|c| c.parse().ok());
+    let prefix = prefix.as_str();
     let poses = PoseSubscriber::open(prefix, hand)?;
     eprintln!("waiting for {} hand poses on avi-ht/{prefix}/{}/pose", hand.name(), hand.name());
     let mut received = 0u64;
