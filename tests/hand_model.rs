@@ -112,6 +112,28 @@ fn json_round_trip_is_exact_and_bad_files_are_named() {
 
     assert!(HandModel::from_json_str("{\"hand_scale\": 1.0}").is_err());
 
+    // UmeTrack's released files write the index fields as floats (`255.0`): read as integers;
+    // a fraction is refused by name.
+    let mut as_floats: serde_json::Value = serde_json::from_str(&model.to_json_string()).unwrap();
+    for field in
+        ["joint_frame_index", "joint_parent", "joint_first_child", "joint_next_sibling", "landmark_rest_bone_indices"]
+    {
+        fn floats(v: &mut serde_json::Value) {
+            match v {
+                serde_json::Value::Array(items) => items.iter_mut().for_each(floats),
+                serde_json::Value::Number(n) => *v = serde_json::json!(n.as_f64().unwrap()),
+                _ => {}
+            }
+        }
+        floats(&mut as_floats[field]);
+    }
+    let text = as_floats.to_string();
+    assert!(text.contains("255.0"), "the fields are floats now");
+    assert_eq!(HandModel::from_json_str(&text).unwrap(), model);
+    as_floats["joint_parent"][3] = serde_json::json!(2.5);
+    let err = HandModel::from_json_str(&as_floats.to_string()).unwrap_err().to_string();
+    assert!(err.contains("2.5 is not a whole"), "{err}");
+
     // Values that would overflow the forward kinematics (an issue-25 finding: x1e30 published
     // infinite landmarks).
     let mut huge = model.clone();

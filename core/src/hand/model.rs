@@ -98,21 +98,55 @@ pub const BONES: [(usize, usize); 19] = [
 pub struct HandModel {
     pub joint_rotation_axes: Vec<[f64; 3]>,
     pub joint_rest_positions: Vec<[f64; 3]>,
+    #[serde(deserialize_with = "integral::vec")]
     pub joint_frame_index: Vec<u8>,
+    #[serde(deserialize_with = "integral::vec")]
     pub joint_parent: Vec<u8>,
+    #[serde(deserialize_with = "integral::vec")]
     pub joint_first_child: Vec<u8>,
+    #[serde(deserialize_with = "integral::vec")]
     pub joint_next_sibling: Vec<u8>,
     pub landmark_rest_positions: Vec<[f64; 3]>,
     pub landmark_rest_bone_weights: Vec<[f64; 3]>,
+    #[serde(deserialize_with = "integral::triples")]
     pub landmark_rest_bone_indices: Vec<[u8; 3]>,
     pub hand_scale: f64,
     pub joint_limits: Vec<[f64; 2]>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mesh_vertices: Option<Vec<[f64; 3]>>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none", deserialize_with = "integral::optional_triples")]
     pub mesh_triangles: Option<Vec<[u32; 3]>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dense_bone_weights: Option<Vec<Vec<f64>>>,
+}
+
+/// The index fields (tree links, frame and bone indices, mesh triangles) as integers or as
+/// floats with no fraction: UmeTrack's released hand-model files write them as `255.0`. We
+/// write integers; a fraction, a negative or an out-of-range value is refused by name.
+mod integral {
+    use serde::Deserialize;
+    use serde::de::{Deserializer, Error};
+
+    fn to<T: TryFrom<u64>, E: Error>(v: f64) -> Result<T, E> {
+        if v.fract() != 0.0 || v < 0.0 || !v.is_finite() {
+            return Err(E::custom(format!("{v} is not a whole non-negative number")));
+        }
+        T::try_from(v as u64).map_err(|_| E::custom(format!("{v} is out of range")))
+    }
+
+    pub fn vec<'de, D: Deserializer<'de>, T: TryFrom<u64>>(d: D) -> Result<Vec<T>, D::Error> {
+        Vec::<f64>::deserialize(d)?.into_iter().map(to).collect()
+    }
+
+    pub fn triples<'de, D: Deserializer<'de>, T: TryFrom<u64>>(d: D) -> Result<Vec<[T; 3]>, D::Error> {
+        Vec::<[f64; 3]>::deserialize(d)?.into_iter().map(|[a, b, c]| Ok([to(a)?, to(b)?, to(c)?])).collect()
+    }
+
+    pub fn optional_triples<'de, D: Deserializer<'de>, T: TryFrom<u64>>(d: D) -> Result<Option<Vec<[T; 3]>>, D::Error> {
+        Option::<Vec<[f64; 3]>>::deserialize(d)?
+            .map(|v| v.into_iter().map(|[a, b, c]| Ok([to(a)?, to(b)?, to(c)?])).collect())
+            .transpose()
+    }
 }
 
 #[derive(Debug, Error)]
