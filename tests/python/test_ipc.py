@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from daemon_helpers import receive_until_exit
+
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("AVI_HT_BIN", str(ROOT / "target" / "release" / "avi-ht")))
 DAEMON = BIN.parent / "avi-htd"
@@ -79,18 +81,7 @@ def test_python_subscriber_receives_every_pose_in_order(recording, tmp_path):
              "--service-prefix", prefix, "--report", str(report_path)],
             env={**os.environ, "RUST_LOG": "warn"},
             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-        received = []
-        deadline = time.monotonic() + 120
-        exited_at = None
-        while time.monotonic() < deadline:
-            pose = poses.wait(0.05)
-            while pose is not None:
-                received.append(pose)
-                pose = poses.try_receive()
-            if exited_at is None and daemon.poll() is not None:
-                exited_at = time.monotonic()
-            if exited_at is not None and time.monotonic() - exited_at > 0.3:
-                break
+        received = receive_until_exit(poses, daemon)
         _, stderr = daemon.communicate(timeout=10)
     assert daemon.returncode == 0, stderr.decode()
     report = json.loads(report_path.read_text())

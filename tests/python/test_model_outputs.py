@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+from daemon_helpers import receive_until_exit
 import onnx
 from onnx import helper, numpy_helper
 import numpy as np
@@ -54,18 +55,7 @@ def test_a_presence_of_seven_is_never_published_as_a_hand(tmp_path):
         daemon = subprocess.Popen(
             [str(DAEMON), "--config", str(config), "--service-prefix", prefix, "--report", str(report_path)],
             env={**os.environ, "RUST_LOG": "error"}, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        received = []
-        deadline = time.monotonic() + 120
-        exited_at = None
-        while time.monotonic() < deadline:
-            pose = poses.wait(0.05)
-            while pose is not None:
-                received.append(pose)
-                pose = poses.try_receive()
-            if exited_at is None and daemon.poll() is not None:
-                exited_at = time.monotonic()
-            if exited_at is not None and time.monotonic() - exited_at > 0.3:
-                break
+        received = receive_until_exit(poses, daemon)
         _, stderr = daemon.communicate(timeout=10)
     assert daemon.returncode == 0, stderr.decode()
     fusion = json.loads(report_path.read_text())["fusion"]
