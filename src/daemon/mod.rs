@@ -186,9 +186,17 @@ pub(crate) fn load_device_calibration(config: &Config) -> Result<TrackerCalibrat
     load_calibration(config, None)
 }
 
+/// What a model that does not load means: at start, a fall-back that does not load is logged and
+/// that fall-back is off; `--check` refuses it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Unloadable {
+    Warn,
+    Refuse,
+}
+
 /// Loads the models the configured mode and its fall-backs use. The configured mode's model
-/// must load; a fall-back that fails is logged and that fall-back is off.
-fn load_models(config: &Config) -> Result<Models, DaemonError> {
+/// must load; a fall-back that fails is handled as `unloadable` says.
+fn load_models(config: &Config, unloadable: Unloadable) -> Result<Models, DaemonError> {
     let i = &config.inference;
     let env = load_runtime(i.onnxruntime.as_ref().map(|p| config.resolve(p)).as_deref())?;
     let settings = InferenceSettings { intra_threads: i.intra_threads, spinning: i.spinning };
@@ -203,6 +211,7 @@ fn load_models(config: &Config) -> Result<Models, DaemonError> {
                 Ok(Some(m))
             }
             Err(e) if kind == required => Err(e.into()),
+            Err(source) if unloadable == Unloadable::Refuse => Err(DaemonError::CheckModel { which, source }),
             Err(e) => {
                 tracing::warn!("{which} model unavailable, its fall-back mode is off: {e}");
                 Ok(None)
@@ -216,9 +225,9 @@ fn load_models(config: &Config) -> Result<Models, DaemonError> {
     })
 }
 
-/// Loads the hand detector the config names. One that fails to load is logged and the tracker
-/// re-acquires from its grid of priors instead (slower and blind to "no hand", but tracking).
-fn load_detector(config: &Config) -> Result<Option<DetectorModel>, DaemonError> {
+/// The hand detector the config names; one that does not load means re-acquiring from a grid of
+/// priors (at start) or an error (`--check`).
+fn load_detector(config: &Config, unloadable: Unloadable) -> Result<Option<DetectorModel>, DaemonError> {
     let i = &config.inference;
     let Some(path) = &i.detector_model else { return Ok(None) };
     let env = load_runtime(i.onnxruntime.as_ref().map(|p| config.resolve(p)).as_deref())?;
@@ -229,6 +238,7 @@ fn load_detector(config: &Config) -> Result<Option<DetectorModel>, DaemonError> 
             tracing::info!("hand detector {}", path.display());
             Ok(Some(m))
         }
+        Err(source) if unloadable == Unloadable::Refuse => Err(DaemonError::CheckModel { which: "detector", source }),
         Err(e) => {
             tracing::warn!("hand detector unavailable, re-acquiring from a grid of priors instead: {e}");
             Ok(None)
@@ -303,33 +313,19 @@ pub fn check(config: &Config) -> Result<CheckReport, DaemonError> {
         }
     };
     checked.push("calibration".into());
-    let i = &config.inference;
-    let env = load_runtime(i.onnxruntime.as_ref().map(|p| config.resolve(p)).as_deref())?;
-    let settings = InferenceSettings { intra_threads: i.intra_threads, spinning: i.spinning };
-    let mut models = Vec::new();
-    let mut loaded = Vec::new();
-    for (kind, path) in
-        [(ModelKind::Fused, &i.fused_model), (ModelKind::Vision, &i.vision_model), (ModelKind::Imu, &i.imu_model)]
-    {
-        let Some(path) = path else { continue };
-        let m = ContractModel::load(&env, &config.resolve(path), settings)
-            .map_err(|source| DaemonError::CheckModel { which: kind.name(), source })?;
-        models.push(m);
-        loaded.push(kind);
-        checked.push(format!("{} model", kind.name()));
-    }
+    let models = load_models(config, Unloadable::Refuse)?;
+    // Tracker::new's check, without building a tracker: the configured mode's model is there.
     let required = ModelKind::for_mode(config.fusion_mode());
-    if !loaded.contains(&required) {
+    if !models.has(required) {
         let mode = config.fusion_mode().name();
         return Err(crate::tracker::TrackerError::ModelNeeded { mode, which: required.name() }.into());
     }
-    let detector = match &i.detector_model {
-        Some(path) => Some(
-            DetectorModel::load(&env, &config.resolve(path), settings)
-                .map_err(|source| DaemonError::CheckModel { which: "detector", source })?,
-        ),
-        None => None,
-    };
+    for kind in [ModelKind::Fused, ModelKind::Vision, ModelKind::Imu] {
+        if models.has(kind) {
+            checked.push(format!("{} model", kind.name()));
+        }
+    }
+    let detector = load_detector(config, Unloadable::Refuse)?;
     if detector.is_some() {
         checked.push("detector".into());
     }
@@ -546,7 +542,7 @@ impl Pipeline {
         calibration: TrackerCalibration,
         lossless: bool,
     ) -> Result<Pipeline, DaemonError> {
-        let models = load_models(config)?;
+        let models = load_models(config, Unloadable::Warn)?;
         let side = calibration.side;
         let builder = ImuFeatureBuilder::new(&calibration.glove, side);
         let (imu_tx, imu_rx) = ring(IMU_RING, ImuSample::zeroed);
@@ -571,7 +567,7 @@ impl Pipeline {
         let publisher = PosePublisher::new(&config.publish.service_prefix, config.hand())?;
         tracing::info!("publishing on {}", publisher.service_name());
         let mut tracker = Tracker::new(calibration, models, tracker_settings(config))?;
-        if let Some(detector) = load_detector(config)? {
+        if let Some(detector) = load_detector(config, Unloadable::Warn)? {
             tracker = tracker.with_detector(detector);
         }
         let settings = FusionSettings {
