@@ -512,7 +512,6 @@ impl Tracker {
         }
     }
 
-    /// Whether every number the model returned is finite (a NaN must never reach a subscriber).
     /// Whether the model's output is within the contract's ranges (`docs/model-contract.md`,
     /// "Checks the tracker makes on every output"); counts and, the first time, logs one that is not.
     fn outputs_usable(&mut self) -> bool {
