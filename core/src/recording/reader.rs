@@ -18,6 +18,8 @@ pub enum RecordingError {
          (a corrupt chunk header)"
     )]
     OversizedChunk { path: String, index: usize, size: u64, limit: u64 },
+    #[error("{path}: chunk {index}'s header names a compression {name_len} bytes long (a corrupt chunk header)")]
+    BadChunkHeader { path: String, index: usize, name_len: u32 },
     #[error("{path} is a directory, not a recording (an MCAP file)")]
     Directory { path: String },
     #[error("no camera channel with index {0}")]
@@ -81,28 +83,41 @@ impl Iterator for Messages<'_> {
 /// must be refused before that.
 pub const MAX_CHUNK_BYTES: u64 = 256 << 20;
 
-/// Refuses a recording whose chunk headers claim more than `MAX_CHUNK_BYTES`. Walks the
-/// records without decompressing them; stops quietly where the file is cut off (reading the
-/// messages reports that, after the ones before it).
+/// The longest compression name a chunk header may carry ("zstd", "lz4", "").
+const MAX_COMPRESSION_NAME: u32 = 16;
+
+/// Refuses a recording whose chunk headers claim more than `MAX_CHUNK_BYTES` uncompressed, or a
+/// compression name longer than `MAX_COMPRESSION_NAME`: the MCAP reader allocates what a
+/// header says before it checks it. Walks the records' opcode and length fields by hand (no
+/// allocation, nothing decompressed); stops quietly where the file is cut off or stops making
+/// sense (reading the messages reports that, after the ones before it).
 fn check_chunk_sizes(path: &str, bytes: &[u8]) -> Result<(), RecordingError> {
-    let Ok(records) = mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
-    else {
-        return Ok(());
-    };
+    const CHUNK: u8 = 0x06;
+    const DATA_END: u8 = 0x0F;
+    let u64_at = |at: usize| bytes.get(at..at + 8).map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")));
+    let u32_at = |at: usize| bytes.get(at..at + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")));
+    let oversized = |index, size| RecordingError::OversizedChunk { path: path.to_string(), index, size, limit: MAX_CHUNK_BYTES };
+    let mut at = mcap::MAGIC.len();
     let mut index = 0;
-    for record in records {
-        let Ok(record) = record else { break };
-        if let mcap::records::Record::Chunk { header, .. } = record {
-            if header.uncompressed_size > MAX_CHUNK_BYTES {
-                return Err(RecordingError::OversizedChunk {
-                    path: path.to_string(),
-                    index,
-                    size: header.uncompressed_size,
-                    limit: MAX_CHUNK_BYTES,
-                });
+    while let (Some(&opcode), Some(len)) = (bytes.get(at), u64_at(at + 1)) {
+        let body = at + 9;
+        if opcode == DATA_END {
+            break;
+        }
+        if opcode == CHUNK {
+            // Chunk body: message start and end time, uncompressed size (u64 each), CRC (u32),
+            // the compression name (u32 length, bytes).
+            let (Some(size), Some(name_len)) = (u64_at(body + 16), u32_at(body + 28)) else { break };
+            if size > MAX_CHUNK_BYTES {
+                return Err(oversized(index, size));
+            }
+            if name_len > MAX_COMPRESSION_NAME {
+                return Err(RecordingError::BadChunkHeader { path: path.to_string(), index, name_len });
             }
             index += 1;
         }
+        let Some(next) = usize::try_from(len).ok().and_then(|l| body.checked_add(l)) else { break };
+        at = next;
     }
     Ok(())
 }
