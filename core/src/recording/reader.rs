@@ -96,7 +96,8 @@ fn check_chunk_sizes(path: &str, bytes: &[u8]) -> Result<(), RecordingError> {
     const DATA_END: u8 = 0x0F;
     let u64_at = |at: usize| bytes.get(at..at + 8).map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")));
     let u32_at = |at: usize| bytes.get(at..at + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")));
-    let oversized = |index, size| RecordingError::OversizedChunk { path: path.to_string(), index, size, limit: MAX_CHUNK_BYTES };
+    let oversized =
+        |index, size| RecordingError::OversizedChunk { path: path.to_string(), index, size, limit: MAX_CHUNK_BYTES };
     let mut at = mcap::MAGIC.len();
     let mut index = 0;
     while let (Some(&opcode), Some(len)) = (bytes.get(at), u64_at(at + 1)) {
