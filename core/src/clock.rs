@@ -22,6 +22,13 @@ pub fn monotonic_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// A host time moved by a signed offset, clamped to the clock's range (a replay moves recorded
+/// times onto its own clock this way: a recording's times are outside input, and a corrupt one
+/// must not wrap).
+pub fn shifted_ns(t_ns: u64, by_ns: i64) -> u64 {
+    (t_ns as i128 + by_ns as i128).clamp(0, u64::MAX as i128) as u64
+}
+
 /// A source of host time in ns, on CLOCK_MONOTONIC's scale.
 pub trait Clock: Send + Sync {
     fn now_ns(&self) -> u64;
@@ -81,6 +88,15 @@ impl Clock for ManualClock {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_shifted_time_clamps_instead_of_wrapping() {
+        assert_eq!(shifted_ns(1_000, 500), 1_500);
+        assert_eq!(shifted_ns(1_000, -5_000), 0);
+        assert_eq!(shifted_ns(u64::MAX, i64::MAX), u64::MAX);
+        assert_eq!(shifted_ns(u64::MAX - 3, 2), u64::MAX - 1);
+        assert_eq!(shifted_ns(0, i64::MIN), 0);
+    }
 
     #[test]
     fn host_clock_never_goes_back() {

@@ -4,6 +4,7 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
+use avi_ht_core::clock::shifted_ns;
 use avi_ht_core::recording::ImageHeader;
 use avi_ht_core::ring::Producer;
 
@@ -128,7 +129,7 @@ impl CameraIngest {
             self.status.malformed_frames.fetch_add(1, Ordering::Relaxed);
             return false;
         };
-        let device = (header.flags & 1 != 0).then(|| super::replay::to_replay_clock(header.exposure_mid_ns, shift_ns));
+        let device = (header.flags & 1 != 0).then(|| shifted_ns(header.exposure_mid_ns, shift_ns));
         let meta = FrameMeta {
             sequence: header.sequence,
             device_exposure_mid_ns: device,

@@ -9,7 +9,7 @@ use std::time::Duration;
 use super::camera_ingest::CameraIngest;
 use super::glove_ingest::GloveIngest;
 use avi_ht_core::camera::CameraRig;
-use avi_ht_core::clock::Clock;
+use avi_ht_core::clock::{Clock, shifted_ns};
 use avi_ht_core::features::ReceivedHeadPose;
 use avi_ht_core::glove::GloveCalibration;
 use avi_ht_core::hand::HandModel;
@@ -103,12 +103,6 @@ pub struct ReplayStats {
     /// one before (a clock step, a corrupt time, a paused recorder): replayed at once, and the
     /// timeline goes on from them instead of waiting out the gap.
     pub time_jumps: u64,
-}
-
-/// A recorded host time moved onto the replay's clock by `shift_ns`, clamped to the clock's
-/// range: a recording's times are outside input, and a corrupt one must not wrap.
-pub fn to_replay_clock(recorded_ns: u64, shift_ns: i64) -> u64 {
-    (recorded_ns as i128 + shift_ns as i128).clamp(0, u64::MAX as i128) as u64
 }
 
 /// The longest gap between consecutive messages that a real-time replay waits out. A recording
@@ -331,7 +325,7 @@ fn replay_inner(
             if let Some(ring) = truth.as_deref_mut() {
                 let gt: GroundTruthMessage = serde_json::from_slice(&message.data).map_err(RecordingError::Json)?;
                 let item = TruthPose {
-                    capture_ns: to_replay_clock(gt.exposure_mid_ns, stats.shift_ns),
+                    capture_ns: shifted_ns(gt.exposure_mid_ns, stats.shift_ns),
                     rig_from_wrist: gt.rig_from_wrist.into(),
                     angles: gt.joint_angles_rad,
                 };
@@ -341,7 +335,7 @@ fn replay_inner(
         } else if topic == topics::HEAD_POSE {
             match HeadPoseMessage::decode(&message.data) {
                 Ok(mut pose) => {
-                    pose.time_ns = to_replay_clock(pose.time_ns, stats.shift_ns);
+                    pose.time_ns = shifted_ns(pose.time_ns, stats.shift_ns);
                     let item = ReceivedHeadPose { receive_ns, pose };
                     stats.head_poses += 1;
                     if !push_lossless(head_poses, pace, stop, item) {
@@ -396,15 +390,6 @@ fn replay_inner(
 mod tests {
     use super::*;
     use avi_ht_core::clock::ManualClock;
-
-    #[test]
-    fn recorded_times_move_onto_the_replay_clock_without_wrapping() {
-        assert_eq!(to_replay_clock(1_000, 500), 1_500);
-        assert_eq!(to_replay_clock(1_000, -5_000), 0);
-        assert_eq!(to_replay_clock(u64::MAX, i64::MAX), u64::MAX);
-        assert_eq!(to_replay_clock(u64::MAX - 3, 2), u64::MAX - 1);
-        assert_eq!(to_replay_clock(0, i64::MIN), 0);
-    }
 
     #[test]
     fn the_timeline_keeps_spacing_and_skips_jumps() {
