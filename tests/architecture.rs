@@ -79,6 +79,10 @@ fn rule_2_the_simulator_and_the_tools_need_no_usb_stack() {
 fn rule_4_the_client_depends_only_on_the_payload_definition() {
     let ours: Vec<String> = closure("avi-ht-client").into_iter().filter(|p| p.starts_with("avi-ht")).collect();
     assert_eq!(ours, ["avi-ht-client"], "the client pulls in other workspace crates");
+    // The C library is the client for C: nothing of ours beyond it (an engine links it alone).
+    let mut ours: Vec<String> = closure("avi-ht-client-c").into_iter().filter(|p| p.starts_with("avi-ht")).collect();
+    ours.sort();
+    assert_eq!(ours, ["avi-ht-client", "avi-ht-client-c"], "the C library pulls in other workspace crates");
 }
 
 /// Every free function and type of these core files is defined nowhere outside the core:

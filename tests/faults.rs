@@ -181,6 +181,28 @@ fn an_embedded_calibration_out_of_range_is_refused_like_a_config_file() {
     assert!(e.contains("embedded calibration's hand model is invalid") && e.contains("landmark_rest_positions"), "{e}");
 }
 
+#[test]
+fn a_hand_model_without_joint_frames_is_refused_at_start_and_by_check_naming_the_joint() {
+    let _serial = one_daemon_at_a_time();
+    let dir = scratch("degenerate-bone");
+    let bad = dir.join("flat-bone.mcap");
+    rewrite(&recording("plain", Default::default()), &bad, |_, topic, _, data| {
+        if topic == topics::CALIBRATION {
+            let mut c: CalibrationMessage = serde_json::from_slice(data).unwrap();
+            // The index PIP on its MCP: a bone without length, so OpenXR's joint has no +Z.
+            c.hand_model.landmark_rest_positions[9] = c.hand_model.landmark_rest_positions[8];
+            *data = serde_json::to_vec(&c).unwrap();
+        }
+    });
+    let cfg = config(&dir, &bad, "fast", "");
+    let (out, _) = run_daemon(&cfg, &prefix("x"), &[], Duration::from_secs(60));
+    assert!(!out.status.success());
+    let e = stderr(&out);
+    assert!(e.contains("OpenXR joint INDEX_PROXIMAL") && e.contains("no length"), "{e}");
+    let out = check(&cfg);
+    assert!(!out.status.success() && stderr(&out).contains("OpenXR joint INDEX_PROXIMAL"), "{}", stderr(&out));
+}
+
 /// Receives for `window` and returns what came.
 fn receive_for(subscriber: &PoseSubscriber, window: Duration) -> Vec<HandPose> {
     let mut poses = Vec::new();

@@ -74,7 +74,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|(_, name)| *name)
         .collect();
         let [x, y, z] = p.wrist_position_mm;
-        let index_tip = p.landmarks_mm[1];
+        let index_tip = p.landmarks_mm[avi_ht_client::landmark::INDEX_TIP];
         println!(
             "#{:<5} {:<6} wrist ({x:7.1} {y:7.1} {z:7.1}) mm  index tip ({:7.1} {:7.1} {:7.1})  capture->publish {latency_us:6.0} us  confidence {:.2} [{}]",
             p.sequence,

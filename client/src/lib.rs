@@ -13,11 +13,16 @@
 //! ```
 
 pub mod domain;
+mod names;
+pub mod openxr;
 mod payload;
 mod service;
 mod subscriber;
 
-pub use payload::{FusionMode, Hand, HandPose, LAYOUT_VERSION, NUM_DOFS, NUM_LANDMARKS, NUM_SENSORS, status};
+pub use names::{dof, landmark, xr_joint};
+pub use payload::{
+    FusionMode, Hand, HandPose, LAYOUT_VERSION, NUM_DOFS, NUM_LANDMARKS, NUM_SENSORS, NUM_XR_JOINTS, PoseSource, status,
+};
 pub use service::{
     DEFAULT_PREFIX, EventService, HandServices, POSE_EVENT, PoseService, ServiceError, create_node, open_event_service,
     open_pose_service, pose_service_name, settings,

@@ -5,10 +5,13 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Bumped whenever a field changes; subscribers check it before reading anything else.
-pub const LAYOUT_VERSION: u32 = 1;
+/// Version 2 added the pose's source, its vision time and OpenXR's 26 joints.
+pub const LAYOUT_VERSION: u32 = 2;
 pub const NUM_DOFS: usize = 22;
 pub const NUM_LANDMARKS: usize = 21;
 pub const NUM_SENSORS: usize = 12;
+/// OpenXR's `XR_HAND_JOINT_COUNT_EXT`.
+pub const NUM_XR_JOINTS: usize = 26;
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
@@ -52,8 +55,38 @@ pub struct HandPose {
     pub dropped_frames: u32,
     /// Bit 0 left camera, bit 1 right camera: the view was used for this pose.
     pub cameras_used_mask: u32,
-    /// Zero; keeps the size a multiple of 8 without implicit padding.
-    pub reserved: u32,
+    /// [`PoseSource`]: what produced this pose.
+    pub pose_source: u8,
+    /// Zero; keeps the next field at its alignment without implicit padding.
+    pub reserved: [u8; 3],
+    /// Host CLOCK_MONOTONIC (ns) at the middle of the exposure the wrist position was last
+    /// measured in: `capture_time_ns` when `WRIST_VALID`, older while the wrist is held, 0 before
+    /// vision ever saw the hand.
+    pub vision_capture_time_ns: u64,
+    /// OpenXR's 26 hand joints (`XrHandJointEXT` order) in the rig frame, mm: the hand model's
+    /// forward kinematics of this pose (`docs/openxr.md`).
+    pub xr_joint_position_mm: [[f32; 3]; NUM_XR_JOINTS],
+    /// Their orientations, unit quaternions x, y, z, w: +Z along the bone away from the tip, +Y
+    /// out of the back of the hand, +X by the right-hand rule.
+    pub xr_joint_rotation_xyzw: [[f32; 4]; NUM_XR_JOINTS],
+    /// Their radii (skin to the joint's centre), mm, for this subject's hand size.
+    pub xr_joint_radius_mm: [f32; NUM_XR_JOINTS],
+}
+
+/// What produced a pose ([`HandPose::pose_source`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum PoseSource {
+    /// A camera frame (with the glove's window up to its capture time).
+    CameraFrame = 0,
+    /// The glove alone, between camera frames. Reserved: this daemon publishes camera-frame poses only.
+    Glove = 1,
+}
+
+impl PoseSource {
+    pub fn from_u8(v: u8) -> Option<PoseSource> {
+        [PoseSource::CameraFrame, PoseSource::Glove].into_iter().find(|s| *s as u8 == v)
+    }
 }
 
 /// Status bits of [`HandPose::status`].
@@ -164,7 +197,12 @@ impl HandPose {
             imu_importance: [0.0; NUM_SENSORS],
             dropped_frames: 0,
             cameras_used_mask: 0,
-            reserved: 0,
+            pose_source: PoseSource::CameraFrame as u8,
+            reserved: [0; 3],
+            vision_capture_time_ns: 0,
+            xr_joint_position_mm: [[0.0; 3]; NUM_XR_JOINTS],
+            xr_joint_rotation_xyzw: [[0.0, 0.0, 0.0, 1.0]; NUM_XR_JOINTS],
+            xr_joint_radius_mm: [0.0; NUM_XR_JOINTS],
         }
     }
 
@@ -174,6 +212,10 @@ impl HandPose {
 
     pub fn mode(&self) -> Option<FusionMode> {
         FusionMode::from_u8(self.fusion_mode)
+    }
+
+    pub fn source(&self) -> Option<PoseSource> {
+        PoseSource::from_u8(self.pose_source)
     }
 }
 

@@ -3,6 +3,7 @@
 
 use iceoryx2::port::event_id::EventId;
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::{PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError};
 
 use crate::payload::{Hand, HandPose};
 
@@ -48,6 +49,14 @@ pub enum ServiceError {
          hand (stop it, or give this one another publish.service_prefix)"
     )]
     PublisherTaken { name: String },
+    #[error(
+        "{name} carries another payload layout than this client's (version {}, {} bytes): is the \
+         daemon, or a subscriber that created the service, of another release? (docs/ipc.md, \
+         \"Layout versions\")",
+        crate::LAYOUT_VERSION,
+        std::mem::size_of::<HandPose>()
+    )]
+    OtherLayout { name: String },
     #[error(transparent)]
     Domain(#[from] crate::domain::DomainError),
     #[error("cannot create the iceoryx2 node: {0}")]
@@ -75,7 +84,12 @@ pub fn open_pose_service(node: &Node<ipc::Service>, prefix: &str, hand: Hand) ->
         .max_nodes(settings::MAX_NODES)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|e| ServiceError::Open { name, reason: format!("{e:?}") })
+        .map_err(|e| match e {
+            PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                PublishSubscribeOpenError::IncompatibleTypes,
+            ) => ServiceError::OtherLayout { name },
+            e => ServiceError::Open { name, reason: format!("{e:?}") },
+        })
 }
 
 /// Opens (or creates) the wake-up event of `hand`'s pose service.

@@ -36,7 +36,12 @@ fn rust_layout() -> Vec<(&'static str, usize, usize)> {
         imu_importance,
         dropped_frames,
         cameras_used_mask,
+        pose_source,
         reserved,
+        vision_capture_time_ns,
+        xr_joint_position_mm,
+        xr_joint_rotation_xyzw,
+        xr_joint_radius_mm,
     )
 }
 
@@ -182,4 +187,21 @@ fn header_constants_match_the_rust_ones() {
         assert_eq!(value(&name), m as u32, "{name}");
     }
     assert!(header.contains("\"AviHtHandPose\""));
+    assert_eq!(value("AVI_HT_NUM_XR_JOINTS") as usize, avi_ht_client::NUM_XR_JOINTS);
+    for s in [avi_ht_client::PoseSource::CameraFrame, avi_ht_client::PoseSource::Glove] {
+        let name = format!("AVI_HT_SOURCE_{}", format!("{s:?}").to_uppercase().replace("FRAME", "_FRAME"));
+        assert_eq!(value(&name), s as u32, "{name}");
+    }
+    // Every named index, by the client's names.
+    for (prefix, names) in [
+        ("AVI_HT_LANDMARK_", &avi_ht_client::landmark::NAMES[..]),
+        ("AVI_HT_DOF_", &avi_ht_client::dof::NAMES[..]),
+        ("AVI_HT_XR_", &avi_ht_client::xr_joint::NAMES[..]),
+    ] {
+        for (i, n) in names.iter().enumerate() {
+            assert_eq!(value(&format!("{prefix}{n}")) as usize, i, "{prefix}{n}");
+        }
+        let defined = header.lines().filter(|l| l.starts_with(&format!("#define {prefix}"))).count();
+        assert_eq!(defined, names.len(), "{prefix}*: the header defines {defined}");
+    }
 }

@@ -312,6 +312,9 @@ pub fn check(config: &Config) -> Result<CheckReport, DaemonError> {
             calibration
         }
     };
+    // The tracker's own check of the hand model: every OpenXR joint has a frame (docs/openxr.md).
+    avi_ht_core::hand::XrSkeleton::new(&calibration.hand, calibration.side)
+        .map_err(crate::tracker::TrackerError::from)?;
     checked.push("calibration".into());
     let models = load_models(config, Unloadable::Refuse)?;
     // Tracker::new's check, without building a tracker: the configured mode's model is there.

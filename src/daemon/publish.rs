@@ -15,6 +15,7 @@ const _: () = {
     assert!(avi_ht_client::NUM_DOFS == avi_ht_core::hand::NUM_DOFS);
     assert!(avi_ht_client::NUM_LANDMARKS == avi_ht_core::hand::NUM_LANDMARKS);
     assert!(avi_ht_client::NUM_SENSORS == avi_ht_core::glove::NUM_SENSORS);
+    assert!(avi_ht_client::NUM_XR_JOINTS == avi_ht_core::hand::XR_JOINT_COUNT);
 };
 
 /// Why one pose was not published (the next frame tries again).
@@ -85,5 +86,20 @@ impl PosePublisher {
     /// Failed sends and failed wake-ups so far.
     pub fn publish_errors(&self) -> u64 {
         self.publish_errors
+    }
+}
+
+#[cfg(test)]
+mod name_tests {
+    use avi_ht_client::{dof, landmark, xr_joint};
+    use avi_ht_core::hand::{DOF_NAMES, LANDMARK_NAMES, XR_JOINT_NAMES};
+
+    /// The client's named indices are the hand model's tables, name for name (the client cannot
+    /// import them, so they meet here).
+    #[test]
+    fn the_clients_names_are_the_hand_models() {
+        assert_eq!(landmark::NAMES, LANDMARK_NAMES);
+        assert_eq!(dof::NAMES, DOF_NAMES);
+        assert_eq!(xr_joint::NAMES, XR_JOINT_NAMES);
     }
 }

@@ -15,7 +15,7 @@ pub use modes::{ModelKind, Models};
 
 use glam::{DAffine3, DMat3, DQuat, DVec3};
 
-use avi_ht_client::{FusionMode, HandPose, status};
+use avi_ht_client::{FusionMode, HandPose, PoseSource, status};
 
 use crate::frame::CameraFrame;
 use crate::fusion::ekf::{EkfFrame, EkfSettings, FingerEkf, STATE};
@@ -27,7 +27,7 @@ use avi_ht_core::crop::{CROP_PIXELS, crop_view, hand_points};
 use avi_ht_core::detection::downsample_for_detector;
 use avi_ht_core::features::{ImuFeatureBuilder, ImuWindow, WindowError, model_gravity};
 use avi_ht_core::glove::{GloveCalibration, HAND_BACK, NUM_SENSORS};
-use avi_ht_core::hand::{HandModel, HandSide, NUM_DOFS};
+use avi_ht_core::hand::{HandModel, HandSide, NUM_DOFS, XrSkeleton, XrSkeletonError};
 use detection::ViewDetection;
 
 pub use avi_ht_core::contract::VIEWS;
@@ -145,6 +145,8 @@ pub enum TrackerError {
     ModelNeeded { mode: &'static str, which: &'static str },
     #[error("the camera rig has {0} cameras; the tracker needs at least 1 and uses the first 2")]
     Cameras(usize),
+    #[error(transparent)]
+    HandModel(#[from] XrSkeletonError),
 }
 
 /// One frame to track: up to two views (missing cameras are None), its times, and the
@@ -191,8 +193,11 @@ pub struct Tracker {
     crop: [u8; CROP_PIXELS],
     prior: Option<Prior>,
     loss: decisions::LossCounter,
-    /// Last wrist pose from vision, held in IMU-only mode.
+    /// Last wrist pose from vision, held in IMU-only mode, and the capture time of its frame.
     held_wrist: DAffine3,
+    held_wrist_capture_ns: u64,
+    /// The hand model's OpenXR joints for this side (published with every pose).
+    xr: XrSkeleton,
     candidates: Vec<Prior>,
     /// The hand detector, if loaded; then it, not the grid of priors, re-acquires the hand.
     detector: Option<DetectorModel>,
@@ -275,7 +280,10 @@ impl Tracker {
         let candidates = settings.acquisition.candidates(calibration.side, calibration.hand.neutral_pose());
         let detector_model_points =
             detection::keypoints_in_wrist(&calibration.hand, &calibration.hand.neutral_pose(), calibration.side);
+        let xr = XrSkeleton::new(&calibration.hand, calibration.side)?;
         Ok(Tracker {
+            xr,
+            held_wrist_capture_ns: 0,
             detector: None,
             detector_threshold: 0.5,
             found: [None; VIEWS],
@@ -773,6 +781,7 @@ impl Tracker {
             self.prior = Some(pose);
             self.loss.hand_seen();
             self.held_wrist = pose.rig_from_wrist;
+            self.held_wrist_capture_ns = frame.capture_ns;
             out.status |= status::HAND_PRESENT | status::FINGERS_VALID;
             // One view gives the wrist's depth only from the crop's scale, which the current
             // models were not trained for (docs/daemon.md): do not call it valid unless told to.
@@ -877,10 +886,19 @@ impl Tracker {
         for (dst, a) in out.joint_angles_rad.iter_mut().zip(&pose.angles) {
             *dst = *a as f32;
         }
-        let landmarks = c.hand.landmarks(&pose.angles, pose.rig_from_wrist, c.side);
+        let frames = c.hand.skinning_frames(&pose.angles, pose.rig_from_wrist, c.side);
+        let landmarks = c.hand.skin_landmarks(&frames, c.side);
         for (dst, p) in out.landmarks_mm.iter_mut().zip(&landmarks) {
             *dst = p.as_vec3().to_array();
         }
+        for (j, joint) in self.xr.pose(&frames, &landmarks).iter().enumerate() {
+            out.xr_joint_position_mm[j] = joint.position_mm.as_vec3().to_array();
+            let q = joint.orientation.as_quat();
+            out.xr_joint_rotation_xyzw[j] = [q.x, q.y, q.z, q.w];
+            out.xr_joint_radius_mm[j] = joint.radius_mm as f32;
+        }
+        out.pose_source = PoseSource::CameraFrame as u8;
+        out.vision_capture_time_ns = self.held_wrist_capture_ns;
         out.landmark_sigma_mm = self.outputs.landmark_sigma;
         out.imu_importance = if mode == FusionMode::AviHt { self.outputs.imu_attention } else { [0.0; NUM_SENSORS] };
         out.hand_present = self.outputs.hand_present;

@@ -1,6 +1,7 @@
-"""The Python subscriber example (client/python/avi_ht_pose.py) against a running avi-htd: the
-daemon replays a simulated session in real time and the example receives every pose over
-iceoryx2 shared memory. Also holds the ctypes payload to the table in docs/ipc.md."""
+"""The Python client package (client/python, installed into the test environment by
+scripts/test) against a running avi-htd: the daemon replays a simulated session in real time and
+the package receives every pose over iceoryx2 shared memory. Also holds the ctypes payload to the
+table in docs/ipc.md."""
 
 import ctypes
 import json
@@ -19,10 +20,20 @@ from daemon_helpers import receive_until_exit
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("AVI_HT_BIN", str(ROOT / "target" / "release" / "avi-ht")))
 DAEMON = BIN.parent / "avi-htd"
-sys.path.insert(0, str(ROOT / "client" / "python"))
+WATCH = Path(sys.executable).parent / "avi-ht-watch"
 
-import avi_ht_pose  # noqa: E402
-from avi_ht_pose import HandPose, PoseSubscriber, Status  # noqa: E402
+import avi_ht_client  # noqa: E402
+from avi_ht_client import HandPose, Landmark, PoseSubscriber, Status, XrJoint, joint_locations  # noqa: E402
+from avi_ht_client.watch import format_pose  # noqa: E402
+
+
+def rotate(q, v):
+    """v turned by the unit quaternion q = (x, y, z, w)."""
+    x, y, z, w = q
+    u = (x, y, z)
+    uv = (u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
+    uuv = (u[1] * uv[2] - u[2] * uv[1], u[2] * uv[0] - u[0] * uv[2], u[0] * uv[1] - u[1] * uv[0])
+    return tuple(v[i] + 2 * (w * uv[i] + uuv[i]) for i in range(3))
 
 
 def docs_payload_table():
@@ -38,13 +49,13 @@ def test_ctypes_payload_matches_docs():
     for name, offset, size in rows:
         field = getattr(HandPose, name)
         assert (field.offset, field.size) == (offset, size), name
-    assert ctypes.sizeof(HandPose) == 560
+    assert ctypes.sizeof(HandPose) == 1400
     assert ctypes.alignment(HandPose) == 8
 
 
 def test_service_name_rejects_unknown_hand():
     with pytest.raises(ValueError, match="hand must be"):
-        avi_ht_pose.pose_service_name("headset", "middle")
+        avi_ht_client.pose_service_name("headset", "middle")
 
 
 @pytest.fixture(scope="module")
@@ -99,7 +110,7 @@ def test_python_subscriber_receives_every_pose_in_order(recording, tmp_path):
     assert all(b > a for a, b in zip(times, times[1:]))
 
     for p in received:
-        assert p.layout_version == avi_ht_pose.LAYOUT_VERSION
+        assert p.layout_version == avi_ht_client.LAYOUT_VERSION
         assert p.hand_side == 1
         if p.status & Status.GLOVE_MISSING:
             # Only while the first IMU window fills (70 ms): vision-only, and the pose says so.
@@ -112,7 +123,7 @@ def test_python_subscriber_receives_every_pose_in_order(recording, tmp_path):
         else:
             assert p.mode_name() == "avi-ht" and not p.status & Status.DEGRADED
         assert p.capture_time_ns <= p.receive_time_ns <= p.publish_time_ns
-        assert p.reserved == 0
+        assert list(p.reserved) == [0, 0, 0] and p.source_name() == "camera-frame"
     imu_only = [p for p in received if p.mode_name() == "imu"]
     assert len(imu_only) == fusion["imu_only_poses"] and len(imu_only) * 50 <= len(received), fusion
     tracked = [p for p in received if p.status & Status.WRIST_VALID]
@@ -120,13 +131,28 @@ def test_python_subscriber_receives_every_pose_in_order(recording, tmp_path):
     for p in tracked:
         assert abs(math.sqrt(sum(q * q for q in p.wrist_rotation_xyzw)) - 1) < 1e-3
         # Landmark 5 is the wrist (docs/hand-model.md): the landmarks follow the published wrist.
-        assert math.dist(p.landmarks_mm[5], p.wrist_position_mm) < 1.0
+        assert math.dist(p.landmarks_mm[Landmark.WRIST], p.wrist_position_mm) < 1.0
+        # The wrist was measured on this frame; OpenXR's joints sit on the landmarks they share.
+        assert p.vision_capture_time_ns == p.capture_time_ns
+        assert list(p.xr_joint_position_mm[XrJoint.INDEX_TIP]) == list(p.landmarks_mm[Landmark.INDEX_TIP])
+        active, joints = joint_locations(p)
+        assert active and all(j.location_flags & 0x3 == 0x3 for j in joints)
+        assert all(abs(math.sqrt(sum(q * q for q in j.orientation)) - 1) < 1e-4 for j in joints)
+        assert all(0.005 < j.radius < 0.025 for j in joints)
+        # +Z of each finger joint points back along its bone (docs/openxr.md), e.g. from the
+        # index PIP landmark to the MCP one.
+        for joint, near, far in [(XrJoint.INDEX_PROXIMAL, Landmark.INDEX_PROXIMAL, Landmark.INDEX_INTERMEDIATE),
+                                 (XrJoint.RING_DISTAL, Landmark.RING_DISTAL, Landmark.RING_TIP),
+                                 (XrJoint.THUMB_PROXIMAL, Landmark.THUMB_INTERMEDIATE, Landmark.THUMB_DISTAL)]:
+            bone = [a - b for a, b in zip(p.landmarks_mm[near], p.landmarks_mm[far])]
+            z = rotate(joints[joint].orientation, (0.0, 0.0, 1.0))
+            assert sum(a * b for a, b in zip(z, bone)) / math.hypot(*bone) > 0.999, (joint, z, bone)
         assert all(s > 0 for s in p.landmark_sigma_mm)
         assert p.cameras_used_mask == 0b11
         assert p.imu_valid_mask == (0 if p.status & Status.GLOVE_MISSING else 0xFFF)
         assert all(math.isfinite(a) for a in p.joint_angles_rad)
     # Some poses leave the printer (the example's own output path).
-    assert "wrist" in avi_ht_pose.format_pose(tracked[-1])
+    assert "wrist" in format_pose(tracked[-1])
 
 
 def test_python_subscriber_survives_stop_and_continue(recording, tmp_path):
@@ -138,8 +164,7 @@ def test_python_subscriber_survives_stop_and_continue(recording, tmp_path):
     config = write_config(tmp_path, recording).read_text().replace('pace = "realtime"', 'pace = "realtime"\nloops = 100')
     (tmp_path / "loop.toml").write_text(config)
     watcher = subprocess.Popen(
-        [sys.executable, str(ROOT / "client" / "python" / "avi_ht_pose.py"), "right", "--prefix", prefix,
-         "--idle-timeout", "3"],
+        [str(WATCH), "right", "--prefix", prefix, "--idle-timeout", "3"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     daemon = subprocess.Popen(
         [str(DAEMON), "--config", str(tmp_path / "loop.toml"), "--service-prefix", prefix],

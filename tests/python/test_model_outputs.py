@@ -7,7 +7,6 @@ published as is."""
 import json
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 from daemon_helpers import receive_until_exit
@@ -18,9 +17,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("AVI_HT_BIN", str(ROOT / "target" / "release" / "avi-ht")))
 DAEMON = BIN.parent / "avi-htd"
-sys.path.insert(0, str(ROOT / "client" / "python"))
-
-from avi_ht_pose import PoseSubscriber, Status  # noqa: E402
+from avi_ht_client import PoseSubscriber, Status  # noqa: E402
 
 
 def broken_model(path: Path) -> None:

@@ -1,41 +1,18 @@
-"""Receive AVI-HT hand poses from avi-htd in Python, with the `iceoryx2` package (PyPI, 0.10.0).
-
-    python client/python/avi_ht_pose.py right            # print poses as they arrive
-    python client/python/avi_ht_pose.py left --prefix headset --count 100
-
-Or from code:
-
-    from avi_ht_pose import PoseSubscriber
-    with PoseSubscriber("right") as poses:
-        pose = poses.wait(0.1)   # a HandPose, or None after 100 ms
-        if pose is not None:
-            print(pose.sequence, list(pose.wrist_position_mm))
-
-The payload is `HandPose` below, a ctypes mirror of the Rust `avi_ht_client::HandPose`
-(docs/ipc.md); the service settings are the ones in client/src/service.rs. Both must stay in
-step with the Rust side: iceoryx2 refuses a subscriber whose type name, size or alignment
-differ, and tests/python/test_ipc.py checks the field offsets against docs/ipc.md.
-"""
+"""Subscribing to one hand's poses over iceoryx2 in this user's private domain, with the
+service settings of client/src/service.rs (the first process to create a service fixes them, so
+every subscriber asks for exactly these)."""
 
 from __future__ import annotations
 
-import argparse
 import ctypes
 import os
 import stat
-import sys
-import time
 
 import iceoryx2 as iox
 
-LAYOUT_VERSION = 1
-NUM_DOFS = 22
-NUM_LANDMARKS = 21
-NUM_SENSORS = 12
-DEFAULT_PREFIX = "headset"
+from .pose import HANDS, LAYOUT_VERSION, HandPose
 
-# Service settings (client/src/service.rs `settings`): the first process to create a service
-# fixes them, so every subscriber asks for exactly these.
+DEFAULT_PREFIX = "headset"
 HISTORY_SIZE = 1
 SUBSCRIBER_MAX_BUFFER_SIZE = 8
 MAX_SUBSCRIBERS = 16
@@ -45,77 +22,8 @@ MAX_LISTENERS = 16
 MAX_NOTIFIERS = 2
 
 
-class Status:
-    """Bits of HandPose.status (docs/ipc.md)."""
-
-    WRIST_VALID = 1 << 0
-    FINGERS_VALID = 1 << 1
-    HAND_PRESENT = 1 << 2
-    GLOVE_MISSING = 1 << 3
-    LEFT_CAMERA_MISSING = 1 << 4
-    RIGHT_CAMERA_MISSING = 1 << 5
-    DEGRADED = 1 << 6
-    REACQUIRING = 1 << 7
-    IMU_GAP_BRIDGED = 1 << 8
-    IMU_SENSOR_MISSING = 1 << 9
-    CLOCK_SETTLING = 1 << 10
-    HEAD_GRAVITY_MISSING = 1 << 11
-
-    NAMES = {
-        WRIST_VALID: "wrist",
-        FINGERS_VALID: "fingers",
-        HAND_PRESENT: "hand",
-        GLOVE_MISSING: "no-glove",
-        LEFT_CAMERA_MISSING: "no-left-cam",
-        RIGHT_CAMERA_MISSING: "no-right-cam",
-        DEGRADED: "degraded",
-        REACQUIRING: "acquiring",
-        IMU_GAP_BRIDGED: "imu-gap",
-        IMU_SENSOR_MISSING: "imu-sensor-missing",
-        CLOCK_SETTLING: "clock-settling",
-        HEAD_GRAVITY_MISSING: "no-head-gravity",
-    }
-
-
-FUSION_MODES = ("avi-ht", "vision", "imu", "ekf")
-HANDS = ("left", "right")
-
-
-class HandPose(ctypes.Structure):
-    """One pose, docs/ipc.md. Host CLOCK_MONOTONIC ns, mm, rad; the rig is the headset frame."""
-
-    _fields_ = [
-        ("sequence", ctypes.c_uint64),
-        ("capture_time_ns", ctypes.c_uint64),
-        ("receive_time_ns", ctypes.c_uint64),
-        ("publish_time_ns", ctypes.c_uint64),
-        ("layout_version", ctypes.c_uint32),
-        ("status", ctypes.c_uint32),
-        ("hand_side", ctypes.c_uint8),
-        ("fusion_mode", ctypes.c_uint8),
-        ("imu_valid_mask", ctypes.c_uint16),
-        ("hand_present", ctypes.c_float),
-        ("wrist_rotation_xyzw", ctypes.c_float * 4),
-        ("wrist_position_mm", ctypes.c_float * 3),
-        ("joint_angles_rad", ctypes.c_float * NUM_DOFS),
-        ("landmarks_mm", (ctypes.c_float * 3) * NUM_LANDMARKS),
-        ("landmark_sigma_mm", ctypes.c_float * NUM_LANDMARKS),
-        ("imu_importance", ctypes.c_float * NUM_SENSORS),
-        ("dropped_frames", ctypes.c_uint32),
-        ("cameras_used_mask", ctypes.c_uint32),
-        ("reserved", ctypes.c_uint32),
-    ]
-
-    @staticmethod
-    def type_name() -> str:
-        # The Rust type's #[type_name]; iceoryx2 matches publishers and subscribers by it.
-        return "AviHtHandPose"
-
-    def status_names(self) -> list[str]:
-        return [name for bit, name in Status.NAMES.items() if self.status & bit]
-
-    def mode_name(self) -> str:
-        return FUSION_MODES[self.fusion_mode] if self.fusion_mode < len(FUSION_MODES) else "?"
+class LayoutError(RuntimeError):
+    """The service carries another payload layout (a daemon or subscriber of another release)."""
 
 
 def pose_service_name(prefix: str, hand: str) -> str:
@@ -218,17 +126,26 @@ class PoseSubscriber:
         )
         _restrict_management_segment(shm_prefix)
         service_name = iox.ServiceName.new(self.name)
-        pose_service = (
-            self._node.service_builder(service_name)
-            .publish_subscribe(HandPose)
-            .history_size(HISTORY_SIZE)
-            .subscriber_max_buffer_size(SUBSCRIBER_MAX_BUFFER_SIZE)
-            .max_subscribers(MAX_SUBSCRIBERS)
-            .max_publishers(MAX_PUBLISHERS)
-            .max_nodes(MAX_NODES)
-            .enable_safe_overflow(True)
-            .open_or_create()
-        )
+        try:
+            pose_service = (
+                self._node.service_builder(service_name)
+                .publish_subscribe(HandPose)
+                .history_size(HISTORY_SIZE)
+                .subscriber_max_buffer_size(SUBSCRIBER_MAX_BUFFER_SIZE)
+                .max_subscribers(MAX_SUBSCRIBERS)
+                .max_publishers(MAX_PUBLISHERS)
+                .max_nodes(MAX_NODES)
+                .enable_safe_overflow(True)
+                .open_or_create()
+            )
+        except Exception as e:
+            if "IncompatibleTypes" in repr(e) + str(e):
+                raise LayoutError(
+                    f"{self.name} carries another payload layout than this client's (version {LAYOUT_VERSION}, "
+                    f"{ctypes.sizeof(HandPose)} bytes): is the daemon, or a subscriber that created the service, "
+                    'of another release? (docs/ipc.md, "Layout versions")'
+                ) from e
+            raise
         event_service = (
             self._node.service_builder(service_name)
             .event()
@@ -289,43 +206,3 @@ class PoseSubscriber:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-def format_pose(p: HandPose) -> str:
-    x, y, z = p.wrist_position_mm
-    tip = p.landmarks_mm[1]
-    latency_us = (p.publish_time_ns - p.capture_time_ns) / 1e3
-    return (
-        f"#{p.sequence:<5} {p.mode_name():<6} wrist ({x:7.1f} {y:7.1f} {z:7.1f}) mm  "
-        f"index tip ({tip[0]:7.1f} {tip[1]:7.1f} {tip[2]:7.1f})  capture->publish {latency_us:6.0f} us  "
-        f"[{' '.join(p.status_names())}]"
-    )
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="Print AVI-HT hand poses as they arrive.")
-    parser.add_argument("hand", choices=HANDS)
-    parser.add_argument("--prefix", default=DEFAULT_PREFIX, help="the daemon's [publish] service_prefix")
-    parser.add_argument("--count", type=int, help="stop after this many poses")
-    parser.add_argument("--idle-timeout", type=float, default=10.0, help="stop after this many seconds without a pose")
-    args = parser.parse_args(argv)
-    iox.set_log_level_from_env_or(iox.LogLevel.Error)
-    received = 0
-    with PoseSubscriber(args.hand, args.prefix) as poses:
-        print(f"waiting for {args.hand} hand poses on {poses.name}", file=sys.stderr)
-        last = time.monotonic()
-        while args.count is None or received < args.count:
-            pose = poses.wait(0.2)
-            if pose is None:
-                if time.monotonic() - last > args.idle_timeout:
-                    print(f"no pose for {args.idle_timeout:.0f} s", file=sys.stderr)
-                    break
-                continue
-            last = time.monotonic()
-            received += 1
-            print(format_pose(pose), flush=True)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

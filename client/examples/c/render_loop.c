@@ -1,0 +1,102 @@
+/* An engine's render loop reading the hand through libavi_ht (client/include/avi_ht.h): once per
+ * display frame take the newest pose, turn it into OpenXR's 26 joints and their velocities, and
+ * draw (here: print, once a second). Build and run (from the repository root):
+ *
+ *   cargo build --release -p avi-ht-client-c
+ *   cc -std=c11 -Iclient/include client/examples/c/render_loop.c -Ltarget/release -lavi_ht \
+ *      -Wl,-rpath,$PWD/target/release -o target/render_loop
+ *   target/render_loop right --seconds 10 [--prefix headset] [--hz 90]
+ *
+ * It also compiles as C++ (the header has extern "C").
+ */
+#define _POSIX_C_SOURCE 200809L /* clock_gettime, nanosleep */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "avi_ht.h"
+
+static uint64_t now_ns(void) {
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (uint64_t)t.tv_sec * 1000000000ull + (uint64_t)t.tv_nsec;
+}
+
+static void sleep_until(uint64_t t_ns) {
+    uint64_t now = now_ns();
+    if (t_ns <= now) return;
+    struct timespec d = {(time_t)((t_ns - now) / 1000000000ull), (long)((t_ns - now) % 1000000000ull)};
+    nanosleep(&d, NULL);
+}
+
+int main(int argc, char **argv) {
+    if (argc < 2 || (strcmp(argv[1], "left") != 0 && strcmp(argv[1], "right") != 0)) {
+        fprintf(stderr, "usage: %s <left|right> [--seconds S] [--prefix P] [--hz HZ]\n", argv[0]);
+        return 2;
+    }
+    uint8_t hand = strcmp(argv[1], "left") == 0 ? AVI_HT_HAND_LEFT : AVI_HT_HAND_RIGHT;
+    double seconds = 10.0, hz = 90.0;
+    const char *prefix = NULL;
+    for (int i = 2; i + 1 < argc; i += 2) {
+        if (strcmp(argv[i], "--seconds") == 0) seconds = atof(argv[i + 1]);
+        else if (strcmp(argv[i], "--prefix") == 0) prefix = argv[i + 1];
+        else if (strcmp(argv[i], "--hz") == 0) hz = atof(argv[i + 1]);
+        else { fprintf(stderr, "unknown option %s\n", argv[i]); return 2; }
+    }
+    if (avi_ht_layout_version() != AVI_HT_LAYOUT_VERSION) {
+        fprintf(stderr, "libavi_ht reads layout %u, this program was built for %u\n", avi_ht_layout_version(),
+                AVI_HT_LAYOUT_VERSION);
+        return 1;
+    }
+    AviHtSubscriber *poses = avi_ht_subscriber_open(prefix, hand);
+    if (poses == NULL) {
+        fprintf(stderr, "cannot subscribe: %s\n", avi_ht_last_error());
+        return 1;
+    }
+    AviHtHandPose pose, previous;
+    int have_previous = 0;
+    AviHtXrJointLocation joints[AVI_HT_NUM_XR_JOINTS];
+    AviHtXrJointVelocity velocities[AVI_HT_NUM_XR_JOINTS];
+    uint64_t frame_ns = (uint64_t)(1e9 / hz), start = now_ns(), next = start, next_print = start;
+    unsigned long frames = 0, new_poses = 0, active_frames = 0, skipped_total = 0;
+    double age_ms_sum = 0.0;
+    while (now_ns() - start < (uint64_t)(seconds * 1e9)) {
+        uint64_t skipped = 0;
+        int got = avi_ht_subscriber_latest(poses, &pose, &skipped);
+        if (got < 0) {
+            fprintf(stderr, "reading failed: %s\n", avi_ht_last_error());
+            avi_ht_subscriber_close(poses);
+            return 1;
+        }
+        frames++;
+        if (got == 1) {
+            new_poses++;
+            skipped_total += skipped;
+            age_ms_sum += (double)(now_ns() - pose.capture_time_ns) / 1e6;
+            int active = avi_ht_joint_locations(&pose, joints);
+            if (have_previous) avi_ht_joint_velocities(&previous, &pose, velocities);
+            previous = pose;
+            have_previous = 1;
+            if (active == 1) active_frames++;
+            /* ... an engine would draw the 26 joints here, and hide the hand when !active ... */
+        }
+        if (have_previous && now_ns() >= next_print) {
+            const AviHtXrJointLocation *tip = &joints[AVI_HT_XR_INDEX_TIP];
+            printf("frame %lu: %s, index tip (%.3f %.3f %.3f) m flags 0x%llx, radius %.1f mm, "
+                   "speed x %.2f m/s, sequence %llu\n",
+                   frames, (pose.status & AVI_HT_HAND_PRESENT) ? "active" : "hidden", tip->pose.position[0],
+                   tip->pose.position[1], tip->pose.position[2], (unsigned long long)tip->location_flags,
+                   tip->radius * 1e3, velocities[AVI_HT_XR_INDEX_TIP].linear_velocity[0],
+                   (unsigned long long)pose.sequence);
+            fflush(stdout);
+            next_print += 1000000000ull;
+        }
+        next += frame_ns;
+        sleep_until(next);
+    }
+    printf("summary: %lu frames, %lu new poses, %lu active, %lu skipped, mean age %.1f ms\n", frames, new_poses,
+           active_frames, skipped_total, new_poses ? age_ms_sum / new_poses : 0.0);
+    avi_ht_subscriber_close(poses);
+    return 0;
+}

@@ -1,0 +1,84 @@
+"""The Python client is a package (client/python, `pip install ./client/python`): scripts/test
+installs it into the test environment, and these tests hold the installed copy to the source,
+its names to the C header (itself held to the Rust client by client/tests/layout.rs), and its
+OpenXR conversion to the rules of docs/openxr.md."""
+
+import importlib.metadata
+import math
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import avi_ht_client
+from avi_ht_client import DOF_NAMES, LANDMARK_NAMES, XR_JOINT_NAMES, HandPose, Status, joint_locations, joint_velocities
+
+ROOT = Path(__file__).resolve().parents[2]
+SOURCE = ROOT / "client" / "python" / "avi_ht_client"
+
+
+def test_the_installed_package_is_the_source():
+    installed = Path(avi_ht_client.__file__).parent
+    assert installed != SOURCE, "tests must run against the installed package (scripts/test installs it)"
+    for source in SOURCE.glob("*.py"):
+        copy = installed / source.name
+        assert copy.exists() and copy.read_text() == source.read_text(), (
+            f"{copy} differs from {source}: reinstall with `pip install --no-deps ./client/python`"
+        )
+    assert importlib.metadata.version("avi-ht-client") == avi_ht_client.__version__
+    assert shutil.which("avi-ht-watch", path=str(Path(sys.executable).parent)), "the console script is installed"
+
+
+def test_watch_refuses_a_misspelt_hand():
+    out = subprocess.run([str(Path(sys.executable).parent / "avi-ht-watch"), "rigth"], capture_output=True, text=True)
+    assert out.returncode == 2 and "invalid choice" in out.stderr, out.stderr
+
+
+def header_defines(prefix: str) -> list[tuple[str, int]]:
+    header = (ROOT / "client" / "include" / "avi_ht_pose.h").read_text()
+    return [(n, int(v)) for n, v in re.findall(rf"^#define {prefix}(\w+) (\d+)", header, flags=re.M)]
+
+
+def test_names_match_the_c_header():
+    for prefix, names in [("AVI_HT_LANDMARK_", LANDMARK_NAMES), ("AVI_HT_DOF_", DOF_NAMES), ("AVI_HT_XR_", XR_JOINT_NAMES)]:
+        assert header_defines(prefix) == [(n, i) for i, n in enumerate(names)], prefix
+    assert avi_ht_client.XrJoint.LITTLE_TIP == 25 and avi_ht_client.Landmark.PALM_CENTER == 20
+
+
+def pose_with(status: int, capture_ns: int) -> HandPose:
+    p = HandPose()
+    p.status = status
+    p.capture_time_ns = capture_ns
+    for j in range(26):
+        p.xr_joint_position_mm[j][:] = [float(j), -100.0, -300.0]
+        p.xr_joint_rotation_xyzw[j][:] = [0.0, 0.0, 0.0, 1.0]
+        p.xr_joint_radius_mm[j] = 10.0
+    return p
+
+
+def test_openxr_flags_follow_the_status_bits():
+    everything = Status.HAND_PRESENT | Status.WRIST_VALID | Status.FINGERS_VALID
+    active, joints = joint_locations(pose_with(everything, 1))
+    assert active and all(j.location_flags == 0xF for j in joints)
+    assert joints[3].position == (0.003, -0.1, -0.3) and math.isclose(joints[3].radius, 0.01, rel_tol=1e-6)
+    _, joints = joint_locations(pose_with(Status.HAND_PRESENT | Status.WRIST_VALID, 1))
+    assert joints[avi_ht_client.XrJoint.MIDDLE_METACARPAL].location_flags == 0xF
+    assert joints[avi_ht_client.XrJoint.MIDDLE_TIP].location_flags == 0x3
+    active, joints = joint_locations(pose_with(Status.WRIST_VALID | Status.FINGERS_VALID, 1))
+    assert not active and all(j.location_flags == 0 for j in joints)
+
+
+def test_openxr_velocities_are_differences_over_capture_time():
+    present = Status.HAND_PRESENT | Status.WRIST_VALID
+    a = pose_with(present, 1_000_000_000)
+    b = pose_with(present, 1_016_000_000)
+    b.xr_joint_position_mm[4][0] += 8.0
+    h = math.pi / 8
+    b.xr_joint_rotation_xyzw[4][:] = [0.0, math.sin(h), 0.0, math.cos(h)]
+    v = joint_velocities(a, b)
+    assert v[4].velocity_flags == 0x3
+    assert math.isclose(v[4].linear_velocity[0], 0.5, rel_tol=1e-3)
+    assert math.isclose(v[4].angular_velocity[1], (math.pi / 4) / 0.016, rel_tol=1e-4)
+    assert all(x.velocity_flags == 0 for x in joint_velocities(b, a))
+    assert all(x.velocity_flags == 0 for x in joint_velocities(a, pose_with(present, 1_200_000_000)))
