@@ -61,6 +61,8 @@ const char *avi_ht_last_error(void);
 /* The payload layout version this library reads; compare with AVI_HT_LAYOUT_VERSION. */
 uint32_t avi_ht_layout_version(void);
 const char *avi_ht_version(void);
+/* Host CLOCK_MONOTONIC now, ns: the clock of the pose's times (age = now - capture_time_ns). */
+uint64_t avi_ht_monotonic_ns(void);
 
 /* prefix: the daemon's [publish] service_prefix, NULL for "headset". hand: AVI_HT_HAND_*.
  * Works before the daemon runs. NULL on error (a daemon of another release included). */

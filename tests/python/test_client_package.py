@@ -12,7 +12,19 @@ import sys
 from pathlib import Path
 
 import avi_ht_client
-from avi_ht_client import DOF_NAMES, LANDMARK_NAMES, XR_JOINT_NAMES, HandPose, Status, joint_locations, joint_velocities
+import numpy as np
+
+from avi_ht_client import (
+    DOF_NAMES,
+    LANDMARK_NAMES,
+    XR_JOINT_NAMES,
+    HandPose,
+    Landmark,
+    Status,
+    joint_locations,
+    joint_velocities,
+    openxr_joints,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 SOURCE = ROOT / "client" / "python" / "avi_ht_client"
@@ -30,9 +42,15 @@ def test_the_installed_package_is_the_source():
     assert shutil.which("avi-ht-watch", path=str(Path(sys.executable).parent)), "the console script is installed"
 
 
-def test_watch_refuses_a_misspelt_hand():
-    out = subprocess.run([str(Path(sys.executable).parent / "avi-ht-watch"), "rigth"], capture_output=True, text=True)
-    assert out.returncode == 2 and "invalid choice" in out.stderr, out.stderr
+def test_watch_takes_the_rust_examples_flags_and_refuses_a_misspelt_hand():
+    watch = str(Path(sys.executable).parent / "avi-ht-watch")
+    for args in (["rigth"], ["left", "--prefx", "x"], ["right", "--count", "many"], []):
+        out = subprocess.run([watch, *args], capture_output=True, text=True)
+        assert out.returncode == 2, (args, out.stderr)
+    text = subprocess.run([watch, "--help"], capture_output=True, text=True, check=True).stdout
+    # The same flags as the Rust avi-ht-watch (client/src/bin/avi-ht-watch.rs; client/tests/watch_args.rs).
+    for flag in ("--prefix", "--count", "--idle-timeout", "--poll-hz"):
+        assert flag in text, flag
 
 
 def header_defines(prefix: str) -> list[tuple[str, int]]:
@@ -82,3 +100,46 @@ def test_openxr_velocities_are_differences_over_capture_time():
     assert math.isclose(v[4].angular_velocity[1], (math.pi / 4) / 0.016, rel_tol=1e-4)
     assert all(x.velocity_flags == 0 for x in joint_velocities(b, a))
     assert all(x.velocity_flags == 0 for x in joint_velocities(a, pose_with(present, 1_200_000_000)))
+
+
+def test_numpy_views_and_openxr_arrays():
+    p = pose_with(Status.HAND_PRESENT | Status.WRIST_VALID | Status.FINGERS_VALID, 1)
+    p.landmarks_mm[Landmark.INDEX_TIP][:] = [1.0, 2.0, 3.0]
+    view = p.landmarks()
+    assert view.shape == (21, 3) and view.dtype == np.float32
+    assert list(view[Landmark.INDEX_TIP]) == [1.0, 2.0, 3.0]
+    view[Landmark.WRIST] = [7.0, 8.0, 9.0]  # a view, not a copy
+    assert list(p.landmarks_mm[Landmark.WRIST]) == [7.0, 8.0, 9.0]
+    assert p.angles().shape == (22,) and p.sigmas().shape == (21,)
+    xr = openxr_joints(p)
+    assert xr.is_active
+    assert xr.positions.shape == (26, 3) and xr.orientations.shape == (26, 4) and xr.radii.shape == (26,)
+    assert np.allclose(xr.positions[:, 0], np.arange(26) * 1e-3) and np.allclose(xr.radii, 0.01)
+    assert xr.flags.dtype == np.uint64 and (xr.flags == 0xF).all()
+
+
+def quat_matrix(q):
+    x, y, z, w = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def test_the_engine_conversions_in_docs_engines_md_turn_rotations_with_the_axes():
+    """docs/engines.md's table: the converted quaternion rotates converted vectors as the
+    original rotates the originals, for Unity's and Unreal's axes (C R C^T)."""
+    rng = np.random.default_rng(7)
+    unity = (np.diag([1.0, 1.0, -1.0]), lambda q: (-q[0], -q[1], q[2], q[3]))
+    unreal = (np.array([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]), lambda q: (q[2], -q[0], -q[1], q[3]))
+    for axes, convert in (unity, unreal):
+        for _ in range(20):
+            q = rng.normal(size=4)
+            q /= np.linalg.norm(q)
+            v = rng.normal(size=3)
+            want = axes @ (quat_matrix(q) @ v)
+            assert np.allclose(quat_matrix(convert(q)) @ (axes @ v), want, atol=1e-12)
+    text = (ROOT / "docs" / "engines.md").read_text()
+    assert "| Unity | left-handed, y up, z forward, m | `(x, y, -z)` | `(-qx, -qy, qz, qw)` |" in text
+    assert "| Unreal | left-handed, z up, x forward, y right, cm | `100 * (-z, x, y)` | `(qz, -qx, -qy, qw)` |" in text

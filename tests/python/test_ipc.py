@@ -208,3 +208,28 @@ def test_latest_is_the_newest_pose_and_says_what_it_skipped(recording, tmp_path)
         finally:
             daemon.terminate()
             daemon.wait(timeout=10)
+
+
+def test_watch_polls_the_newest_pose_as_a_render_loop(recording, tmp_path):
+    """`avi-ht-watch --poll-hz 90` reads latest() 90 times a second beside a live daemon and says
+    how old the poses were when read (the figure itself is in BENCHMARKS.md, not asserted here)."""
+    prefix = f"pypoll{os.getpid()}"
+    config = write_config(tmp_path, recording).read_text().replace('pace = "realtime"', 'pace = "realtime"\nloops = 100')
+    (tmp_path / "loop.toml").write_text(config)
+    daemon = subprocess.Popen(
+        [str(DAEMON), "--config", str(tmp_path / "loop.toml"), "--service-prefix", prefix],
+        env={**os.environ, "RUST_LOG": "warn"}, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        out = subprocess.run([str(WATCH), "right", "--prefix", prefix, "--poll-hz", "90", "--count", "150"],
+                             capture_output=True, text=True, timeout=60)
+    finally:
+        daemon.terminate()
+        daemon.wait(timeout=10)
+    assert out.returncode == 0, out.stderr
+    summary = [line for line in out.stdout.splitlines() if line.startswith("summary:")]
+    assert len(summary) == 1, out.stdout[-2000:]
+    m = re.match(r"summary: (\d+) reads at 90 Hz, (\d+) new poses \((\d+) skipped\), publish->read p50 ([\d.]+)", summary[0])
+    assert m, summary[0]
+    reads, new, skipped = int(m[1]), int(m[2]), int(m[3])
+    # 150 poses at 60 Hz read at 90 Hz: about 1.5 reads per pose, and a pose is rarely skipped.
+    assert new == 150 and reads >= new and skipped < new, summary[0]

@@ -48,6 +48,9 @@ int main(int argc, char **argv) {
     CHECK(pose.sequence == 4 && skipped == 4);
     CHECK(avi_ht_subscriber_latest(s, &pose, &skipped) == 0);
     CHECK(pose.layout_version == AVI_HT_LAYOUT_VERSION && pose.hand_side == 1);
+    /* The test published on CLOCK_MONOTONIC ("now" plus up to 64 ms): the library reads the same clock. */
+    uint64_t now = avi_ht_monotonic_ns();
+    CHECK(now + 100000000ull > pose.capture_time_ns && now < pose.capture_time_ns + 10000000000ull);
 
     AviHtXrJointLocation joints[AVI_HT_NUM_XR_JOINTS];
     CHECK(avi_ht_joint_locations(&pose, joints) == 1);

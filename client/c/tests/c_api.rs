@@ -153,14 +153,16 @@ fn the_engine_sample_builds_as_c_and_cpp_and_renders_the_hand() {
         assert!(out.status.success(), "{tag}: {}", String::from_utf8_lossy(&out.stderr));
         assert!(text.contains("active, index tip (0.010 -0.100 -0.300) m flags 0xf, radius 10.0 mm"), "{tag}: {text}");
         let summary = text.lines().find(|l| l.starts_with("summary:")).unwrap_or_else(|| panic!("{tag}: {text}"));
-        let numbers: Vec<f64> = summary
-            .split(|c: char| !(c.is_ascii_digit() || c == '.'))
-            .filter(|s| !s.is_empty() && *s != ".")
-            .map(|s| s.parse().unwrap())
-            .collect();
-        let (frames, new_poses, active) = (numbers[0], numbers[1], numbers[2]);
+        let (frames, new_poses, active) =
+            (count_before(summary, " frames"), count_before(summary, " new poses"), count_before(summary, " active"));
         // 1.5 s at 90 Hz, about 90 new poses at 60 Hz, all of them a hand.
         assert!((100.0..=140.0).contains(&frames), "{tag}: {summary}");
         assert!(new_poses >= 60.0 && active == new_poses, "{tag}: {summary}");
     }
+}
+
+/// The number just before `label` in a summary line ("... 12 new poses ...").
+pub fn count_before(line: &str, label: &str) -> f64 {
+    let end = line.find(label).unwrap_or_else(|| panic!("no {label:?} in {line}"));
+    line[..end].rsplit(' ').next().unwrap().parse().unwrap_or_else(|_| panic!("no number before {label:?} in {line}"))
 }

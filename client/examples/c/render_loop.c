@@ -23,6 +23,21 @@ static uint64_t now_ns(void) {
     return (uint64_t)t.tv_sec * 1000000000ull + (uint64_t)t.tv_nsec;
 }
 
+/* Ages of the poses when read (ms), for the summary; a 10-minute run at 90 Hz fits. */
+#define MAX_SAMPLES 65536
+static double publish_to_read[MAX_SAMPLES], capture_to_read[MAX_SAMPLES];
+
+static int by_value(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+static void print_spread(const char *name, double *v, unsigned long n) {
+    if (n == 0) { printf(", %s -", name); return; }
+    qsort(v, n, sizeof v[0], by_value);
+    printf(", %s p50 %.1f / p99 %.1f / max %.1f ms", name, v[(n - 1) / 2], v[(unsigned long)((n - 1) * 0.99 + 0.5)], v[n - 1]);
+}
+
 static void sleep_until(uint64_t t_ns) {
     uint64_t now = now_ns();
     if (t_ns <= now) return;
@@ -59,8 +74,7 @@ int main(int argc, char **argv) {
     AviHtXrJointLocation joints[AVI_HT_NUM_XR_JOINTS];
     AviHtXrJointVelocity velocities[AVI_HT_NUM_XR_JOINTS];
     uint64_t frame_ns = (uint64_t)(1e9 / hz), start = now_ns(), next = start, next_print = start;
-    unsigned long frames = 0, new_poses = 0, active_frames = 0, skipped_total = 0;
-    double age_ms_sum = 0.0;
+    unsigned long frames = 0, new_poses = 0, active_frames = 0, skipped_total = 0, samples = 0;
     while (now_ns() - start < (uint64_t)(seconds * 1e9)) {
         uint64_t skipped = 0;
         int got = avi_ht_subscriber_latest(poses, &pose, &skipped);
@@ -73,7 +87,12 @@ int main(int argc, char **argv) {
         if (got == 1) {
             new_poses++;
             skipped_total += skipped;
-            age_ms_sum += (double)(now_ns() - pose.capture_time_ns) / 1e6;
+            uint64_t read_ns = now_ns();
+            if (samples < MAX_SAMPLES) {
+                publish_to_read[samples] = (double)(read_ns - pose.publish_time_ns) / 1e6;
+                capture_to_read[samples] = (double)(read_ns - pose.capture_time_ns) / 1e6;
+                samples++;
+            }
             int active = avi_ht_joint_locations(&pose, joints);
             if (have_previous) avi_ht_joint_velocities(&previous, &pose, velocities);
             previous = pose;
@@ -95,8 +114,11 @@ int main(int argc, char **argv) {
         next += frame_ns;
         sleep_until(next);
     }
-    printf("summary: %lu frames, %lu new poses, %lu active, %lu skipped, mean age %.1f ms\n", frames, new_poses,
-           active_frames, skipped_total, new_poses ? age_ms_sum / new_poses : 0.0);
+    printf("summary: %lu frames at %g Hz, %lu new poses, %lu active, %lu skipped", frames, hz, new_poses, active_frames,
+           skipped_total);
+    print_spread("publish->read", publish_to_read, samples);
+    print_spread("capture->read", capture_to_read, samples);
+    printf("\n");
     avi_ht_subscriber_close(poses);
     return 0;
 }

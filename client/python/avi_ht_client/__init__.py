@@ -6,13 +6,14 @@
         pose = poses.wait(0.1)           # the oldest unread pose, or None after 100 ms
         if pose is not None:
             print(pose.sequence, list(pose.landmarks_mm[Landmark.INDEX_TIP]))
-            active, joints = joint_locations(pose)   # OpenXR's 26 joints, metres
+            print(pose.landmarks()[Landmark.WRIST])     # numpy views: landmarks(), angles(), sigmas()
+            xr = openxr_joints(pose)                   # OpenXR's 26 joints: numpy, metres, flags
 
 From a shell: `avi-ht-watch right --prefix headset --count 100`.
 """
 
 from .names import DOF_NAMES, LANDMARK_NAMES, XR_JOINT_NAMES, Dof, Landmark, XrJoint
-from .openxr import JointLocation, JointVelocity, joint_locations, joint_velocities
+from .openxr import JointLocation, JointVelocity, OpenXrJoints, joint_locations, joint_velocities, openxr_joints
 from .pose import (
     FUSION_MODES,
     HANDS,

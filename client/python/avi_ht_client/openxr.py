@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numpy as np
+
 from .names import XrJoint
 from .pose import NUM_XR_JOINTS, HandPose, Status
 
@@ -70,6 +72,28 @@ def joint_locations(pose: HandPose) -> tuple[bool, list[JointLocation]]:
             )
         )
     return active, joints
+
+
+class OpenXrJoints(NamedTuple):
+    """The 26 joints as arrays (OpenXR order, index with XrJoint), rig frame."""
+
+    is_active: bool
+    positions: np.ndarray  # (26, 3) float32, m
+    orientations: np.ndarray  # (26, 4) float32, x y z w
+    radii: np.ndarray  # (26,) float32, m
+    flags: np.ndarray  # (26,) uint64, XrSpaceLocationFlags
+
+
+def openxr_joints(pose: HandPose) -> OpenXrJoints:
+    """joint_locations() as numpy arrays (copies, in metres)."""
+    active, joints = joint_locations(pose)
+    return OpenXrJoints(
+        active,
+        np.ctypeslib.as_array(pose.xr_joint_position_mm).astype(np.float32) * np.float32(1e-3),
+        np.ctypeslib.as_array(pose.xr_joint_rotation_xyzw).astype(np.float32),
+        np.ctypeslib.as_array(pose.xr_joint_radius_mm).astype(np.float32) * np.float32(1e-3),
+        np.array([j.location_flags for j in joints], dtype=np.uint64),
+    )
 
 
 def joint_velocities(earlier: HandPose, later: HandPose) -> list[JointVelocity]:

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import ctypes
 
+import numpy as np
+
 LAYOUT_VERSION = 2
 NUM_DOFS = 22
 NUM_LANDMARKS = 21
@@ -85,6 +87,19 @@ class HandPose(ctypes.Structure):
     def type_name() -> str:
         # The Rust type's #[type_name]; iceoryx2 matches publishers and subscribers by it.
         return "AviHtHandPose"
+
+    # numpy views of the arrays (no copy: they share this pose's memory, so they change with it).
+    def landmarks(self) -> np.ndarray:
+        """The 21 landmarks, (21, 3) float32, mm, rig frame (index with Landmark)."""
+        return np.ctypeslib.as_array(self.landmarks_mm)
+
+    def angles(self) -> np.ndarray:
+        """The 22 joint angles, (22,) float32, rad (index with Dof)."""
+        return np.ctypeslib.as_array(self.joint_angles_rad)
+
+    def sigmas(self) -> np.ndarray:
+        """Per-landmark uncertainty, (21,) float32, mm."""
+        return np.ctypeslib.as_array(self.landmark_sigma_mm)
 
     def has(self, bits: int) -> bool:
         return self.status & bits == bits

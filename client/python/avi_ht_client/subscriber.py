@@ -169,6 +169,10 @@ class PoseSubscriber:
             if pose.layout_version == LAYOUT_VERSION:
                 return pose
 
+    def receive(self) -> HandPose | None:
+        """The same as try_receive(): every pose in order."""
+        return self.try_receive()
+
     def latest(self) -> tuple[HandPose, int] | None:
         """(the newest unread pose, how many older unread ones it skipped), or None. A render loop
         that reads the hand once per frame wants this: the oldest buffered pose can be eight

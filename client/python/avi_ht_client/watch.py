@@ -24,20 +24,49 @@ def format_pose(p: HandPose) -> str:
     )
 
 
+def spread(values: list[float]) -> str:
+    """p50 / p99 / max of values (ms)."""
+    if not values:
+        return "-"
+    v = sorted(values)
+    at = lambda q: v[round((len(v) - 1) * q)]  # noqa: E731
+    return f"p50 {at(0.5):.1f} / p99 {at(0.99):.1f} / max {v[-1]:.1f} ms"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Print AVI-HT hand poses as they arrive.")
     parser.add_argument("hand", choices=HANDS)
     parser.add_argument("--prefix", default=DEFAULT_PREFIX, help="the daemon's [publish] service_prefix")
     parser.add_argument("--count", type=int, help="stop after this many poses")
     parser.add_argument("--idle-timeout", type=float, default=10.0, help="stop after this many seconds without a pose")
+    parser.add_argument(
+        "--poll-hz", type=float,
+        help="read the newest pose (latest()) this many times a second, as a render loop does, instead of "
+             "waiting for each; ends with a summary of the poses' ages when read")
     args = parser.parse_args(argv)
     iox.set_log_level_from_env_or(iox.LogLevel.Error)
-    received = 0
+    received = reads = skipped = 0
+    publish_to_read: list[float] = []
+    capture_to_read: list[float] = []
     with PoseSubscriber(args.hand, args.prefix) as poses:
         print(f"waiting for {args.hand} hand poses on {poses.name}", file=sys.stderr)
         last = time.monotonic()
+        next_read = time.monotonic()
         while args.count is None or received < args.count:
-            pose = poses.wait(0.2)
+            if args.poll_hz is None:
+                pose = poses.wait(0.2)
+            else:
+                next_read += 1.0 / args.poll_hz
+                time.sleep(max(0.0, next_read - time.monotonic()))
+                reads += 1
+                newest = poses.latest()
+                pose = None
+                if newest is not None:
+                    now = time.clock_gettime_ns(time.CLOCK_MONOTONIC)
+                    pose, n = newest
+                    skipped += n
+                    publish_to_read.append((now - pose.publish_time_ns) / 1e6)
+                    capture_to_read.append((now - pose.capture_time_ns) / 1e6)
             if pose is None:
                 if time.monotonic() - last > args.idle_timeout:
                     print(f"no pose for {args.idle_timeout:.0f} s", file=sys.stderr)
@@ -46,6 +75,7 @@ def main(argv: list[str] | None = None) -> int:
             last = time.monotonic()
             received += 1
             print(format_pose(pose), flush=True)
+    if args.poll_hz is not None:
+        print(f"summary: {reads} reads at {args.poll_hz:g} Hz, {received} new poses ({skipped} skipped), "
+              f"publish->read {spread(publish_to_read)}, capture->read {spread(capture_to_read)}", flush=True)
     return 0
-
-

@@ -1,0 +1,75 @@
+//! The C engine sample (`client/examples/c/render_loop.c`) against the live daemon: compiled
+//! against `libavi_ht.so` (built for this test: the C library is a dev-dependency) and run as a
+//! 90 Hz render loop beside `avi-htd` replaying a simulated session in real time. It must read
+//! poses of the hand with every OpenXR joint located, and exit cleanly.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use common::daemon::{config, one_daemon_at_a_time, recording, scratch, start_daemon};
+
+/// `libavi_ht.so` as cargo built it for this test binary (deps/, beside it).
+fn library_dir() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let deps = exe.parent().unwrap().to_path_buf();
+    assert!(deps.join("libavi_ht.so").exists(), "libavi_ht.so is not in {}", deps.display());
+    deps
+}
+
+fn compile_sample(exe: &Path) {
+    let root = common::daemon::root();
+    let lib = library_dir();
+    let out = Command::new("cc")
+        .args(["-std=c11", "-Wall", "-Wextra", "-Werror", "-I"])
+        .arg(root.join("client/include"))
+        .arg(root.join("client/examples/c/render_loop.c"))
+        .arg("-L")
+        .arg(&lib)
+        .args(["-lavi_ht", "-lm"])
+        .arg(format!("-Wl,-rpath,{}", lib.display()))
+        .arg("-o")
+        .arg(exe)
+        .output()
+        .expect("run the C compiler `cc`");
+    assert!(out.status.success(), "the sample does not compile:\n{}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// The number just before `label` in the sample's summary line.
+fn count_before(line: &str, label: &str) -> f64 {
+    let end = line.find(label).unwrap_or_else(|| panic!("no {label:?} in {line}"));
+    line[..end].rsplit(' ').next().unwrap().parse().unwrap_or_else(|_| panic!("no number before {label:?} in {line}"))
+}
+
+#[test]
+fn the_c_engine_sample_renders_the_live_daemons_hand() {
+    let _serial = one_daemon_at_a_time();
+    let dir = scratch("c-sample");
+    let exe = dir.join("render_loop");
+    compile_sample(&exe);
+    let rec = recording("plain", Default::default());
+    let cfg = config(&dir, &rec, "realtime", "# source\nloops = 100");
+    let prefix = format!("csample{}", std::process::id());
+    let mut daemon = start_daemon(&cfg, &prefix, &[]);
+    let sample = Command::new(&exe)
+        .args(["right", "--seconds", "4", "--hz", "90", "--prefix", &prefix])
+        // The rpath's library, not an older copy on cargo's LD_LIBRARY_PATH.
+        .env_remove("LD_LIBRARY_PATH")
+        .output()
+        .unwrap();
+    daemon.kill().ok();
+    daemon.wait().ok();
+    let text = String::from_utf8_lossy(&sample.stdout);
+    assert!(sample.status.success(), "{}\n{text}", String::from_utf8_lossy(&sample.stderr));
+    // Once a second: the index tip in metres in front of the headset, every flag set.
+    let tracked: Vec<&str> =
+        text.lines().filter(|l| l.contains("active, index tip") && l.contains("flags 0xf")).collect();
+    assert!(tracked.len() >= 2, "{text}");
+    let summary = text.lines().find(|l| l.starts_with("summary:")).unwrap_or_else(|| panic!("{text}"));
+    let (frames, new_poses, active) =
+        (count_before(summary, " frames"), count_before(summary, " new poses"), count_before(summary, " active"));
+    // 4 s at 90 Hz; the daemon starts within the first second and then publishes at 60 Hz.
+    assert!(frames >= 300.0, "{summary}");
+    assert!(new_poses >= 120.0 && active >= 0.9 * new_poses, "{summary}");
+}
