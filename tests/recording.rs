@@ -193,6 +193,18 @@ fn bad_files_and_bad_image_bytes_get_named_errors() {
     let from_memory = Recording::from_bytes("in-memory", bytes).err().unwrap().to_string();
     assert!(from_memory.contains("in-memory: chunk 0"), "{from_memory}");
 
+    // A header record whose profile string claims 4 GB (found by fuzzing: the MCAP parser
+    // reserved it before reading) is refused by field when the file is opened.
+    let mut bytes = std::fs::read(&good).unwrap();
+    let at = mcap::MAGIC.len();
+    assert_eq!(bytes[at], 0x01, "the first record is the header");
+    bytes[at + 9..at + 13].copy_from_slice(&u32::MAX.to_le_bytes());
+    let err = Recording::from_bytes("long-string", bytes).err().unwrap().to_string();
+    assert!(
+        err.contains("long-string: a corrupt record at byte 8") && err.contains("profile claims 4294967295"),
+        "{err}"
+    );
+
     let header = ImageHeader {
         width: 4,
         height: 2,

@@ -159,7 +159,7 @@ fn sleep_until_or_stop(clock: &dyn Clock, t_ns: u64, stop: &AtomicBool) {
 /// files given through the config: a recording is outside input.
 pub fn recorded_calibration(recording: &Recording) -> Result<Option<CalibrationMessage>, RecordingError> {
     for message in recording.messages()? {
-        let message = message.map_err(|source| RecordingError::Mcap { path: recording.path().to_string(), source })?;
+        let message = message?;
         if message.channel.topic == topics::CALIBRATION {
             let calibration: CalibrationMessage =
                 serde_json::from_slice(&message.data).map_err(RecordingError::Json)?;
@@ -287,7 +287,7 @@ fn replay_inner(
         if stop.load(Ordering::Relaxed) {
             break;
         }
-        let message = message.map_err(|source| RecordingError::Mcap { path: recording.path().to_string(), source })?;
+        let message = message?;
         let log = message.log_time;
         let (since_start_ns, jumped) = timeline.place(log);
         if jumped {

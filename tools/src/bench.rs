@@ -375,7 +375,8 @@ pub fn ipc_receive(
     ready();
     let (mut h_iox, mut h_uds) = (histogram(), histogram());
     let (mut n_iox, mut n_uds) = (0u64, 0u64);
-    let mut buf = [0u8; 1024];
+    // One byte more than a pose, so that a longer datagram shows as one instead of being cut to fit.
+    let mut buf = [0u8; size_of::<avi_ht_client::HandPose>() + 1];
     let started = Instant::now();
     while (n_iox < messages || n_uds < messages) && started.elapsed() < give_up {
         if let Some(p) = poses.try_receive()? {

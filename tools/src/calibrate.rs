@@ -102,7 +102,7 @@ pub fn estimate_gyro_bias(recording: &Recording, glove: &GloveCalibration) -> Re
     let mut current = [Moments::default(); NUM_SENSORS];
     let (mut first_us, mut last_us) = (None, 0u64);
     for message in recording.messages()? {
-        let message = message.map_err(|source| RecordingError::Mcap { path: path.clone(), source })?;
+        let message = message?;
         match message.channel.topic.as_str() {
             topics::GLOVE_INFO => {
                 let info = DeviceInfo::decode(&message.data)

@@ -91,9 +91,7 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport, RecordingError> {
         let m = match message {
             Ok(m) => m,
             // Nothing readable at all: not a recording. Otherwise report what came before.
-            Err(source) if read == 0 => {
-                return Err(RecordingError::Mcap { path: recording.path().to_string(), source });
-            }
+            Err(e) if read == 0 => return Err(e),
             Err(e) => {
                 read_error = Some(format!("reading stopped after {read} messages: {e}"));
                 break;

@@ -162,7 +162,8 @@ pub mod recording_pictures {
                 Ok(m) if m.channel.topic == topics::GROUND_TRUTH => total_frames += 1,
                 Ok(_) => {}
                 Err(e) => {
-                    cut = Some(format!("{}: the messages end after frame {total_frames}: {e}", recording.path()));
+                    // The error names the file.
+                    cut = Some(format!("the messages end after frame {total_frames}: {e}"));
                     break;
                 }
             }

@@ -6,6 +6,7 @@
 
 mod messages;
 mod reader;
+mod record_check;
 mod writer;
 
 pub use messages::*;

@@ -1,7 +1,12 @@
 //! Reads a recording (memory-mapped) message by message.
 
+use std::borrow::Cow;
+use std::collections::HashMap;
 use std::fs::File;
 use std::path::Path;
+use std::sync::Arc;
+
+use super::record_check::{LengthError, check_lengths, opcode};
 
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
@@ -20,6 +25,12 @@ pub enum RecordingError {
     OversizedChunk { path: String, index: usize, size: u64, limit: u64 },
     #[error("{path}: chunk {index}'s header names a compression {name_len} bytes long (a corrupt chunk header)")]
     BadChunkHeader { path: String, index: usize, name_len: u32 },
+    #[error("{path}: a corrupt record at byte {offset}: {problem}")]
+    BadRecord { path: String, offset: usize, problem: LengthError },
+    #[error("{path}: a corrupt record inside a chunk: {problem}")]
+    BadChunkRecord { path: String, problem: LengthError },
+    #[error("{path}: {what}")]
+    Inconsistent { path: String, what: String },
     #[error("{path} is a directory, not a recording (an MCAP file)")]
     Directory { path: String },
     #[error("no camera channel with index {0}")]
@@ -31,6 +42,9 @@ pub enum RecordingError {
 pub struct Recording {
     path: String,
     map: Bytes,
+    /// File offsets of the top-level metadata records the length check walked: a metadata
+    /// index pointing anywhere else is not followed.
+    metadata_offsets: Vec<u64>,
 }
 
 /// A recording's bytes: a file mapped read-only, or bytes already in memory (fuzzing, tests).
@@ -52,29 +66,124 @@ impl std::ops::Deref for Bytes {
 /// The longest record (a message, a schema) a recording may hold: a 4096x4096 image is 16 MiB.
 pub const MAX_RECORD_BYTES: u64 = 64 << 20;
 
-/// A recording's messages in file order (`Recording::messages`); each owns its bytes.
+/// A recording's messages in file order (`Recording::messages`); each owns its bytes. Every
+/// record's length fields are checked before the `mcap` crate parses it (`record_check`), the
+/// records inside chunks too; the first error ends the stream.
 pub struct Messages<'a> {
+    path: &'a str,
     bytes: &'a [u8],
-    reader: mcap::sans_io::MessageReader,
+    reader: mcap::sans_io::LinearReader,
+    schemas: HashMap<u16, Arc<mcap::Schema<'static>>>,
+    channels: HashMap<u16, Arc<mcap::Channel<'static>>>,
+    done: bool,
+}
+
+impl Messages<'_> {
+    fn mcap_error(&self, source: mcap::McapError) -> RecordingError {
+        RecordingError::Mcap { path: self.path.to_string(), source }
+    }
+
+    fn inconsistent(&self, what: String) -> RecordingError {
+        RecordingError::Inconsistent { path: self.path.to_string(), what }
+    }
+
+    /// The message a record is, if it is one; schemas and channels are kept for the messages.
+    fn on_record(&mut self, op: u8, data: &[u8]) -> Result<Option<mcap::Message<'static>>, RecordingError> {
+        use mcap::records::Record;
+        if let Err(problem) = check_lengths(op, data) {
+            return Err(RecordingError::BadChunkRecord { path: self.path.to_string(), problem });
+        }
+        match mcap::parse_record(op, data).map_err(|e| self.mcap_error(e))? {
+            Record::Schema { header, data } => {
+                if header.id == 0 {
+                    return Err(self.mcap_error(mcap::McapError::InvalidSchemaId));
+                }
+                let schema = mcap::Schema {
+                    id: header.id,
+                    name: header.name,
+                    encoding: header.encoding,
+                    data: Cow::Owned(data.into_owned()),
+                };
+                self.schemas.insert(schema.id, Arc::new(schema));
+            }
+            Record::Channel(c) => {
+                let schema = match c.schema_id {
+                    0 => None,
+                    id => Some(self.schemas.get(&id).cloned().ok_or_else(|| {
+                        self.inconsistent(format!(
+                            "channel {} ({}) names schema {id}, which came before it nowhere",
+                            c.id, c.topic
+                        ))
+                    })?),
+                };
+                let channel = mcap::Channel {
+                    id: c.id,
+                    topic: c.topic,
+                    schema,
+                    message_encoding: c.message_encoding,
+                    metadata: c.metadata,
+                };
+                self.channels.insert(channel.id, Arc::new(channel));
+            }
+            Record::Message { header, data } => {
+                let channel = self.channels.get(&header.channel_id).cloned().ok_or_else(|| {
+                    self.inconsistent(format!(
+                        "message {} names channel {}, which came before it nowhere",
+                        header.sequence, header.channel_id
+                    ))
+                })?;
+                return Ok(Some(mcap::Message {
+                    channel,
+                    sequence: header.sequence,
+                    log_time: header.log_time,
+                    publish_time: header.publish_time,
+                    data: Cow::Owned(data.into_owned()),
+                }));
+            }
+            _ => {}
+        }
+        Ok(None)
+    }
 }
 
 impl Iterator for Messages<'_> {
-    type Item = Result<mcap::Message<'static>, mcap::McapError>;
+    type Item = Result<mcap::Message<'static>, RecordingError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        use mcap::sans_io::MessageReadEvent;
-        loop {
-            match self.reader.next_event()? {
-                Ok(MessageReadEvent::ReadRequest(need)) => {
+        use mcap::sans_io::LinearReadEvent;
+        while !self.done {
+            let event = match self.reader.next_event() {
+                None => break,
+                Some(Ok(event)) => event,
+                Some(Err(e)) => {
+                    self.done = true;
+                    return Some(Err(self.mcap_error(e)));
+                }
+            };
+            let (op, data) = match event {
+                LinearReadEvent::ReadRequest(need) => {
                     let n = need.min(self.bytes.len());
                     self.reader.insert(n).copy_from_slice(&self.bytes[..n]);
                     self.reader.notify_read(n);
                     self.bytes = &self.bytes[n..];
+                    continue;
                 }
-                Ok(MessageReadEvent::Message(m)) => return Some(Ok(m)),
-                Err(e) => return Some(Err(e)),
+                // The summary after the data section repeats schemas and channels: the
+                // messages end here.
+                LinearReadEvent::Record { opcode: opcode::DATA_END, .. } => break,
+                LinearReadEvent::Record { opcode, data } => (opcode, data.to_vec()),
+            };
+            match self.on_record(op, &data) {
+                Ok(Some(message)) => return Some(Ok(message)),
+                Ok(None) => {}
+                Err(e) => {
+                    self.done = true;
+                    return Some(Err(e));
+                }
             }
         }
+        self.done = true;
+        None
     }
 }
 
@@ -86,26 +195,28 @@ pub const MAX_CHUNK_BYTES: u64 = 256 << 20;
 /// The longest compression name a chunk header may carry ("zstd", "lz4", "").
 const MAX_COMPRESSION_NAME: u32 = 16;
 
-/// Refuses a recording whose chunk headers claim more than `MAX_CHUNK_BYTES` uncompressed, or a
-/// compression name longer than `MAX_COMPRESSION_NAME`: the MCAP reader allocates what a
-/// header says before it checks it. Walks the records' opcode and length fields by hand (no
-/// allocation, nothing decompressed); stops quietly where the file is cut off or stops making
-/// sense (reading the messages reports that, after the ones before it).
-fn check_chunk_sizes(path: &str, bytes: &[u8]) -> Result<(), RecordingError> {
-    const CHUNK: u8 = 0x06;
-    const DATA_END: u8 = 0x0F;
+/// Walks the file's top-level records by their opcode and length fields (no allocation,
+/// nothing decompressed), the data section and the summary after it, and refuses one whose
+/// length fields do not fit in it (`record_check`), a chunk that claims more than
+/// `MAX_CHUNK_BYTES` uncompressed, or a compression name longer than `MAX_COMPRESSION_NAME`:
+/// the MCAP parser allocates what a length says before it checks it. Stops quietly where the
+/// file is cut off or the records stop making sense (reading the messages reports that, after
+/// the ones before it). Returns the offsets of the metadata records it checked.
+fn check_records(path: &str, bytes: &[u8]) -> Result<Vec<u64>, RecordingError> {
     let u64_at = |at: usize| bytes.get(at..at + 8).map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")));
     let u32_at = |at: usize| bytes.get(at..at + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")));
     let oversized =
         |index, size| RecordingError::OversizedChunk { path: path.to_string(), index, size, limit: MAX_CHUNK_BYTES };
+    let mut metadata_offsets = Vec::new();
     let mut at = mcap::MAGIC.len();
     let mut index = 0;
-    while let (Some(&opcode), Some(len)) = (bytes.get(at), u64_at(at + 1)) {
+    while let (Some(&op), Some(len)) = (bytes.get(at), u64_at(at + 1)) {
         let body = at + 9;
-        if opcode == DATA_END {
+        let Some(end) = usize::try_from(len).ok().and_then(|l| body.checked_add(l)).filter(|&e| e <= bytes.len())
+        else {
             break;
-        }
-        if opcode == CHUNK {
+        };
+        if op == opcode::CHUNK {
             // Chunk body: message start and end time, uncompressed size (u64 each), CRC (u32),
             // the compression name (u32 length, bytes).
             let (Some(size), Some(name_len)) = (u64_at(body + 16), u32_at(body + 28)) else { break };
@@ -117,10 +228,18 @@ fn check_chunk_sizes(path: &str, bytes: &[u8]) -> Result<(), RecordingError> {
             }
             index += 1;
         }
-        let Some(next) = usize::try_from(len).ok().and_then(|l| body.checked_add(l)) else { break };
-        at = next;
+        if let Err(problem) = check_lengths(op, &bytes[body..end]) {
+            return Err(RecordingError::BadRecord { path: path.to_string(), offset: at, problem });
+        }
+        if op == opcode::METADATA {
+            metadata_offsets.push(at as u64);
+        }
+        if op == opcode::FOOTER {
+            break;
+        }
+        at = end;
     }
-    Ok(())
+    Ok(metadata_offsets)
 }
 
 impl Recording {
@@ -129,8 +248,8 @@ impl Recording {
         if !bytes.starts_with(mcap::MAGIC) {
             return Err(RecordingError::NotMcap { path: name.to_string() });
         }
-        check_chunk_sizes(name, &bytes)?;
-        Ok(Recording { path: name.to_string(), map: Bytes::Owned(bytes) })
+        let metadata_offsets = check_records(name, &bytes)?;
+        Ok(Recording { path: name.to_string(), map: Bytes::Owned(bytes), metadata_offsets })
     }
 
     pub fn open(path: &Path) -> Result<Self, RecordingError> {
@@ -147,8 +266,8 @@ impl Recording {
         if !map.starts_with(mcap::MAGIC) {
             return Err(RecordingError::NotMcap { path: path.display().to_string() });
         }
-        check_chunk_sizes(&path.display().to_string(), &map)?;
-        Ok(Recording { path: path.display().to_string(), map: Bytes::Mapped(map) })
+        let metadata_offsets = check_records(&path.display().to_string(), &map)?;
+        Ok(Recording { path: path.display().to_string(), map: Bytes::Mapped(map), metadata_offsets })
     }
 
     pub fn path(&self) -> &str {
@@ -165,7 +284,14 @@ impl Recording {
             .with_skip_end_magic(true)
             .with_validate_chunk_crcs(true)
             .with_record_length_limit(MAX_RECORD_BYTES as usize);
-        Ok(Messages { bytes: &self.map, reader: mcap::sans_io::MessageReader::new_with_options(options) })
+        Ok(Messages {
+            path: &self.path,
+            bytes: &self.map,
+            reader: mcap::sans_io::LinearReader::new_with_options(options),
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            done: false,
+        })
     }
 
     pub fn summary(&self) -> Result<Option<mcap::Summary>, RecordingError> {
@@ -178,9 +304,40 @@ impl Recording {
         let Some(summary) = self.summary()? else { return Ok(Default::default()) };
         for index in &summary.metadata_indexes {
             if index.name == super::topics::SESSION_METADATA {
+                // Only a record the length check has seen (a corrupt index could point anywhere).
+                if !self.metadata_offsets.contains(&index.offset) {
+                    let what =
+                        format!("its metadata index points at byte {}, where no metadata record is", index.offset);
+                    return Err(RecordingError::Inconsistent { path: self.path.clone(), what });
+                }
                 return Ok(mcap::read::metadata(&self.map, index).map_err(err)?.metadata);
             }
         }
         Ok(Default::default())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A channel record inside a chunk whose topic claims more than its record: refused by field
+    /// before the MCAP parser sees it (the file-level walk cannot see into compressed chunks).
+    #[test]
+    fn a_record_inside_a_chunk_is_checked_before_it_is_parsed() {
+        let recording = Recording::from_bytes("tiny", mcap::MAGIC.to_vec()).unwrap();
+        let mut messages = recording.messages().unwrap();
+        let mut channel = vec![1, 0, 0, 0];
+        channel.extend(100u32.to_le_bytes());
+        channel.extend(b"/calibration");
+        let e = messages.on_record(opcode::CHANNEL, &channel).unwrap_err().to_string();
+        assert!(
+            e.contains("tiny: a corrupt record inside a chunk") && e.contains("topic claims 100 bytes, 12 are left"),
+            "{e}"
+        );
+        // A message before its channel: named, not a panic.
+        let message = [vec![9, 0], vec![0; 4], vec![0; 16]].concat();
+        let e = messages.on_record(0x05, &message).unwrap_err().to_string();
+        assert!(e.contains("names channel 9, which came before it nowhere"), "{e}");
     }
 }

@@ -64,7 +64,7 @@ impl SessionTruth {
         let calibration = recorded_calibration(recording)?.ok_or_else(|| TruthError::NoCalibration(path.clone()))?;
         let mut by_exposure_ns = HashMap::new();
         for message in recording.messages()? {
-            let message = message.map_err(|source| RecordingError::Mcap { path: path.clone(), source })?;
+            let message = message?;
             if message.channel.topic == topics::GROUND_TRUTH {
                 let m: GroundTruthMessage = serde_json::from_slice(&message.data).map_err(RecordingError::Json)?;
                 by_exposure_ns.insert(m.exposure_mid_ns, TruthFrame::from_message(&m));
