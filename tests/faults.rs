@@ -325,6 +325,34 @@ fn check(cfg: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_avi-htd")).arg("--config").arg(cfg).arg("--check").output().unwrap()
 }
 
+/// `ORT_DYLIB_PATH` names the runtime when the config does not (an installed daemon, or one
+/// started from elsewhere), and the log has no colour codes when it is not a terminal (the
+/// journal stores them as text).
+#[test]
+fn the_runtime_from_ort_dylib_path_and_a_plain_log_off_a_terminal() {
+    let rec = recording("plain", Default::default());
+    let dir = scratch("ort-path");
+    let cfg = config(&dir, &rec, "fast", "");
+    let run = |path: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_avi-htd"))
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--check")
+            .env("ORT_DYLIB_PATH", path)
+            .output()
+            .unwrap()
+    };
+    let missing = run(Path::new("/nonexistent/libonnxruntime.so.1.31.1"));
+    assert!(!missing.status.success());
+    let e = stderr(&missing);
+    assert!(e.contains("tried /nonexistent/libonnxruntime.so.1.31.1") && e.contains("ORT_DYLIB_PATH"), "{e}");
+    // The repository's copy, named from outside: found, and the check passes.
+    let copy = common::daemon::root().join("target/onnxruntime/libonnxruntime.so.1.31.1");
+    let found = run(&copy);
+    assert!(found.status.success(), "{}", stderr(&found));
+    assert!(!stderr(&found).contains('\u{1b}'), "escape codes in a log that is not a terminal: {}", stderr(&found));
+}
+
 #[test]
 fn check_refuses_what_a_start_would_miss_and_states_the_memory() {
     let rec = recording("plain", Default::default());

@@ -69,6 +69,11 @@ pub enum SessionError {
     BadHandAway(f64, f64),
     #[error("{0} distractors asked for; at most {MAX_DISTRACTORS}")]
     TooManyDistractors(u32),
+    #[error(
+        "{what} over {from}..{to} s is not inside the {duration} s session: it would change nothing \
+         (make the session longer with --duration, or the interval earlier)"
+    )]
+    OutsideSession { what: &'static str, from: f64, to: f64, duration: f64 },
 }
 
 /// The lift-off every simulated session gets unless told otherwise: none. 0.45 was tried
@@ -197,6 +202,19 @@ impl SimSession {
         }
         if config.distractors > MAX_DISTRACTORS {
             return Err(SessionError::TooManyDistractors(config.distractors));
+        }
+        // A fault scripted after the session's end (or ending before it starts) silently does
+        // nothing; say so instead.
+        let intervals = config
+            .sensor_dropouts
+            .iter()
+            .map(|&(_, a, b)| ("sensor dropout", a, b))
+            .chain(config.head_tracking_lost.iter().map(|&(a, b)| ("head tracking lost", a, b)))
+            .chain(config.hand_away.iter().map(|&(a, b)| ("hand away", a, b)));
+        for (what, from, to) in intervals {
+            if !(from < config.duration_s && to > 0.0 && from < to) {
+                return Err(SessionError::OutsideSession { what, from, to, duration: config.duration_s });
+            }
         }
         let mut motion = Motion::new(&activity, &subject, config.side, &model, config.seed, config.duration_s)
             .with_finger_lift(config.finger_lift_rad)

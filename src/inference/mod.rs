@@ -29,7 +29,7 @@ pub const ONNXRUNTIME_LIBRARY: &str = "libonnxruntime.so.1.31.1";
 #[derive(Debug, thiserror::Error)]
 pub enum InferenceError {
     #[error(
-        "ONNX Runtime library not found: tried {}; run scripts/fetch-onnxruntime or set `onnxruntime` in the config",
+        "ONNX Runtime library not found: tried {}; run scripts/fetch-onnxruntime, set `onnxruntime` in the config, or set ORT_DYLIB_PATH",
         tried.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
     )]
     RuntimeMissing { tried: Vec<PathBuf> },
@@ -45,11 +45,27 @@ pub enum InferenceError {
     Run(String),
 }
 
-/// Where to look for the runtime library: the configured path if given, else next to the
-/// executable and in `../lib` beside it, else the repository's `target/onnxruntime/`.
+/// The environment variable that names the runtime library (the `ort` crate's own convention).
+pub const ORT_DYLIB_PATH: &str = "ORT_DYLIB_PATH";
+
+/// Where installed copies of the daemon find the runtime when nothing names it: beside their
+/// own lib directory (`/usr/lib/avi-ht/` for the package, `/usr/local/lib/avi-ht/` by hand).
+const SYSTEM_RUNTIME_DIRS: [&str; 2] = ["/usr/lib/avi-ht", "/usr/local/lib/avi-ht"];
+
+/// Where to look for the runtime library, in order: the configured path (`onnxruntime` in the
+/// config); `$ORT_DYLIB_PATH`; next to the executable, in `../lib` and `../lib/avi-ht` beside it;
+/// the repository's `target/onnxruntime/` (cargo runs and tests); the system directories above.
+/// A configured path or `$ORT_DYLIB_PATH` is the only candidate: naming one means "this one".
 pub fn runtime_candidates(configured: Option<&Path>) -> Vec<PathBuf> {
+    runtime_candidates_with(configured, std::env::var_os(ORT_DYLIB_PATH).filter(|v| !v.is_empty()).map(PathBuf::from))
+}
+
+fn runtime_candidates_with(configured: Option<&Path>, from_env: Option<PathBuf>) -> Vec<PathBuf> {
     if let Some(p) = configured {
         return vec![p.to_path_buf()];
+    }
+    if let Some(p) = from_env {
+        return vec![p];
     }
     let mut out = Vec::new();
     if let Ok(exe) = std::env::current_exe()
@@ -57,12 +73,30 @@ pub fn runtime_candidates(configured: Option<&Path>) -> Vec<PathBuf> {
     {
         out.push(dir.join(ONNXRUNTIME_LIBRARY));
         out.push(dir.join("../lib").join(ONNXRUNTIME_LIBRARY));
+        out.push(dir.join("../lib/avi-ht").join(ONNXRUNTIME_LIBRARY));
         // target/<profile>/ or target/<profile>/deps/ in this repository
         for up in [dir.join("../onnxruntime"), dir.join("../../onnxruntime")] {
             out.push(up.join(ONNXRUNTIME_LIBRARY));
         }
     }
+    out.extend(SYSTEM_RUNTIME_DIRS.iter().map(|d| Path::new(d).join(ONNXRUNTIME_LIBRARY)));
     out
+}
+
+#[cfg(test)]
+mod runtime_path_tests {
+    use super::*;
+
+    #[test]
+    fn the_config_then_the_environment_then_the_usual_places() {
+        let configured = Path::new("/opt/ort/libonnxruntime.so");
+        let env = PathBuf::from("/env/libonnxruntime.so.1.31.1");
+        assert_eq!(runtime_candidates_with(Some(configured), Some(env.clone())), [configured]);
+        assert_eq!(runtime_candidates_with(None, Some(env.clone())), [env]);
+        let usual = runtime_candidates_with(None, None);
+        assert!(usual.len() >= 3 && usual.iter().all(|p| p.ends_with(ONNXRUNTIME_LIBRARY)), "{usual:?}");
+        assert_eq!(usual.last().unwrap(), &Path::new("/usr/local/lib/avi-ht").join(ONNXRUNTIME_LIBRARY));
+    }
 }
 
 /// Loads ONNX Runtime (once per process) and returns its environment. ONNX Runtime allows one

@@ -27,9 +27,12 @@ fn simulate_inspect_and_render_a_short_session() {
     assert_eq!(report["metadata"]["hand_side"], "left");
     assert_eq!(report["ground_truth_frames"], 89);
     let pictures = dir.join("pictures");
+    // Both spellings of several frames: `--frame 10 --frame 80` and `--frame 10 80` (the README's).
     let (ok, out, err) = avi_ht(&["render", m, "--frame", "10", "--frame", "80", "-o", pictures.to_str().unwrap()]);
     assert!(ok, "{err}");
-    for f in ["frame_00010.png", "frame_00080.png", "crops.png"] {
+    let (ok, _, err) = avi_ht(&["render", m, "--frame", "20", "70", "-o", pictures.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    for f in ["frame_00010.png", "frame_00080.png", "frame_00020.png", "frame_00070.png", "crops.png"] {
         let bytes = std::fs::read(pictures.join(f)).unwrap();
         assert_eq!(&bytes[1..4], b"PNG", "{f}");
     }
@@ -85,6 +88,18 @@ fn bad_arguments_are_named() {
     assert!(!ok && err.contains("loading hand model /nonexistent/hand.json"), "{err}");
     let (ok, out, _) = avi_ht(&["sim", "--list"]);
     assert!(ok && out.lines().count() >= 17);
+    // A fault scripted after the session's end would change nothing: refused, with what to do.
+    let (ok, _, err) = avi_ht(&["sim", "--drop-sensor", "5@10-12"]);
+    assert!(
+        !ok && err.contains("sensor dropout over 10..12 s is not inside the 10 s session")
+            && err.contains("--duration"),
+        "{err}"
+    );
+    let (ok, _, err) = avi_ht(&["sim", "--duration", "3", "--hand-away", "4-8"]);
+    assert!(!ok && err.contains("hand away over 4..8 s is not inside the 3 s session"), "{err}");
+    // Held-out subjects the run does not have.
+    let (ok, _, err) = avi_ht(&["dataset", "--subjects", "2", "--val-subjects", "4", "-o", "/nonexistent/x"]);
+    assert!(!ok && err.contains("--val-subjects 4: the run has subjects 0 to 1"), "{err}");
 }
 
 #[test]

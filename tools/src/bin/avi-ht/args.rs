@@ -16,6 +16,24 @@ pub enum Side {
     Right,
 }
 
+/// The validation and test subjects of a run of `subjects` subjects. Unless given: the last but
+/// one and the last (4 and 5 of the default 6), or none with fewer than 3 subjects (all train).
+/// Given ones must be subjects of the run and in one split each.
+pub fn held_out_subjects(subjects: u32, val: Option<Vec<u32>>, test: Option<Vec<u32>>) -> Result<(Vec<u32>, Vec<u32>)> {
+    let default = |from_end: u32| if subjects >= 3 { vec![subjects - from_end] } else { Vec::new() };
+    let val = val.unwrap_or_else(|| default(2));
+    let test = test.unwrap_or_else(|| default(1));
+    for (flag, list) in [("--val-subjects", &val), ("--test-subjects", &test)] {
+        if let Some(s) = list.iter().find(|&&s| s >= subjects) {
+            bail!("{flag} {s}: the run has subjects 0 to {} (--subjects {subjects})", subjects.saturating_sub(1));
+        }
+    }
+    if let Some(s) = val.iter().find(|s| test.contains(s)) {
+        bail!("subject {s} is in both --val-subjects and --test-subjects");
+    }
+    Ok((val, test))
+}
+
 pub fn parse_activity(name: &str) -> Result<usize> {
     let names = activity_names();
     if let Ok(i) = name.parse::<usize>()
@@ -70,5 +88,21 @@ pub fn parse_split(name: &str) -> Result<avi_ht_tools::dataset::Split> {
         "val" => Ok(Split::Val),
         "test" => Ok(Split::Test),
         other => bail!("unknown split '{other}' in --splits (expected train, val or test)"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn held_out_subjects_default_to_the_last_two_and_must_exist() {
+        assert_eq!(held_out_subjects(6, None, None).unwrap(), (vec![4], vec![5]));
+        assert_eq!(held_out_subjects(1, None, None).unwrap(), (vec![], vec![]), "one subject: all train");
+        assert_eq!(held_out_subjects(3, None, None).unwrap(), (vec![1], vec![2]));
+        let e = held_out_subjects(1, Some(vec![4]), None).unwrap_err().to_string();
+        assert!(e.contains("--val-subjects 4: the run has subjects 0 to 0"), "{e}");
+        let e = held_out_subjects(6, Some(vec![2]), Some(vec![2])).unwrap_err().to_string();
+        assert!(e.contains("subject 2 is in both"), "{e}");
     }
 }

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Result, bail};
 
-use crate::args::{load_glove, load_rig, parse_activity, parse_split};
+use crate::args::{held_out_subjects, load_glove, load_rig, parse_activity, parse_split};
 
 #[derive(clap::Args)]
 pub struct DatasetArgs {
@@ -13,12 +13,12 @@ pub struct DatasetArgs {
     pub output: PathBuf,
     #[arg(long, default_value_t = 6)]
     pub subjects: u32,
-    /// Subjects held out for validation (comma separated).
-    #[arg(long, value_delimiter = ',', default_value = "4")]
-    pub val_subjects: Vec<u32>,
-    /// Subjects held out for testing (comma separated).
-    #[arg(long, value_delimiter = ',', default_value = "5")]
-    pub test_subjects: Vec<u32>,
+    /// Subjects held out for validation (comma separated; default: the last but one, 4 of 6).
+    #[arg(long, value_delimiter = ',')]
+    pub val_subjects: Option<Vec<u32>>,
+    /// Subjects held out for testing (comma separated; default: the last, 5 of 6).
+    #[arg(long, value_delimiter = ',')]
+    pub test_subjects: Option<Vec<u32>>,
     #[arg(long, default_value_t = 1)]
     pub sessions: u32,
     /// Seconds per session.
@@ -78,6 +78,7 @@ pub fn run(args: DatasetArgs) -> Result<()> {
     if !(0.0..=1.0).contains(&distal_flex) {
         bail!("--distal-flex must be between 0 and 1 rad, got {distal_flex}");
     }
+    let (val_subjects, test_subjects) = held_out_subjects(subjects, val_subjects, test_subjects)?;
     let config = avi_ht_tools::dataset::DatasetConfig {
         subjects,
         val_subjects,

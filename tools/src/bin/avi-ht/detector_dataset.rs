@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Result, bail};
 
-use crate::args::{load_glove, load_rig};
+use crate::args::{held_out_subjects, load_glove, load_rig};
 
 #[derive(clap::Args)]
 pub struct DetectorDatasetArgs {
@@ -13,12 +13,12 @@ pub struct DetectorDatasetArgs {
     pub output: PathBuf,
     #[arg(long, default_value_t = 6)]
     pub subjects: u32,
-    /// Subjects held out for validation (comma separated).
-    #[arg(long, value_delimiter = ',', default_value = "4")]
-    pub val_subjects: Vec<u32>,
-    /// Subjects held out for testing (comma separated).
-    #[arg(long, value_delimiter = ',', default_value = "5")]
-    pub test_subjects: Vec<u32>,
+    /// Subjects held out for validation (comma separated; default: the last but one, 4 of 6).
+    #[arg(long, value_delimiter = ',')]
+    pub val_subjects: Option<Vec<u32>>,
+    /// Subjects held out for testing (comma separated; default: the last, 5 of 6).
+    #[arg(long, value_delimiter = ',')]
+    pub test_subjects: Option<Vec<u32>>,
     /// Seconds per session (at least 10: each has time with the hand away).
     #[arg(long, default_value_t = 20.0)]
     pub seconds: f64,
@@ -31,10 +31,11 @@ pub fn run(args: DetectorDatasetArgs) -> Result<()> {
     if !(10.0..=600.0).contains(&args.seconds) {
         bail!("--seconds must be between 10 and 600, got {}", args.seconds);
     }
+    let (val_subjects, test_subjects) = held_out_subjects(args.subjects, args.val_subjects, args.test_subjects)?;
     let config = avi_ht_tools::detector_dataset::DetectorDatasetConfig {
         subjects: args.subjects,
-        val_subjects: args.val_subjects,
-        test_subjects: args.test_subjects,
+        val_subjects,
+        test_subjects,
         seconds_per_session: args.seconds,
         frame_stride: args.stride,
     };

@@ -9,8 +9,8 @@ use avi_ht_core::recording::Recording;
 #[derive(clap::Args)]
 pub struct RenderArgs {
     pub recording: PathBuf,
-    /// Frame indices to draw (default: six evenly spaced).
-    #[arg(long = "frame")]
+    /// Frame indices to draw (default: six evenly spaced): `--frame 3 10` or `--frame 3 --frame 10`.
+    #[arg(long = "frame", num_args = 1..)]
     pub frames: Vec<u32>,
     #[arg(short, long, default_value = "render")]
     pub output: PathBuf,
