@@ -105,6 +105,7 @@ fn steady_state_frames_allocate_nothing_but_the_iceoryx2_sample_handle() {
         camera_timeout_ns: 100_000_000,
         glove_timeout_ns: 100_000_000,
         imu_only_period_ns: 16_666_667,
+        glove_rate_poses: false,
     };
     let status = glove_in.status.clone();
     // The head tracker's poses go through their ring too (the fused model may read them).

@@ -678,3 +678,45 @@ fn a_looped_replay_plays_every_pass_and_reconnects_the_glove_each_time() {
     assert_eq!(report["glove_connects"], 3, "{report}");
     assert!(report["replay"]["duration_s"].as_f64().unwrap() > 8.5, "{report}");
 }
+
+/// `publish.glove_rate_poses`: between camera frames a pose per glove sample, each describing a
+/// later instant than the one before, saying what made it and how old its vision part is; the
+/// camera frames are all still tracked and published.
+#[test]
+fn glove_rate_poses_come_between_the_frames_in_time_order() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", Default::default());
+    let dir = scratch("glove-rate");
+    let cfg = config(&dir, &rec, "realtime", "[publish]\nglove_rate_poses = true");
+    let prefix = format!("t{}gr", std::process::id());
+    let subscriber = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
+    let (poses, report, _) = collect(&subscriber, start_daemon(&cfg, &prefix, &[]), &dir);
+    assert_eq!(poses.len() as u64, report["fusion"]["published"].as_u64().unwrap());
+    assert!(poses.windows(2).all(|w| w[1].sequence == w[0].sequence + 1), "sequence gap");
+    let fusion = &report["fusion"];
+    let glove: Vec<&HandPose> = poses.iter().filter(|p| p.source() == Some(avi_ht_client::PoseSource::Glove)).collect();
+    assert_eq!(glove.len() as u64, fusion["glove_poses"].as_u64().unwrap());
+    let camera = poses.len() - glove.len();
+    assert_eq!(camera as u64, fusion["frames"].as_u64().unwrap() - fusion["untracked_frames"].as_u64().unwrap());
+    // 200-Hz samples, 60-Hz frames: about 2.3 glove poses per frame while the hand is tracked.
+    assert!(glove.len() > camera * 3 / 2, "{} glove poses for {camera} frames", glove.len());
+    for w in poses.windows(2) {
+        assert!(
+            w[1].capture_time_ns >= w[0].capture_time_ns,
+            "capture times went back: {:?}",
+            (w[0].sequence, w[1].sequence)
+        );
+    }
+    for p in &glove {
+        assert!(
+            p.vision_capture_time_ns < p.capture_time_ns && p.capture_time_ns - p.vision_capture_time_ns < 60_000_000
+        );
+        assert!(p.has(status::HAND_PRESENT | status::FINGERS_VALID));
+        // Landmark 5 is the wrist: the kinematics were written for the carried pose.
+        let wrist = DVec3::from_array(p.wrist_position_mm.map(f64::from));
+        assert!((DVec3::from_array(p.landmarks_mm[5].map(f64::from)) - wrist).length() < 1.0);
+    }
+    // Consecutive glove poses of one frame interval differ: the fingers move with the glove.
+    let moved = glove.windows(2).filter(|w| w[0].joint_angles_rad != w[1].joint_angles_rad).count();
+    assert!(moved > glove.len() / 2, "{moved} of {} glove poses changed the angles", glove.len());
+}

@@ -33,7 +33,7 @@
 
 /* pose_source values */
 #define AVI_HT_SOURCE_CAMERA_FRAME 0
-#define AVI_HT_SOURCE_GLOVE 1 /* reserved: between camera frames; not published by this version */
+#define AVI_HT_SOURCE_GLOVE 1 /* the glove between camera frames (publish.glove_rate_poses) */
 
 /* fusion_mode values */
 #define AVI_HT_MODE_AVI_HT 0

@@ -79,7 +79,8 @@ pub struct HandPose {
 pub enum PoseSource {
     /// A camera frame (with the glove's window up to its capture time).
     CameraFrame = 0,
-    /// The glove alone, between camera frames. Reserved: this daemon publishes camera-frame poses only.
+    /// The glove alone, between camera frames: the last camera-frame pose carried forward by the
+    /// glove's angular rates (`publish.glove_rate_poses`, off by default).
     Glove = 1,
 }
 

@@ -437,11 +437,14 @@ impl Default for EkfConfig {
 pub struct PublishConfig {
     /// Services are `avi-ht/<prefix>/<hand>/pose`.
     pub service_prefix: String,
+    /// Also publish a pose for every glove sample (200 Hz) between camera frames: the last
+    /// frame's pose carried forward by the glove (`docs/daemon.md`, "Glove-rate poses").
+    pub glove_rate_poses: bool,
 }
 
 impl Default for PublishConfig {
     fn default() -> Self {
-        PublishConfig { service_prefix: avi_ht_client::DEFAULT_PREFIX.into() }
+        PublishConfig { service_prefix: avi_ht_client::DEFAULT_PREFIX.into(), glove_rate_poses: false }
     }
 }
 

@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 
 use avi_ht_client::HandPose;
 
+use super::glove_poses::GlovePoses;
 use super::publish::PosePublisher;
 use super::timings::StageHistograms;
 use crate::frame::CameraFrame;
@@ -37,6 +38,8 @@ pub struct FusionSettings {
     pub glove_timeout_ns: u64,
     /// Pose period in IMU-only mode (no camera), ns.
     pub imu_only_period_ns: u64,
+    /// Publish a pose for every glove sample between camera frames (`publish.glove_rate_poses`).
+    pub glove_rate_poses: bool,
 }
 
 /// What the fusion thread counted.
@@ -66,6 +69,8 @@ pub struct FusionStats {
     pub non_finite_outputs: u64,
     /// Model outputs outside the contract's ranges (`docs/model-contract.md`), not used.
     pub out_of_range_outputs: u64,
+    /// Poses published from the glove between camera frames (`publish.glove_rate_poses`).
+    pub glove_poses: u64,
 }
 
 /// Runs on the fusion thread just before a frame is tracked, with the frame's capture time
@@ -104,6 +109,8 @@ pub struct FusionLoop {
     waiting_for_imu: Option<u64>,
     pose: HandPose,
     last_error: Option<TrackError>,
+    /// Glove-rate poses, when the settings ask for them.
+    glove_poses: Option<GlovePoses>,
 }
 
 impl FusionLoop {
@@ -118,7 +125,9 @@ impl FusionLoop {
         glove: Arc<GloveStatus>,
         settings: FusionSettings,
     ) -> Self {
+        let glove_poses = settings.glove_rate_poses.then(|| GlovePoses::new(&tracker));
         FusionLoop {
+            glove_poses,
             imu,
             cameras,
             builder,
@@ -296,7 +305,12 @@ impl FusionLoop {
             if self.imu_late_for(use_view) {
                 return worked;
             }
+            // The glove's poses from before this frame arrived go out first (a replay may have
+            // queued the frame already).
+            self.publish_glove_poses();
             self.track_frame(use_view);
+            worked = true;
+        } else if self.publish_glove_poses() {
             worked = true;
         } else if self.cameras.iter().enumerate().all(|(v, _)| self.camera_missing(v)) && self.glove_present() {
             // No camera: IMU-only poses at the camera rate, on the IMU's clock; none before the
@@ -378,11 +392,19 @@ impl FusionLoop {
             if stages.detector_ns > 0 {
                 t.detector.saturating_record(stages.detector_ns);
             }
+            if result.is_ok()
+                && let Some(g) = self.glove_poses.as_mut()
+            {
+                // Carried forward by the samples that had come when the frame did (live, no later
+                // one exists yet), so it is no older than the glove poses already out.
+                g.on_camera_pose(&self.tracker, &self.builder, receive, &mut self.pose);
+            }
             let published = self.note_result(result, use_view.iter().filter(|u| **u).count() as u32);
             if published {
                 let p = &self.pose;
-                self.timings.receive_to_publish.saturating_record(p.publish_time_ns.saturating_sub(p.receive_time_ns));
-                self.timings.capture_to_publish.saturating_record(p.publish_time_ns.saturating_sub(p.capture_time_ns));
+                // From the frame's own times (a glove-rate pose's capture time is its newest sample's).
+                self.timings.receive_to_publish.saturating_record(p.publish_time_ns.saturating_sub(receive));
+                self.timings.capture_to_publish.saturating_record(p.publish_time_ns.saturating_sub(capture));
             }
         }
         self.stats.frames += 1;
@@ -396,6 +418,28 @@ impl FusionLoop {
                 self.cameras[v].pop();
             }
         }
+    }
+
+    /// Publishes a glove pose for each sample that came since the last pose and before the
+    /// waiting camera frame's arrival (that frame's own pose comes next). Returns whether any was.
+    fn publish_glove_poses(&mut self) -> bool {
+        let Some(g) = self.glove_poses.as_mut() else { return false };
+        let limit = (0..VIEWS)
+            .filter_map(|v| self.cameras.get(v).and_then(|c| c.front()).map(|f| f.receive_ns))
+            .min()
+            .unwrap_or(u64::MAX);
+        let mut any = false;
+        while g.next(&self.tracker, &self.builder, limit, &mut self.pose) {
+            let sent = self.publisher.publish(&mut self.pose);
+            self.stats.publish_errors = self.publisher.publish_errors();
+            match sent {
+                Ok(()) => self.stats.published += 1,
+                Err(e) => tracing::warn!("publishing a glove pose failed: {e}"),
+            }
+            self.stats.glove_poses = g.published;
+            any = true;
+        }
+        any
     }
 
     fn track_imu_only(&mut self, now: u64) {

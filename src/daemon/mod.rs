@@ -5,6 +5,7 @@
 
 pub mod config;
 pub mod fusion;
+pub mod glove_poses;
 pub mod live;
 pub mod publish;
 pub mod systemd;
@@ -579,6 +580,7 @@ impl Pipeline {
             camera_timeout_ns: config.cameras.timeout_ms as u64 * 1_000_000,
             glove_timeout_ns: config.glove.timeout_ms as u64 * 1_000_000,
             imu_only_period_ns: (1e9 / frame_rate) as u64,
+            glove_rate_poses: config.publish.glove_rate_poses,
         };
         let (head_tx, head_rx) = ring(HEAD_POSE_RING, ReceivedHeadPose::empty);
         let fusion =

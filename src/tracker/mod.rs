@@ -8,6 +8,7 @@
 mod acquire;
 pub mod decisions;
 pub mod detection;
+pub mod glove_rate;
 pub mod modes;
 
 pub use acquire::{AcquisitionGrid, Prior};
@@ -879,14 +880,30 @@ impl Tracker {
     }
 
     fn write_pose(&self, pose: &Prior, mode: FusionMode, out: &mut HandPose) {
+        self.write_kinematics(&pose.angles, pose.rig_from_wrist, out);
+        out.pose_source = PoseSource::CameraFrame as u8;
+        out.vision_capture_time_ns = self.held_wrist_capture_ns;
+        out.landmark_sigma_mm = self.outputs.landmark_sigma;
+        out.imu_importance = if mode == FusionMode::AviHt { self.outputs.imu_attention } else { [0.0; NUM_SENSORS] };
+        out.hand_present = self.outputs.hand_present;
+    }
+
+    /// The calibration the tracker was built with (the glove-rate poses use its hand and glove).
+    pub fn calibration(&self) -> &TrackerCalibration {
+        &self.calibration
+    }
+
+    /// Writes a hand's wrist, angles, landmarks and OpenXR joints (the hand model's forward
+    /// kinematics) into `out`; the other fields are left as they are.
+    pub fn write_kinematics(&self, angles: &[f64; NUM_DOFS], rig_from_wrist: DAffine3, out: &mut HandPose) {
         let c = &self.calibration;
-        let q = DQuat::from_mat3(&pose.rig_from_wrist.matrix3).normalize();
+        let q = DQuat::from_mat3(&rig_from_wrist.matrix3).normalize();
         out.wrist_rotation_xyzw = [q.x as f32, q.y as f32, q.z as f32, q.w as f32];
-        out.wrist_position_mm = pose.rig_from_wrist.translation.as_vec3().to_array();
-        for (dst, a) in out.joint_angles_rad.iter_mut().zip(&pose.angles) {
+        out.wrist_position_mm = rig_from_wrist.translation.as_vec3().to_array();
+        for (dst, a) in out.joint_angles_rad.iter_mut().zip(angles) {
             *dst = *a as f32;
         }
-        let frames = c.hand.skinning_frames(&pose.angles, pose.rig_from_wrist, c.side);
+        let frames = c.hand.skinning_frames(angles, rig_from_wrist, c.side);
         let landmarks = c.hand.skin_landmarks(&frames, c.side);
         for (dst, p) in out.landmarks_mm.iter_mut().zip(&landmarks) {
             *dst = p.as_vec3().to_array();
@@ -897,11 +914,6 @@ impl Tracker {
             out.xr_joint_rotation_xyzw[j] = [q.x, q.y, q.z, q.w];
             out.xr_joint_radius_mm[j] = joint.radius_mm as f32;
         }
-        out.pose_source = PoseSource::CameraFrame as u8;
-        out.vision_capture_time_ns = self.held_wrist_capture_ns;
-        out.landmark_sigma_mm = self.outputs.landmark_sigma;
-        out.imu_importance = if mode == FusionMode::AviHt { self.outputs.imu_attention } else { [0.0; NUM_SENSORS] };
-        out.hand_present = self.outputs.hand_present;
     }
 }
 

@@ -48,7 +48,7 @@ class Status:
 
 
 FUSION_MODES = ("avi-ht", "vision", "imu", "ekf")
-# HandPose.pose_source values; 1 is reserved (this daemon publishes camera-frame poses only).
+# HandPose.pose_source values; 1: the glove between camera frames (publish.glove_rate_poses).
 POSE_SOURCES = ("camera-frame", "glove")
 HANDS = ("left", "right")
 

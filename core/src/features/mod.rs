@@ -13,4 +13,4 @@ pub use head::{HeadPoseTrack, ReceivedHeadPose, model_gravity};
 pub use imu_sample::{ImuSample, ImuScales};
 pub use orientation::OrientationFilter;
 pub use stream::ImuStream;
-pub use window::{FEATURES, GRAVITY_FEATURES, ImuFeatureBuilder, ImuWindow, WINDOW_LEN, WindowError};
+pub use window::{FEATURES, GRAVITY_FEATURES, GyroSample, ImuFeatureBuilder, ImuWindow, WINDOW_LEN, WindowError};

@@ -41,7 +41,19 @@ struct Processed {
     host_time_ns: u64,
     gravity: [Vec3; NUM_SENSORS],
     relative_gyro: [Vec3; NUM_SENSORS],
+    /// The sample's angular rates, rad/s, sensor axes (for poses between camera frames).
+    gyro: [Vec3; NUM_SENSORS],
     valid_mask: u16,
+}
+
+/// One kept sample's angular rates (`ImuFeatureBuilder::samples_after`).
+#[derive(Debug, Clone, Copy)]
+pub struct GyroSample<'a> {
+    pub host_time_ns: u64,
+    /// rad/s, sensor axes, calibrated bias removed.
+    pub gyro: &'a [Vec3; NUM_SENSORS],
+    /// Bit i: sensor i delivered data.
+    pub valid_mask: u16,
 }
 
 /// Runs the orientation filters over the sample stream and serves windows for frames.
@@ -71,6 +83,7 @@ impl ImuFeatureBuilder {
             host_time_ns: 0,
             gravity: [Vec3::ZERO; NUM_SENSORS],
             relative_gyro: [Vec3::ZERO; NUM_SENSORS],
+            gyro: [Vec3::ZERO; NUM_SENSORS],
             valid_mask: 0,
         };
         let mirror = match side {
@@ -100,6 +113,7 @@ impl ImuFeatureBuilder {
             host_time_ns: s.host_time_ns,
             gravity: [Vec3::ZERO; NUM_SENSORS],
             relative_gyro: [Vec3::ZERO; NUM_SENSORS],
+            gyro: s.gyro,
             valid_mask: s.valid_mask,
         };
         for i in 0..NUM_SENSORS {
@@ -130,6 +144,21 @@ impl ImuFeatureBuilder {
     /// that is not initialised). For comparisons with other filters; the window reads history.
     pub fn newest_gravity_in_sensors(&self) -> [Vec3; NUM_SENSORS] {
         self.at(0).gravity
+    }
+
+    /// The kept samples stamped after `after_ns` and at or before `up_to_ns`, oldest first.
+    /// Allocation-free.
+    pub fn samples_between(&self, after_ns: u64, up_to_ns: u64) -> impl Iterator<Item = GyroSample<'_>> {
+        (0..self.len)
+            .rev()
+            .map(|age| self.at(age))
+            .filter(move |p| p.host_time_ns > after_ns && p.host_time_ns <= up_to_ns)
+            .map(|p| GyroSample { host_time_ns: p.host_time_ns, gyro: &p.gyro, valid_mask: p.valid_mask })
+    }
+
+    /// Host time of the newest sample (None before the first).
+    pub fn newest_time_ns(&self) -> Option<u64> {
+        (self.len > 0).then(|| self.at(0).host_time_ns)
     }
 
     fn at(&self, age: usize) -> &Processed {

@@ -8,6 +8,7 @@
 pub mod away;
 pub mod daemon_run;
 pub mod frames;
+pub mod glove_rate;
 pub mod metrics;
 pub mod report;
 pub mod truth;
@@ -76,6 +77,9 @@ pub struct EvalConfig {
     /// where and how a mode loses the hand. A failed write does not lose the run: it is returned
     /// in `EvalReport::frames_csv_error`.
     pub frames_csv: Option<PathBuf>,
+    /// Also replay each session in avi-ht mode with glove-rate poses (`publish.glove_rate_poses`)
+    /// and score them at their instants (`glove_rate`); the report then has `glove_rate`.
+    pub glove_rate: bool,
 }
 
 impl Default for EvalConfig {
@@ -93,6 +97,7 @@ impl Default for EvalConfig {
             hand_away: Vec::new(),
             camera_missing: None,
             frames_csv: None,
+            glove_rate: false,
         }
     }
 }
@@ -426,6 +431,8 @@ pub struct EvalReport {
     /// not. The report itself is complete, so the caller can still save it before failing.
     #[serde(skip)]
     pub frames_csv_error: Option<String>,
+    /// With `EvalConfig::glove_rate`: the glove-rate poses against the held camera poses.
+    pub glove_rate: Option<glove_rate::GloveRateResult>,
 }
 
 /// A recording simulated earlier with this seed, length and motion settings is reused, unless it
@@ -496,6 +503,7 @@ pub fn evaluate(
     let mut totals: HashMap<String, ModeTotals> = HashMap::new();
     let mut sessions = Vec::new();
     let mut run = 0u32;
+    let mut glove_totals = glove_rate::GloveRateTotals::default();
     for &subject in &config.subjects {
         for &activity in &activities {
             let mut session = SessionConfig::new(activity, subject, 0, config.seconds);
@@ -533,6 +541,27 @@ pub fn evaluate(
                     scored_frames.len(),
                     daemon.report.fusion.frames as f64 / daemon.wall_s.max(1e-9)
                 ));
+                if config.glove_rate && mode == "avi-ht" {
+                    run += 1;
+                    let prefix = format!("eval{}x{run}", std::process::id());
+                    let mut overrides = config.overrides.clone();
+                    overrides.push(("publish.glove_rate_poses".into(), "true".into()));
+                    let mut extras =
+                        if config.crops_from_truth { truth_crops::truth_crops() } else { ReplayExtras::default() };
+                    extras.faults.cameras_missing = config.camera_missing.into_iter().collect();
+                    let glove =
+                        replay_through_daemon(&path, &models, mode, &prefix, &overrides, extras).map_err(|source| {
+                            EvalError::Daemon {
+                                path: path.display().to_string(),
+                                mode: format!("{mode} with glove-rate poses"),
+                                source: Box::new(source),
+                            }
+                        })?;
+                    let shift = |d: &DaemonRun| d.report.replay.as_ref().map_or(0, |r| r.shift_ns);
+                    let warmup_ns = (WARMUP_S * 1e9) as u64;
+                    glove_totals.add(&truth, (&glove.poses, shift(&glove)), (&daemon.poses, shift(&daemon)), warmup_ns);
+                    progress(&format!("{name} avi-ht with glove-rate poses: {} poses", glove.poses.len()));
+                }
             }
             sessions.push(name);
         }
@@ -558,6 +587,7 @@ pub fn evaluate(
         modes: modes.unwrap_or_default(),
         wall_s: started.elapsed().as_secs_f64(),
         frames_csv_error,
+        glove_rate: glove_totals.result(),
     })
 }
 

@@ -180,6 +180,9 @@ pub fn markdown(report: &EvalReport, python: Option<&PythonTables>, command: &st
         );
     }
     hand_away(&mut out, &report.modes);
+    if let Some(g) = &report.glove_rate {
+        glove_rate(&mut out, g);
+    }
     per_session(&mut out, &report.modes);
     let _ = writeln!(out, "\n## Mean absolute joint-angle error per DoF, shard frames (degrees)\n");
     let _ = writeln!(out, "| DoF | {} |", report.modes.iter().map(|m| m.mode.as_str()).collect::<Vec<_>>().join(" | "));
@@ -287,4 +290,24 @@ fn hand_away(out: &mut String, modes: &[super::ModeResult]) {
             frames(a.frames_to_track_from_wrist_p95)
         );
     }
+}
+
+fn glove_rate(out: &mut String, g: &super::glove_rate::GloveRateResult) {
+    let _ = writeln!(out, "\n## Glove-rate poses (avi-ht, `--glove-rate`), mm\n");
+    let _ = writeln!(
+        out,
+        "At {} glove instants ({} with the fingers moving faster than {} rad/s), against the last camera-frame \
+         pose that had arrived, held; the camera-frame poses at their own exposures: MKPE.T {:.2} ({:.2} with fast \
+         fingers).\n",
+        g.glove_instants,
+        g.fast_instants,
+        super::glove_rate::FAST_FINGERS_RAD_S,
+        g.camera_frames_mkpe_t,
+        g.fast_camera_frames_mkpe_t
+    );
+    let _ = writeln!(out, "| | glove-rate poses | last camera pose held |");
+    let _ = writeln!(out, "|---|---|---|");
+    let _ = writeln!(out, "| MKPE.T, all instants | {:.2} | {:.2} |", g.mkpe_t, g.hold_mkpe_t);
+    let _ = writeln!(out, "| MKPE.T, fast fingers | {:.2} | {:.2} |", g.fast_mkpe_t, g.fast_hold_mkpe_t);
+    let _ = writeln!(out, "| MKPE, all instants | {:.2} | {:.2} |", g.mkpe, g.hold_mkpe);
 }

@@ -44,6 +44,8 @@ impl TruthFrame {
 /// A recording's ground truth, by recorded mid-exposure time, and the hand it shows.
 pub struct SessionTruth {
     pub by_exposure_ns: HashMap<u64, TruthFrame>,
+    /// The exposures in order (for the truth between frames, `at`).
+    pub exposures: Vec<u64>,
     pub hand: HandModel,
     pub side: HandSide,
 }
@@ -73,7 +75,38 @@ impl SessionTruth {
         if by_exposure_ns.is_empty() {
             return Err(TruthError::NoGroundTruth(path));
         }
-        Ok(SessionTruth { by_exposure_ns, hand: calibration.hand_model, side: calibration.hand_side })
+        let mut exposures: Vec<u64> = by_exposure_ns.keys().copied().collect();
+        exposures.sort_unstable();
+        Ok(SessionTruth { by_exposure_ns, exposures, hand: calibration.hand_model, side: calibration.hand_side })
+    }
+
+    /// The truth at any recorded instant between two exposures: angles, wrist and landmarks
+    /// interpolated between them (the wrist's rotation by slerp), with the mean speed of the 20
+    /// finger DoFs between them (rad/s). None outside the recorded frames.
+    pub fn at(&self, t_ns: u64) -> Option<(TruthFrame, f64)> {
+        // t0 <= t < t1: an instant on an exposure is that frame, its speed towards the next.
+        let after = self.exposures.partition_point(|&e| e <= t_ns);
+        let (&t0, &t1) = (self.exposures.get(after.checked_sub(1)?)?, self.exposures.get(after)?);
+        let (a, b) = (&self.by_exposure_ns[&t0], &self.by_exposure_ns[&t1]);
+        let u = (t_ns - t0) as f64 / (t1 - t0) as f64;
+        let span_s = (t1 - t0) as f64 * 1e-9;
+        let speed = (0..20).map(|d| (b.angles[d] - a.angles[d]).abs()).sum::<f64>() / 20.0 / span_s;
+        let (ra, rb) =
+            (glam::DQuat::from_mat3(&a.rig_from_wrist.matrix3), glam::DQuat::from_mat3(&b.rig_from_wrist.matrix3));
+        let near = if u < 0.5 { a } else { b };
+        let frame = TruthFrame {
+            frame_index: near.frame_index,
+            angles: std::array::from_fn(|d| a.angles[d] + (b.angles[d] - a.angles[d]) * u),
+            rig_from_wrist: DAffine3 {
+                matrix3: glam::DMat3::from_quat(ra.slerp(rb, u)),
+                translation: a.rig_from_wrist.translation.lerp(b.rig_from_wrist.translation, u),
+            },
+            landmarks_in_rig: std::array::from_fn(|l| a.landmarks_in_rig[l].lerp(b.landmarks_in_rig[l], u)),
+            occlusion_ratio: near.occlusion_ratio,
+            in_view: a.in_view && b.in_view,
+            wrist_in_view: a.wrist_in_view && b.wrist_in_view,
+        };
+        Some((frame, speed))
     }
 
     /// Errors of a pose: its published landmarks, and the landmarks of its joint angles on the

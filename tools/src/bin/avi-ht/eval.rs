@@ -50,6 +50,10 @@ pub struct EvalArgs {
     /// (columns: docs/daemon.md, "Per-frame table").
     #[arg(long)]
     pub frames_csv: bool,
+    /// Also replay each session in avi-ht mode with glove-rate poses (`publish.glove_rate_poses`)
+    /// and score them at their instants against the last camera-frame pose held.
+    #[arg(long)]
+    pub glove_rate: bool,
     #[arg(short, long, default_value = "out/eval-daemon")]
     pub output: PathBuf,
 }
@@ -68,6 +72,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         camera_missing,
         python_results,
         frames_csv,
+        glove_rate,
         output,
     } = args;
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
@@ -92,6 +97,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         hand_away: hand_away.iter().map(|s| parse_interval(s, "--hand-away", s)).collect::<Result<_>>()?,
         camera_missing,
         frames_csv: frames_csv.then(|| output.join("frames.csv")),
+        glove_rate,
         ..Default::default()
     };
     if frames_csv {
