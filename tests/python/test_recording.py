@@ -176,7 +176,8 @@ def test_ground_truth_is_consistent_with_the_calibration(recording):
 
 def test_shards_load_with_numpy(tmp_path):
     out = tmp_path / "ds"
-    subprocess.run([BIN, "dataset", "-o", str(out), "--subjects", "1", "--test-subjects", "0", "--val-subjects", "9",
+    # One subject, made the test split (a run of fewer than 3 subjects holds out none by default).
+    subprocess.run([BIN, "dataset", "-o", str(out), "--subjects", "1", "--test-subjects", "0",
                     "--seconds", "2", "--activities", "writing_with_pen"], check=True, capture_output=True)
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["format"] == "avi-ht-shards/1" and manifest["shards"][0]["split"] == "test"
