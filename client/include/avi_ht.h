@@ -85,6 +85,25 @@ int avi_ht_joint_locations(const AviHtHandPose *pose, AviHtXrJointLocation out[A
 int avi_ht_joint_velocities(const AviHtHandPose *earlier, const AviHtHandPose *later,
                             AviHtXrJointVelocity out[AVI_HT_NUM_XR_JOINTS]);
 
+/* Prediction (docs/openxr.md, "Prediction"): the joints at a requested instant, carried from the
+ * newest pose pushed with the velocities of the last two, at most a horizon ahead. */
+typedef struct AviHtPredictor AviHtPredictor;
+/* horizon_ns 0: the default, 50 ms. Never NULL. */
+AviHtPredictor *avi_ht_predictor_new(uint64_t horizon_ns);
+void avi_ht_predictor_free(AviHtPredictor *predictor);
+/* Optional One Euro smoothing of the joints' positions: cutoff at rest (Hz, e.g. 1), its rise
+ * with speed (per m/s, e.g. 20), the speed's cutoff (Hz, e.g. 1). 0 ok, -1 error. */
+int avi_ht_predictor_set_one_euro(AviHtPredictor *predictor, double min_cutoff_hz, double beta,
+                                  double derivative_cutoff_hz);
+/* Every pose read of this hand, in order (an older one is ignored). 0 ok, -1 error. */
+int avi_ht_predictor_push(AviHtPredictor *predictor, const AviHtHandPose *pose);
+/* The joints at at_ns (CLOCK_MONOTONIC; an engine's display time) into joints[26], velocities
+ * into velocities[26] (may be NULL). 1: active; 2: active but beyond the horizon (the joints stop
+ * at it, none is tracked); 0: no hand or no pose yet; -1: error. */
+int avi_ht_predictor_predict(const AviHtPredictor *predictor, uint64_t at_ns,
+                             AviHtXrJointLocation joints[AVI_HT_NUM_XR_JOINTS],
+                             AviHtXrJointVelocity velocities[AVI_HT_NUM_XR_JOINTS]);
+
 #ifdef __cplusplus
 }
 #endif

@@ -16,6 +16,7 @@ pub mod domain;
 mod names;
 pub mod openxr;
 mod payload;
+pub mod predict;
 mod service;
 mod subscriber;
 

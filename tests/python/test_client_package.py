@@ -143,3 +143,45 @@ def test_the_engine_conversions_in_docs_engines_md_turn_rotations_with_the_axes(
     text = (ROOT / "docs" / "engines.md").read_text()
     assert "| Unity | left-handed, y up, z forward, m | `(x, y, -z)` | `(-qx, -qy, qz, qw)` |" in text
     assert "| Unreal | left-handed, z up, x forward, y right, cm | `100 * (-z, x, y)` | `(qz, -qx, -qy, qw)` |" in text
+
+
+def test_prediction_carries_the_joints_to_an_instant_within_its_horizon():
+    from avi_ht_client import OneEuro, Predictor
+
+    present = Status.HAND_PRESENT | Status.WRIST_VALID | Status.FINGERS_VALID
+    p = Predictor()
+    assert p.predict(0) is None
+    t0 = 1_000_000_000
+    a, b = pose_with(present, t0), pose_with(present, t0 + 10_000_000)
+    for j in range(26):
+        b.xr_joint_position_mm[j][0] += 10.0  # 1 m/s along x
+    p.push(a)
+    p.push(b)
+    at = p.predict(t0 + 30_000_000)
+    assert at.is_active and not at.beyond_horizon
+    assert np.allclose(at.positions[:, 0], np.arange(26) * 1e-3 + 0.030, atol=1e-6)
+    assert (at.flags == 0xF).all()
+    # Glove-rate poses 5 ms apart: the velocity spans a frame's period (a 4-mm correction in one
+    # sample is 0.2 m/s over the 20 ms back, not 0.8 m/s).
+    g = Predictor()
+    for k in range(4):
+        g.push(pose_with(present, t0 + k * 5_000_000))
+    last = pose_with(present, t0 + 20_000_000)
+    last.xr_joint_position_mm[0][0] += 4.0
+    g.push(last)
+    assert abs(g.predict(t0 + 40_000_000).positions[0, 0] - 0.008) < 1e-6
+    far = p.predict(t0 + 500_000_000)
+    assert far.beyond_horizon and (far.flags == 0x3).all()
+    assert np.allclose(far.positions[:, 0], np.arange(26) * 1e-3 + 0.060, atol=1e-6)
+    # One Euro: a still hand's +-1 mm jitter is cut to a quarter or less.
+    smooth = Predictor(one_euro=OneEuro())
+    period = 16_666_667
+    worst = 0.0
+    for k in range(120):
+        q = pose_with(present, t0 + k * period)
+        for j in range(26):
+            q.xr_joint_position_mm[j][0] = float(j) + (1.0 if k % 2 == 0 else -1.0)
+        smooth.push(q)
+        if k >= 60:
+            worst = max(worst, abs(smooth.predict(t0 + k * period).positions[0, 0]))
+    assert worst < 0.00025, worst

@@ -12,6 +12,7 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::time::Duration;
 
 use avi_ht_client::openxr::{self, HandJointLocation, HandJointVelocity};
+use avi_ht_client::predict::{DEFAULT_HORIZON_NS, OneEuro, Predictor};
 use avi_ht_client::{DEFAULT_PREFIX, Hand, HandPose, LAYOUT_VERSION, NUM_XR_JOINTS, PoseSubscriber, ServiceError};
 
 /// `AVI_HT_HAND_LEFT` / `AVI_HT_HAND_RIGHT` (the payload's `hand_side` values).
@@ -273,4 +274,108 @@ pub unsafe extern "C" fn avi_ht_joint_velocities(
         out.copy_from_slice(&openxr::joint_velocities(earlier, later));
         Ok(0)
     })
+}
+
+/// A predictor (opaque to C): the joints at a requested instant (`docs/openxr.md`, "Prediction").
+pub struct AviHtPredictor {
+    inner: Predictor,
+}
+
+/// A predictor that extrapolates at most `horizon_ns` past the newest pose (0: the default, 50 ms).
+#[unsafe(no_mangle)]
+pub extern "C" fn avi_ht_predictor_new(horizon_ns: u64) -> *mut AviHtPredictor {
+    let horizon = if horizon_ns == 0 { DEFAULT_HORIZON_NS } else { horizon_ns };
+    Box::into_raw(Box::new(AviHtPredictor { inner: Predictor::new(horizon) }))
+}
+
+/// Smooths the joints with a One Euro filter: cutoff at rest (Hz), its rise with speed (per m/s),
+/// the speed's own cutoff (Hz); all > 0 except `beta` >= 0. 0 ok, -1 error.
+///
+/// # Safety
+/// `predictor` from `avi_ht_predictor_new`.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn avi_ht_predictor_set_one_euro(
+    predictor: *mut AviHtPredictor,
+    min_cutoff_hz: f64,
+    beta: f64,
+    derivative_cutoff_hz: f64,
+) -> c_int {
+    guarded(-1, || {
+        let call = "avi_ht_predictor_set_one_euro";
+        // SAFETY: NULL or from avi_ht_predictor_new (the contract).
+        let p = unsafe { predictor.as_mut() }.ok_or(null(call, "the predictor"))?;
+        if !(min_cutoff_hz > 0.0 && derivative_cutoff_hz > 0.0 && beta >= 0.0 && beta.is_finite()) {
+            let why =
+                format!("cutoffs must be > 0 and beta >= 0 (got {min_cutoff_hz}, {beta}, {derivative_cutoff_hz})");
+            return Err(CallError::Argument { call, why });
+        }
+        let filter = OneEuro { min_cutoff_hz, beta, derivative_cutoff_hz };
+        p.inner = std::mem::replace(&mut p.inner, Predictor::new(DEFAULT_HORIZON_NS)).with_one_euro(filter);
+        Ok(0)
+    })
+}
+
+/// Feeds the next pose read of this hand. 0 ok, -1 error.
+///
+/// # Safety
+/// `predictor` from `avi_ht_predictor_new`; `pose` points to an `AviHtHandPose`.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn avi_ht_predictor_push(predictor: *mut AviHtPredictor, pose: *const HandPose) -> c_int {
+    guarded(-1, || {
+        let call = "avi_ht_predictor_push";
+        // SAFETY: NULL or valid pointers (the contract).
+        let p = unsafe { predictor.as_mut() }.ok_or(null(call, "the predictor"))?;
+        let pose = unsafe { pose.as_ref() }.ok_or(null(call, "the pose"))?;
+        p.inner.push(pose);
+        Ok(0)
+    })
+}
+
+/// The joints at `at_ns` (host CLOCK_MONOTONIC) into `joints[0..26]` and their velocities into
+/// `velocities[0..26]` (may be NULL). 1: active, within the horizon; 2: active, beyond it (the
+/// joints stop at the horizon, none is tracked); 0: no hand, or no pose pushed yet; -1: error.
+///
+/// # Safety
+/// `predictor` from `avi_ht_predictor_new`; `joints` to 26 `AviHtXrJointLocation`s;
+/// `velocities` NULL or to 26 `AviHtXrJointVelocity`s.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn avi_ht_predictor_predict(
+    predictor: *const AviHtPredictor,
+    at_ns: u64,
+    joints: *mut HandJointLocation,
+    velocities: *mut HandJointVelocity,
+) -> c_int {
+    guarded(-1, || {
+        let call = "avi_ht_predictor_predict";
+        // SAFETY: NULL or valid pointers (the contract).
+        let p = unsafe { predictor.as_ref() }.ok_or(null(call, "the predictor"))?;
+        if joints.is_null() {
+            return Err(null(call, "the output array"));
+        }
+        let Some(prediction) = p.inner.predict(at_ns) else { return Ok(0) };
+        // SAFETY: `joints` points to NUM_XR_JOINTS writable locations (the contract).
+        unsafe { std::slice::from_raw_parts_mut(joints, NUM_XR_JOINTS) }.copy_from_slice(&prediction.joints);
+        if !velocities.is_null() {
+            // SAFETY: as above for the velocities.
+            unsafe { std::slice::from_raw_parts_mut(velocities, NUM_XR_JOINTS) }
+                .copy_from_slice(&prediction.velocities);
+        }
+        Ok(match (prediction.is_active, prediction.beyond_horizon) {
+            (false, _) => 0,
+            (true, false) => 1,
+            (true, true) => 2,
+        })
+    })
+}
+
+/// Frees a predictor (NULL is ignored).
+///
+/// # Safety
+/// `predictor` NULL or from `avi_ht_predictor_new`, not used after.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn avi_ht_predictor_free(predictor: *mut AviHtPredictor) {
+    if !predictor.is_null() {
+        // SAFETY: from Box::into_raw in avi_ht_predictor_new, freed once.
+        drop(unsafe { Box::from_raw(predictor) });
+    }
 }

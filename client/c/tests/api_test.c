@@ -72,6 +72,24 @@ int main(int argc, char **argv) {
     pose.status &= ~AVI_HT_HAND_PRESENT;
     CHECK(avi_ht_joint_locations(&pose, joints) == 0 && joints[AVI_HT_XR_PALM].location_flags == 0);
 
+    /* Prediction: poses 3 and 4 (16 ms apart in the test's publishing) moved nothing, so the
+     * joints stay; 20 ms ahead is inside the default horizon, 1 s is beyond it. */
+    AviHtPredictor *predictor = avi_ht_predictor_new(0);
+    CHECK(avi_ht_predictor_predict(predictor, 0, joints, NULL) == 0); /* nothing pushed yet */
+    pose.status |= AVI_HT_HAND_PRESENT;
+    CHECK(avi_ht_predictor_push(predictor, &earlier) == 0 && avi_ht_predictor_push(predictor, &pose) == 0);
+    CHECK(avi_ht_predictor_predict(predictor, pose.capture_time_ns + 20000000ull, joints, v) == 1);
+    /* the index tip moves at 0.5 m/s: 10 mm further in 20 ms */
+    CHECK(fabsf(joints[AVI_HT_XR_INDEX_TIP].pose.position[0] - (0.001f * AVI_HT_XR_INDEX_TIP + 0.010f)) < 1e-5f);
+    CHECK(avi_ht_predictor_predict(predictor, pose.capture_time_ns + 1000000000ull, joints, NULL) == 2);
+    CHECK(joints[AVI_HT_XR_PALM].location_flags == 0x3); /* valid, no longer tracked */
+    CHECK(avi_ht_predictor_set_one_euro(predictor, -1.0, 20.0, 1.0) == -1);
+    CHECK(strstr(avi_ht_last_error(), "cutoffs must be > 0") != NULL);
+    CHECK(avi_ht_predictor_set_one_euro(predictor, 1.0, 20.0, 1.0) == 0);
+    CHECK(avi_ht_predictor_push(NULL, &pose) == -1);
+    avi_ht_predictor_free(predictor);
+    avi_ht_predictor_free(NULL);
+
     avi_ht_subscriber_close(s);
     printf("all checks passed\n");
     return 0;

@@ -1,6 +1,6 @@
 /* An engine's render loop reading the hand through libavi_ht (client/include/avi_ht.h): once per
- * display frame take the newest pose, turn it into OpenXR's 26 joints and their velocities, and
- * draw (here: print, once a second). Build and run (from the repository root):
+ * display frame take the newest pose, predict OpenXR's 26 joints and their velocities to the
+ * frame's display time (here: one frame period ahead), and draw (here: print, once a second). Build and run (from the repository root):
  *
  *   cargo build --release -p avi-ht-client-c
  *   cc -std=c11 -Iclient/include client/examples/c/render_loop.c -Ltarget/release -lavi_ht \
@@ -69,8 +69,9 @@ int main(int argc, char **argv) {
         fprintf(stderr, "cannot subscribe: %s\n", avi_ht_last_error());
         return 1;
     }
-    AviHtHandPose pose, previous;
-    int have_previous = 0;
+    AviHtHandPose pose;
+    int have_pose = 0;
+    AviHtPredictor *predictor = avi_ht_predictor_new(0); /* the default 50-ms horizon */
     AviHtXrJointLocation joints[AVI_HT_NUM_XR_JOINTS];
     AviHtXrJointVelocity velocities[AVI_HT_NUM_XR_JOINTS];
     uint64_t frame_ns = (uint64_t)(1e9 / hz), start = now_ns(), next = start, next_print = start;
@@ -81,6 +82,7 @@ int main(int argc, char **argv) {
         if (got < 0) {
             fprintf(stderr, "reading failed: %s\n", avi_ht_last_error());
             avi_ht_subscriber_close(poses);
+            avi_ht_predictor_free(predictor);
             return 1;
         }
         frames++;
@@ -93,18 +95,18 @@ int main(int argc, char **argv) {
                 capture_to_read[samples] = (double)(read_ns - pose.capture_time_ns) / 1e6;
                 samples++;
             }
-            int active = avi_ht_joint_locations(&pose, joints);
-            if (have_previous) avi_ht_joint_velocities(&previous, &pose, velocities);
-            previous = pose;
-            have_previous = 1;
-            if (active == 1) active_frames++;
-            /* ... an engine would draw the 26 joints here, and hide the hand when !active ... */
+            avi_ht_predictor_push(predictor, &pose);
+            have_pose = 1;
         }
-        if (have_previous && now_ns() >= next_print) {
+        /* The hand at this frame's display time (an OpenXR engine: predictedDisplayTime). */
+        int active = have_pose ? avi_ht_predictor_predict(predictor, now_ns() + frame_ns, joints, velocities) : 0;
+        if (got == 1 && active >= 1) active_frames++;
+        /* ... an engine would draw the 26 joints here, and hide the hand when active is 0 ... */
+        if (have_pose && now_ns() >= next_print) {
             const AviHtXrJointLocation *tip = &joints[AVI_HT_XR_INDEX_TIP];
             printf("frame %lu: %s, index tip (%.3f %.3f %.3f) m flags 0x%llx, radius %.1f mm, "
                    "speed x %.2f m/s, sequence %llu\n",
-                   frames, (pose.status & AVI_HT_HAND_PRESENT) ? "active" : "hidden", tip->pose.position[0],
+                   frames, active == 2 ? "beyond horizon" : active == 1 ? "active" : "hidden", tip->pose.position[0],
                    tip->pose.position[1], tip->pose.position[2], (unsigned long long)tip->location_flags,
                    tip->radius * 1e3, velocities[AVI_HT_XR_INDEX_TIP].linear_velocity[0],
                    (unsigned long long)pose.sequence);
@@ -120,5 +122,6 @@ int main(int argc, char **argv) {
     print_spread("capture->read", capture_to_read, samples);
     printf("\n");
     avi_ht_subscriber_close(poses);
+    avi_ht_predictor_free(predictor);
     return 0;
 }

@@ -9,11 +9,15 @@
             print(pose.landmarks()[Landmark.WRIST])     # numpy views: landmarks(), angles(), sigmas()
             xr = openxr_joints(pose)                   # OpenXR's 26 joints: numpy, metres, flags
 
+    predictor = Predictor()                      # the joints at a display time (docs/openxr.md)
+    predictor.push(pose); predictor.predict(display_time_ns)
+
 From a shell: `avi-ht-watch right --prefix headset --count 100`.
 """
 
 from .names import DOF_NAMES, LANDMARK_NAMES, XR_JOINT_NAMES, Dof, Landmark, XrJoint
 from .openxr import JointLocation, JointVelocity, OpenXrJoints, joint_locations, joint_velocities, openxr_joints
+from .predict import DEFAULT_HORIZON_NS, OneEuro, Prediction, Predictor
 from .pose import (
     FUSION_MODES,
     HANDS,

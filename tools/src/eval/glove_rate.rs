@@ -7,7 +7,11 @@
 use serde::Serialize;
 
 use super::truth::SessionTruth;
-use avi_ht_client::{HandPose, PoseSource, status};
+use avi_ht_client::predict::{DEFAULT_HORIZON_NS, Predictor};
+use avi_ht_client::{HandPose, PoseSource, status, xr_joint};
+
+/// How far ahead the prediction is scored, ms (0: the pose's own instant).
+pub const PREDICTION_AHEAD_MS: [u64; 4] = [0, 10, 20, 40];
 
 /// Instants whose true fingers move faster than this (mean over the 20 finger DoFs) are "fast
 /// finger motion".
@@ -20,6 +24,10 @@ pub struct GloveRateTotals {
     /// MKPE.T of the plain run's camera-frame poses at their own exposures, and whether the
     /// fingers moved fast there.
     camera_frames_mkpe_t: Vec<(f64, bool)>,
+    /// Wrist errors (mm) of the prediction `PREDICTION_AHEAD_MS[k]` ahead of each pose, from the
+    /// camera-frame poses alone and from the stream with glove poses.
+    predicted_camera: [Vec<f64>; 4],
+    predicted_glove: [Vec<f64>; 4],
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -48,6 +56,41 @@ pub struct GloveRateResult {
     /// and with fast fingers: the floor a pose carried from them starts at.
     pub camera_frames_mkpe_t: f64,
     pub fast_camera_frames_mkpe_t: f64,
+    /// Wrist error p50 (mm) of `avi_ht_client::predict` (default horizon, no filter) at
+    /// `PREDICTION_AHEAD_MS` past each pose: fed the camera-frame poses, and the stream with the
+    /// glove poses.
+    pub prediction_ahead_ms: Vec<u64>,
+    pub predicted_wrist_p50_camera: Vec<f64>,
+    pub predicted_wrist_p50_glove: Vec<f64>,
+}
+
+fn p50(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+/// The predictor fed `poses` in order: after each one with a hand, its wrist joint
+/// `PREDICTION_AHEAD_MS` ahead against the truth then (mm).
+fn prediction_errors(truth: &SessionTruth, poses: &[HandPose], shift: i64, from_ns: u64, out: &mut [Vec<f64>; 4]) {
+    let mut predictor = Predictor::new(DEFAULT_HORIZON_NS);
+    for pose in poses {
+        predictor.push(pose);
+        let recorded = (pose.capture_time_ns as i64 - shift) as u64;
+        if recorded < from_ns || !pose.has(status::HAND_PRESENT) {
+            continue;
+        }
+        for (k, ahead) in PREDICTION_AHEAD_MS.iter().enumerate() {
+            let ahead_ns = ahead * 1_000_000;
+            let (Some(p), Some((frame, _))) =
+                (predictor.predict(pose.capture_time_ns + ahead_ns), truth.at(recorded + ahead_ns))
+            else {
+                continue;
+            };
+            let wrist = glam::DVec3::from_array(p.joints[xr_joint::WRIST].pose.position.map(|v| f64::from(v) * 1e3));
+            out[k].push((wrist - frame.rig_from_wrist.translation).length());
+        }
+    }
 }
 
 fn mean(v: impl Iterator<Item = f64>) -> f64 {
@@ -76,6 +119,8 @@ impl GloveRateTotals {
                 self.camera_frames_mkpe_t.push((errors(pose, frame).0, speed >= FAST_FINGERS_RAD_S));
             }
         }
+        prediction_errors(truth, plain.0, plain.1, first + warmup_ns, &mut self.predicted_camera);
+        prediction_errors(truth, glove.0, glove.1, first + warmup_ns, &mut self.predicted_glove);
         // "The last camera pose, held": what a subscriber without glove poses has at an instant is
         // the newest pose whose frame had arrived by then (its recorded receive time; the
         // daemon's own latency after that is left out, in the held pose's favour).
@@ -124,6 +169,9 @@ impl GloveRateTotals {
             hold_mkpe: mean(all().map(|i| i.hold)),
             camera_frames_mkpe_t: mean(self.camera_frames_mkpe_t.iter().map(|c| c.0)),
             fast_camera_frames_mkpe_t: mean(self.camera_frames_mkpe_t.iter().filter(|c| c.1).map(|c| c.0)),
+            prediction_ahead_ms: PREDICTION_AHEAD_MS.to_vec(),
+            predicted_wrist_p50_camera: self.predicted_camera.iter().map(|v| p50(v)).collect(),
+            predicted_wrist_p50_glove: self.predicted_glove.iter().map(|v| p50(v)).collect(),
         })
     }
 }

@@ -310,4 +310,14 @@ fn glove_rate(out: &mut String, g: &super::glove_rate::GloveRateResult) {
     let _ = writeln!(out, "| MKPE.T, all instants | {:.2} | {:.2} |", g.mkpe_t, g.hold_mkpe_t);
     let _ = writeln!(out, "| MKPE.T, fast fingers | {:.2} | {:.2} |", g.fast_mkpe_t, g.fast_hold_mkpe_t);
     let _ = writeln!(out, "| MKPE, all instants | {:.2} | {:.2} |", g.mkpe, g.hold_mkpe);
+    let _ = writeln!(
+        out,
+        "\nPrediction (`avi_ht_client::predict`, no filter): wrist error p50, mm, this far past each pose:\n"
+    );
+    let heads: Vec<String> = g.prediction_ahead_ms.iter().map(|ms| format!("+{ms} ms")).collect();
+    let _ = writeln!(out, "| fed | {} |", heads.join(" | "));
+    let _ = writeln!(out, "|---|{}", "---|".repeat(heads.len()));
+    let row = |v: &[f64]| v.iter().map(|x| format!("{x:.1}")).collect::<Vec<_>>().join(" | ");
+    let _ = writeln!(out, "| camera-frame poses | {} |", row(&g.predicted_wrist_p50_camera));
+    let _ = writeln!(out, "| with glove poses | {} |", row(&g.predicted_wrist_p50_glove));
 }
