@@ -160,21 +160,28 @@ fn a_corrupt_byte_in_a_chunk_is_caught_by_its_crc() {
     assert!(out.status.success(), "{}", stderr(&out));
 }
 
-#[test]
-fn an_embedded_calibration_out_of_range_is_refused_like_a_config_file() {
-    let _serial = one_daemon_at_a_time();
-    let dir = scratch("embedded-calibration");
-    let bad = dir.join("huge-hand.mcap");
+/// A copy of the plain recording with its embedded calibration changed by `edit`, and a config
+/// that replays it.
+fn with_calibration(dir: &Path, name: &str, mut edit: impl FnMut(&mut CalibrationMessage)) -> PathBuf {
+    let bad = dir.join(name);
     rewrite(&recording("plain", Default::default()), &bad, |_, topic, _, data| {
         if topic == topics::CALIBRATION {
             let mut c: CalibrationMessage = serde_json::from_slice(data).unwrap();
-            for p in &mut c.hand_model.landmark_rest_positions {
-                p.iter_mut().for_each(|x| *x *= 1e30);
-            }
+            edit(&mut c);
             *data = serde_json::to_vec(&c).unwrap();
         }
     });
-    let cfg = config(&dir, &bad, "fast", "");
+    config(dir, &bad, "fast", "")
+}
+
+#[test]
+fn an_embedded_calibration_out_of_range_is_refused_like_a_config_file() {
+    let _serial = one_daemon_at_a_time();
+    let cfg = with_calibration(&scratch("embedded-calibration"), "huge-hand.mcap", |c| {
+        for p in &mut c.hand_model.landmark_rest_positions {
+            p.iter_mut().for_each(|x| *x *= 1e30);
+        }
+    });
     let (out, _) = run_daemon(&cfg, &prefix("h"), &[], Duration::from_secs(60));
     assert!(!out.status.success());
     let e = stderr(&out);
@@ -184,17 +191,10 @@ fn an_embedded_calibration_out_of_range_is_refused_like_a_config_file() {
 #[test]
 fn a_hand_model_without_joint_frames_is_refused_at_start_and_by_check_naming_the_joint() {
     let _serial = one_daemon_at_a_time();
-    let dir = scratch("degenerate-bone");
-    let bad = dir.join("flat-bone.mcap");
-    rewrite(&recording("plain", Default::default()), &bad, |_, topic, _, data| {
-        if topic == topics::CALIBRATION {
-            let mut c: CalibrationMessage = serde_json::from_slice(data).unwrap();
-            // The index PIP on its MCP: a bone without length, so OpenXR's joint has no +Z.
-            c.hand_model.landmark_rest_positions[9] = c.hand_model.landmark_rest_positions[8];
-            *data = serde_json::to_vec(&c).unwrap();
-        }
+    // The index PIP on its MCP: a bone without length, so OpenXR's joint has no +Z.
+    let cfg = with_calibration(&scratch("degenerate-bone"), "flat-bone.mcap", |c| {
+        c.hand_model.landmark_rest_positions[9] = c.hand_model.landmark_rest_positions[8];
     });
-    let cfg = config(&dir, &bad, "fast", "");
     let (out, _) = run_daemon(&cfg, &prefix("x"), &[], Duration::from_secs(60));
     assert!(!out.status.success());
     let e = stderr(&out);
