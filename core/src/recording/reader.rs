@@ -212,10 +212,12 @@ fn check_records(path: &str, bytes: &[u8]) -> Result<Vec<u64>, RecordingError> {
     let mut index = 0;
     while let (Some(&op), Some(len)) = (bytes.get(at), u64_at(at + 1)) {
         let body = at + 9;
-        let Some(end) = usize::try_from(len).ok().and_then(|l| body.checked_add(l)).filter(|&e| e <= bytes.len())
-        else {
-            break;
-        };
+        let Some(declared_end) = usize::try_from(len).ok().and_then(|l| body.checked_add(l)) else { break };
+        if op == opcode::CHUNK && u32_at(body + 28) == Some(0) {
+            // Also a chunk cut off by the file's end: the reader streams its records anyway.
+            check_uncompressed_chunk(path, bytes, body + 32, declared_end)?;
+        }
+        let Some(end) = Some(declared_end).filter(|&e| e <= bytes.len()) else { break };
         if op == opcode::CHUNK {
             // Chunk body: message start and end time, uncompressed size (u64 each), CRC (u32),
             // the compression name (u32 length, bytes).
@@ -240,6 +242,46 @@ fn check_records(path: &str, bytes: &[u8]) -> Result<Vec<u64>, RecordingError> {
         at = end;
     }
     Ok(metadata_offsets)
+}
+
+/// The records of an uncompressed chunk (its records' length at `at`, the chunk's body declared
+/// to end at `end`, which may lie past a cut-off file's end): each must fit in the chunk, and its
+/// length fields in itself. The MCAP reader subtracts an inner record's length from what is left
+/// of the chunk unchecked (found by fuzzing: an overflow); for a compressed chunk the
+/// decompressor bounds it. Where the file ends first, the records read so far are all there is.
+fn check_uncompressed_chunk(path: &str, bytes: &[u8], at: usize, end: usize) -> Result<(), RecordingError> {
+    let u64_at = |i: usize| bytes.get(i..i + 8).map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")));
+    let Some(records_len) = u64_at(at) else { return Ok(()) };
+    let start = at + 8;
+    let stop = usize::try_from(records_len).ok().and_then(|l| start.checked_add(l)).map_or(end, |s| s.min(end));
+    let mut inner = start;
+    while inner < stop {
+        let bad = |claimed: u64| RecordingError::BadRecord {
+            path: path.to_string(),
+            offset: inner,
+            problem: LengthError {
+                opcode: opcode::CHUNK,
+                field: "record inside the chunk",
+                claimed,
+                available: stop - inner,
+            },
+        };
+        if inner + 9 > stop {
+            return Err(bad(9));
+        }
+        let (Some(&op), Some(len)) = (bytes.get(inner), u64_at(inner + 1)) else { return Ok(()) };
+        let Some(record_end) =
+            usize::try_from(len).ok().and_then(|l| (inner + 9).checked_add(l)).filter(|&e| e <= stop)
+        else {
+            return Err(bad(len.saturating_add(9)));
+        };
+        let Some(body) = bytes.get(inner + 9..record_end) else { return Ok(()) };
+        if let Err(problem) = check_lengths(op, body) {
+            return Err(RecordingError::BadRecord { path: path.to_string(), offset: inner, problem });
+        }
+        inner = record_end;
+    }
+    Ok(())
 }
 
 impl Recording {
@@ -320,6 +362,36 @@ impl Recording {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// An uncompressed chunk whose inner record claims more than the chunk holds (found by
+    /// fuzzing: the MCAP reader's count of what is left of the chunk overflowed): refused at open.
+    #[test]
+    fn an_uncompressed_chunk_whose_record_overruns_it_is_refused() {
+        let record = |op: u8, body: &[u8]| {
+            let mut r = vec![op];
+            r.extend((body.len() as u64).to_le_bytes());
+            r.extend(body);
+            r
+        };
+        let mut header = 0u32.to_le_bytes().to_vec();
+        header.extend(0u32.to_le_bytes());
+        // Inside the chunk: a record that says 58 bytes and has 4.
+        let mut inner = vec![0x05];
+        inner.extend(58u64.to_le_bytes());
+        inner.extend([0u8; 4]);
+        let mut chunk = vec![0u8; 24];
+        chunk.extend(0u32.to_le_bytes()); // crc
+        chunk.extend(0u32.to_le_bytes()); // compression "" (uncompressed)
+        chunk.extend((inner.len() as u64).to_le_bytes());
+        chunk.extend(&inner);
+        let file = [mcap::MAGIC.to_vec(), record(0x01, &header), record(opcode::CHUNK, &chunk)].concat();
+        let e = Recording::from_bytes("overrun", file).err().expect("refused").to_string();
+        assert!(
+            e.contains("overrun: a corrupt record at byte 74")
+                && e.contains("record inside the chunk claims 67 bytes, 13 are left"),
+            "{e}"
+        );
+    }
 
     /// A channel record inside a chunk whose topic claims more than its record: refused by field
     /// before the MCAP parser sees it (the file-level walk cannot see into compressed chunks).
