@@ -29,3 +29,12 @@ pub use service::{
     open_pose_service, pose_service_name, settings,
 };
 pub use subscriber::{Latest, PoseSubscriber};
+
+/// Host CLOCK_MONOTONIC now, ns: the clock of every time in a pose (`docs/ipc.md`), so
+/// `monotonic_ns() - pose.capture_time_ns` is the pose's age.
+pub fn monotonic_ns() -> u64 {
+    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime writes one timespec; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut t) };
+    t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
+}

@@ -119,16 +119,7 @@ pub fn joint_velocities(earlier: &HandPose, later: &HandPose) -> [HandJointVeloc
 /// both x, y, z, w, in the frame they are expressed in: `to = exp(v) * from`.
 fn rotation_vector(from: [f32; 4], to: [f32; 4]) -> [f64; 3] {
     let a = from.map(f64::from);
-    let b = to.map(f64::from);
-    // d = b * conj(a)
-    let (ax, ay, az, aw) = (-a[0], -a[1], -a[2], a[3]);
-    let (bx, by, bz, bw) = (b[0], b[1], b[2], b[3]);
-    let mut d = [
-        bw * ax + bx * aw + by * az - bz * ay,
-        bw * ay - bx * az + by * aw + bz * ax,
-        bw * az + bx * ay - by * ax + bz * aw,
-        bw * aw - bx * ax - by * ay - bz * az,
-    ];
+    let mut d = quat_mul(to.map(f64::from), [-a[0], -a[1], -a[2], a[3]]);
     if d[3] < 0.0 {
         d = d.map(|v| -v);
     }
@@ -138,6 +129,17 @@ fn rotation_vector(from: [f32; 4], to: [f32; 4]) -> [f64; 3] {
     }
     let angle = 2.0 * s.atan2(d[3]);
     [d[0] / s * angle, d[1] / s * angle, d[2] / s * angle]
+}
+
+/// The Hamilton product `a * b` of quaternions stored x, y, z, w.
+pub(crate) fn quat_mul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
+    let ([ax, ay, az, aw], [bx, by, bz, bw]) = (a, b);
+    [
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    ]
 }
 
 #[cfg(test)]

@@ -180,15 +180,7 @@ fn turned(q: [f32; 4], w: [f32; 3], dt: f64) -> [f32; 4] {
         return q;
     }
     let (s, c) = ((angle / 2.0).sin() / angle, (angle / 2.0).cos());
-    let (dx, dy, dz, dw) = (r[0] * s, r[1] * s, r[2] * s, c);
-    let [x, y, z, w0] = q.map(f64::from);
-    // d * q
-    let out = [
-        dw * x + dx * w0 + dy * z - dz * y,
-        dw * y - dx * z + dy * w0 + dz * x,
-        dw * z + dx * y - dy * x + dz * w0,
-        dw * w0 - dx * x - dy * y - dz * z,
-    ];
+    let out = openxr::quat_mul([r[0] * s, r[1] * s, r[2] * s, c], q.map(f64::from));
     let n = out.iter().map(|v| v * v).sum::<f64>().sqrt();
     out.map(|v| (v / n) as f32)
 }

@@ -90,10 +90,7 @@ pub extern "C" fn avi_ht_layout_version() -> u32 {
 /// pose.capture_time_ns` is its age (for engines without their own call to it, e.g. C#).
 #[unsafe(no_mangle)]
 pub extern "C" fn avi_ht_monotonic_ns() -> u64 {
-    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: clock_gettime writes one timespec; CLOCK_MONOTONIC always exists on Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut t) };
-    t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
+    avi_ht_client::monotonic_ns()
 }
 
 /// The library's version, e.g. "0.1.0".

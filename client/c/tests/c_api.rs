@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use avi_ht_client::{Hand, HandPose, HandServices, NUM_XR_JOINTS, status};
+use avi_ht_client::{Hand, HandPose, HandServices, NUM_XR_JOINTS, monotonic_ns, status};
 use iceoryx2::prelude::*;
 
 /// The directory of the `libavi_ht.so` cargo built with this test.
@@ -91,14 +91,6 @@ impl TestPublisher {
         self.publisher.loan_uninit().unwrap().write_payload(pose).send().unwrap();
         self.sequence += 1;
     }
-}
-
-/// Host CLOCK_MONOTONIC, the clock of the payload's times.
-fn monotonic_ns() -> u64 {
-    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: clock_gettime writes one timespec.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut t) };
-    t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
 }
 
 #[test]

@@ -8,7 +8,7 @@
 
 use std::time::{Duration, Instant};
 
-use avi_ht_client::{DEFAULT_PREFIX, FusionMode, Hand, HandPose, PoseSubscriber, landmark, status};
+use avi_ht_client::{DEFAULT_PREFIX, FusionMode, Hand, HandPose, PoseSubscriber, landmark, monotonic_ns, status};
 use clap::{Parser, ValueEnum};
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -63,13 +63,6 @@ fn print_pose(p: &HandPose) {
         p.hand_present,
         flags.join(" ")
     );
-}
-
-fn monotonic_ns() -> u64 {
-    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: clock_gettime writes one timespec; CLOCK_MONOTONIC is the payload's clock.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut t) };
-    t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
 }
 
 /// p50 / p99 / max of `v` (ms), sorted in place.
