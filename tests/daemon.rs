@@ -720,3 +720,69 @@ fn glove_rate_poses_come_between_the_frames_in_time_order() {
     let moved = glove.windows(2).filter(|w| w[0].joint_angles_rad != w[1].joint_angles_rad).count();
     assert!(moved > glove.len() / 2, "{moved} of {} glove poses changed the angles", glove.len());
 }
+
+/// Median angle (degrees) between the published wrist rotation and the truth's, over the poses
+/// with a hand, matched to ground truth as `accuracy` does.
+fn rotation_error_deg(poses: &[HandPose], truth: &[GroundTruthMessage]) -> (f64, usize) {
+    let t0_pose = poses[0].capture_time_ns as i64;
+    let t0_truth = truth[0].exposure_mid_ns as i64;
+    let mut errors = Vec::new();
+    for p in poses.iter().filter(|p| p.has(status::HAND_PRESENT)) {
+        let dt = p.capture_time_ns as i64 - t0_pose;
+        let Some(gt) = truth.iter().find(|g| (g.exposure_mid_ns as i64 - t0_truth - dt).abs() < 1_000_000) else {
+            continue;
+        };
+        let rig_from_wrist: DAffine3 = gt.rig_from_wrist.into();
+        let [x, y, z, w] = p.wrist_rotation_xyzw.map(f64::from);
+        let published = glam::DQuat::from_xyzw(x, y, z, w);
+        assert!((published.length() - 1.0).abs() < 1e-4, "a unit quaternion: {published}");
+        errors.push(published.angle_between(glam::DQuat::from_mat3(&rig_from_wrist.matrix3)).to_degrees());
+    }
+    errors.sort_by(f64::total_cmp);
+    (errors.get(errors.len() / 2).copied().unwrap_or(f64::NAN), errors.len())
+}
+
+/// The glove's gyro carries the wrist's rotation between frames (`tracking.wrist_rotation_gain`,
+/// src/tracker/wrist_rotation.rs): the published rotations differ from the model's own, and are
+/// no farther from the truth.
+#[test]
+fn the_hand_back_gyro_filters_the_wrist_rotation() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", Default::default());
+    let truth = ground_truth(&rec);
+    let run = |name: &str, extra: &str, suffix: &str| {
+        let dir = scratch(name);
+        let cfg = config(&dir, &rec, "fast", extra);
+        let prefix = format!("t{}{suffix}", std::process::id());
+        let subscriber = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
+        let (poses, report, _) = collect(&subscriber, start_daemon(&cfg, &prefix, &[]), &dir);
+        assert_in_order(&poses);
+        assert_eq!(poses.len() as u64, report["fusion"]["published"].as_u64().unwrap(), "{report}");
+        poses
+    };
+    let filtered = run("rotation-filtered", "", "w");
+    let model_only = run("rotation-model", "[tracking]\nwrist_rotation_gain = 1.0\n", "x");
+    let (filtered_deg, n) = rotation_error_deg(&filtered, &truth);
+    let (model_deg, m) = rotation_error_deg(&model_only, &truth);
+    assert!(n > 100 && m > 100, "{n} and {m} poses with a hand");
+    // The same frames, other rotations: the filter is on the published path.
+    // Matched by capture time after each run's first pose (the replay maps the recording's
+    // times onto this run's clock).
+    let since_first = |poses: &[HandPose], p: &HandPose| p.capture_time_ns - poses[0].capture_time_ns;
+    let by_time: std::collections::HashMap<u64, &HandPose> =
+        model_only.iter().map(|p| (since_first(&model_only, p), p)).collect();
+    let differ = filtered
+        .iter()
+        .filter_map(|a| by_time.get(&since_first(&filtered, a)).map(|b| (a, *b)))
+        .filter(|(a, b)| a.has(status::HAND_PRESENT) && b.has(status::HAND_PRESENT))
+        .filter(|(a, b)| {
+            let q = |p: &HandPose| glam::Quat::from_array(p.wrist_rotation_xyzw);
+            q(a).angle_between(q(b)) > 1e-3
+        })
+        .count();
+    assert!(differ * 2 > n, "{differ} of {n} rotations changed by the filter");
+    assert!(
+        filtered_deg <= model_deg * 1.1,
+        "median rotation error {filtered_deg:.2} deg filtered, {model_deg:.2} not"
+    );
+}

@@ -325,6 +325,10 @@ pub struct TrackingConfig {
     /// the cameras, while no wrist of the simulated sessions comes nearer than 328 mm
     /// (`BENCHMARKS.md`, "Lost tracks come towards the cameras").
     pub min_wrist_distance_mm: f64,
+    /// In the AVI-HT mode with the glove: the share of the way the wrist's rotation, carried
+    /// from the last frame by the hand-back gyro, moves to the pose model's on each frame
+    /// (0..=1; 1: the model's alone). Chosen on the validation subject (`BENCHMARKS.md`).
+    pub wrist_rotation_gain: f64,
 }
 
 impl Default for TrackingConfig {
@@ -335,6 +339,7 @@ impl Default for TrackingConfig {
             single_view_wrist: false,
             max_wrist_distance_mm: 900.0,
             min_wrist_distance_mm: 200.0,
+            wrist_rotation_gain: crate::tracker::WRIST_ROTATION_GAIN,
         }
     }
 }
@@ -349,6 +354,8 @@ pub struct DetectorConfig {
     pub presence_threshold: f32,
     /// A view still shows the tracked hand at this presence or above.
     pub keep_threshold: f32,
+    /// Both views at this presence or above, triangulating, are a hand to acquire (0: off).
+    pub stereo_presence_threshold: f32,
     /// While tracking, check the track every this many frames (1: every frame).
     pub check_every_frames: u32,
     /// A track farther than this from the detection (camera pixels) is on the wrong thing.
@@ -372,6 +379,7 @@ impl Default for DetectorConfig {
         DetectorConfig {
             presence_threshold: 0.0,
             keep_threshold: d.keep_threshold,
+            stereo_presence_threshold: d.stereo_presence_threshold.unwrap_or(0.0),
             check_every_frames: d.check_every_frames,
             max_disagreement_px: d.max_disagreement_px,
             max_disagreement_mm: d.max_disagreement_mm,
@@ -561,6 +569,14 @@ impl Config {
                 "must be 0 (off) or positive and below tracking.max_wrist_distance_mm",
             ));
         }
+        let g = t.wrist_rotation_gain;
+        if !(g.is_finite() && g > 0.0 && g <= 1.0) {
+            return Err(bad(
+                "tracking.wrist_rotation_gain",
+                g.to_string(),
+                "must be in (0, 1] (1: the pose model's rotation alone)",
+            ));
+        }
         let d = &self.detector;
         if !(d.presence_threshold >= 0.0 && d.presence_threshold < 1.0) {
             return Err(bad(
@@ -571,6 +587,13 @@ impl Config {
         }
         if !(d.keep_threshold > 0.0 && d.keep_threshold < 1.0) {
             return Err(bad("detector.keep_threshold", d.keep_threshold.to_string(), "must be in (0, 1)"));
+        }
+        if !(d.stereo_presence_threshold >= 0.0 && d.stereo_presence_threshold < 1.0) {
+            return Err(bad(
+                "detector.stereo_presence_threshold",
+                d.stereo_presence_threshold.to_string(),
+                "must be 0 (off) or in (0, 1)",
+            ));
         }
         if !(1..=600).contains(&d.check_every_frames) {
             return Err(bad("detector.check_every_frames", d.check_every_frames.to_string(), "must be 1..=600"));
@@ -678,6 +701,8 @@ mod tests {
             ("hand = \"left\"\n[tracking]\nmax_wrist_distance_mm = inf", "`tracking.max_wrist_distance_mm`", "inf"),
             ("hand = \"left\"\n[tracking]\nmin_wrist_distance_mm = -5.0", "`tracking.min_wrist_distance_mm`", "-5"),
             ("hand = \"left\"\n[tracking]\nmin_wrist_distance_mm = 950.0", "`tracking.min_wrist_distance_mm`", "950"),
+            ("hand = \"left\"\n[tracking]\nwrist_rotation_gain = 0.0", "`tracking.wrist_rotation_gain`", "0"),
+            ("hand = \"left\"\n[tracking]\nwrist_rotation_gain = 1.5", "`tracking.wrist_rotation_gain`", "1.5"),
             ("hand = \"left\"\n[ekf]\nvision_var = [0.1, 0.2]", "`ekf.vision_var`", "[0.1, 0.2]"),
             ("hand = \"left\"\n[ekf]\ngravity_var = -1.0", "`ekf.gravity_var`", "-1"),
             ("hand = \"left\"\n[ekf]\nwrist_tilt_share = 1.5", "`ekf.wrist_tilt_share`", "1.5"),

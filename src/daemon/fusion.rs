@@ -367,12 +367,19 @@ impl FusionLoop {
         self.drain_head_poses();
         // The poses that had arrived with the frame: the same whatever the threads' interleaving
         // and however far a replay has read ahead, as the dataset export takes them.
-        let gravity_in_rig = self.head.gravity_in_rig(capture, receive);
+        let head = self.head.nearest(capture, receive).map(|p| p.world_from_rig().matrix3);
+        let gravity_in_rig = head.as_ref().map(avi_ht_core::features::head::gravity_in_rig);
         {
             let fronts: [Option<&CameraFrame>; VIEWS] =
                 std::array::from_fn(|v| if use_view[v] { self.cameras.get(v).and_then(|c| c.front()) } else { None });
             self.last_tracked_ns = Some(capture);
-            let input = FrameInput { views: fronts, capture_ns: capture, receive_ns: receive, gravity_in_rig };
+            let input = FrameInput {
+                views: fronts,
+                capture_ns: capture,
+                receive_ns: receive,
+                gravity_in_rig,
+                world_from_rig: head,
+            };
             if let Some(hook) = self.before_track.as_mut() {
                 hook(capture, &mut self.tracker);
             }
@@ -444,7 +451,13 @@ impl FusionLoop {
 
     fn track_imu_only(&mut self, now: u64) {
         let glove = self.glove_present();
-        let input = FrameInput { views: [None, None], capture_ns: now, receive_ns: now, gravity_in_rig: None };
+        let input = FrameInput {
+            views: [None, None],
+            capture_ns: now,
+            receive_ns: now,
+            gravity_in_rig: None,
+            world_from_rig: None,
+        };
         // A camera frame from before this pose that turns up late (its camera stalled and was
         // taken for missing) is stale now.
         self.last_tracked_ns = Some(now);

@@ -267,10 +267,13 @@ fn tracker_settings(config: &Config) -> TrackerSettings {
         state_rate_hz: config.inference.state_rate_hz,
         max_wrist_distance_mm: config.tracking.max_wrist_distance_mm,
         min_wrist_distance_mm: config.tracking.min_wrist_distance_mm,
+        wrist_rotation_gain: config.tracking.wrist_rotation_gain,
         detection: DetectionSettings {
             presence_threshold: (config.detector.presence_threshold > 0.0)
                 .then_some(config.detector.presence_threshold),
             keep_threshold: config.detector.keep_threshold,
+            stereo_presence_threshold: (config.detector.stereo_presence_threshold > 0.0)
+                .then_some(config.detector.stereo_presence_threshold),
             check_every_frames: config.detector.check_every_frames,
             max_disagreement_px: config.detector.max_disagreement_px,
             max_disagreement_mm: config.detector.max_disagreement_mm,

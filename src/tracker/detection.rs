@@ -176,6 +176,22 @@ pub fn fit_rigid(from: &[DVec3], to: &[DVec3]) -> DAffine3 {
     DAffine3 { matrix3: rotation, translation: ct - rotation * cf }
 }
 
+/// The views sure enough to start a track from: each at `threshold` alone; or both, at
+/// `stereo_threshold` (None: off), when their keypoints triangulate (every keypoint's two rays
+/// within `max_ray_gap_mm`): two views that agree in 3D are evidence one view is not.
+pub fn views_to_acquire(
+    rig: &CameraRig,
+    found: &[Option<ViewDetection>; VIEWS],
+    threshold: f32,
+    stereo_threshold: Option<f32>,
+    max_ray_gap_mm: f64,
+) -> [Option<ViewDetection>; VIEWS] {
+    let stereo_agrees = stereo_threshold.is_some_and(|t| {
+        found.iter().all(|d| d.is_some_and(|d| d.presence >= t)) && triangulate(rig, found, max_ray_gap_mm).is_some()
+    });
+    if stereo_agrees { *found } else { found.map(|d| d.filter(|d| d.presence >= threshold)) }
+}
+
 /// A prior to crop from: the wrist pose that puts the hand's keypoints where the detections do,
 /// the fingers at `angles`.
 pub fn prior_from_detections(
@@ -343,6 +359,29 @@ mod tests {
         let camera = rig.cameras[1].rig_from_camera().translation;
         let (got, want) = (prior.rig_from_wrist.translation, a_wrist().translation);
         assert!((got - camera).angle_between(want - camera) < 0.05);
+    }
+
+    #[test]
+    fn two_views_that_agree_in_3d_acquire_below_the_one_view_threshold() {
+        let rig = rig();
+        let (_, points) = hand_at(a_wrist());
+        let seen = |v: usize, presence: f32| {
+            Some(ViewDetection { presence, keypoints_px: points.map(|p| project(&rig, v, p)) })
+        };
+        let pick = |found: [Option<ViewDetection>; VIEWS], stereo: Option<f32>| {
+            views_to_acquire(&rig, &found, 0.85, stereo, 30.0).map(|d| d.is_some())
+        };
+        assert_eq!(pick([seen(0, 0.7), seen(1, 0.7)], Some(0.65)), [true, true], "both agree");
+        assert_eq!(pick([seen(0, 0.7), seen(1, 0.7)], None), [false, false], "stereo off");
+        assert_eq!(pick([seen(0, 0.7), seen(1, 0.6)], Some(0.65)), [false, false], "one below the stereo threshold");
+        assert_eq!(pick([seen(0, 0.9), seen(1, 0.6)], Some(0.65)), [true, false], "the sure view alone");
+        assert_eq!(pick([seen(0, 0.7), None], Some(0.65)), [false, false], "one view is not a pair");
+        // Two detections in different places do not triangulate: not a pair.
+        let mut elsewhere = seen(1, 0.7).unwrap();
+        for p in &mut elsewhere.keypoints_px {
+            *p += DVec2::new(150.0, 0.0);
+        }
+        assert_eq!(pick([seen(0, 0.7), Some(elsewhere)], Some(0.65)), [false, false], "they disagree");
     }
 
     #[test]

@@ -10,6 +10,7 @@ pub mod decisions;
 pub mod detection;
 pub mod glove_rate;
 pub mod modes;
+pub mod wrist_rotation;
 
 pub use acquire::{AcquisitionGrid, Prior};
 pub use modes::{ModelKind, Models};
@@ -30,6 +31,7 @@ use avi_ht_core::features::{ImuFeatureBuilder, ImuWindow, WindowError, model_gra
 use avi_ht_core::glove::{GloveCalibration, HAND_BACK, NUM_SENSORS};
 use avi_ht_core::hand::{HandModel, HandSide, NUM_DOFS, XrSkeleton, XrSkeletonError};
 use detection::ViewDetection;
+use wrist_rotation::WristRotationFilter;
 
 pub use avi_ht_core::contract::VIEWS;
 
@@ -61,7 +63,14 @@ pub struct TrackerSettings {
     pub min_wrist_distance_mm: f64,
     /// How the hand detector is used, when one is loaded (`Tracker::with_detector`).
     pub detection: DetectionSettings,
+    /// In the AVI-HT mode with the glove: the share of the way (0..1) the wrist's rotation,
+    /// carried from the last frame by the hand-back gyro, moves to the pose model's on each
+    /// frame (`wrist_rotation`; 1: the model's alone).
+    pub wrist_rotation_gain: f64,
 }
+
+/// `TrackerSettings::wrist_rotation_gain`'s default (BENCHMARKS.md, issue 24).
+pub const WRIST_ROTATION_GAIN: f64 = 0.08;
 
 /// How the tracker uses the hand detector (`docs/detector.md`, `docs/daemon.md`).
 #[derive(Debug, Clone, PartialEq)]
@@ -72,6 +81,11 @@ pub struct DetectionSettings {
     /// A view still shows the tracked hand at this presence or above (lower than the above: a
     /// track is already evidence, and a missed view would clear `HAND_PRESENT`).
     pub keep_threshold: f32,
+    /// Both views at this presence or above whose keypoints triangulate (every keypoint's rays
+    /// within `max_ray_gap_mm`) are a hand to acquire even below `presence_threshold`: two views
+    /// that agree in 3D are evidence one view is not (Mercury's summed confidence). None: off.
+    /// Effective only at or above `keep_threshold` (views below it are not kept).
+    pub stereo_presence_threshold: Option<f32>,
     /// While tracking, the detector checks the track every this many frames (1: every frame);
     /// with no track it runs on every frame.
     pub check_every_frames: u32,
@@ -101,6 +115,7 @@ impl Default for DetectionSettings {
         DetectionSettings {
             presence_threshold: None,
             keep_threshold: 0.5,
+            stereo_presence_threshold: None,
             check_every_frames: 1,
             max_disagreement_px: 40.0,
             max_disagreement_mm: 60.0,
@@ -127,6 +142,7 @@ impl Default for TrackerSettings {
             max_wrist_distance_mm: 900.0,
             min_wrist_distance_mm: 0.0,
             detection: DetectionSettings::default(),
+            wrist_rotation_gain: WRIST_ROTATION_GAIN,
         }
     }
 }
@@ -151,13 +167,14 @@ pub enum TrackerError {
 }
 
 /// One frame to track: up to two views (missing cameras are None), its times, and the
-/// headset's gravity direction in the rig at capture (None: no head tracker, or it lost
-/// tracking; `features::HeadPoseTrack`).
+/// headset's gravity direction in the rig and its rotation in the world at capture (None: no
+/// head tracker, or it lost tracking; `features::HeadPoseTrack`).
 pub struct FrameInput<'a> {
     pub views: [Option<&'a CameraFrame>; VIEWS],
     pub capture_ns: u64,
     pub receive_ns: u64,
     pub gravity_in_rig: Option<DVec3>,
+    pub world_from_rig: Option<DMat3>,
 }
 
 /// Why a frame produced no pose at all.
@@ -214,6 +231,8 @@ pub struct Tracker {
     best_presence: f32,
     /// Frames in a row the track's depth disagreed with the triangulated detection.
     depth_off: decisions::InARow,
+    /// The wrist's rotation carried by the glove between frames (AVI-HT mode).
+    wrist_rotation: WristRotationFilter,
     /// Statistics for the daemon's status log.
     pub acquisitions: u64,
     /// Detector runs, and tracks it found on the wrong thing.
@@ -292,6 +311,7 @@ impl Tracker {
             frames_since_check: 0,
             best_presence: 0.0,
             depth_off: decisions::InARow::new(settings.detection.depth_after_frames),
+            wrist_rotation: WristRotationFilter::default(),
             detections: 0,
             wrong_tracks: 0,
             no_hand_frames: 0,
@@ -352,6 +372,7 @@ impl Tracker {
         self.prior = Some(prior);
         self.loss.reset();
         self.depth_off_reset();
+        self.wrist_rotation.reset();
     }
 
     /// Forget the tracked pose and every model's recurrent state (start, loss, a long gap).
@@ -359,6 +380,7 @@ impl Tracker {
         self.prior = None;
         self.loss.reset();
         self.depth_off_reset();
+        self.wrist_rotation.reset();
         for m in self.models.iter_mut() {
             m.reset_state();
         }
@@ -436,7 +458,7 @@ impl Tracker {
         }
         match mode {
             FusionMode::Imu => self.track_imu(out)?,
-            _ => self.track_vision(mode, frame, out)?,
+            _ => self.track_vision(mode, frame, imu, out)?,
         }
         Ok(())
     }
@@ -634,8 +656,13 @@ impl Tracker {
         let _s = tracing::trace_span!("acquire").entered();
         let neutral = self.calibration.hand.neutral_pose();
         let max_gap = self.settings.detection.max_ray_gap_mm;
-        // Only views sure enough to start a track from.
-        let sure = self.found.map(|d| d.filter(|d| d.presence >= self.detector_threshold));
+        let sure = detection::views_to_acquire(
+            &self.calibration.rig,
+            &self.found,
+            self.detector_threshold,
+            self.settings.detection.stereo_presence_threshold,
+            max_gap,
+        );
         let Some(mut prior) = detection::prior_from_detections(
             &self.calibration.rig,
             &sure,
@@ -674,7 +701,13 @@ impl Tracker {
         out.cameras_used_mask = 0;
     }
 
-    fn track_vision(&mut self, mode: FusionMode, frame: &FrameInput, out: &mut HandPose) -> Result<(), TrackError> {
+    fn track_vision(
+        &mut self,
+        mode: FusionMode,
+        frame: &FrameInput,
+        imu: &ImuFeatureBuilder,
+        out: &mut HandPose,
+    ) -> Result<(), TrackError> {
         let has_detector = self.detector.is_some();
         self.frames_since_check = self.frames_since_check.saturating_add(1);
         let check_due = self.frames_since_check >= self.settings.detection.check_every_frames.max(1);
@@ -695,6 +728,7 @@ impl Tracker {
                     self.run_detector(frame)?;
                     detected = true;
                 }
+                self.wrist_rotation.reset();
                 match self.acquire_from_detections(mode, frame)? {
                     Some(used) => used,
                     None => {
@@ -704,6 +738,7 @@ impl Tracker {
                     }
                 }
             } else {
+                self.wrist_rotation.reset();
                 self.acquire(mode, frame)?
             }
         } else {
@@ -722,6 +757,9 @@ impl Tracker {
         // a view lost to a stale prior means search again (a one-view wrist is not reliable).
         let available = frame.views.iter().enumerate().filter(|(_, v)| v.is_some()).fold(0, |m, (i, _)| m | 1 << i);
         let mut pose = self.output_prior();
+        if mode == FusionMode::AviHt && self.inputs.imu_valid[HAND_BACK] > 0.5 {
+            pose.rig_from_wrist.matrix3 = self.filter_wrist_rotation(frame, imu, &pose);
+        }
         if detected {
             self.pull_one_view_depth(used, &mut pose);
         }
@@ -795,6 +833,25 @@ impl Tracker {
         self.write_pose(&pose, mode, out);
         out.hand_present = confidence;
         Ok(())
+    }
+
+    /// The model's wrist rotation for this frame through the glove's complementary filter.
+    fn filter_wrist_rotation(&mut self, frame: &FrameInput, imu: &ImuFeatureBuilder, pose: &Prior) -> DMat3 {
+        let c = &self.calibration;
+        // The hand-back sensor's axes in the wrist frame (its skinning frame may follow the
+        // wrist DoFs, so from this frame's angles).
+        let frames = c.hand.skinning_frames(&pose.angles, DAffine3::IDENTITY, c.side);
+        let wrist_from_back = c.glove.world_from_sensors(&frames, c.hand.hand_scale, c.side)[HAND_BACK].matrix3;
+        let time_ns = frame.capture_ns.saturating_add_signed(self.settings.imu_offset_ns);
+        let since = self.wrist_rotation.carried_since_ns().unwrap_or(time_ns);
+        self.wrist_rotation.update(
+            pose.rig_from_wrist.matrix3,
+            time_ns,
+            frame.world_from_rig,
+            imu.samples_between(since, time_ns),
+            wrist_from_back,
+            self.settings.wrist_rotation_gain,
+        )
     }
 
     /// With one view used and the detector seeing the hand in it, the wrist's depth is pulled

@@ -12,7 +12,7 @@ use super::truth::TruthFrame;
 /// The CSV's first line; `docs/daemon.md` lists the same columns.
 pub const HEADER: &str = "mode,session,frame_index,shard_frame,occlusion,mkpe_mm,mkpe_t_mm,wrist_error_mm,\
 hand_present,status,fusion_mode,cameras_used,mean_sigma_mm,wrist_x_mm,wrist_y_mm,wrist_z_mm,\
-true_wrist_x_mm,true_wrist_y_mm,true_wrist_z_mm";
+true_wrist_x_mm,true_wrist_y_mm,true_wrist_z_mm,wrist_rotation_error_deg";
 
 /// What a row shows of the frame and its published pose, besides its errors.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -27,6 +27,8 @@ pub struct FrameDetail {
     pub mean_sigma_mm: f32,
     pub wrist_mm: [f32; 3],
     pub true_wrist_mm: [f32; 3],
+    /// Angle of the rotation between the published and the true wrist orientation, degrees.
+    pub wrist_rotation_error_deg: f32,
 }
 
 impl FrameDetail {
@@ -42,8 +44,18 @@ impl FrameDetail {
             mean_sigma_mm: sigma.iter().sum::<f32>() / sigma.len() as f32,
             wrist_mm: pose.wrist_position_mm,
             true_wrist_mm: truth.rig_from_wrist.translation.as_vec3().to_array(),
+            wrist_rotation_error_deg: rotation_error_deg(truth, pose),
         }
     }
+}
+
+/// The angle between the pose's wrist orientation and the truth's, degrees (a non-unit or
+/// non-finite published quaternion is normalised; NaN stays NaN).
+fn rotation_error_deg(truth: &TruthFrame, pose: &HandPose) -> f32 {
+    let [x, y, z, w] = pose.wrist_rotation_xyzw.map(f64::from);
+    let published = glam::DQuat::from_xyzw(x, y, z, w).normalize();
+    let true_rotation = glam::DQuat::from_mat3(&truth.rig_from_wrist.matrix3).normalize();
+    published.angle_between(true_rotation).to_degrees() as f32
 }
 
 /// One scored frame: its session, errors and detail.
@@ -81,7 +93,7 @@ fn write_rows(out: &mut impl Write, runs: &[ModeFrames]) -> std::io::Result<()> 
             let [tx, ty, tz] = d.true_wrist_mm;
             writeln!(
                 out,
-                "{},{},{},{},{:.3},{},{:.3},{},{:.4},{},{},{},{:.3},{x:.2},{y:.2},{z:.2},{tx:.2},{ty:.2},{tz:.2}",
+                "{},{},{},{},{:.3},{},{:.3},{},{:.4},{},{},{},{:.3},{x:.2},{y:.2},{z:.2},{tx:.2},{ty:.2},{tz:.2},{:.2}",
                 run.mode,
                 r.session,
                 d.frame_index,
@@ -95,6 +107,7 @@ fn write_rows(out: &mut impl Write, runs: &[ModeFrames]) -> std::io::Result<()> 
                 d.fusion_mode,
                 d.cameras_used,
                 d.mean_sigma_mm,
+                d.wrist_rotation_error_deg,
             )?;
         }
     }
@@ -117,6 +130,7 @@ mod tests {
             mean_sigma_mm: 7.5,
             wrist_mm: [1.0, -2.0, -300.0],
             true_wrist_mm: [1.5, -2.0, -310.0],
+            wrist_rotation_error_deg: 4.5,
         };
         let runs = [
             ModeFrames {
@@ -160,5 +174,27 @@ mod tests {
         assert_eq!(second.len(), columns);
         assert_eq!((second[at("mkpe_mm")], second[at("wrist_error_mm")]), ("", ""));
         assert_eq!(second[at("shard_frame")], "0");
+        assert_eq!(first[at("wrist_rotation_error_deg")], "4.50");
+    }
+
+    #[test]
+    fn the_rotation_error_is_the_angle_between_the_published_and_the_true_wrist() {
+        use glam::{DAffine3, DQuat, DVec3};
+        let truth = TruthFrame {
+            frame_index: 0,
+            angles: [0.0; avi_ht_core::hand::NUM_DOFS],
+            rig_from_wrist: DAffine3::from_quat(DQuat::from_rotation_x(0.3)),
+            landmarks_in_rig: [DVec3::ZERO; avi_ht_core::hand::NUM_LANDMARKS],
+            occlusion_ratio: 0.0,
+            in_view: true,
+            wrist_in_view: true,
+        };
+        let mut pose = HandPose::empty();
+        let q = DQuat::from_rotation_x(0.3) * DQuat::from_rotation_z(20f64.to_radians());
+        // Published as a (non-unit) multiple: the angle is the same.
+        pose.wrist_rotation_xyzw = [q.x, q.y, q.z, q.w].map(|c| (2.0 * c) as f32);
+        assert!((rotation_error_deg(&truth, &pose) - 20.0).abs() < 1e-3);
+        pose.wrist_rotation_xyzw = [q.x, q.y, q.z, q.w].map(|c| -c as f32);
+        assert!((rotation_error_deg(&truth, &pose) - 20.0).abs() < 1e-3, "q and -q are one rotation");
     }
 }

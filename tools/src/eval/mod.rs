@@ -71,6 +71,9 @@ pub struct EvalConfig {
     /// Send the hand out of every view over these intervals of every session (s; `avi-ht sim
     /// --hand-away`); the report then has `ModeResult::hand_away`.
     pub hand_away: Vec<(f64, f64)>,
+    /// Hand-like distractors in every session's scene (`avi-ht sim --distractors`): what the
+    /// detector and the confidence do with things that look like a hand.
+    pub distractors: u32,
     /// Withhold this camera's frames for the whole replay (rig index): the one-camera wrist.
     pub camera_missing: Option<usize>,
     /// Write every scored frame of every mode here as CSV (`frames::HEADER`), for looking into
@@ -95,6 +98,7 @@ impl Default for EvalConfig {
             overrides: Vec::new(),
             crops_from_truth: false,
             hand_away: Vec::new(),
+            distractors: 0,
             camera_missing: None,
             frames_csv: None,
             glove_rate: false,
@@ -158,6 +162,10 @@ pub struct ModeResult {
     /// Wrist position error over all scored frames (None without a wrist): the Table 1 means
     /// hide whether a mode is a little off everywhere or far off on a few stretches.
     pub wrist_error: Option<WristErrors>,
+    /// Angle between the published and the true wrist rotation over all scored frames, degrees,
+    /// p50 / p90 / p99 (None without a wrist): through the loop the largest part of the
+    /// landmark error (`BENCHMARKS.md`, issue 24).
+    pub wrist_rotation_error_deg: Option<[f64; 3]>,
     /// Of the frames with the wrist more than `LOST_MM` off, the share whose pose still said a
     /// hand is present: those never start a re-acquisition (None without a wrist or without lost
     /// frames).
@@ -248,6 +256,16 @@ fn wrist_errors(mut e: Vec<f64>) -> Option<WristErrors> {
         p99_mm: at(0.99),
         share_over_lost_mm: e.iter().filter(|&&v| v > LOST_MM).count() as f64 / e.len() as f64,
     })
+}
+
+/// p50, p90 and p99 of `v` (None when empty; NaNs sort last).
+fn quantiles(mut v: Vec<f64>) -> Option<[f64; 3]> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    Some([at(0.5), at(0.9), at(0.99)])
 }
 
 #[derive(Default)]
@@ -354,6 +372,13 @@ impl ModeTotals {
             poses_by_fusion_mode: self.by_mode.clone(),
             wrist_valid_poses: self.wrist_valid,
             wrist_error: wrist_errors(self.scored.iter().filter_map(|s| s.wrist_error_mm).collect()),
+            wrist_rotation_error_deg: quantiles(
+                self.scored
+                    .iter()
+                    .filter(|s| s.wrist_error_mm.is_some())
+                    .map(|s| f64::from(s.detail.wrist_rotation_error_deg))
+                    .collect(),
+            ),
             lost_frames_reported_as_hand: {
                 let lost = || self.scored.iter().filter(|s| s.wrist_error_mm.is_some_and(|e| e > LOST_MM));
                 let n = lost().count();
@@ -420,6 +445,8 @@ pub struct EvalReport {
     pub crops_from_truth: bool,
     /// The intervals of every session with the hand out of view (`--hand-away`), s.
     pub hand_away_s: Vec<(f64, f64)>,
+    /// Distractors in every session (`--distractors`).
+    pub distractors: u32,
     /// The camera withheld from every replay (`--camera-missing`).
     pub camera_missing: Option<usize>,
     pub seconds_per_session: f64,
@@ -453,6 +480,7 @@ fn cached(path: &Path, config: &SessionConfig) -> bool {
         && meta.get("distal_flex_rad") == Some(&config.distal_flex_rad.to_string())
         // Recordings from before the key existed have no hand away.
         && meta.get("hand_away_s").map_or("", String::as_str) == hand_away_metadata(&config.hand_away)
+        && meta.get("distractors").map_or("0", String::as_str) == config.distractors.to_string()
 }
 
 /// The session's recording in `path`: reused when it was simulated with this seed and length,
@@ -508,14 +536,19 @@ pub fn evaluate(
         for &activity in &activities {
             let mut session = SessionConfig::new(activity, subject, 0, config.seconds);
             session.hand_away = config.hand_away.clone();
+            session.distractors = config.distractors;
             let sim = SimSession::new(session, rig, glove)?;
             let name = format!("{}_s{subject:02}_n00", sim.activity.name);
-            // Sessions with the hand sent away are recordings of their own (the cache keeps both).
-            let file = if config.hand_away.is_empty() {
-                format!("{name}.mcap")
-            } else {
-                format!("{name}_away_{}.mcap", hand_away_metadata(&config.hand_away))
-            };
+            // Sessions with the hand sent away or distractors are recordings of their own (the
+            // cache keeps every kind).
+            let mut file = name.clone();
+            if !config.hand_away.is_empty() {
+                file += &format!("_away_{}", hand_away_metadata(&config.hand_away));
+            }
+            if config.distractors > 0 {
+                file += &format!("_distractors_{}", config.distractors);
+            }
+            let file = format!("{file}.mcap");
             let path = session_recording(&config.recordings.join(file), &sim, &mut progress)?;
             let recording = Recording::open(&path)
                 .map_err(|source| EvalError::Recording { path: path.display().to_string(), source })?;
@@ -580,6 +613,7 @@ pub fn evaluate(
         overrides: config.overrides.clone(),
         crops_from_truth: config.crops_from_truth,
         hand_away_s: config.hand_away.clone(),
+        distractors: config.distractors,
         camera_missing: config.camera_missing,
         seconds_per_session: config.seconds,
         warmup_s: WARMUP_S,
@@ -622,6 +656,29 @@ mod tests {
         assert!(cached(&path, &config));
         config.hand_away = vec![(0.2, 0.9)];
         assert!(!cached(&path, &config), "the hand sent away is another recording");
+        config.hand_away.clear();
+        config.distractors = 2;
+        assert!(!cached(&path, &config), "distractors are another recording");
+        config.distractors = 0;
+        assert!(cached(&path, &config));
+    }
+
+    #[test]
+    fn the_rotation_error_quantiles_are_over_the_frames_with_a_wrist() {
+        let mut totals = ModeTotals::default();
+        for k in 0..100 {
+            let mut s = scored(10.0, 5.0);
+            s.detail.wrist_rotation_error_deg = k as f32;
+            totals.scored.push(s);
+        }
+        let mut no_wrist = scored(10.0, 5.0);
+        no_wrist.wrist_error_mm = None;
+        no_wrist.detail.wrist_rotation_error_deg = 1000.0;
+        totals.scored.push(no_wrist);
+        totals.sessions.push(("s".into(), 0..101));
+        let [p50, p90, p99] = totals.result("avi-ht").wrist_rotation_error_deg.unwrap();
+        assert_eq!((p50.round(), p90.round(), p99.round()), (50.0, 89.0, 98.0));
+        assert_eq!(quantiles(Vec::new()), None);
     }
 
     fn scored(landmark_error_mm: f32, wrist_error_mm: f64) -> Scored {

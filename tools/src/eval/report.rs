@@ -123,6 +123,10 @@ pub fn markdown(report: &EvalReport, python: Option<&PythonTables>, command: &st
             avi_ht_sim::export::hand_away_metadata(&report.hand_away_s)
         );
     }
+    if report.distractors > 0 {
+        let _ =
+            writeln!(out, "\n{} hand-like distractors in every session's scene (`--distractors`).", report.distractors);
+    }
     if let Some(camera) = report.camera_missing {
         let _ =
             writeln!(out, "\nCamera {camera} withheld from every replay (`--camera-missing`): the one-camera figures.");
@@ -155,15 +159,15 @@ pub fn markdown(report: &EvalReport, python: Option<&PythonTables>, command: &st
     let _ = writeln!(out, "\n## Runs\n");
     let _ = writeln!(
         out,
-        "| mode | poses | frames without a pose | subscriber gaps | poses by fusion mode | wrist from vision | wrist error p50 / p90 / p99 (mm) | frames with the wrist > {} mm off | of those, reported as a hand | confidence AUC, tracked vs the rest (in view only) | frames/s |",
+        "| mode | poses | frames without a pose | subscriber gaps | poses by fusion mode | wrist from vision | wrist error p50 / p90 / p99 (mm) | wrist rotation error p50 / p90 / p99 (deg) | frames with the wrist > {} mm off | of those, reported as a hand | confidence AUC, tracked vs the rest (in view only) | frames/s |",
         super::LOST_MM
     );
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|");
     for m in &report.modes {
         let by: Vec<String> = m.poses_by_fusion_mode.iter().map(|(k, v)| format!("{k} {v}")).collect();
         let _ = writeln!(
             out,
-            "| {} | {} | {} of {} | {} | {} | {} | {} | {} | {} | {} ({}) | {:.0} |",
+            "| {} | {} | {} of {} | {} | {} | {} | {} | {} | {} | {} | {} ({}) | {:.0} |",
             m.mode,
             m.poses,
             m.frames_without_pose,
@@ -172,6 +176,7 @@ pub fn markdown(report: &EvalReport, python: Option<&PythonTables>, command: &st
             by.join(", "),
             m.wrist_valid_poses,
             m.wrist_error.map_or("-".into(), |w| format!("{:.1} / {:.1} / {:.1}", w.p50_mm, w.p90_mm, w.p99_mm)),
+            m.wrist_rotation_error_deg.map_or("-".into(), |[a, b, c]| format!("{a:.1} / {b:.1} / {c:.1}")),
             m.wrist_error.map_or("-".into(), |w| format!("{:.1}%", 100.0 * w.share_over_lost_mm)),
             m.lost_frames_reported_as_hand.map_or("-".into(), |v| format!("{:.1}%", 100.0 * v)),
             m.confidence_auc.map_or("-".into(), |v| format!("{v:.3}")),

@@ -40,6 +40,10 @@ pub struct EvalArgs {
     /// frames the hand took to be tracked again.
     #[arg(long = "hand-away", value_name = "A-B")]
     pub hand_away: Vec<String>,
+    /// Put N hand-like distractors (at most 4) in every session's scene (`avi-ht sim
+    /// --distractors`): what the detector and the confidence do with things that look like a hand.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub distractors: u32,
     /// Withhold camera N's frames (0 left, 1 right) for every replay: the one-camera figures.
     #[arg(long, value_name = "N")]
     pub camera_missing: Option<usize>,
@@ -69,6 +73,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         set,
         crops_from_truth,
         hand_away,
+        distractors,
         camera_missing,
         python_results,
         frames_csv,
@@ -95,6 +100,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
             .collect::<Result<_>>()?,
         crops_from_truth,
         hand_away: hand_away.iter().map(|s| parse_interval(s, "--hand-away", s)).collect::<Result<_>>()?,
+        distractors,
         camera_missing,
         frames_csv: frames_csv.then(|| output.join("frames.csv")),
         glove_rate,
@@ -112,7 +118,8 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let split = avi_ht_tools::eval::EvalConfig::default();
     let same_frames = (&config.subjects, &config.activities, config.seconds)
         == (&split.subjects, &split.activities, split.seconds)
-        && config.hand_away.is_empty();
+        && config.hand_away.is_empty()
+        && config.distractors == 0;
     let python = std::fs::read_to_string(&python_results).ok().and_then(|text| {
         let tables = serde_json::from_str::<serde_json::Value>(&text).ok().and_then(|v| {
             avi_ht_tools::eval::report::PythonTables::from_json(&python_results.display().to_string(), &v)
