@@ -83,7 +83,8 @@ struct Clock {
 
 impl Clock {
     fn host(&self, log_ns: u64) -> u64 {
-        self.start_ns + (log_ns - self.t0)
+        // A frame's exposure comes before t0 when that frame is the first thing to arrive.
+        self.start_ns.wrapping_add(log_ns.wrapping_sub(self.t0))
     }
     fn sleep_until(&self, host_ns: u64) {
         let now = monotonic_ns();
@@ -252,6 +253,7 @@ fn run(
     corrupt_every: usize,
     right_camera_present: bool,
     glove_stall_s: Option<f64>,
+    record: &str,
 ) -> Run {
     static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
     let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -259,7 +261,7 @@ fn run(
     let models = root().join("models");
     let prefix = format!("dev{}{name}", std::process::id());
     let text = format!(
-        "hand = \"right\"\n[inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\n[publish]\nservice_prefix = \"{prefix}\"\n",
+        "hand = \"right\"\n[inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\n[publish]\nservice_prefix = \"{prefix}\"\n{record}",
         models.join("avi_ht_ume.onnx"),
         models.join("umetrack_vision.onnx"),
         models.join("imu_tracker.onnx"),
@@ -365,7 +367,7 @@ fn session_time(run: &Run, p: &HandPose) -> f64 {
 
 #[test]
 fn live_threads_track_every_frame_and_count_corrupt_reports() {
-    let r = run("a", None, 29, true, None);
+    let r = run("a", None, 29, true, None, "");
     let f = &r.report.fusion;
     let glove = r.glove.lock().unwrap();
     // The daemon configured the glove once, as the config says.
@@ -405,7 +407,7 @@ fn live_threads_track_every_frame_and_count_corrupt_reports() {
 
 #[test]
 fn an_unplugged_glove_reconnects_and_fusion_resumes() {
-    let r = run("b", Some((1.0, 1.45)), usize::MAX, true, None);
+    let r = run("b", Some((1.0, 1.45)), usize::MAX, true, None, "");
     let glove = r.glove.lock().unwrap();
     assert_eq!(glove.connects, 2, "connected, lost, reconnected");
     assert_eq!(glove.configured.len(), 2, "configured again after the reconnect");
@@ -436,7 +438,7 @@ fn an_unplugged_glove_reconnects_and_fusion_resumes() {
 
 #[test]
 fn a_camera_that_is_not_there_degrades_to_one_view() {
-    let r = run("c", None, usize::MAX, false, None);
+    let r = run("c", None, usize::MAX, false, None, "");
     let f = &r.report.fusion;
     assert_eq!(r.report.camera_frames, vec![r.recorded_frames[0], 0]);
     assert_eq!(f.paired_frames, 0);
@@ -474,7 +476,7 @@ fn a_camera_that_is_not_there_degrades_to_one_view() {
 
 #[test]
 fn a_frame_waits_for_glove_reports_that_land_late() {
-    let r = run("d", None, usize::MAX, true, Some(1.0));
+    let r = run("d", None, usize::MAX, true, Some(1.0), "");
     let f = &r.report.fusion;
     let exposure = r.stalled_frame_ns.expect("a frame after 1 s");
     // The frame arrived with the glove's newest sample 25 ms before its exposure (more than the
@@ -494,4 +496,113 @@ fn a_frame_waits_for_glove_reports_that_land_late() {
         .collect();
     assert!(around.iter().all(|&(_, status, mode)| status & status::GLOVE_MISSING == 0 && mode == 0), "{around:?}");
     assert_eq!(r.report.glove_connects, 1, "a stall is not a disconnect");
+}
+
+/// `[record]` (`avi-htd --record`): what the devices delivered, as delivered (corrupt reports
+/// too), every published pose and the daemon's counters go into the file, and the file replays
+/// through the daemon like any recording.
+#[test]
+fn a_live_run_records_what_the_devices_delivered_and_the_recording_replays() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("live.mcap");
+    let r = run("rec", None, 29, true, None, &format!("[record]\npath = {path:?}\n"));
+    let summary = r.report.record.as_ref().expect("a recording summary");
+    assert_eq!((summary.dropped, &summary.error, summary.size_limit_reached), (0, &None, false), "{summary:?}");
+    let glove = r.glove.lock().unwrap();
+    let rec = Recording::open(&path).unwrap();
+    let mut count = std::collections::BTreeMap::<String, u64>::new();
+    let mut recorded_poses = Vec::new();
+    for m in rec.messages().unwrap() {
+        let m = m.unwrap();
+        *count.entry(m.channel.topic.clone()).or_default() += 1;
+        if m.channel.topic == topics::tracker_pose("right") {
+            assert_eq!(m.channel.message_encoding, topics::POSE_ENCODING);
+            recorded_poses.push(HandPose::from_bytes(&m.data).expect("a whole pose of this layout"));
+        }
+        if m.channel.topic == topics::DAEMON_STATUS {
+            let status: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            assert!(status["published"].is_u64(), "{status}");
+        }
+    }
+    assert_eq!(count[topics::CALIBRATION], 1);
+    assert_eq!(count[topics::GLOVE_INFO], glove.connects);
+    assert_eq!(count[topics::GLOVE_HID], glove.next as u64, "every report read, the corrupt ones too");
+    assert_eq!(count["/camera/left/image"], r.report.camera_frames[0]);
+    assert_eq!(count["/camera/right/image"], r.report.camera_frames[1]);
+    assert!(count[topics::DAEMON_STATUS] >= 1, "{count:?}");
+    assert_eq!(recorded_poses, r.poses, "the recorded poses are the ones a subscriber received");
+    assert_eq!(summary.messages, count.values().sum::<u64>() - 1, "the calibration is written at start");
+
+    // The recording replays: the same frames and reports reach the pipeline, corrupt ones as
+    // corrupt, and the replay tracks as the live run did.
+    let models = root().join("models");
+    let text = format!(
+        "hand = \"right\"\n[source]\nkind = \"replay\"\nrecording = {path:?}\npace = \"fast\"\n\
+         [inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\n\
+         [publish]\nservice_prefix = \"dev{}replayed\"\n",
+        models.join("avi_ht_ume.onnx"),
+        models.join("umetrack_vision.onnx"),
+        models.join("imu_tracker.onnx"),
+        std::process::id(),
+    );
+    let config = Config::from_toml(&text, "test", &root()).unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let replayed = avi_htd::daemon::run_replay(&config, Default::default(), stop, || {}).unwrap();
+    assert_eq!(replayed.camera_frames, r.report.camera_frames);
+    assert_eq!(replayed.glove_malformed_reports, r.report.glove_malformed_reports);
+    let (live, again) = (r.report.fusion.published, replayed.fusion.published);
+    assert!(again * 10 >= live * 9 && again <= live * 11 / 10, "{again} poses replayed, {live} live");
+}
+
+/// A recording that cannot be made stops the start, naming the file; one that reaches its size
+/// limit stops recording (not tracking) and is still a whole file.
+#[test]
+fn a_recording_into_a_missing_folder_is_refused_and_one_at_its_limit_stops_whole() {
+    let s = session();
+    let text = "hand = \"right\"\n[record]\npath = \"/nonexistent-folder/live.mcap\"\n";
+    let config = Config::from_toml(text, "test", &root()).unwrap();
+    let err = avi_htd::daemon::live::run_links(
+        &config,
+        s.calibration,
+        Box::new(FakeGloveConnector(Arc::new(Mutex::new(GloveScript {
+            clock: Clock { start_ns: 0, t0: 0 },
+            info_report: Vec::new(),
+            reports: Vec::new(),
+            next: 0,
+            unplugged: None,
+            corrupt_every: usize::MAX,
+            stalled: None,
+            corrupted: 0,
+            configured: Vec::new(),
+            connects: 0,
+        })))),
+        (0..2)
+            .map(|_| {
+                Box::new(FakeCameraConnector {
+                    clock: Clock { start_ns: 0, t0: 0 },
+                    frames: None,
+                    name: "/dev/video9",
+                    end_ns: 0,
+                }) as Box<dyn CameraConnector>
+            })
+            .collect(),
+        Arc::new(HotplugCounters::default()),
+        Arc::new(AtomicBool::new(false)),
+        || {},
+    )
+    .map(|_| ())
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("/nonexistent-folder/live.mcap"), "{err}");
+
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("limited.mcap");
+    let r = run("lim", None, usize::MAX, true, None, &format!("[record]\npath = {path:?}\nmax_mib = 1\n"));
+    let summary = r.report.record.as_ref().unwrap();
+    assert!(summary.size_limit_reached && summary.error.is_none(), "{summary:?}");
+    assert!(summary.bytes >= 1 << 20 && summary.bytes < 2 << 20, "{summary:?}");
+    let rec = Recording::open(&path).unwrap();
+    let messages = rec.messages().unwrap().map(|m| m.unwrap()).count() as u64;
+    assert_eq!(messages, summary.messages + 1, "the calibration and what was written before the limit");
+    assert!(r.report.fusion.published > 150, "tracking went on: {:?}", r.report.fusion);
 }

@@ -111,6 +111,8 @@ fn recording_channels_match_the_document() {
         (topics::HEAD_POSE.to_string(), topics::HEAD_POSE_ENCODING),
         (topics::CALIBRATION.to_string(), topics::JSON),
         (topics::GROUND_TRUTH.to_string(), topics::JSON),
+        (topics::tracker_pose("<hand>"), topics::POSE_ENCODING),
+        (topics::DAEMON_STATUS.to_string(), topics::JSON),
     ];
     assert_eq!(rows.len(), expected.len());
     for (row, (topic, encoding)) in rows.iter().zip(&expected) {

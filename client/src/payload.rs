@@ -218,7 +218,32 @@ impl HandPose {
     pub fn source(&self) -> Option<PoseSource> {
         PoseSource::from_u8(self.pose_source)
     }
+
+    /// The pose's bytes as they lie in shared memory (`docs/ipc.md`: this machine's byte order,
+    /// little-endian on every supported headset): what a recording's pose channel holds
+    /// (`docs/recording.md`).
+    pub fn as_bytes(&self) -> &[u8] {
+        // SAFETY: `repr(C)` of plain numbers and arrays of them with no padding (`docs/ipc.md`;
+        // the size is asserted below and every offset in `client/tests/layout.rs`), so every one
+        // of its bytes is initialised, and they live as long as `self`.
+        unsafe { std::slice::from_raw_parts((self as *const HandPose).cast::<u8>(), std::mem::size_of::<HandPose>()) }
+    }
+
+    /// A pose from the bytes `as_bytes` gave; None unless they are exactly one pose of this
+    /// layout version.
+    pub fn from_bytes(bytes: &[u8]) -> Option<HandPose> {
+        if bytes.len() != std::mem::size_of::<HandPose>() {
+            return None;
+        }
+        // SAFETY: the length is a whole pose, every bit pattern is a valid value of each of its
+        // plain-number fields, and `read_unaligned` needs no alignment of `bytes`.
+        let pose = unsafe { std::ptr::read_unaligned(bytes.as_ptr().cast::<HandPose>()) };
+        (pose.layout_version == LAYOUT_VERSION).then_some(pose)
+    }
 }
+
+// `as_bytes` relies on the documented size having no padding in it.
+const _: () = assert!(std::mem::size_of::<HandPose>() == 1400);
 
 impl Default for HandPose {
     fn default() -> Self {

@@ -205,3 +205,27 @@ fn header_constants_match_the_rust_ones() {
         assert_eq!(defined, names.len(), "{prefix}*: the header defines {defined}");
     }
 }
+
+/// `as_bytes` is the documented layout (a field's value at its offset, little-endian) and
+/// `from_bytes` takes it back; a short buffer or another layout version is refused.
+#[test]
+fn a_pose_as_bytes_is_the_documented_layout_and_comes_back_whole() {
+    let mut pose = HandPose::empty();
+    pose.sequence = 0x0102_0304_0506_0708;
+    pose.hand_present = 0.75;
+    pose.xr_joint_radius_mm[25] = 9.5;
+    let bytes = pose.as_bytes();
+    assert_eq!(bytes.len(), 1400);
+    assert_eq!(bytes[offset_of!(HandPose, sequence)..][..8], pose.sequence.to_le_bytes());
+    assert_eq!(bytes[offset_of!(HandPose, hand_present)..][..4], 0.75f32.to_le_bytes());
+    assert_eq!(bytes[offset_of!(HandPose, xr_joint_radius_mm) + 25 * 4..][..4], 9.5f32.to_le_bytes());
+    assert_eq!(HandPose::from_bytes(bytes), Some(pose));
+    // Unaligned storage reads the same.
+    let mut shifted = vec![0u8; 1401];
+    shifted[1..].copy_from_slice(bytes);
+    assert_eq!(HandPose::from_bytes(&shifted[1..]), Some(pose));
+    assert_eq!(HandPose::from_bytes(&bytes[..1399]), None, "short");
+    let mut other = bytes.to_vec();
+    other[offset_of!(HandPose, layout_version)] = 1;
+    assert_eq!(HandPose::from_bytes(&other), None, "layout version 1");
+}

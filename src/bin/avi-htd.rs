@@ -31,6 +31,13 @@ struct Args {
     /// Write the run's counters as JSON here at exit.
     #[arg(long)]
     report: Option<PathBuf>,
+    /// Record the live devices' data and the published poses into this MCAP file (replayable
+    /// with --replay; docs/recording.md).
+    #[arg(long, value_name = "FILE")]
+    record: Option<PathBuf>,
+    /// Stop recording after this many MiB (the daemon goes on tracking).
+    #[arg(long, value_name = "MIB")]
+    record_max_mib: Option<u64>,
     /// Check the config and the models, then exit.
     #[arg(long)]
     check: bool,
@@ -74,6 +81,14 @@ fn main() -> Result<()> {
     }
     if let Some(p) = &args.service_prefix {
         config.publish.service_prefix = p.clone();
+        overridden = true;
+    }
+    if let Some(r) = &args.record {
+        config.record.path = Some(cwd.join(r));
+        overridden = true;
+    }
+    if let Some(m) = args.record_max_mib {
+        config.record.max_mib = m;
         overridden = true;
     }
     if overridden {

@@ -37,6 +37,8 @@ pub struct Config {
     pub ekf: EkfConfig,
     #[serde(default)]
     pub publish: PublishConfig,
+    #[serde(default)]
+    pub record: RecordConfig,
     /// Folder the config was read from (relative paths resolve against it).
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -456,6 +458,24 @@ impl Default for PublishConfig {
     }
 }
 
+/// `avi-htd --record` (`docs/recording.md`, "Live recordings").
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default)]
+#[serde(deny_unknown_fields)]
+pub struct RecordConfig {
+    /// Record the live devices' data and the published poses into this MCAP file (relative
+    /// paths against the config's folder); none: no recording.
+    pub path: Option<PathBuf>,
+    /// Stop recording (not tracking) after this many MiB of messages.
+    pub max_mib: u64,
+}
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        RecordConfig { path: None, max_mib: 4096 }
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     #[error("cannot read config {path}: {source}")]
@@ -500,6 +520,18 @@ impl Config {
         }
         if !(1..=10_000).contains(&s.loops) {
             return Err(bad("source.loops", s.loops.to_string(), "must be 1..=10000"));
+        }
+        if let Some(path) = &self.record.path {
+            if s.kind == SourceKind::Replay {
+                return Err(bad(
+                    "record.path",
+                    format!("{path:?}"),
+                    "records live devices; a replay's inputs are its recording already",
+                ));
+            }
+        }
+        if !(1..=1 << 20).contains(&self.record.max_mib) {
+            return Err(bad("record.max_mib", self.record.max_mib.to_string(), "must be 1..=1048576"));
         }
         let g = &self.glove;
         if !avi_ht_drivers::glove::protocol::SUPPORTED_RATES_HZ.contains(&g.sample_rate_hz) {
@@ -701,6 +733,12 @@ mod tests {
             ("hand = \"left\"\n[tracking]\nmax_wrist_distance_mm = inf", "`tracking.max_wrist_distance_mm`", "inf"),
             ("hand = \"left\"\n[tracking]\nmin_wrist_distance_mm = -5.0", "`tracking.min_wrist_distance_mm`", "-5"),
             ("hand = \"left\"\n[tracking]\nmin_wrist_distance_mm = 950.0", "`tracking.min_wrist_distance_mm`", "950"),
+            ("hand = \"left\"\n[record]\nmax_mib = 0", "`record.max_mib`", "0"),
+            (
+                "hand = \"left\"\n[source]\nkind = \"replay\"\nrecording = \"r.mcap\"\n[record]\npath = \"out.mcap\"",
+                "`record.path`",
+                "\"out.mcap\"",
+            ),
             ("hand = \"left\"\n[tracking]\nwrist_rotation_gain = 0.0", "`tracking.wrist_rotation_gain`", "0"),
             ("hand = \"left\"\n[tracking]\nwrist_rotation_gain = 1.5", "`tracking.wrist_rotation_gain`", "1.5"),
             ("hand = \"left\"\n[ekf]\nvision_var = [0.1, 0.2]", "`ekf.vision_var`", "[0.1, 0.2]"),

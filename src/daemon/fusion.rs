@@ -111,6 +111,8 @@ pub struct FusionLoop {
     last_error: Option<TrackError>,
     /// Glove-rate poses, when the settings ask for them.
     glove_poses: Option<GlovePoses>,
+    /// `--record`: every published pose is also recorded (never waits: `crate::record`).
+    record: Option<crate::record::RecordTap>,
 }
 
 impl FusionLoop {
@@ -139,6 +141,7 @@ impl FusionLoop {
             timings: StageHistograms::default(),
             clock: Arc::new(HostClock),
             before_track: None,
+            record: None,
             head_poses,
             head: HeadPoseTrack::default(),
             last_imu_ns: None,
@@ -429,6 +432,11 @@ impl FusionLoop {
 
     /// Publishes a glove pose for each sample that came since the last pose and before the
     /// waiting camera frame's arrival (that frame's own pose comes next). Returns whether any was.
+    /// Record every pose published from now on (`avi-htd --record`).
+    pub fn record_poses(&mut self, tap: crate::record::RecordTap) {
+        self.record = Some(tap);
+    }
+
     fn publish_glove_poses(&mut self) -> bool {
         let Some(g) = self.glove_poses.as_mut() else { return false };
         let limit = (0..VIEWS)
@@ -440,7 +448,12 @@ impl FusionLoop {
             let sent = self.publisher.publish(&mut self.pose);
             self.stats.publish_errors = self.publisher.publish_errors();
             match sent {
-                Ok(()) => self.stats.published += 1,
+                Ok(()) => {
+                    self.stats.published += 1;
+                    if let Some(tap) = &self.record {
+                        tap.pose(&self.pose);
+                    }
+                }
                 Err(e) => tracing::warn!("publishing a glove pose failed: {e}"),
             }
             self.stats.glove_poses = g.published;
@@ -485,6 +498,9 @@ impl FusionLoop {
                         self.stats.published += 1;
                         self.dropped_since_publish = 0;
                         published = true;
+                        if let Some(tap) = &self.record {
+                            tap.pose(&self.pose);
+                        }
                     }
                     Err(e) => tracing::warn!("publishing failed: {e}"),
                 }

@@ -12,6 +12,7 @@ use avi_ht_drivers::glove::protocol::DeviceConfig;
 use avi_ht_drivers::link::{CameraConnector, GloveConnector, HotplugCounters};
 
 use super::{Config, DaemonError, Pipeline, RunReport, report};
+use crate::record::{RecordSettings, Recorder};
 use crate::sources::CameraIngest;
 use crate::sources::devices::{camera_thread, glove_thread};
 use crate::tracker::TrackerCalibration;
@@ -80,16 +81,32 @@ pub fn run_links(
         accel_range_g: config.glove.accel_range_g,
         gyro_range_dps: config.glove.gyro_range_dps,
     };
+    // Before any device opens: a recording that cannot be made is an error at once.
+    let recorder = match &config.record.path {
+        Some(path) => {
+            let settings = RecordSettings { path: config.resolve(path), max_bytes: config.record.max_mib << 20 };
+            let frame_bytes = calibration.rig.cameras.iter().map(|c| c.width * c.height).max().unwrap_or(0) as usize;
+            let recorder = Recorder::start(&settings, &calibration, frame_bytes)?;
+            tracing::info!("recording into {}", settings.path.display());
+            Some(recorder)
+        }
+        None => None,
+    };
+    let tap = recorder.as_ref().and_then(Recorder::tap);
     // No head-tracker driver on this path yet: `head_poses` is dropped, and a model that takes
     // the headset's gravity runs without it (status HEAD_GRAVITY_MISSING).
     let Pipeline { mut fusion, glove, cameras, head_poses: _ } = Pipeline::build(config, calibration, false)?;
+    if let Some(tap) = &tap {
+        fusion.record_poses(tap.clone());
+    }
     let glove_thread_handle = {
         let stop = stop.clone();
         let mut glove = glove;
+        let tap = tap.clone();
         std::thread::Builder::new()
             .name("avi-htd-glove".into())
             .spawn(move || {
-                glove_thread(glove_connector, &mut glove, device_config, &stop, &hotplug);
+                glove_thread(glove_connector, &mut glove, device_config, &stop, &hotplug, tap);
                 glove
             })
             .map_err(|e| DaemonError::Source(format!("cannot start the glove thread: {e}")))?
@@ -97,11 +114,12 @@ pub fn run_links(
     let mut camera_handles: Vec<JoinHandle<CameraIngest>> = Vec::new();
     for (i, (connector, mut ingest)) in camera_connectors.into_iter().zip(cameras).enumerate() {
         let stop = stop.clone();
+        let tap = tap.clone().map(|t| (i, t));
         camera_handles.push(
             std::thread::Builder::new()
                 .name(format!("avi-htd-camera{i}"))
                 .spawn(move || {
-                    camera_thread(connector, &mut ingest, &stop);
+                    camera_thread(connector, &mut ingest, &stop, tap);
                     ingest
                 })
                 .map_err(|e| DaemonError::Source(format!("cannot start camera thread {i}: {e}")))?,
@@ -109,6 +127,9 @@ pub fn run_links(
     }
     let stats = fusion.run(&stop, tick, Duration::from_secs(5), |s| {
         tracing::info!(frames = s.frames, published = s.published, dropped = s.stale_frames_dropped, "running");
+        if let Some(tap) = &tap {
+            tap.status(s);
+        }
     });
     stop.store(true, Ordering::Relaxed);
     let glove = glove_thread_handle.join().map_err(|_| DaemonError::Source("the glove thread panicked".into()))?;
@@ -116,5 +137,25 @@ pub fn run_links(
     for (i, h) in camera_handles.into_iter().enumerate() {
         cameras.push(h.join().map_err(|_| DaemonError::Source(format!("camera thread {i} panicked")))?);
     }
-    Ok(report(config, &fusion, stats, None, &glove, &cameras))
+    let mut run = report(config, &fusion, stats, None, &glove, &cameras);
+    // The last counters, then every tap is gone with the threads (and the fusion loop's with
+    // it): the writer drains what is queued and closes the file.
+    if let Some(tap) = tap {
+        tap.status(&run.fusion);
+    }
+    drop(fusion);
+    if let Some(recorder) = recorder {
+        let summary = recorder.finish();
+        if let Some(e) = &summary.error {
+            tracing::error!("the recording {} is cut short: {e}", summary.path.display());
+        }
+        tracing::info!(
+            messages = summary.messages,
+            dropped = summary.dropped,
+            "recorded into {}",
+            summary.path.display()
+        );
+        run.record = Some(summary);
+    }
+    Ok(run)
 }

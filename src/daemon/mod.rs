@@ -62,6 +62,8 @@ pub enum DaemonError {
     #[error("source: {0}")]
     Source(String),
     #[error(transparent)]
+    Record(#[from] crate::record::RecordError),
+    #[error(transparent)]
     ReplayFaults(#[from] crate::sources::replay::ReplayFaultError),
     #[error("the {which} model does not load (a start would run without its mode): {source}")]
     CheckModel { which: &'static str, source: InferenceError },
@@ -92,6 +94,8 @@ pub struct RunReport {
     pub camera_malformed_frames: Vec<u64>,
     /// Per-stage latencies of the fusion thread (microseconds).
     pub timings: timings::StageSummaries,
+    /// What `--record` wrote (None: not recording).
+    pub record: Option<crate::record::RecordSummary>,
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -313,6 +317,11 @@ pub fn check(config: &Config) -> Result<CheckReport, DaemonError> {
         SourceKind::Devices => {
             let calibration = load_calibration(config, None)?;
             check_devices(config, &calibration, &mut checked)?;
+            if let Some(path) = &config.record.path {
+                let path = config.resolve(path);
+                crate::record::check_path(&path)?;
+                checked.push(format!("recording folder of {}", path.display()));
+            }
             calibration
         }
     };
@@ -531,6 +540,7 @@ pub(crate) fn report(
         camera_dropped_frames: cameras.iter().map(|c| c.status.dropped_frames.load(Relaxed)).collect(),
         camera_malformed_frames: cameras.iter().map(|c| c.status.malformed_frames.load(Relaxed)).collect(),
         timings: fusion.timings().summaries(),
+        record: None,
     }
 }
 

@@ -10,7 +10,9 @@ use avi_ht_drivers::link::{CameraConnector, GloveConnector, HotplugCounters, Lin
 
 use super::camera_ingest::FrameMeta;
 use super::{CameraIngest, GloveIngest};
+use crate::record::RecordTap;
 use avi_ht_core::clock::monotonic_ns;
+use avi_ht_core::recording::ImageHeader;
 
 /// Back-off between reconnect attempts: doubles from 50 ms to 1 s.
 const BACKOFF_MIN: Duration = Duration::from_millis(50);
@@ -31,13 +33,15 @@ fn sleep_unless_stopped(stop: &AtomicBool, d: Duration, arrivals: &AtomicU64) {
 
 /// The glove thread: connect, read the device information, configure, stream; on loss, again.
 /// Returns when `stop` is set or the connector reports the end of a recorded stream.
-/// `hotplug.arrivals` cuts a back-off short when the glove is plugged back in.
+/// `hotplug.arrivals` cuts a back-off short when the glove is plugged back in. With `record`,
+/// every report read (and the device information) is also recorded as read.
 pub fn glove_thread(
     mut connector: Box<dyn GloveConnector>,
     ingest: &mut GloveIngest,
     device_config: DeviceConfig,
     stop: &AtomicBool,
     hotplug: &HotplugCounters,
+    record: Option<RecordTap>,
 ) {
     let mut backoff = BACKOFF_MIN;
     let mut last_error: Option<LinkError> = None;
@@ -48,6 +52,9 @@ pub fn glove_thread(
             let mut info = [0u8; REPORT_LEN];
             info[0] = INFO_FEATURE_ID;
             let n = link.get_feature_report(&mut info)?;
+            if let Some(tap) = &record {
+                tap.glove_info(monotonic_ns(), &info[..n]);
+            }
             ingest.connect(&info[..n]).map_err(|e| LinkError::Unusable(e.to_string()))?;
             link.send_feature_report(&device_config.encode())?;
             tracing::info!("glove connected");
@@ -55,7 +62,11 @@ pub fn glove_thread(
             while !stop.load(Ordering::Relaxed) {
                 let n = link.read_report(&mut report, Duration::from_millis(50))?;
                 if n > 0 {
-                    ingest.push_report(&report[..n], monotonic_ns());
+                    let receive_ns = monotonic_ns();
+                    if let Some(tap) = &record {
+                        tap.glove_report(receive_ns, &report[..n]);
+                    }
+                    ingest.push_report(&report[..n], receive_ns);
                 }
             }
             Ok(())
@@ -77,8 +88,14 @@ pub fn glove_thread(
     ingest.close();
 }
 
-/// A camera thread: connect, stream frames into the ring; on loss, again.
-pub fn camera_thread(mut connector: Box<dyn CameraConnector>, ingest: &mut CameraIngest, stop: &AtomicBool) {
+/// A camera thread: connect, stream frames into the ring; on loss, again. With `record`, every
+/// frame is also recorded as camera `index` (a frame of another size is the ingest's to refuse).
+pub fn camera_thread(
+    mut connector: Box<dyn CameraConnector>,
+    ingest: &mut CameraIngest,
+    stop: &AtomicBool,
+    record: Option<(usize, RecordTap)>,
+) {
     let mut backoff = BACKOFF_MIN;
     let mut last_error: Option<LinkError> = None;
     let name = connector.describe();
@@ -103,6 +120,9 @@ pub fn camera_thread(mut connector: Box<dyn CameraConnector>, ingest: &mut Camer
                         height: info.height,
                         stride: info.stride,
                     };
+                    if let Some((index, tap)) = &record {
+                        record_frame(tap, *index, &meta, pixels);
+                    }
                     ingest.push_frame(meta, pixels);
                 })?;
             }
@@ -122,4 +142,24 @@ pub fn camera_thread(mut connector: Box<dyn CameraConnector>, ingest: &mut Camer
         }
     }
     ingest.close();
+}
+
+/// A frame into the recording as the replay reads it back (`docs/recording.md`): the device's
+/// exposure time with flag bit 0 when it gave one, else 0 and the replay takes the arrival.
+fn record_frame(tap: &RecordTap, camera: usize, meta: &FrameMeta, pixels: &[u8]) {
+    let (w, h, stride) = (meta.width as usize, meta.height as usize, meta.stride as usize);
+    if stride < w || pixels.len() < stride * h {
+        return; // malformed: the ingest counts it; nothing a replay could read
+    }
+    let header = ImageHeader {
+        width: meta.width,
+        height: meta.height,
+        stride: meta.stride,
+        sequence: meta.sequence,
+        exposure_mid_ns: meta.device_exposure_mid_ns.unwrap_or(0),
+        exposure_us: 0,
+        gain_centi: 0,
+        flags: u16::from(meta.device_exposure_mid_ns.is_some()),
+    };
+    tap.image(camera, meta.receive_ns, header, pixels);
 }

@@ -32,6 +32,17 @@ pub mod topics {
     pub fn camera_image(name: &str) -> String {
         format!("/camera/{name}/image")
     }
+
+    /// The IPC payload's bytes, layout version 2 (`docs/ipc.md`).
+    pub const POSE_ENCODING: &str = "avi-ht.hand-pose.v2";
+
+    /// The daemon's counters (`avi_htd::daemon::FusionStats` as JSON), every few seconds.
+    pub const DAEMON_STATUS: &str = "/daemon/status";
+
+    /// Topic of the poses the daemon published for `hand` ("left" / "right").
+    pub fn tracker_pose(hand: &str) -> String {
+        format!("/tracker/{hand}/pose")
+    }
 }
 
 /// JSON Schemas of the JSON channels; the same files the documentation links to.

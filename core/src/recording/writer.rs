@@ -18,6 +18,10 @@ pub struct RecordingWriter {
     head_pose: u16,
     calibration: u16,
     ground_truth: u16,
+    /// The published poses' channels, by hand, declared at a hand's first pose.
+    poses: BTreeMap<String, u16>,
+    /// The daemon's status channel, declared at its first message.
+    daemon_status: Option<u16>,
     sequence: BTreeMap<u16, u32>,
 }
 
@@ -68,6 +72,8 @@ impl RecordingWriter {
             head_pose,
             calibration,
             ground_truth,
+            poses: BTreeMap::new(),
+            daemon_status: None,
             sequence: BTreeMap::new(),
         })
     }
@@ -122,6 +128,39 @@ impl RecordingWriter {
     pub fn ground_truth(&mut self, message: &GroundTruthMessage) -> Result<(), RecordingError> {
         let json = serde_json::to_vec(message).map_err(RecordingError::Json)?;
         self.write(self.ground_truth, message.exposure_mid_ns, message.exposure_mid_ns, &json)
+    }
+
+    /// A pose the daemon published for `hand` (`left`, `right`): the IPC payload's bytes
+    /// (`avi_ht_client::HandPose::as_bytes`), logged at its publish time.
+    pub fn pose(&mut self, hand: &str, publish_ns: u64, payload: &[u8]) -> Result<(), RecordingError> {
+        let channel = match self.poses.get(hand) {
+            Some(&c) => c,
+            None => {
+                let c = self
+                    .writer
+                    .add_channel(0, &topics::tracker_pose(hand), topics::POSE_ENCODING, &BTreeMap::new())
+                    .map_err(|source| RecordingError::Mcap { path: self.path.clone(), source })?;
+                self.poses.insert(hand.to_string(), c);
+                c
+            }
+        };
+        self.write(channel, publish_ns, publish_ns, payload)
+    }
+
+    /// The daemon's counters as JSON (`topics::DAEMON_STATUS`), logged when they were taken.
+    pub fn daemon_status(&mut self, host_ns: u64, json: &[u8]) -> Result<(), RecordingError> {
+        let channel = match self.daemon_status {
+            Some(c) => c,
+            None => {
+                let c = self
+                    .writer
+                    .add_channel(0, topics::DAEMON_STATUS, topics::JSON, &BTreeMap::new())
+                    .map_err(|source| RecordingError::Mcap { path: self.path.clone(), source })?;
+                self.daemon_status = Some(c);
+                c
+            }
+        };
+        self.write(channel, host_ns, host_ns, json)
     }
 
     pub fn finish(mut self) -> Result<(), RecordingError> {
