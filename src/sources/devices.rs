@@ -89,7 +89,8 @@ pub fn glove_thread(
 }
 
 /// A camera thread: connect, stream frames into the ring; on loss, again. With `record`, every
-/// frame is also recorded as camera `index`, as delivered (one of another size too: the replay's ingest refuses it as this one does).
+/// frame is also recorded as camera `index`, as delivered (one of another size too: the
+/// replay's ingest refuses it as this one does).
 pub fn camera_thread(
     mut connector: Box<dyn CameraConnector>,
     ingest: &mut CameraIngest,
