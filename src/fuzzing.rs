@@ -106,6 +106,7 @@ pub fn recording(data: &[u8]) {
             glove: GloveCalibration::default_for(&default_left_hand()),
             hand_side: HandSide::Right,
             hand_model: default_left_hand(),
+            other_hand_side: None,
         },
     };
     let (imu_tx, _imu_rx) = ring(64, ImuSample::zeroed);

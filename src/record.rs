@@ -165,6 +165,7 @@ impl Recorder {
             glove: calibration.glove.clone(),
             hand_side: calibration.side,
             hand_model: calibration.hand.clone(),
+            other_hand_side: None,
         };
         let now = avi_ht_core::clock::monotonic_ns();
         writer.calibration(now, &message).map_err(create_error)?;

@@ -79,13 +79,13 @@ fn accuracy_of(poses: &[HandPose], truth: &[GroundTruthMessage], flag: u32) -> (
         let Some(gt) = truth.iter().find(|g| (g.exposure_mid_ns as i64 - t0_truth - dt).abs() < 1_000_000) else {
             continue;
         };
-        let rig_from_wrist: DAffine3 = gt.rig_from_wrist.into();
+        let rig_from_wrist: DAffine3 = gt.hand.rig_from_wrist.into();
         let w = DVec3::from_array(p.wrist_position_mm.map(|v| v as f64));
         wrist.push((w - rig_from_wrist.translation).length());
         let rig_from_world = DAffine3::from(gt.world_from_rig).inverse();
         let err: f64 = (0..21)
             .map(|l| {
-                let truth = rig_from_world.transform_point3(DVec3::from_array(gt.landmarks_world_mm[l]));
+                let truth = rig_from_world.transform_point3(DVec3::from_array(gt.hand.landmarks_world_mm[l]));
                 (DVec3::from_array(p.landmarks_mm[l].map(|v| v as f64)) - truth).length()
             })
             .sum::<f64>()
@@ -732,7 +732,7 @@ fn rotation_error_deg(poses: &[HandPose], truth: &[GroundTruthMessage]) -> (f64,
         let Some(gt) = truth.iter().find(|g| (g.exposure_mid_ns as i64 - t0_truth - dt).abs() < 1_000_000) else {
             continue;
         };
-        let rig_from_wrist: DAffine3 = gt.rig_from_wrist.into();
+        let rig_from_wrist: DAffine3 = gt.hand.rig_from_wrist.into();
         let [x, y, z, w] = p.wrist_rotation_xyzw.map(f64::from);
         let published = glam::DQuat::from_xyzw(x, y, z, w);
         assert!((published.length() - 1.0).abs() < 1e-4, "a unit quaternion: {published}");

@@ -107,6 +107,8 @@ fn recording_channels_match_the_document() {
     let expected = [
         (topics::GLOVE_HID.to_string(), topics::GLOVE_HID_ENCODING),
         (topics::GLOVE_INFO.to_string(), topics::GLOVE_INFO_ENCODING),
+        (topics::glove_hid_of("<hand>"), topics::GLOVE_HID_ENCODING),
+        (topics::glove_info_of("<hand>"), topics::GLOVE_INFO_ENCODING),
         (topics::camera_image("<name>"), topics::CAMERA_IMAGE_ENCODING),
         (topics::HEAD_POSE.to_string(), topics::HEAD_POSE_ENCODING),
         (topics::CALIBRATION.to_string(), topics::JSON),

@@ -5,11 +5,14 @@ use std::path::PathBuf;
 
 use avi_ht_core::camera::CameraRig;
 use avi_ht_core::glove::GloveCalibration;
+use avi_ht_core::hand::HandSide;
 use avi_ht_core::hand::default_left_hand;
 use avi_ht_core::recording::{
     CalibrationMessage, GroundTruthMessage, HeadPoseError, HeadPoseMessage, ImageError, ImageHeader, Recording, topics,
 };
-use avi_ht_sim::export::write_recording;
+use avi_ht_sim::activities::find_bimanual_activity;
+use avi_ht_sim::bimanual::{BimanualConfig, BimanualSession};
+use avi_ht_sim::export::{write_bimanual_recording, write_recording};
 use avi_ht_sim::session::{SessionConfig, SimSession};
 use glam::{DAffine3, DVec3};
 
@@ -103,18 +106,18 @@ fn every_channel_reads_back_and_matches_its_contract() {
     assert_eq!(calibration.camera_rig, CameraRig::default_rig());
     for gt in truths.iter().step_by(10) {
         let lm = calibration.hand_model.landmarks(
-            &gt.joint_angles_rad,
-            DAffine3::from(gt.world_from_wrist),
+            &gt.hand.joint_angles_rad,
+            DAffine3::from(gt.hand.world_from_wrist),
             calibration.hand_side,
         );
-        for (a, b) in lm.iter().zip(&gt.landmarks_world_mm) {
+        for (a, b) in lm.iter().zip(&gt.hand.landmarks_world_mm) {
             assert!((*a - DVec3::from_array(*b)).length() < 1e-6);
         }
         // ...and the camera landmarks are the world ones seen from that camera.
         let world_from_rig = DAffine3::from(gt.world_from_rig);
-        for (c, cam) in gt.cameras.iter().zip(&calibration.camera_rig.cameras) {
+        for (c, cam) in gt.hand.cameras.iter().zip(&calibration.camera_rig.cameras) {
             let camera_from_world = (world_from_rig * cam.rig_from_camera()).inverse();
-            let p = camera_from_world.transform_point3(DVec3::from_array(gt.landmarks_world_mm[0]));
+            let p = camera_from_world.transform_point3(DVec3::from_array(gt.hand.landmarks_world_mm[0]));
             assert!((p - DVec3::from_array(c.landmarks_camera_mm[0])).length() < 1e-6);
         }
     }
@@ -127,7 +130,9 @@ fn every_channel_reads_back_and_matches_its_contract() {
 fn inspect_reports_rates_and_finds_gaps() {
     let (clean, _) = simulate("clean.mcap", |c| c.clock.report_loss = 0.0);
     let report = avi_ht_tools::inspect::inspect(&Recording::open(&clean).unwrap()).unwrap();
-    let glove = report.glove.as_ref().unwrap();
+    assert_eq!(report.gloves.len(), 1);
+    let glove = &report.gloves[0];
+    assert_eq!(glove.topic, topics::GLOVE_HID);
     assert!((glove.sample_rate_hz - 200.0).abs() < 0.1, "{}", glove.sample_rate_hz);
     assert_eq!((glove.stream.gap_events, glove.stream.corrupt, glove.stream.truncated), (0, 0, 0));
     for c in &report.cameras {
@@ -140,7 +145,7 @@ fn inspect_reports_rates_and_finds_gaps() {
 
     let (lossy, _) = simulate("lossy.mcap", |c| c.clock.report_loss = 0.05);
     let report = avi_ht_tools::inspect::inspect(&Recording::open(&lossy).unwrap()).unwrap();
-    let glove = report.glove.unwrap();
+    let glove = &report.gloves[0];
     assert!(glove.stream.gap_events > 0 && glove.stream.incomplete > 0, "{glove:?}");
 }
 
@@ -255,4 +260,93 @@ fn head_pose_bytes_round_trip_and_bad_ones_get_named_errors() {
     bad[36..40].copy_from_slice(&f32::NAN.to_le_bytes());
     let err = HeadPoseMessage::decode(&bad).unwrap_err();
     assert!(matches!(err, HeadPoseError::NonFinite(_)) && err.to_string().contains("non-finite"), "{err}");
+}
+
+#[test]
+fn a_two_hand_recording_has_each_glove_on_its_hand_s_channels_and_both_hands_in_its_truth() {
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let (index, _) = find_bimanual_activity("bimanual_dealing_cards").unwrap();
+    let mut config = BimanualConfig::new(index, 2, 1, 1.5);
+    for c in &mut config.hands {
+        c.clock.report_loss = 0.0;
+    }
+    let session = BimanualSession::new(config, &CameraRig::default_rig(), &glove).unwrap();
+    let path = temp("two-hands.mcap");
+    write_bimanual_recording(&session, &path).unwrap();
+    let rec = Recording::open(&path).unwrap();
+    let meta = rec.session_metadata().unwrap();
+    assert_eq!((meta["hand_side"].as_str(), meta["activity_id"].as_str()), ("both", "104"));
+    let mut reports: std::collections::BTreeMap<String, usize> = Default::default();
+    let (mut infos, mut truths, mut calibration) = (Vec::new(), Vec::new(), None);
+    for m in rec.messages().unwrap() {
+        let m = m.unwrap();
+        match m.channel.message_encoding.as_str() {
+            topics::GLOVE_HID_ENCODING => *reports.entry(m.channel.topic.clone()).or_default() += 1,
+            topics::GLOVE_INFO_ENCODING => {
+                infos.push((m.channel.topic.clone(), avi_ht_drivers::glove::DeviceInfo::decode(&m.data).unwrap()))
+            }
+            _ if m.channel.topic == topics::GROUND_TRUTH => {
+                truths.push(serde_json::from_slice::<GroundTruthMessage>(&m.data).unwrap())
+            }
+            _ if m.channel.topic == topics::CALIBRATION => {
+                calibration = Some(serde_json::from_slice::<CalibrationMessage>(&m.data).unwrap())
+            }
+            _ => {}
+        }
+    }
+    // Each glove on its own channels, its device information saying its hand.
+    for side in HandSide::BOTH {
+        let n = reports[&topics::glove_hid_of(side.name())];
+        assert!((890..=900).contains(&n), "{side:?}: {n} reports in 1.5 s at 600/s");
+        let (_, info) = infos.iter().find(|(t, _)| *t == topics::glove_info_of(side.name())).unwrap();
+        assert_eq!(*info, session.hand(side).device_info());
+    }
+    assert!(!reports.contains_key(topics::GLOVE_HID), "the one-glove channel stays empty");
+    let calibration = calibration.unwrap();
+    assert_eq!((calibration.hand_side, calibration.other_hand_side), (HandSide::Right, Some(HandSide::Left)));
+    // Every frame holds both hands, each with its side, its landmarks its own hand's.
+    assert_eq!(truths.len(), session.frame_timings().len());
+    for gt in truths.iter().step_by(15) {
+        let right = gt.hand_of(HandSide::Right).unwrap();
+        let left = gt.hand_of(HandSide::Left).unwrap();
+        assert_eq!((gt.hand.hand_side, gt.hands().count()), (HandSide::Right, 2));
+        for (hand, truth) in [(right, HandSide::Right), (left, HandSide::Left)] {
+            let lm =
+                calibration.hand_model.landmarks(&hand.joint_angles_rad, DAffine3::from(hand.world_from_wrist), truth);
+            for (a, b) in lm.iter().zip(&hand.landmarks_world_mm) {
+                assert!((*a - DVec3::from_array(*b)).length() < 1e-6);
+            }
+        }
+        assert!(
+            DVec3::from_array(right.landmarks_world_mm[5]).distance(DVec3::from_array(left.landmarks_world_mm[5]))
+                > 50.0
+        );
+    }
+    // inspect reads each glove apart.
+    let report = avi_ht_tools::inspect::inspect(&rec).unwrap();
+    assert_eq!(report.gloves.len(), 2);
+    for g in &report.gloves {
+        assert!((g.sample_rate_hz - 200.0).abs() < 0.1 && g.stream.corrupt == 0 && g.stream.duplicates == 0, "{g:?}");
+    }
+}
+
+#[test]
+fn a_one_hand_ground_truth_has_no_other_hand_and_older_field_orders_still_read() {
+    let (path, _) = simulate("one-hand-truth.mcap", |_| {});
+    let rec = Recording::open(&path).unwrap();
+    let m = rec.messages().unwrap().map(Result::unwrap).find(|m| m.channel.topic == topics::GROUND_TRUTH).unwrap();
+    let json: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+    assert!(json.get("other_hand").is_none() && json.get("hand").is_none(), "the hand's fields are at the top level");
+    // Recordings written before two hands had `world_from_rig` among the hand's fields: key order
+    // does not matter to the reader.
+    let mut object: Vec<(String, serde_json::Value)> = json.as_object().unwrap().clone().into_iter().collect();
+    object.reverse();
+    let reordered = format!(
+        "{{{}}}",
+        object.iter().map(|(k, v)| format!("{}:{v}", serde_json::to_string(k).unwrap())).collect::<Vec<_>>().join(",")
+    );
+    let a: GroundTruthMessage = serde_json::from_slice(&m.data).unwrap();
+    let b: GroundTruthMessage = serde_json::from_str(&reordered).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(a.hands().count(), 1);
 }

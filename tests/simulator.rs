@@ -4,10 +4,15 @@
 use avi_ht_core::camera::CameraRig;
 use avi_ht_core::features::{ImuScales, ImuStream};
 use avi_ht_core::glove::GloveCalibration;
-use avi_ht_core::hand::default_left_hand;
+use avi_ht_core::hand::{HandSide, default_left_hand};
 use avi_ht_drivers::glove::Reassembler;
-use avi_ht_sim::activities::{activities, activity_names};
+use avi_ht_drivers::glove::protocol::GloveSide;
+use avi_ht_sim::activities::{
+    activities, activity_names, bimanual_activities, bimanual_activity_names, find_bimanual_activity,
+};
+use avi_ht_sim::bimanual::{BimanualConfig, BimanualSession, HandsPresent};
 use avi_ht_sim::imu::true_imu;
+use avi_ht_sim::raytrace::Visibility;
 use avi_ht_sim::session::{SessionConfig, SimSession};
 
 fn session(activity: usize, seconds: f64) -> SimSession {
@@ -407,4 +412,167 @@ fn distractors_are_seen_by_the_cameras_and_are_not_the_hand() {
     config.distractors = 7;
     let err = SimSession::new(config, &rig, &glove).err().unwrap().to_string();
     assert!(err.contains("7 distractors") && err.contains("at most 6"), "{err}");
+}
+
+// Two hands (`avi_ht_sim::bimanual`).
+
+fn bimanual(name: &str, present: HandsPresent, subject: u32, seconds: f64) -> BimanualSession {
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let (index, _) = find_bimanual_activity(name).unwrap();
+    let mut config = BimanualConfig::new(index, subject, 0, seconds);
+    config.present = present;
+    BimanualSession::new(config, &CameraRig::default_rig(), &glove).unwrap()
+}
+
+#[test]
+fn bimanual_activities_have_unique_names_and_a_role_for_each_hand() {
+    let all = bimanual_activities();
+    assert!(all.len() >= 6);
+    let mut names = bimanual_activity_names();
+    names.sort();
+    names.dedup();
+    assert_eq!(names.len(), all.len());
+    // None shares a name with a one-handed activity: a name says how many hands.
+    assert!(names.iter().all(|n| !activity_names().contains(n)));
+    // Every task has an object to hold or to work on.
+    for a in &all {
+        assert!(
+            HandSide::BOTH
+                .iter()
+                .any(|&s| a.role(s).activity.held.is_some() || !a.role(s).activity.fixtures.is_empty()),
+            "{}",
+            a.name
+        );
+    }
+}
+
+#[test]
+fn each_glove_of_a_bimanual_session_streams_its_own_hand_with_its_own_serial_and_clock() {
+    let s = bimanual("bimanual_twisting_bottle_cap", HandsPresent::Both, 1, 3.0);
+    let [left, right] = &s.hands;
+    let (li, ri) = (left.device_info(), right.device_info());
+    assert_eq!((li.side, ri.side), (GloveSide::Left, GloveSide::Right));
+    assert_ne!(li.serial, ri.serial, "two gloves of one session share a serial");
+    // One host clock, two device clocks.
+    assert_eq!(left.clock.host_start_ns, right.clock.host_start_ns);
+    assert_ne!(left.clock.device_start_us, right.clock.device_start_us);
+    for hand in [left, right] {
+        // Each glove's bytes decode to its own hand's true motion (the other hand moves apart).
+        let (reports, _) = hand.glove_reports();
+        let scales = ImuScales::new(&hand.device_info(), &hand.glove);
+        let mut reassembler = Reassembler::new();
+        let other = if hand.config.side == HandSide::Left { right } else { left };
+        let (mut own_err, mut other_err, mut n) = (0.0, 0.0, 0);
+        for r in &reports {
+            let Some(sample) = reassembler.push(&r.bytes, r.host_receive_ns) else { continue };
+            let t = hand.clock.sample_time(sample.sample.sequence as u64, 5000);
+            let measured = scales.convert(&sample, 0).accel[0].as_dvec3();
+            own_err += (measured - true_imu(&hand.motion, &hand.glove, t)[0].specific_force).length();
+            other_err += (measured - true_imu(&other.motion, &other.glove, t)[0].specific_force).length();
+            n += 1;
+        }
+        assert!(n > 550, "{:?}: {n} samples", hand.config.side);
+        let (own, other) = (own_err / n as f64, other_err / n as f64);
+        assert!(
+            own < 0.6 && other > 2.0 * own,
+            "{:?}: {own:.2} m/s2 off its hand, {other:.2} off the other",
+            hand.config.side
+        );
+    }
+}
+
+#[test]
+fn one_hand_alone_at_a_bimanual_task_moves_as_it_does_beside_the_other() {
+    let both = bimanual("bimanual_opening_jar", HandsPresent::Both, 2, 2.0);
+    let alone = bimanual("bimanual_opening_jar", HandsPresent::Only(HandSide::Left), 2, 2.0);
+    assert_eq!(alone.config.present_sides(), vec![HandSide::Left]);
+    let timings = both.frame_timings();
+    assert_eq!(timings.len(), alone.frame_timings().len());
+    let head = |s: &BimanualSession| s.head_poses().iter().map(|p| (p.arrival_ns, p.pose.encode())).collect::<Vec<_>>();
+    assert_eq!(head(&both), head(&alone), "the head is the scene's, not a hand's");
+    let glove =
+        |s: &BimanualSession| s.hand(HandSide::Left).glove_reports().0.iter().map(|r| r.bytes).collect::<Vec<_>>();
+    assert_eq!(glove(&both), glove(&alone));
+    let t = timings[60];
+    let (b, a) = (both.render_frame(&t), alone.render_frame(&t));
+    assert_eq!((b.hands.len(), a.hands.len()), (2, 1));
+    assert_eq!((b.hands[0].phase, b.hands[1].landmarks_in_world), (b.hands[0].phase, a.hands[0].landmarks_in_world));
+    assert_eq!(b.hands[1].angles, a.hands[0].angles);
+    assert_ne!(b.images, a.images, "the right hand is in one picture and not the other");
+}
+
+#[test]
+fn the_other_hand_occludes_landmarks_it_is_in_front_of() {
+    // A landmark is "occluded by the hand" more often with the other hand in the scene: on some
+    // frames the other hand is the first thing in front of a landmark that, with it gone, is
+    // seen or hidden by an object.
+    for name in ["bimanual_opening_jar", "bimanual_peeling_fruit"] {
+        let both = bimanual(name, HandsPresent::Both, 3, 6.0);
+        let alone = bimanual(name, HandsPresent::Only(HandSide::Left), 3, 6.0);
+        let by_hand = |f: &avi_ht_sim::session::FrameTruth| {
+            f.views.iter().flat_map(|v| v.visibility).filter(|v| matches!(v, Visibility::OccludedByHand)).count()
+        };
+        let (mut with, mut without, mut hidden_by_other) = (0, 0, 0);
+        for t in both.frame_timings().iter().step_by(12) {
+            let (b, a) = (both.render_frame(t), alone.render_frame(t));
+            let (left_with, left_alone) = (&b.hands[1], &a.hands[0]);
+            with += by_hand(left_with);
+            without += by_hand(left_alone);
+            for (vb, va) in left_with.views.iter().zip(&left_alone.views) {
+                hidden_by_other += vb
+                    .visibility
+                    .iter()
+                    .zip(&va.visibility)
+                    .filter(|(x, y)| {
+                        matches!(x, Visibility::OccludedByHand) && !matches!(y, Visibility::OccludedByHand)
+                    })
+                    .count();
+            }
+        }
+        assert!(
+            with > without && hidden_by_other > 0,
+            "{name}: {with} occluded by a hand with both, {without} alone, {hidden_by_other} by the other"
+        );
+    }
+}
+
+#[test]
+fn both_hands_sent_away_leave_every_view() {
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let (index, _) = find_bimanual_activity("bimanual_typing").unwrap();
+    let mut config = BimanualConfig::new(index, 4, 0, 5.0);
+    for side in HandSide::BOTH {
+        config.hand_mut(side).hand_away = vec![(1.0, 4.0)];
+    }
+    let s = BimanualSession::new(config, &CameraRig::default_rig(), &glove).unwrap();
+    let seen = |f: &avi_ht_sim::bimanual::BimanualFrame| {
+        f.hands.iter().flat_map(|h| &h.views).flat_map(|v| v.visibility).filter(|v| *v as u8 != 1).count()
+    };
+    let timings = s.frame_timings();
+    let at = |sec: f64| timings.iter().find(|t| t.exposure_s >= sec).unwrap();
+    assert!(seen(&s.render_frame(at(0.5))) > 20);
+    for sec in [2.0, 2.5, 3.0] {
+        assert_eq!(seen(&s.render_frame(at(sec))), 0, "a hand is in view at {sec} s");
+    }
+}
+
+#[test]
+fn bad_bimanual_configs_are_refused_with_the_reason() {
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let rig = CameraRig::default_rig();
+    let refused = |config: BimanualConfig| BimanualSession::new(config, &rig, &glove).err().unwrap().to_string();
+    let err = refused(BimanualConfig::new(99, 0, 0, 1.0));
+    assert!(err.contains("bimanual activity index 99"), "{err}");
+    let mut c = BimanualConfig::new(0, 0, 0, 1.0);
+    c.hand_mut(HandSide::Left).subject = 3;
+    let err = refused(c);
+    assert!(err.contains("subjects differ") && err.contains("3 for the left"), "{err}");
+    let mut c = BimanualConfig::new(0, 0, 0, 1.0);
+    c.hand_mut(HandSide::Left).distractors = 2;
+    let err = refused(c);
+    assert!(err.contains("distractors") && err.contains("right hand's settings"), "{err}");
+    let mut c = BimanualConfig::new(0, 0, 0, 1.0);
+    c.hand_mut(HandSide::Left).sensor_dropouts = vec![(12, 0.0, 0.5)];
+    let err = refused(c);
+    assert!(err.contains("left hand") && err.contains("sensor 12"), "{err}");
 }

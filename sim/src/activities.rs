@@ -443,3 +443,169 @@ pub fn activity_names() -> Vec<&'static str> {
 pub fn find_activity(name: &str) -> Option<(usize, Activity)> {
     activities().into_iter().enumerate().find(|(_, a)| a.name == name)
 }
+
+/// Recordings and shards name a bimanual activity by this plus its index in
+/// `bimanual_activities()`; a one-handed activity's id is its index in `activities()`.
+pub const BIMANUAL_ID_BASE: u32 = 100;
+
+/// One hand's part in a bimanual activity.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Role {
+    /// What this hand does, scripted for a right hand as every activity is (a left hand
+    /// performs the mirror image).
+    pub activity: Activity,
+    /// Where this hand's grasp point lies from the subject's work point (`Subject::work_point`),
+    /// world axes, mm. The work point is the right hand's; the left hand works to its left.
+    pub offset_mm: DVec3,
+}
+
+/// Two hands at one task: usually one holds, the other acts on what it holds. Each hand's
+/// motion is its own role's cycle (reach, grasp, manipulate, release), so the two are
+/// independent performances placed together: the held object is not attached to what the
+/// other hand works on (a lid does not follow the jar). Hands reach over and under each other.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BimanualActivity {
+    pub name: &'static str,
+    pub left: Role,
+    pub right: Role,
+}
+
+impl BimanualActivity {
+    pub fn role(&self, side: avi_ht_core::hand::HandSide) -> &Role {
+        match side {
+            avi_ht_core::hand::HandSide::Left => &self.left,
+            avi_ht_core::hand::HandSide::Right => &self.right,
+        }
+    }
+}
+
+/// The bimanual activities, in a fixed order (`BIMANUAL_ID_BASE` + index is the id). The
+/// acting hand is the right one; its role is the one-handed activity of the same task, its
+/// fixture moved into the holding hand where that hand now holds it.
+pub fn bimanual_activities() -> Vec<BimanualActivity> {
+    let one = |name: &str| find_activity(name).expect("a one-handed activity of the bimanual list").1;
+    let forward = DVec3::NEG_Z;
+    let left = DVec3::NEG_X;
+    let up = DVec3::Y;
+    let down = DVec3::NEG_Y;
+    let still = Manipulation::still;
+    // The holding hand: an object held upright in a power grasp from the side, kept nearly
+    // still (a slow sway) while the other hand works on it.
+    // The object's centre sits `above` mm up its axis from the palm, so the hand holds its
+    // lower part and the top is free for the other hand.
+    let upright = |name, radius: f64, length: f64, above: f64, albedo| {
+        obj(name, vec![part_at(cylinder(radius, length), albedo, along_z(above))])
+    };
+    let holding = |name, radius: f64, object: ObjectModel, cycle_s| Activity {
+        name,
+        grasp: Grasp::Power { radius },
+        held: Some((object, Seat::Palm { depth: radius + 1.0 })),
+        fixtures: vec![],
+        fingers_dir: forward + left * 0.9,
+        thumb_dir: up,
+        manipulation: Manipulation {
+            rotation_axis: forward,
+            rotation_amplitude: 0.06,
+            translation_amplitude: DVec3::new(4.0, 3.0, 4.0),
+            frequency_hz: 0.25,
+            ..still()
+        },
+        cycle_s,
+    };
+    let without_fixtures = |a: Activity| Activity { fixtures: vec![], ..a };
+    vec![
+        BimanualActivity {
+            name: "bimanual_opening_jar",
+            left: Role {
+                // A tall jar held near its bottom, its top just under the lid: the lid hand's
+                // fingertips reach about 80 mm down the side.
+                activity: holding("holding_jar", 44.0, upright("jar", 44.0, 180.0, 75.0, 0.6), 14.0),
+                offset_mm: DVec3::new(0.0, -180.0, 0.0),
+            },
+            right: Role { activity: without_fixtures(one("opening_jar")), offset_mm: DVec3::ZERO },
+        },
+        BimanualActivity {
+            name: "bimanual_twisting_bottle_cap",
+            left: Role {
+                activity: holding("holding_bottle", 33.0, upright("bottle", 33.0, 200.0, 60.0, 0.7), 13.0),
+                offset_mm: DVec3::new(0.0, -170.0, 0.0),
+            },
+            right: Role { activity: without_fixtures(one("twisting_bottle_cap")), offset_mm: DVec3::ZERO },
+        },
+        BimanualActivity {
+            name: "bimanual_cutting_food",
+            // The left hand flat on the food, steadying it, to the left of the knife.
+            left: Role {
+                activity: Activity {
+                    name: "steadying_food",
+                    grasp: Grasp::Flat,
+                    held: None,
+                    fixtures: vec![(
+                        DVec3::new(-80.0, -45.0, 0.0),
+                        DQuat::IDENTITY,
+                        obj("loaf", vec![part(cuboid(200.0, 55.0, 90.0), 0.8)]),
+                    )],
+                    fingers_dir: forward + down * 0.6 + left * 0.3,
+                    thumb_dir: left,
+                    manipulation: Manipulation {
+                        translation_amplitude: DVec3::new(6.0, 2.0, 4.0),
+                        frequency_hz: 0.3,
+                        ..still()
+                    },
+                    cycle_s: 12.0,
+                },
+                offset_mm: DVec3::new(-160.0, -10.0, 0.0),
+            },
+            right: Role { activity: one("cutting_with_knife"), offset_mm: DVec3::ZERO },
+        },
+        BimanualActivity {
+            name: "bimanual_peeling_fruit",
+            // The left hand turns the fruit; the right pares it with short strokes of a knife.
+            // The fruit hand further out and lower: the knife hand works between it and the eyes.
+            left: Role { activity: one("peeling_fruit"), offset_mm: DVec3::new(-70.0, -20.0, -90.0) },
+            right: Role {
+                activity: Activity {
+                    name: "paring_with_knife",
+                    grasp: Grasp::Power { radius: 10.0 },
+                    held: Some((
+                        tool("paring_knife", 10.0, 90.0, cuboid(2.0, 18.0, 70.0), 80.0, 0.55),
+                        Seat::Palm { depth: 11.0 },
+                    )),
+                    manipulation: Manipulation {
+                        translation_amplitude: DVec3::new(8.0, 12.0, 18.0),
+                        frequency_hz: 0.9,
+                        ..still()
+                    },
+                    ..one("cutting_with_knife")
+                },
+                offset_mm: DVec3::ZERO,
+            },
+        },
+        BimanualActivity {
+            name: "bimanual_dealing_cards",
+            left: Role {
+                activity: holding("holding_deck", 24.0, obj("deck", vec![part(cuboid(63.0, 18.0, 88.0), 0.9)]), 12.0),
+                // Further out than the dealing hand, which reaches over it to take a card.
+                offset_mm: DVec3::new(-110.0, -10.0, -90.0),
+            },
+            right: Role { activity: one("dealing_cards"), offset_mm: DVec3::ZERO },
+        },
+        BimanualActivity {
+            name: "bimanual_typing",
+            // Both hands on one keyboard (the right hand's fixture), 180 mm apart.
+            left: Role {
+                activity: without_fixtures(one("typing_on_keyboard")),
+                offset_mm: DVec3::new(-180.0, 0.0, 0.0),
+            },
+            right: Role { activity: one("typing_on_keyboard"), offset_mm: DVec3::ZERO },
+        },
+    ]
+}
+
+pub fn bimanual_activity_names() -> Vec<&'static str> {
+    bimanual_activities().iter().map(|a| a.name).collect()
+}
+
+pub fn find_bimanual_activity(name: &str) -> Option<(usize, BimanualActivity)> {
+    bimanual_activities().into_iter().enumerate().find(|(_, a)| a.name == name)
+}

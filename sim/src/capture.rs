@@ -40,15 +40,30 @@ fn push_object(world_from_object: DAffine3, object: &ObjectModel, out: &mut Vec<
     }
 }
 
-/// All solids of the scene at one instant.
-pub fn scene_solids(motion: &Motion, glove: &GloveCalibration, state: &MotionState) -> Vec<WorldSolid> {
-    let mut solids = Vec::with_capacity(64);
-    hand_solids(motion.model(), glove, &state.angles, state.world_from_wrist, motion.side(), &mut solids);
-    if let (Some(pose), Some(object)) = (state.world_from_held, motion.held_object()) {
-        push_object(pose, object, &mut solids);
+/// One hand in the scene at an instant.
+#[derive(Clone, Copy)]
+pub struct SceneHand<'a> {
+    pub motion: &'a Motion,
+    pub state: &'a MotionState,
+    pub landmarks_in_world: &'a [DVec3; NUM_LANDMARKS],
+}
+
+/// All solids of the scene at one instant: every hand with what it holds, and the fixtures of
+/// every motion in `fixtures_of` (a bimanual scene keeps both roles' fixtures even when only
+/// one hand is in it).
+pub fn scene_solids(glove: &GloveCalibration, hands: &[SceneHand], fixtures_of: &[&Motion]) -> Vec<WorldSolid> {
+    let mut solids = Vec::with_capacity(64 * hands.len().max(1));
+    for hand in hands {
+        let (motion, state) = (hand.motion, hand.state);
+        hand_solids(motion.model(), glove, &state.angles, state.world_from_wrist, motion.side(), &mut solids);
+        if let (Some(pose), Some(object)) = (state.world_from_held, motion.held_object()) {
+            push_object(pose, object, &mut solids);
+        }
     }
-    for (pose, object) in motion.fixtures() {
-        push_object(pose, object, &mut solids);
+    for motion in fixtures_of {
+        for (pose, object) in motion.fixtures() {
+            push_object(pose, object, &mut solids);
+        }
     }
     solids
 }
@@ -73,7 +88,7 @@ impl ViewTruth {
     }
 }
 
-/// Renders every camera and labels every landmark for the motion state.
+/// Renders every camera and labels every landmark for the motion state (one hand).
 pub fn capture(
     cameras: &SimCameras,
     motion: &Motion,
@@ -83,21 +98,37 @@ pub fn capture(
     rng: &mut Rng,
     images: &mut [Vec<u8>],
 ) -> Vec<ViewTruth> {
-    let solids = scene_solids(motion, glove, state);
-    let scale = motion.model().hand_scale;
-    cameras
-        .rays
-        .iter()
-        .zip(images.iter_mut())
-        .map(|(rays, image)| {
-            let world_from_camera = state.world_from_rig * rays.camera.rig_from_camera();
-            let geometry = prepare(rays, world_from_camera, &solids);
-            render(rays, &geometry, world_from_camera, cameras.noise, rng, image);
-            let landmarks_in_camera = landmarks_in_world.map(|p| geometry.camera_from_world.transform_point3(p));
+    let hand = SceneHand { motion, state, landmarks_in_world };
+    let mut views = capture_hands(cameras, glove, state.world_from_rig, &[hand], &[motion], rng, images);
+    views.pop().unwrap_or_default()
+}
+
+/// Renders every camera of the rig at `world_from_rig` and labels every landmark of every
+/// hand: per hand, what each camera saw of it. Another hand in front of a landmark is
+/// "occluded by the hand", as its own fingers are.
+pub fn capture_hands(
+    cameras: &SimCameras,
+    glove: &GloveCalibration,
+    world_from_rig: DAffine3,
+    hands: &[SceneHand],
+    fixtures_of: &[&Motion],
+    rng: &mut Rng,
+    images: &mut [Vec<u8>],
+) -> Vec<Vec<ViewTruth>> {
+    let solids = scene_solids(glove, hands, fixtures_of);
+    let mut views: Vec<Vec<ViewTruth>> = hands.iter().map(|_| Vec::with_capacity(cameras.rays.len())).collect();
+    for (rays, image) in cameras.rays.iter().zip(images.iter_mut()) {
+        let world_from_camera = world_from_rig * rays.camera.rig_from_camera();
+        let geometry = prepare(rays, world_from_camera, &solids);
+        render(rays, &geometry, world_from_camera, cameras.noise, rng, image);
+        for (hand, out) in hands.iter().zip(views.iter_mut()) {
+            let scale = hand.motion.model().hand_scale;
+            let landmarks_in_camera = hand.landmarks_in_world.map(|p| geometry.camera_from_world.transform_point3(p));
             let visibility = std::array::from_fn(|l| {
                 landmark_visibility(&rays.camera, &geometry, landmarks_in_camera[l], landmark_radius(l) * scale)
             });
-            ViewTruth { world_from_camera, landmarks_in_camera, visibility }
-        })
-        .collect()
+            out.push(ViewTruth { world_from_camera, landmarks_in_camera, visibility });
+        }
+    }
+    views
 }

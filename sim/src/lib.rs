@@ -2,6 +2,7 @@
 //! pair, the glove's IMUs and their HID reports, the cameras' images, and ground truth.
 
 pub mod activities;
+pub mod bimanual;
 pub mod capture;
 pub mod clock;
 pub mod distractors;

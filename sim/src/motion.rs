@@ -220,6 +220,8 @@ fn seat_pose(model: &HandModel, seat: Seat, grasp: &[f64; NUM_DOFS]) -> DAffine3
 }
 
 impl Motion {
+    /// The activity at the subject's work point (mirrored for a left hand: a left-handed
+    /// session is the mirror image of the right-handed one).
     pub fn new(
         activity: &Activity,
         subject: &Subject,
@@ -227,6 +229,24 @@ impl Motion {
         model: &HandModel,
         seed: u64,
         duration_s: f64,
+    ) -> Self {
+        let work_point = match side {
+            HandSide::Right => subject.work_point,
+            HandSide::Left => WORLD_MIRROR * subject.work_point,
+        };
+        Motion::at_point(activity, subject, side, model, seed, duration_s, work_point)
+    }
+
+    /// The activity with its grasp point at `work_point` (world, mm; where the hand grasps
+    /// after the mirror for a left hand, as `Subject::work_point` is for the right one).
+    pub fn at_point(
+        activity: &Activity,
+        subject: &Subject,
+        side: HandSide,
+        model: &HandModel,
+        seed: u64,
+        duration_s: f64,
+        work_point: DVec3,
     ) -> Self {
         let rng = Rng::new(seed);
         let mut cycle_rng = rng.fork("cycles");
@@ -262,7 +282,11 @@ impl Motion {
         // Everything below is the right-handed performance; `side` mirrors it at the end.
         let right = HandSide::Right;
         let rotation = wrist_rotation(activity.fingers_dir, activity.thumb_dir, right);
-        let grasp_point = subject.work_point;
+        // The right-handed performance is authored in the mirror world of a left hand.
+        let grasp_point = match side {
+            HandSide::Right => work_point,
+            HandSide::Left => WORLD_MIRROR * work_point,
+        };
         // The grasped point (object centre, or palm centre) lands on the work point.
         let held_point =
             wrist_from_held.map(|p| p.translation).unwrap_or(DVec3::new(55.0, -14.0, 0.0) * model.hand_scale);

@@ -169,6 +169,8 @@ pub struct SimSession {
     pub motion: Motion,
     pub clock: DeviceClock,
     pub cameras: SimCameras,
+    /// The glove's serial number (its device information report).
+    pub glove_serial: String,
     rng: Rng,
 }
 
@@ -180,6 +182,28 @@ impl SimSession {
         let all = activities();
         let activity =
             all.get(config.activity).cloned().ok_or(SessionError::UnknownActivity(config.activity, all.len()))?;
+        SimSession::with_activity(config, rig, glove, activity, None)
+    }
+
+    /// One hand of a bimanual session (`bimanual.rs`): `activity` is its role, grasped at
+    /// `work_point` (world, mm); `config.activity` is only the id the recording names.
+    pub fn for_role(
+        config: SessionConfig,
+        rig: &CameraRig,
+        glove: &GloveCalibration,
+        activity: Activity,
+        work_point: DVec3,
+    ) -> Result<Self, SessionError> {
+        SimSession::with_activity(config, rig, glove, activity, Some(work_point))
+    }
+
+    fn with_activity(
+        config: SessionConfig,
+        rig: &CameraRig,
+        glove: &GloveCalibration,
+        activity: Activity,
+        work_point: Option<DVec3>,
+    ) -> Result<Self, SessionError> {
         if !(config.duration_s > 0.0 && config.duration_s <= 3600.0) {
             return Err(SessionError::BadDuration(config.duration_s));
         }
@@ -216,16 +240,28 @@ impl SimSession {
                 return Err(SessionError::OutsideSession { what, from, to, duration: config.duration_s });
             }
         }
-        let mut motion = Motion::new(&activity, &subject, config.side, &model, config.seed, config.duration_s)
-            .with_finger_lift(config.finger_lift_rad)
-            .with_distal_flex(config.distal_flex_rad)
-            .with_hand_away(&config.hand_away)
-            .with_distractors(config.distractors, &mut rng.fork("distractors"));
+        let mut motion = match work_point {
+            None => Motion::new(&activity, &subject, config.side, &model, config.seed, config.duration_s),
+            Some(p) => Motion::at_point(&activity, &subject, config.side, &model, config.seed, config.duration_s, p),
+        }
+        .with_finger_lift(config.finger_lift_rad)
+        .with_distal_flex(config.distal_flex_rad)
+        .with_hand_away(&config.hand_away)
+        .with_distractors(config.distractors, &mut rng.fork("distractors"));
         if config.still {
             motion = motion.frozen_at(0.0);
         }
         let clock = DeviceClock::new(&config.clock, &rng);
+        // Two gloves of one session must not share a serial: a role's glove says its hand.
+        let mut glove_serial = format!("SIM-{:04}-{:04}", config.subject, config.session);
+        if work_point.is_some() {
+            glove_serial.push_str(match config.side {
+                HandSide::Left => "-L",
+                HandSide::Right => "-R",
+            });
+        }
         Ok(SimSession {
+            glove_serial,
             activity,
             subject,
             model,
@@ -242,7 +278,7 @@ impl SimSession {
         DeviceInfo {
             protocol_version: PROTOCOL_VERSION,
             firmware_version: 0x0100,
-            serial: format!("SIM-{:04}-{:04}", self.config.subject, self.config.session),
+            serial: self.glove_serial.clone(),
             sensor_count: SENSOR_COUNT as u8,
             side: match self.config.side {
                 HandSide::Left => GloveSide::Left,
@@ -317,11 +353,16 @@ impl SimSession {
             .collect()
     }
 
+    /// The images' noise of frame `index`: its own stream, so frames render in any order.
+    pub(crate) fn frame_rng(&self, index: u32) -> Rng {
+        self.rng.fork(&format!("frame-{index}"))
+    }
+
     /// Renders both cameras and the ground truth for one frame. Deterministic per frame index.
     pub fn render_frame(&self, timing: &FrameTiming) -> RenderedFrame {
         let state = self.motion.state_at(timing.exposure_s);
         let landmarks_in_world = self.model.landmarks(&state.angles, state.world_from_wrist, self.config.side);
-        let mut rng = self.rng.fork(&format!("frame-{}", timing.index));
+        let mut rng = self.frame_rng(timing.index);
         let mut images = vec![Vec::new(); self.cameras.rays.len()];
         let views =
             capture(&self.cameras, &self.motion, &self.glove, &state, &landmarks_in_world, &mut rng, &mut images);

@@ -326,8 +326,9 @@ fn replay_inner(
                 let gt: GroundTruthMessage = serde_json::from_slice(&message.data).map_err(RecordingError::Json)?;
                 let item = TruthPose {
                     capture_ns: shifted_ns(gt.exposure_mid_ns, stats.shift_ns),
-                    rig_from_wrist: gt.rig_from_wrist.into(),
-                    angles: gt.joint_angles_rad,
+                    // The first hand's truth: truth crops are for one-hand evaluation runs.
+                    rig_from_wrist: gt.hand.rig_from_wrist.into(),
+                    angles: gt.hand.joint_angles_rad,
                 };
                 // Lossless: the fusion thread takes one per frame; wait for it rather than drop.
                 push_lossless(ring, Pace::Fast, stop, item);

@@ -148,6 +148,45 @@ def test_every_channel_reads_with_the_mcap_package(recording):
         assert json.load(f) == schemas["gt"], "the embedded schema is the documented one"
 
 
+def test_a_two_hand_recording_reads_with_the_mcap_package(tmp_path):
+    """docs/recording.md, two-hand recordings: each glove on its hand's channels, each frame's
+    truth holding both hands (the second as other_hand), valid against the embedded schema."""
+    path = tmp_path / "two.mcap"
+    subprocess.run([BIN, "sim", "--hand", "both", "--activity", "bimanual_opening_jar", "--duration", "1",
+                    "--subject", "2", "--report-loss", "0", "-o", str(path)], check=True, capture_output=True)
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        metadata = {m.name: m.metadata for m in reader.iter_metadata()}["session"]
+        assert metadata["hand_side"] == "both" and metadata["activity_id"] == "100"
+        reports, infos, truths, schema = {}, {}, [], None
+        for sch, channel, message in reader.iter_messages():
+            parts = channel.topic.split("/")
+            if channel.message_encoding == "avi-ht.glove-hid-report.v1":
+                assert parts[1] == "glove" and parts[3] == "hid_report"
+                parse_input_report(message.data)
+                reports[parts[2]] = reports.get(parts[2], 0) + 1
+            elif channel.message_encoding == "avi-ht.glove-feature-report.v1":
+                infos[parts[2]] = parse_device_info(message.data)
+            elif channel.topic == "/ground_truth":
+                schema = json.loads(sch.data)
+                truths.append(json.loads(message.data))
+            elif channel.topic == "/calibration":
+                calibration = json.loads(message.data)
+    assert set(reports) == {"left", "right"} and all(590 <= n <= 600 for n in reports.values())
+    assert (infos["left"]["side"], infos["right"]["side"]) == (0, 1)
+    assert infos["left"]["serial"] != infos["right"]["serial"]
+    assert (calibration["hand_side"], calibration["other_hand_side"]) == ("right", "left")
+    assert len(truths) == 59
+    for t in truths[::10]:
+        jsonschema.validate(t, schema)
+        assert (t["hand_side"], t["other_hand"]["hand_side"]) == ("right", "left")
+        wrists = np.array([t["landmarks_world_mm"][5], t["other_hand"]["landmarks_world_mm"][5]])
+        assert np.linalg.norm(wrists[0] - wrists[1]) > 50
+    bad = dict(truths[0], other_hand={"hand_side": "left"})
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, schema)
+
+
 def test_ground_truth_is_consistent_with_the_calibration(recording):
     """Landmarks in a camera = camera_from_world * landmarks in the world (docs/calibration.md)."""
     with open(recording, "rb") as f:

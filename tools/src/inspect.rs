@@ -22,6 +22,9 @@ pub struct ChannelReport {
 
 #[derive(Debug, Clone, Serialize)]
 pub struct GloveReport {
+    /// The glove's report channel (`/glove/hid_report`; `/glove/<side>/hid_report` in a
+    /// two-glove recording).
+    pub topic: String,
     #[serde(flatten)]
     pub stream: StreamStats,
     pub sample_rate_hz: f64,
@@ -45,11 +48,15 @@ pub struct InspectReport {
     pub duration_s: f64,
     pub metadata: BTreeMap<String, String>,
     pub channels: Vec<ChannelReport>,
-    pub glove: Option<GloveReport>,
+    /// One per glove, by channel.
+    pub gloves: Vec<GloveReport>,
     pub cameras: Vec<CameraReport>,
     pub ground_truth_frames: u64,
     pub bad_ground_truth: u64,
+    /// Of the first hand (the one at the top level of the ground truth).
     pub mean_occlusion_ratio: f64,
+    /// Each hand's in a two-hand recording, by side; empty with one hand.
+    pub mean_occlusion_by_hand: BTreeMap<String, f64>,
     /// Why reading stopped early (a recording cut off by a crash, say); everything before it
     /// is reported.
     pub read_error: Option<String>,
@@ -76,15 +83,51 @@ struct CameraAcc {
     size: (u32, u32),
 }
 
+/// One glove's stream, reassembled: the channel's reports and its device information.
+struct GloveAcc {
+    reassembler: Reassembler,
+    device: Option<String>,
+    /// (device time us, unwrapped sequence) of the first and last sample.
+    first_sample: Option<(u64, u64)>,
+    last_sample: (u64, u64),
+}
+
+impl GloveAcc {
+    fn new() -> Self {
+        GloveAcc { reassembler: Reassembler::new(), device: None, first_sample: None, last_sample: (0, 0) }
+    }
+
+    fn report(self, topic: String) -> GloveReport {
+        // The device's sampling rate: sequence steps per second of device clock (missing
+        // samples do not lower it; they are counted as gaps).
+        let (span_s, steps) = self
+            .first_sample
+            .map(|(t, seq)| ((self.last_sample.0 - t) as f64 * 1e-6, (self.last_sample.1 - seq) as f64))
+            .unwrap_or((0.0, 0.0));
+        GloveReport {
+            topic,
+            stream: self.reassembler.stats(),
+            sample_rate_hz: if span_s > 0.0 { steps / span_s } else { 0.0 },
+            device: self.device,
+        }
+    }
+}
+
+/// The report channel a glove's device-information channel belongs with.
+fn report_topic_of_info(info_topic: &str) -> String {
+    match info_topic.strip_suffix("/device_info") {
+        Some(prefix) => format!("{prefix}/hid_report"),
+        None => topics::GLOVE_HID.to_string(),
+    }
+}
+
 pub fn inspect(recording: &Recording) -> Result<InspectReport, RecordingError> {
     let mut channels: BTreeMap<String, ChannelAcc> = BTreeMap::new();
     let mut cameras: BTreeMap<String, CameraAcc> = BTreeMap::new();
-    let mut glove = Reassembler::new();
-    let mut glove_seen = false;
-    let mut device = None;
-    // (device time us, unwrapped sequence) of the first and last sample.
-    let (mut first_sample, mut last_sample) = (None, (0u64, 0u64));
+    // By report channel: a two-glove recording's streams must not be reassembled as one.
+    let mut gloves: BTreeMap<String, GloveAcc> = BTreeMap::new();
     let (mut gt_frames, mut bad_gt, mut occlusion) = (0u64, 0u64, 0.0);
+    let mut two_hands: BTreeMap<String, f64> = BTreeMap::new();
     let mut read_error = None;
     let mut read = 0u64;
     for message in recording.messages()? {
@@ -112,15 +155,16 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport, RecordingError> {
         acc.bytes += m.data.len() as u64;
         match m.channel.message_encoding.as_str() {
             topics::GLOVE_HID_ENCODING => {
-                glove_seen = true;
-                if let Some(s) = glove.push(&m.data, m.log_time) {
+                let glove = gloves.entry(topic).or_insert_with(GloveAcc::new);
+                if let Some(s) = glove.reassembler.push(&m.data, m.log_time) {
                     let here = (s.device_time_us_unwrapped, s.sequence_unwrapped);
-                    first_sample.get_or_insert(here);
-                    last_sample = here;
+                    glove.first_sample.get_or_insert(here);
+                    glove.last_sample = here;
                 }
             }
             topics::GLOVE_INFO_ENCODING => {
-                device = Some(match DeviceInfo::decode(&m.data) {
+                let glove = gloves.entry(report_topic_of_info(&topic)).or_insert_with(GloveAcc::new);
+                glove.device = Some(match DeviceInfo::decode(&m.data) {
                     Ok(i) => format!(
                         "serial {} {:?} fw {:#06x}, {} Hz, +-{} g, +-{} dps",
                         i.serial, i.side, i.firmware_version, i.sample_rate_hz, i.accel_range_g, i.gyro_range_dps
@@ -149,7 +193,12 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport, RecordingError> {
             _ if topic == topics::GROUND_TRUTH => match serde_json::from_slice::<GroundTruthMessage>(&m.data) {
                 Ok(gt) => {
                     gt_frames += 1;
-                    occlusion += gt.occlusion_ratio;
+                    occlusion += gt.hand.occlusion_ratio;
+                    if let Some(other) = &gt.other_hand {
+                        for h in [&gt.hand, other] {
+                            *two_hands.entry(h.hand_side.name().to_string()).or_insert(0.0) += h.occlusion_ratio;
+                        }
+                    }
                 }
                 Err(_) => bad_gt += 1,
             },
@@ -166,12 +215,6 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport, RecordingError> {
     };
     let first = channels.values().map(|c| c.first).min().unwrap_or(0);
     let last = channels.values().map(|c| c.last).max().unwrap_or(0);
-    let stats: StreamStats = glove.stats();
-    // The device's sampling rate: sequence steps per second of device clock (missing samples
-    // do not lower it; they are counted as gaps).
-    let (glove_span_s, glove_steps) = first_sample
-        .map(|(t, seq)| ((last_sample.0 - t) as f64 * 1e-6, (last_sample.1 - seq) as f64))
-        .unwrap_or((0.0, 0.0));
     Ok(InspectReport {
         path: recording.path().to_string(),
         duration_s: last.saturating_sub(first) as f64 * 1e-9,
@@ -193,11 +236,7 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport, RecordingError> {
                 }
             })
             .collect(),
-        glove: glove_seen.then(|| GloveReport {
-            stream: stats,
-            sample_rate_hz: if glove_span_s > 0.0 { glove_steps / glove_span_s } else { 0.0 },
-            device,
-        }),
+        gloves: gloves.into_iter().map(|(topic, g)| g.report(topic)).collect(),
         cameras: cameras
             .into_iter()
             .map(|(topic, c)| CameraReport {
@@ -213,6 +252,10 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport, RecordingError> {
         ground_truth_frames: gt_frames,
         bad_ground_truth: bad_gt,
         mean_occlusion_ratio: if gt_frames > 0 { occlusion / gt_frames as f64 } else { 0.0 },
+        mean_occlusion_by_hand: two_hands
+            .into_iter()
+            .map(|(side, sum)| (side, sum / gt_frames.max(1) as f64))
+            .collect(),
         read_error,
     })
 }
@@ -244,10 +287,10 @@ impl std::fmt::Display for InspectReport {
                 c.message_encoding
             )?;
         }
-        if let Some(GloveReport { stream: g, sample_rate_hz, device }) = &self.glove {
+        for GloveReport { topic, stream: g, sample_rate_hz, device } in &self.gloves {
             writeln!(
                 f,
-                "\nglove      {} samples at {:.2} Hz (device clock) from {} reports",
+                "\nglove      {topic}: {} samples at {:.2} Hz (device clock) from {} reports",
                 g.samples, sample_rate_hz, g.reports
             )?;
             writeln!(
@@ -266,10 +309,14 @@ impl std::fmt::Display for InspectReport {
                 c.topic, c.frames, c.width, c.height, c.sequence_gaps, c.missing_frames, c.bad_frames
             )?;
         }
-        writeln!(
+        write!(
             f,
             "truth      {} frames (unreadable {}), mean occlusion ratio {:.3}",
             self.ground_truth_frames, self.bad_ground_truth, self.mean_occlusion_ratio
-        )
+        )?;
+        for (side, ratio) in &self.mean_occlusion_by_hand {
+            write!(f, "; {side} hand {ratio:.3}")?;
+        }
+        writeln!(f)
     }
 }

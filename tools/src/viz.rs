@@ -219,16 +219,23 @@ pub mod recording_pictures {
                 data: vec![],
             };
             pic.data = vec![0; pic.width * pic.height * 3];
-            let rig_from_wrist = DAffine3::from(gt.rig_from_wrist);
+            let rig_from_wrist = DAffine3::from(gt.hand.rig_from_wrist);
             let points_in_rig =
-                hand_points(&calibration.hand_model, &gt.joint_angles_rad, rig_from_wrist, calibration.hand_side);
+                hand_points(&calibration.hand_model, &gt.hand.joint_angles_rad, rig_from_wrist, calibration.hand_side);
             let mut x = 0;
             for (c, camera) in cameras.iter().enumerate() {
                 let Some((header, pixels)) = images.get(&(*frame, topics::camera_image(&camera.name))) else {
                     continue;
                 };
                 let mut view = Rgb::from_gray(header.width as usize, header.height as usize, pixels);
-                if let Some(truth) = gt.cameras.get(c) {
+                // A two-hand recording: the other hand's skeleton on the frame (the crops are the
+                // first hand's).
+                if let Some(truth) = gt.other_hand.as_ref().and_then(|h| h.cameras.get(c)) {
+                    let px: [Option<DVec2>; 21] =
+                        std::array::from_fn(|l| camera.project(DVec3::from_array(truth.landmarks_camera_mm[l])));
+                    draw_skeleton(&mut view, &px, &truth.visibility.map(visibility));
+                }
+                if let Some(truth) = gt.hand.cameras.get(c) {
                     let px: [Option<DVec2>; 21] =
                         std::array::from_fn(|l| camera.project(DVec3::from_array(truth.landmarks_camera_mm[l])));
                     let vis = truth.visibility.map(visibility);

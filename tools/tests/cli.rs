@@ -213,3 +213,66 @@ fn gyro_bias_writes_a_glove_calibration_from_a_still_recording() {
     let (ok, _, err) = avi_ht(&["gyro-bias", out_path.to_str().unwrap(), "-o", dir.join("x.json").to_str().unwrap()]);
     assert!(!ok && err.contains("glove.json"), "{err}");
 }
+
+#[test]
+fn two_hands_simulate_with_per_hand_faults_and_bad_hand_choices_are_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let m = tmp.path().join("two.mcap");
+    let m = m.to_str().unwrap();
+    // A one-handed activity has one hand.
+    let (ok, _, err) = avi_ht(&["sim", "--hand", "both", "--activity", "cutting_with_knife", "-o", m]);
+    assert!(!ok && err.contains("one-handed") && err.contains("bimanual_cutting_food"), "{err}");
+    // A hand prefix means nothing with one glove; an unknown prefix is named.
+    let (ok, _, err) = avi_ht(&["sim", "--drop-sensor", "left:5@0.2-0.5", "--duration", "1", "-o", m]);
+    assert!(!ok && err.contains("left:5@0.2-0.5") && err.contains("bimanual"), "{err}");
+    let (ok, _, err) =
+        avi_ht(&["sim", "--hand", "both", "--activity", "bimanual_typing", "--hand-away", "top:1-2", "-o", m]);
+    assert!(!ok && err.contains("`top:` is not a hand"), "{err}");
+    // The left glove's sensor 5 drops out, the right glove's does not.
+    let (ok, out, err) = avi_ht(&[
+        "sim",
+        "--hand",
+        "both",
+        "--activity",
+        "bimanual_typing",
+        "--duration",
+        "1.2",
+        "--drop-sensor",
+        "left:5@0.2-0.9",
+        "-o",
+        m,
+    ]);
+    assert!(ok && out.contains("right and left hand"), "{err}");
+    let (ok, out, err) = avi_ht(&["inspect", m, "--json"]);
+    assert!(ok, "{err}");
+    let report: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(report["metadata"]["hand_side"], "both");
+    let gloves = report["gloves"].as_array().unwrap();
+    let topics: Vec<&str> = gloves.iter().map(|g| g["topic"].as_str().unwrap()).collect();
+    assert_eq!(topics, ["/glove/left/hid_report", "/glove/right/hid_report"]);
+    // Samples with sensor 5's fault bit, per glove channel.
+    let recording = avi_ht_core::recording::Recording::open(std::path::Path::new(m)).unwrap();
+    let mut faulted = std::collections::BTreeMap::<String, u32>::new();
+    let mut reassemblers = std::collections::BTreeMap::<String, avi_ht_drivers::glove::Reassembler>::new();
+    for msg in recording.messages().unwrap().map(Result::unwrap) {
+        if msg.channel.topic.ends_with("/hid_report") {
+            let r =
+                reassemblers.entry(msg.channel.topic.clone()).or_insert_with(avi_ht_drivers::glove::Reassembler::new);
+            if let Some(s) = r.push(&msg.data, msg.log_time) {
+                *faulted.entry(msg.channel.topic.clone()).or_default() +=
+                    u32::from(s.sample.fault_mask & (1 << 5) != 0);
+            }
+        }
+    }
+    assert!(faulted["/glove/left/hid_report"] > 100 && faulted["/glove/right/hid_report"] == 0, "{faulted:?}");
+    // One hand alone at a bimanual task is a one-glove recording.
+    let (ok, _, err) =
+        avi_ht(&["sim", "--hand", "left", "--activity", "bimanual_typing", "--duration", "0.5", "-o", m]);
+    assert!(ok, "{err}");
+    let (_, out, _) = avi_ht(&["inspect", m, "--json"]);
+    let report: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(
+        (report["metadata"]["hand_side"].as_str(), report["gloves"][0]["topic"].as_str()),
+        (Some("left"), Some("/glove/hid_report"))
+    );
+}

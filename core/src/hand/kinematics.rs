@@ -14,6 +14,32 @@ pub enum HandSide {
 }
 
 impl HandSide {
+    /// Both hands, left first.
+    pub const BOTH: [HandSide; 2] = [HandSide::Left, HandSide::Right];
+
+    /// "left" or "right", as in topics, service names and JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            HandSide::Left => "left",
+            HandSide::Right => "right",
+        }
+    }
+
+    /// 0 for the left hand, 1 for the right (the order of `BOTH`).
+    pub fn index(self) -> usize {
+        match self {
+            HandSide::Left => 0,
+            HandSide::Right => 1,
+        }
+    }
+
+    pub fn other(self) -> HandSide {
+        match self {
+            HandSide::Left => HandSide::Right,
+            HandSide::Right => HandSide::Left,
+        }
+    }
+
     /// Reflection from the canonical (left) wrist frame to this hand's wrist frame.
     pub fn mirror(self) -> DMat3 {
         match self {

@@ -224,8 +224,12 @@ pub struct CalibrationMessage {
     pub camera_rig: CameraRig,
     pub glove: GloveCalibration,
     pub hand_side: HandSide,
-    /// The subject's hand model (UmeTrack-style fields), scale included.
+    /// The subject's hand model (UmeTrack-style fields), scale included; a second hand has the
+    /// same model, mirrored.
     pub hand_model: HandModel,
+    /// The second hand of a two-hand recording; absent in one-hand recordings.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub other_hand_side: Option<HandSide>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -242,7 +246,9 @@ pub struct HeldObjectTruth {
     pub world_from_object: Pose,
 }
 
-/// `/ground_truth`: one message per camera frame, logged at the frame's exposure time.
+/// `/ground_truth`: one message per camera frame, logged at the frame's exposure time. The
+/// hand's fields sit at the top level (`hand`, flattened), as in one-hand recordings; a two-hand
+/// recording adds the second hand as `other_hand` (`docs/recording.md`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GroundTruthMessage {
     pub frame_index: u32,
@@ -251,15 +257,36 @@ pub struct GroundTruthMessage {
     pub activity_id: u32,
     pub subject: u32,
     pub session: u32,
+    pub world_from_rig: Pose,
+    #[serde(flatten)]
+    pub hand: HandTruth,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub other_hand: Option<HandTruth>,
+}
+
+/// One hand's ground truth in a frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HandTruth {
     pub hand_side: HandSide,
     pub phase: String,
     pub joint_angles_rad: [f64; NUM_DOFS],
     pub world_from_wrist: Pose,
-    pub world_from_rig: Pose,
     pub rig_from_wrist: Pose,
     pub landmarks_world_mm: [[f64; 3]; NUM_LANDMARKS],
     pub cameras: Vec<CameraTruth>,
-    /// Mean over cameras of the share of the 21 landmarks occluded by the object or the hand.
+    /// Mean over cameras of the share of the 21 landmarks occluded by an object or a hand.
     pub occlusion_ratio: f64,
     pub held_object: Option<HeldObjectTruth>,
+}
+
+impl GroundTruthMessage {
+    /// The hands in the frame: the top-level one, then the other one if any.
+    pub fn hands(&self) -> impl Iterator<Item = &HandTruth> {
+        std::iter::once(&self.hand).chain(self.other_hand.as_ref())
+    }
+
+    /// The hand of `side`, if the frame has it.
+    pub fn hand_of(&self, side: HandSide) -> Option<&HandTruth> {
+        self.hands().find(|h| h.hand_side == side)
+    }
 }

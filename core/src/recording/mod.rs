@@ -18,6 +18,17 @@ pub mod topics {
     pub const GLOVE_HID: &str = "/glove/hid_report";
     pub const GLOVE_HID_ENCODING: &str = "avi-ht.glove-hid-report.v1";
     pub const GLOVE_INFO: &str = "/glove/device_info";
+
+    /// A two-glove recording's input reports of the glove on hand `side` ("left" / "right");
+    /// a one-glove recording uses `GLOVE_HID`.
+    pub fn glove_hid_of(side: &str) -> String {
+        format!("/glove/{side}/hid_report")
+    }
+
+    /// A two-glove recording's device-information reports of the glove on hand `side`.
+    pub fn glove_info_of(side: &str) -> String {
+        format!("/glove/{side}/device_info")
+    }
     pub const GLOVE_INFO_ENCODING: &str = "avi-ht.glove-feature-report.v1";
     pub const CAMERA_IMAGE_ENCODING: &str = "avi-ht.gray-image.v1";
     pub const HEAD_POSE: &str = "/headset/pose";

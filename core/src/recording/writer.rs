@@ -8,6 +8,7 @@ use std::path::Path;
 use super::reader::RecordingError;
 use super::topics;
 use super::{CalibrationMessage, GroundTruthMessage, HeadPoseMessage, ImageHeader, schemas};
+use crate::hand::HandSide;
 
 pub struct RecordingWriter {
     path: String,
@@ -20,6 +21,9 @@ pub struct RecordingWriter {
     ground_truth: u16,
     /// The published poses' channels, by hand, declared at a hand's first pose.
     poses: BTreeMap<String, u16>,
+    /// A two-glove recording's glove channels (`topics::glove_hid_of`, `glove_info_of`), by
+    /// topic, declared at their first message.
+    side_gloves: BTreeMap<String, u16>,
     /// The daemon's status channel, declared at its first message.
     daemon_status: Option<u16>,
     sequence: BTreeMap<u16, u32>,
@@ -73,6 +77,7 @@ impl RecordingWriter {
             calibration,
             ground_truth,
             poses: BTreeMap::new(),
+            side_gloves: BTreeMap::new(),
             daemon_status: None,
             sequence: BTreeMap::new(),
         })
@@ -100,6 +105,36 @@ impl RecordingWriter {
 
     pub fn glove_info(&mut self, host_ns: u64, bytes: &[u8]) -> Result<(), RecordingError> {
         self.write(self.glove_info, host_ns, host_ns, bytes)
+    }
+
+    /// A two-glove recording's input report from the glove on `side`, logged at its host
+    /// receive time (`topics::glove_hid_of`).
+    pub fn glove_report_of(
+        &mut self,
+        side: HandSide,
+        host_receive_ns: u64,
+        bytes: &[u8],
+    ) -> Result<(), RecordingError> {
+        let channel = self.side_glove_channel(topics::glove_hid_of(side.name()), topics::GLOVE_HID_ENCODING)?;
+        self.write(channel, host_receive_ns, host_receive_ns, bytes)
+    }
+
+    /// A two-glove recording's device-information report of the glove on `side`.
+    pub fn glove_info_of(&mut self, side: HandSide, host_ns: u64, bytes: &[u8]) -> Result<(), RecordingError> {
+        let channel = self.side_glove_channel(topics::glove_info_of(side.name()), topics::GLOVE_INFO_ENCODING)?;
+        self.write(channel, host_ns, host_ns, bytes)
+    }
+
+    fn side_glove_channel(&mut self, topic: String, encoding: &str) -> Result<u16, RecordingError> {
+        if let Some(&c) = self.side_gloves.get(&topic) {
+            return Ok(c);
+        }
+        let c = self
+            .writer
+            .add_channel(0, &topic, encoding, &BTreeMap::new())
+            .map_err(|source| RecordingError::Mcap { path: self.path.clone(), source })?;
+        self.side_gloves.insert(topic, c);
+        Ok(c)
     }
 
     /// A camera frame, logged at its arrival; publish time is the exposure timestamp.

@@ -7,7 +7,7 @@ use glam::{DAffine3, DVec3};
 
 use super::metrics::FrameErrors;
 use avi_ht_core::hand::{HandModel, HandSide, NUM_DOFS, NUM_LANDMARKS, WRIST_LANDMARK};
-use avi_ht_core::recording::{GroundTruthMessage, Recording, RecordingError, topics};
+use avi_ht_core::recording::{GroundTruthMessage, HandTruth, Recording, RecordingError, topics};
 use avi_htd::sources::replay::recorded_calibration;
 
 /// What a frame's pose is scored against.
@@ -26,17 +26,17 @@ pub struct TruthFrame {
 }
 
 impl TruthFrame {
-    fn from_message(m: &GroundTruthMessage) -> Self {
+    fn from_message(m: &GroundTruthMessage, hand: &HandTruth) -> Self {
         let rig_from_world = DAffine3::from(m.world_from_rig).inverse();
         TruthFrame {
             frame_index: m.frame_index,
-            angles: m.joint_angles_rad,
-            rig_from_wrist: m.rig_from_wrist.into(),
-            landmarks_in_rig: m.landmarks_world_mm.map(|p| rig_from_world.transform_point3(DVec3::from_array(p))),
-            occlusion_ratio: m.occlusion_ratio,
+            angles: hand.joint_angles_rad,
+            rig_from_wrist: hand.rig_from_wrist.into(),
+            landmarks_in_rig: hand.landmarks_world_mm.map(|p| rig_from_world.transform_point3(DVec3::from_array(p))),
+            occlusion_ratio: hand.occlusion_ratio,
             // 1: out of view (docs/recording.md, ground truth).
-            in_view: m.cameras.iter().any(|c| c.visibility.iter().any(|&v| v != 1)),
-            wrist_in_view: m.cameras.iter().any(|c| c.visibility[WRIST_LANDMARK] != 1),
+            in_view: hand.cameras.iter().any(|c| c.visibility.iter().any(|&v| v != 1)),
+            wrist_in_view: hand.cameras.iter().any(|c| c.visibility[WRIST_LANDMARK] != 1),
         }
     }
 }
@@ -56,28 +56,37 @@ pub enum TruthError {
     Recording(#[from] RecordingError),
     #[error("{0}: no /calibration message (not a simulated recording?)")]
     NoCalibration(String),
-    #[error("{0}: no /ground_truth messages (only simulated recordings can be evaluated)")]
-    NoGroundTruth(String),
+    #[error("{0}: no /ground_truth messages of the {1} hand (only simulated recordings can be evaluated)")]
+    NoGroundTruth(String, &'static str),
 }
 
 impl SessionTruth {
+    /// The truth of the recording's (first) hand, the one its calibration names.
     pub fn load(recording: &Recording) -> Result<Self, TruthError> {
+        SessionTruth::load_hand(recording, None)
+    }
+
+    /// The truth of the hand on `side` (None: the first hand); a two-hand recording has both.
+    pub fn load_hand(recording: &Recording, side: Option<HandSide>) -> Result<Self, TruthError> {
         let path = recording.path().to_string();
         let calibration = recorded_calibration(recording)?.ok_or_else(|| TruthError::NoCalibration(path.clone()))?;
+        let side = side.unwrap_or(calibration.hand_side);
         let mut by_exposure_ns = HashMap::new();
         for message in recording.messages()? {
             let message = message?;
             if message.channel.topic == topics::GROUND_TRUTH {
                 let m: GroundTruthMessage = serde_json::from_slice(&message.data).map_err(RecordingError::Json)?;
-                by_exposure_ns.insert(m.exposure_mid_ns, TruthFrame::from_message(&m));
+                if let Some(hand) = m.hand_of(side) {
+                    by_exposure_ns.insert(m.exposure_mid_ns, TruthFrame::from_message(&m, hand));
+                }
             }
         }
         if by_exposure_ns.is_empty() {
-            return Err(TruthError::NoGroundTruth(path));
+            return Err(TruthError::NoGroundTruth(path, side.name()));
         }
         let mut exposures: Vec<u64> = by_exposure_ns.keys().copied().collect();
         exposures.sort_unstable();
-        Ok(SessionTruth { by_exposure_ns, exposures, hand: calibration.hand_model, side: calibration.hand_side })
+        Ok(SessionTruth { by_exposure_ns, exposures, hand: calibration.hand_model, side })
     }
 
     /// The truth at any recorded instant between two exposures: angles, wrist and landmarks
