@@ -130,7 +130,7 @@ pub fn recording(data: &[u8]) {
         Pace::Fast,
         1,
         &ReplayFaults::default(),
-        &mut glove,
+        std::slice::from_mut(&mut glove),
         &mut cameras,
         &camera_topics,
         &mut head_tx,

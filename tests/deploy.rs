@@ -69,6 +69,6 @@ fn the_udev_rules_match_the_glove_usb_identity() {
 fn the_deploy_configs_parse() {
     for name in ["avi-htd.toml", "replay-demo.toml"] {
         let config = Config::load(&deploy(name)).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(config.hand, avi_ht_client::Hand::Right, "{name}");
+        assert_eq!(config.hands(), [avi_ht_client::Hand::Right], "{name}");
     }
 }

@@ -54,26 +54,24 @@ class HandDetector(nn.Module):
         return self.head(self.body(images))
 
 
-def targets(present, cell, keypoints, hand_side):
-    """Per view: the presence map [2, GH, GW] (a Gaussian of one cell's sigma round the label's cell,
-    for the hand's side) and the offsets [2*K*2... as channels] each cell should regress.
-    Inputs are one batch of views: present [B], cell [B, 2], keypoints [B, K, 2], hand_side [B]."""
-    b = present.shape[0]
+def targets(present, cell, keypoints):
+    """Per view: the presence map [2, GH, GW] (for each hand side in the view, a Gaussian of one
+    cell's sigma round its label's cell) and the offsets [2, K, GH, GW, 2] each cell should regress
+    for each side. Inputs are one batch of views, each with a label per side (a view may show both
+    hands): present [B, 2], cell [B, 2, 2], keypoints [B, 2, K, 2]."""
     gy, gx = torch.meshgrid(torch.arange(DETECTOR_GRID_H), torch.arange(DETECTOR_GRID_W), indexing="ij")
-    d2 = (gx[None] - cell[:, 0, None, None]) ** 2 + (gy[None] - cell[:, 1, None, None]) ** 2
-    heat = torch.exp(-d2.float() / 2.0) * present[:, None, None]
-    heat_map = torch.zeros(b, 2, DETECTOR_GRID_H, DETECTOR_GRID_W)
-    heat_map[torch.arange(b), hand_side.long()] = heat
+    d2 = (gx[None, None] - cell[:, :, 0, None, None]) ** 2 + (gy[None, None] - cell[:, :, 1, None, None]) ** 2
+    heat = torch.exp(-d2.float() / 2.0) * present[:, :, None, None]
     centres = torch.from_numpy(cell_centres())  # [GH, GW, 2]
-    # offsets[b, k, gh, gw, 2]: keypoint k from every cell's centre, in cells
-    offsets = (keypoints[:, :, None, None, :] - centres[None, None]) / DETECTOR_STRIDE
-    return heat_map, offsets
+    # offsets[b, s, k, gh, gw, 2]: side s's keypoint k from every cell's centre, in cells
+    offsets = (keypoints[:, :, :, None, None, :] - centres[None, None, None]) / DETECTOR_STRIDE
+    return heat, offsets
 
 
-def loss(out, present, cell, keypoints, hand_side):
-    """Focal loss on presence (CenterNet's: the label cell is positive, its neighbours are discounted
-    by the Gaussian) and an L1 loss on the offsets of the hand's side, weighted by the Gaussian."""
-    heat, offsets = targets(present, cell, keypoints, hand_side)
+def loss(out, present, cell, keypoints):
+    """Focal loss on presence (CenterNet's: a label cell is positive, its neighbours are discounted
+    by the Gaussian) and an L1 loss on each side's offsets, weighted by that side's Gaussian."""
+    heat, offsets = targets(present, cell, keypoints)
     logits = out[:, :2]
     p = torch.sigmoid(logits).clamp(1e-4, 1 - 1e-4)
     positive = (heat > 0.999).float()
@@ -82,11 +80,10 @@ def loss(out, present, cell, keypoints, hand_side):
     n_pos = positive.sum().clamp(min=1.0)
     presence_loss = (pos_loss + neg_loss) / n_pos
     b = out.shape[0]
-    side = hand_side.long()
-    pred = torch.stack([out[torch.arange(b), offset_channel(0, 0) + KEYPOINTS * 2 * side + j] for j in
-                        range(2 * KEYPOINTS)], dim=1)  # [B, 2K, GH, GW]
-    pred = pred.view(b, KEYPOINTS, 2, DETECTOR_GRID_H, DETECTOR_GRID_W).permute(0, 1, 3, 4, 2)
-    weight = heat.sum(dim=1)[:, None, :, :, None] * (heat.sum(dim=1) > 0.3).float()[:, None, :, :, None]
+    pred = out[:, 2:2 + 2 * KEYPOINTS * 2].reshape(b, 2, KEYPOINTS, 2, DETECTOR_GRID_H, DETECTOR_GRID_W)
+    pred = pred.permute(0, 1, 2, 4, 5, 3)  # [B, side, K, GH, GW, 2]
+    weight = (heat * (heat > 0.3).float())[:, :, None, :, :, None]
+    # Per weighted cell and side: the sum over keypoints and coordinates, halved (as with one side).
     offset_loss = (weight * F.smooth_l1_loss(pred, offsets, reduction="none", beta=0.1)).sum() / weight.sum().clamp(
         min=1.0) / 2
     return presence_loss + offset_loss, presence_loss.item(), offset_loss.item()
@@ -111,15 +108,16 @@ def decode(out: np.ndarray):
     return presence, keypoints
 
 
-def flip_views(images, present, cell, keypoints, hand_side):
-    """The mirror image of a batch of views: a left hand becomes a right one (the fisheye is symmetric
-    about its centre column, docs/detector.md)."""
+def flip_views(images, present, cell, keypoints):
+    """The mirror image of a batch of views: a left hand becomes a right one and the right one a
+    left one (the fisheye is symmetric about its centre column, docs/detector.md)."""
     images = torch.flip(images, dims=[3])
     cell = cell.clone()
-    cell[:, 0] = DETECTOR_GRID_W - 1 - cell[:, 0]
+    cell[..., 0] = DETECTOR_GRID_W - 1 - cell[..., 0]
     keypoints = keypoints.clone()
     keypoints[..., 0] = DETECTOR_WIDTH - 1 - keypoints[..., 0]
-    return images, present, cell, keypoints, 1 - hand_side
+    swap = [1, 0]
+    return images, present[:, swap], cell[:, swap], keypoints[:, swap]
 
 
 assert DETECTOR_WIDTH % DETECTOR_STRIDE == 0 and DETECTOR_HEIGHT % DETECTOR_STRIDE == 0

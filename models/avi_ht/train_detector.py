@@ -28,21 +28,28 @@ OPSET = 17
 KEYPOINT_NAMES = ["wrist", "index_knuckle", "middle_knuckle", "little_knuckle"]
 
 
+DATASET_FORMAT = "avi-ht-detector-shards/2"
+
+
 def load_split(data: Path, split: str):
-    """Every view of the split's shards: images [N, 1, H, W] u8, present [N], cell [N, 2], keypoints
-    [N, K, 2], hand_side [N], activity [N]."""
+    """Every view of the split's shards, with a label per hand side (a view may show both hands):
+    images [N, 1, H, W] u8, present [N, 2], cell [N, 2, 2], keypoints [N, 2, K, 2], two_hands [N]
+    (the session had both hands), activity [N], distractors [N]."""
     manifest = json.loads((data / "manifest.json").read_text())
-    parts = {k: [] for k in ("images", "present", "cell", "keypoints", "hand_side", "activity", "distractors")}
+    if manifest.get("format") != DATASET_FORMAT:
+        raise SystemExit(f"{data}: shards of format {manifest.get('format')!r}, this trainer reads {DATASET_FORMAT!r} "
+                         f"(regenerate them with `avi-ht detector-dataset -o {data}`)")
+    parts = {k: [] for k in ("images", "present", "cell", "keypoints", "two_hands", "activity", "distractors")}
     for shard in manifest["shards"]:
         if shard["split"] != split:
             continue
         z = np.load(data / shard["file"])
         n = z["images"].shape[0]
         parts["images"].append(z["images"].reshape(n * 2, 1, DETECTOR_HEIGHT, DETECTOR_WIDTH))
-        parts["present"].append(z["present"].reshape(n * 2))
-        parts["cell"].append(z["cell"].reshape(n * 2, 2).astype(np.int64))
-        parts["keypoints"].append(z["keypoints"].reshape(n * 2, len(DETECTOR_KEYPOINTS), 2))
-        parts["hand_side"].append(np.repeat(z["hand_side"], 2))
+        parts["present"].append(z["present"].reshape(n * 2, 2))
+        parts["cell"].append(z["cell"].reshape(n * 2, 2, 2).astype(np.int64))
+        parts["keypoints"].append(z["keypoints"].reshape(n * 2, 2, len(DETECTOR_KEYPOINTS), 2))
+        parts["two_hands"].append(np.repeat(z["two_hands"], 2))
         parts["activity"].append(np.repeat(z["activity"], 2))
         parts["distractors"].append(np.repeat(z["distractors"], 2))
     if not parts["images"]:
@@ -79,23 +86,31 @@ def auc(scores_pos: np.ndarray, scores_neg: np.ndarray) -> float:
 
 
 def metrics(out: np.ndarray, split: dict, threshold: float | None = None) -> dict:
+    """Per view: a hand anywhere against none (the best presence of either side), and per hand
+    shown (view, side): its side's presence, and its keypoints read at that side's best cell."""
     presence, keypoints = Det.decode(out)
     score = presence.max(axis=1)
-    present = split["present"] == 1
-    side = split["hand_side"].astype(int)
-    result = {"views": int(len(score)), "views_with_hand": int(present.sum()),
-              "presence_auc": auc(score[present], score[~present])}
+    any_hand = split["present"].max(axis=1) == 1
+    views, sides = np.nonzero(split["present"] == 1)  # every hand shown
+    result = {"views": int(len(score)), "views_with_hand": int(any_hand.sum()),
+              "hands_shown": int(len(views)),
+              "views_with_two_hands": int((split["present"].sum(axis=1) == 2).sum()),
+              "presence_auc": auc(score[any_hand], score[~any_hand])}
     if threshold is not None:
         result["threshold"] = threshold
-        result["false_positive_rate"] = float((score[~present] >= threshold).mean())
-        result["recall"] = float((score[present] >= threshold).mean())
-        distractor_views = (~present) & (split["distractors"] > 0)
+        result["false_positive_rate"] = float((score[~any_hand] >= threshold).mean())
+        result["recall"] = float((presence[views, sides] >= threshold).mean())
+        two = split["present"][views].sum(axis=1) == 2
+        result["recall_two_hands_in_view"] = float((presence[views[two], sides[two]] >= threshold).mean()) \
+            if two.any() else float("nan")
+        distractor_views = (~any_hand) & (split["distractors"] > 0)
         result["false_positive_rate_with_distractors"] = float((score[distractor_views] >= threshold).mean()) \
             if distractor_views.any() else float("nan")
-    idx = np.where(present)[0]
-    result["side_accuracy"] = float((presence[idx].argmax(axis=1) == side[idx]).mean())
-    kp = keypoints[idx, side[idx]]
-    err = np.linalg.norm(kp - split["keypoints"][idx], axis=-1)  # detector pixels
+    # Side: the hand's own side scores above the other side in views with only that hand.
+    alone = split["present"][views].sum(axis=1) == 1
+    result["side_accuracy"] = float((presence[views[alone], sides[alone]] > presence[views[alone], 1 - sides[alone]]).mean())
+    kp = keypoints[views, sides]
+    err = np.linalg.norm(kp - split["keypoints"][views, sides], axis=-1)  # detector pixels
     result["keypoint_error_px_p50"] = {n: float(np.median(err[:, k])) for k, n in enumerate(KEYPOINT_NAMES)}
     result["keypoint_error_px_p95"] = {n: float(np.percentile(err[:, k], 95)) for k, n in enumerate(KEYPOINT_NAMES)}
     return result
@@ -105,7 +120,7 @@ def choose_threshold(out: np.ndarray, split: dict, max_fpr: float) -> float:
     """The lowest presence threshold whose false-positive rate on the split's no-hand views is at most
     `max_fpr` (a hand shown when there is none is what a user sees; a missed one costs a frame)."""
     presence, _ = Det.decode(out)
-    neg = np.sort(presence.max(axis=1)[split["present"] == 0])
+    neg = np.sort(presence.max(axis=1)[split["present"].max(axis=1) == 0])
     if len(neg) == 0:
         return 0.5
     k = int(np.floor((1 - max_fpr) * len(neg)))
@@ -117,11 +132,12 @@ def train(args):
     gen = torch.Generator().manual_seed(args.seed)
     torch.set_num_threads(args.threads)
     train_set, val_set = load_split(args.data, "train"), load_split(args.data, "val")
-    print(f"train views {len(train_set['present'])} ({train_set['present'].mean():.2f} with a hand), "
-          f"val views {len(val_set['present'])}", flush=True)
+    print(f"train views {len(train_set['present'])} ({train_set['present'].max(axis=1).mean():.2f} with a hand, "
+          f"{(train_set['present'].sum(axis=1) == 2).mean():.2f} with two), val views {len(val_set['present'])}",
+          flush=True)
     model = Det.HandDetector()
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=1e-4)
-    n = len(train_set["present"])
+    n = len(train_set["images"])
     steps = args.epochs * (n // args.batch)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=args.lr, total_steps=steps, pct_start=0.15)
     tensors = {k: torch.from_numpy(v) for k, v in train_set.items()}
@@ -133,8 +149,7 @@ def train(args):
         for i in range(n // args.batch):
             b = order[i * args.batch:(i + 1) * args.batch]
             images = photometric(tensors["images"][b].float() / 255.0, gen)
-            batch = (images, tensors["present"][b].float(), tensors["cell"][b], tensors["keypoints"][b],
-                     tensors["hand_side"][b])
+            batch = (images, tensors["present"][b].float(), tensors["cell"][b], tensors["keypoints"][b])
             if torch.rand(1, generator=gen).item() < 0.5:
                 batch = Det.flip_views(*batch)
             total, pres, off = Det.loss(model(batch[0]), *batch[1:])
@@ -210,7 +225,8 @@ def main():
     export(model, path, threshold)
     # ONNX Runtime against PyTorch on real test views, and the reference pair for the Rust test.
     s = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    pick = [int(np.argmax(test_set["present"])), int(np.argmin(test_set["present"]))]
+    shown = test_set["present"].sum(axis=1)
+    pick = [int(np.argmax(shown)), int(np.argmin(shown))]
     x = test_set["images"][pick].astype(np.float32) / 255.0
     ort_out = s.run(None, {"images": x})[0]
     with torch.no_grad():
@@ -249,33 +265,34 @@ of two, decodes it (`src/detector/`) and re-acquires the hand from the triangula
   `avi_ht_presence_threshold` = `{r['presence_threshold']:.4f}` (chosen on validation: no-hand views
   above it at most 0.5% of the time).
 - Trained by `python -m avi_ht.train_detector --epochs {r['epochs']}` on `avi-ht detector-dataset`
-  (simulated; subjects 0-3 train, 4 validation, 5 test; both hands; each session has time with the
-  hand out of every view, 30% start without it, 60% have 1-4 hand-like distractors), {r['train_s'] / 60:.0f} min
-  on 2 CPU cores. Photometric augmentation (gain, gamma, noise) and mirroring (a left hand becomes a
-  right one).
+  (simulated; subjects 0-3 train, 4 validation, 5 test; one-hand sessions of either hand and
+  two-hand sessions of the bimanual activities, both hands labelled in every view; each session has
+  time with a hand out of every view, 30% start without it, 60% have 1-4 hand-like distractors),
+  {r['train_s'] / 60:.0f} min on 2 CPU cores. Photometric augmentation (gain, gamma, noise) and mirroring (a left
+  hand becomes a right one and the right one a left one).
 - ONNX Runtime against PyTorch: max difference {r['ort_vs_torch_max_diff']:.2e}.
 - ONNX Runtime {r['ort_version']}, 1 thread, both views: p50 {r['latency_ms_1_thread_stereo']['p50']:.3f} ms,
   p99 {r['latency_ms_1_thread_stereo']['p99']:.3f} ms (Python, this VM; the daemon's figure is in BENCHMARKS.md).
 
 | per view | validation (subject 4) | test (subject 5) |
 |---|---|---|
-| views (with a hand) | {v['views']} ({v['views_with_hand']}) | {t['views']} ({t['views_with_hand']}) |
+| views (with a hand; with two) | {v['views']} ({v['views_with_hand']}; {v['views_with_two_hands']}) | {t['views']} ({t['views_with_hand']}; {t['views_with_two_hands']}) |
 | presence AUC, hand vs none | {v['presence_auc']:.4f} | {t['presence_auc']:.4f} |
-| recall at the threshold | {v['recall']:.3f} | {t['recall']:.3f} |
+| recall at the threshold, per hand shown | {v['recall']:.3f} | {t['recall']:.3f} |
+| ... of hands in a view with both | {v['recall_two_hands_in_view']:.3f} | {t['recall_two_hands_in_view']:.3f} |
 | false positives on no-hand views | {v['false_positive_rate']:.4f} | {t['false_positive_rate']:.4f} |
 | ... of those with distractors | {v['false_positive_rate_with_distractors']:.4f} | {t['false_positive_rate_with_distractors']:.4f} |
-| side right | {v['side_accuracy']:.3f} | {t['side_accuracy']:.3f} |
+| side right (views with one hand) | {v['side_accuracy']:.3f} | {t['side_accuracy']:.3f} |
 | keypoint error p50, detector px (x4 camera px) | {kp(v, 'p50')} | {kp(t, 'p50')} |
 | keypoint error p95 | {kp(v, 'p95')} | {kp(t, 'p95')} |
 
-Thresholds: at the acquisition threshold above, a quarter of the views with a hand are missed
-(a frame has two views: {100 * (1 - v['recall']):.0f}% of views, fewer frames), which only delays a re-acquisition by a frame or
-two; the daemon keeps a track down to 0.5 (`detector.keep_threshold`, docs/detector.md).
+Thresholds: at the acquisition threshold above, {100 * (1 - v['recall']):.0f}% of the hands shown are missed in a view
+(a frame has two views, so fewer frames), which only delays a re-acquisition by a frame or two; the
+daemon keeps a track down to 0.5 (`detector.keep_threshold`, docs/detector.md).
 
-Limits: simulated images only (one glove's grey, the simulator's lighting); one hand per view is
-labelled (a second hand is issue 27's); a hand with fewer than 6 landmarks in the image counts as
-none. Hand-like distractors are the hardest negatives: on validation every no-hand view above
-0.7 came from one session's distractor, seen for seconds.
+Limits: simulated images only (one glove's grey, the simulator's lighting); a hand with fewer than
+6 landmarks in the image counts as none; one cell per side, so two hands of one side (another
+person's) are one. Hand-like distractors are the hardest negatives (the row above).
 """)
 
 

@@ -124,16 +124,21 @@ fn main() -> Result<()> {
     }
     let mut notify = daemon::systemd::Notify::from_env();
     let ready = std::cell::Cell::new(false);
-    let service = avi_ht_client::pose_service_name(&config.publish.service_prefix, config.hand());
+    let service = config
+        .hands()
+        .iter()
+        .map(|&h| avi_ht_client::pose_service_name(&config.publish.service_prefix, h))
+        .collect::<Vec<_>>()
+        .join(" and ");
+    let which = match config.hands() {
+        [hand] => format!("the {} hand", hand.name()),
+        _ => "both hands".to_string(),
+    };
     let report = daemon::run(&config, stop.clone(), || {
         if !ready.get() {
             ready.set(true);
             notify.ready();
-            notify.status(&format!(
-                "tracking the {} hand ({} mode) on {service}",
-                config.hand.name(),
-                config.mode.name()
-            ));
+            notify.status(&format!("tracking {which} ({} mode) on {service}", config.mode.name()));
         }
         notify.watchdog();
     });

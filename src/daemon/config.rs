@@ -11,9 +11,9 @@ use avi_ht_client::{FusionMode, Hand};
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
-    /// "left" or "right".
+    /// "left", "right" or "both".
     #[serde(with = "hand_name")]
-    pub hand: Hand,
+    pub hand: Hands,
     /// "avi-ht" (default), "vision", "imu" or "ekf".
     #[serde(default = "default_mode", with = "mode_name")]
     pub mode: FusionMode,
@@ -140,15 +140,42 @@ mod mode_name {
     }
 }
 
+/// The hands a daemon tracks: one, or both from the same cameras (`docs/daemon.md`, "Two hands").
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Hands {
+    One(Hand),
+    Both,
+}
+
+impl Hands {
+    pub const ALL: [Hands; 3] = [Hands::One(Hand::Left), Hands::One(Hand::Right), Hands::Both];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Hands::One(hand) => hand.name(),
+            Hands::Both => "both",
+        }
+    }
+
+    /// The hands tracked, left first.
+    pub fn list(self) -> &'static [Hand] {
+        match self {
+            Hands::One(Hand::Left) => &[Hand::Left],
+            Hands::One(Hand::Right) => &[Hand::Right],
+            Hands::Both => &[Hand::Left, Hand::Right],
+        }
+    }
+}
+
 mod hand_name {
     use super::*;
 
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Hand, D::Error> {
-        by_name_of(d, "hand", &[Hand::Left, Hand::Right], Hand::name)
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Hands, D::Error> {
+        by_name_of(d, "hand", &Hands::ALL, Hands::name)
     }
 
-    pub fn serialize<S: Serializer>(hand: &Hand, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(hand.name())
+    pub fn serialize<S: Serializer>(hands: &Hands, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(hands.name())
     }
 }
 
@@ -684,8 +711,9 @@ impl Config {
         self.mode
     }
 
-    pub fn hand(&self) -> Hand {
-        self.hand
+    /// The hands this daemon tracks, left first.
+    pub fn hands(&self) -> &'static [Hand] {
+        self.hand.list()
     }
 }
 
@@ -774,7 +802,7 @@ mod tests {
         .unwrap();
         assert_eq!(
             (c.hand, c.mode, c.source.kind, c.source.pace),
-            (Hand::Right, FusionMode::Ekf, SourceKind::Replay, ReplayPace::Fast)
+            (Hands::One(Hand::Right), FusionMode::Ekf, SourceKind::Replay, ReplayPace::Fast)
         );
         let text = toml::to_string(&c).unwrap();
         assert!(

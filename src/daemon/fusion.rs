@@ -74,20 +74,155 @@ pub struct FusionStats {
 }
 
 /// Runs on the fusion thread just before a frame is tracked, with the frame's capture time
-/// (host ns) and the tracker. Production sets none; evaluation crops from the recorded truth
-/// with one (`avi_ht_tools::eval::truth_crops`).
+/// (host ns) and the first hand's tracker. Production sets none; evaluation crops from the
+/// recorded truth with one (`avi_ht_tools::eval::truth_crops`).
 pub type BeforeTrack = Box<dyn FnMut(u64, &mut Tracker) + Send>;
 
-pub struct FusionLoop {
+/// One tracked hand: its glove's samples and features, its tracker, its publisher, its counts.
+/// With two hands the loop has two lanes fed by the same camera frames; nothing one lane waits
+/// for or loses stops the other (`docs/daemon.md`, "Two hands").
+pub struct HandLane {
     imu: Consumer<ImuSample>,
-    cameras: Vec<Consumer<CameraFrame>>,
     builder: ImuFeatureBuilder,
     tracker: Tracker,
     publisher: PosePublisher,
     glove: Arc<GloveStatus>,
-    settings: FusionSettings,
+    /// This hand's counts; the frame counts (`frames`, `paired_frames`, stale drops) are the
+    /// loop's, the same in every lane.
     stats: FusionStats,
-    /// Per-stage latencies of tracked frames.
+    /// Newest sample time seen on this glove (host ns).
+    last_imu_ns: Option<u64>,
+    last_imu_only_ns: u64,
+    dropped_since_publish: u32,
+    /// The capture time of the frame now waiting for this glove's samples, if one is.
+    waiting_for_imu: Option<u64>,
+    pose: HandPose,
+    last_error: Option<TrackError>,
+    /// Glove-rate poses, when the settings ask for them.
+    glove_poses: Option<GlovePoses>,
+}
+
+impl HandLane {
+    pub fn new(
+        imu: Consumer<ImuSample>,
+        builder: ImuFeatureBuilder,
+        tracker: Tracker,
+        publisher: PosePublisher,
+        glove: Arc<GloveStatus>,
+        glove_rate_poses: bool,
+    ) -> Self {
+        HandLane {
+            glove_poses: glove_rate_poses.then(|| GlovePoses::new(&tracker)),
+            imu,
+            builder,
+            tracker,
+            publisher,
+            glove,
+            stats: FusionStats::default(),
+            last_imu_ns: None,
+            last_imu_only_ns: 0,
+            dropped_since_publish: 0,
+            waiting_for_imu: None,
+            pose: HandPose::empty(),
+            last_error: None,
+        }
+    }
+
+    pub fn stats(&self) -> &FusionStats {
+        &self.stats
+    }
+
+    pub fn publisher(&self) -> &PosePublisher {
+        &self.publisher
+    }
+
+    pub fn publisher_mut(&mut self) -> &mut PosePublisher {
+        &mut self.publisher
+    }
+
+    pub fn side(&self) -> avi_ht_core::hand::HandSide {
+        self.tracker.calibration().side
+    }
+
+    /// Its glove is connected and its newest sample is at most `timeout_ns` older than `now_ns`.
+    fn glove_present(&self, now_ns: u64, timeout_ns: u64) -> bool {
+        let connected = self.glove.connected.load(Ordering::Acquire);
+        connected && self.last_imu_ns.is_some_and(|t| now_ns.saturating_sub(t) <= timeout_ns)
+    }
+
+    fn drain_imu(&mut self) -> bool {
+        let mut any = false;
+        while let Some(sample) = self.imu.front() {
+            self.builder.push(sample);
+            self.last_imu_ns = Some(self.last_imu_ns.map_or(sample.host_time_ns, |t| t.max(sample.host_time_ns)));
+            self.imu.pop();
+            self.stats.imu_samples += 1;
+            any = true;
+        }
+        any
+    }
+
+    /// Publishes a tracked pose, or counts the `camera_frames` it was made from as dropped.
+    /// Returns whether a pose was published.
+    fn note_result(
+        &mut self,
+        result: Result<(), TrackError>,
+        camera_frames: u32,
+        timings: &mut StageHistograms,
+        record: Option<&crate::record::RecordTap>,
+    ) -> bool {
+        let mut published = false;
+        match result {
+            Ok(()) => {
+                self.last_error = None;
+                self.pose.dropped_frames = self.dropped_since_publish;
+                let _s = tracing::trace_span!("publish").entered();
+                let start = monotonic_ns();
+                let sent = self.publisher.publish(&mut self.pose);
+                timings.publish.saturating_record(monotonic_ns() - start);
+                // The publisher counts its failures (sends and wake-ups); the stats show its count.
+                self.stats.publish_errors = self.publisher.publish_errors();
+                match sent {
+                    Ok(()) => {
+                        self.stats.published += 1;
+                        self.dropped_since_publish = 0;
+                        published = true;
+                        if let Some(tap) = record {
+                            tap.pose(&self.pose);
+                        }
+                    }
+                    Err(e) => tracing::warn!("publishing failed: {e}"),
+                }
+            }
+            Err(e) => {
+                self.stats.untracked_frames += 1;
+                self.dropped_since_publish += camera_frames;
+                // Say it once per change, not per frame.
+                if self.last_error.as_ref() != Some(&e) {
+                    tracing::warn!(hand = self.side().name(), "frame not tracked: {e}");
+                    self.last_error = Some(e);
+                }
+            }
+        }
+        let t = &self.tracker;
+        let s = &mut self.stats;
+        s.acquisitions = t.acquisitions;
+        s.inferences = t.inferences;
+        s.detections = t.detections;
+        s.wrong_tracks = t.wrong_tracks;
+        s.no_hand_frames = t.no_hand_frames;
+        s.non_finite_outputs = t.non_finite_outputs;
+        s.out_of_range_outputs = t.out_of_range_outputs;
+        published
+    }
+}
+
+pub struct FusionLoop {
+    /// One per tracked hand, in the config's order (left first).
+    lanes: Vec<HandLane>,
+    cameras: Vec<Consumer<CameraFrame>>,
+    settings: FusionSettings,
+    /// Per-stage latencies of tracked frames (every hand's).
     timings: StageHistograms,
     /// Decides how long frames wait (for a partner, for glove samples); stage timings measure
     /// with the host clock directly.
@@ -96,26 +231,18 @@ pub struct FusionLoop {
     /// The head tracker's poses (empty without one) and the newest few of them.
     head_poses: Consumer<ReceivedHeadPose>,
     head: HeadPoseTrack,
-    /// Newest data time seen on the glove and on each camera (host ns).
-    last_imu_ns: Option<u64>,
+    /// Newest data time seen on each camera (host ns).
     last_frame_ns: [Option<u64>; VIEWS],
-    last_imu_only_ns: u64,
     first_data_ns: Option<u64>,
     /// Capture time of the last frame or IMU-only pose tracked: nothing older is tracked after
     /// it, so the poses' capture times only increase.
     last_tracked_ns: Option<u64>,
-    dropped_since_publish: u32,
-    /// The capture time of the frame now waiting for glove samples, if one is.
-    waiting_for_imu: Option<u64>,
-    pose: HandPose,
-    last_error: Option<TrackError>,
-    /// Glove-rate poses, when the settings ask for them.
-    glove_poses: Option<GlovePoses>,
     /// `--record`: every published pose is also recorded (never waits: `crate::record`).
     record: Option<crate::record::RecordTap>,
 }
 
 impl FusionLoop {
+    /// A loop tracking one hand.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         imu: Consumer<ImuSample>,
@@ -127,32 +254,30 @@ impl FusionLoop {
         glove: Arc<GloveStatus>,
         settings: FusionSettings,
     ) -> Self {
-        let glove_poses = settings.glove_rate_poses.then(|| GlovePoses::new(&tracker));
+        let lane = HandLane::new(imu, builder, tracker, publisher, glove, settings.glove_rate_poses);
+        FusionLoop::with_lanes(vec![lane], cameras, head_poses, settings)
+    }
+
+    /// A loop tracking one hand per lane from the same cameras.
+    pub fn with_lanes(
+        lanes: Vec<HandLane>,
+        cameras: Vec<Consumer<CameraFrame>>,
+        head_poses: Consumer<ReceivedHeadPose>,
+        settings: FusionSettings,
+    ) -> Self {
         FusionLoop {
-            glove_poses,
-            imu,
+            lanes,
             cameras,
-            builder,
-            tracker,
-            publisher,
-            glove,
             settings,
-            stats: FusionStats::default(),
             timings: StageHistograms::default(),
             clock: Arc::new(HostClock),
             before_track: None,
             record: None,
             head_poses,
             head: HeadPoseTrack::default(),
-            last_imu_ns: None,
             last_frame_ns: [None; VIEWS],
-            last_imu_only_ns: 0,
             first_data_ns: None,
             last_tracked_ns: None,
-            dropped_since_publish: 0,
-            waiting_for_imu: None,
-            pose: HandPose::empty(),
-            last_error: None,
         }
     }
 
@@ -167,25 +292,31 @@ impl FusionLoop {
         self.before_track = Some(hook);
     }
 
+    /// The first hand's counts (with one hand, the loop's).
     pub fn stats(&self) -> &FusionStats {
-        &self.stats
+        &self.lanes[0].stats
+    }
+
+    pub fn lanes(&self) -> &[HandLane] {
+        &self.lanes
     }
 
     pub fn timings(&self) -> &StageHistograms {
         &self.timings
     }
 
+    /// The first hand's publisher.
     pub fn publisher(&self) -> &PosePublisher {
-        &self.publisher
+        &self.lanes[0].publisher
     }
 
     pub fn publisher_mut(&mut self) -> &mut PosePublisher {
-        &mut self.publisher
+        &mut self.lanes[0].publisher
     }
 
     /// The stream's present: the newest time any sensor reported.
     fn data_now(&self) -> Option<u64> {
-        self.last_frame_ns.iter().chain([&self.last_imu_ns]).flatten().copied().max()
+        self.last_frame_ns.iter().copied().chain(self.lanes.iter().map(|l| l.last_imu_ns)).flatten().max()
     }
 
     fn camera_missing(&self, v: usize) -> bool {
@@ -198,25 +329,19 @@ impl FusionLoop {
         now.saturating_sub(since) > self.settings.camera_timeout_ns
     }
 
-    fn glove_present(&self) -> bool {
-        let connected = self.glove.connected.load(Ordering::Acquire);
-        let now = self.data_now().unwrap_or(0);
-        connected && self.last_imu_ns.is_some_and(|t| now.saturating_sub(t) <= self.settings.glove_timeout_ns)
+    fn glove_present(&self, lane: usize) -> bool {
+        self.lanes[lane].glove_present(self.data_now().unwrap_or(0), self.settings.glove_timeout_ns)
     }
 
     /// Everything has ended (replay finished, drivers gone).
     fn finished(&self) -> bool {
-        self.imu.finished() && self.cameras.iter().all(|c| c.finished())
+        self.lanes.iter().all(|l| l.imu.finished()) && self.cameras.iter().all(|c| c.finished())
     }
 
     fn drain_imu(&mut self) -> bool {
         let mut any = false;
-        while let Some(sample) = self.imu.front() {
-            self.builder.push(sample);
-            self.last_imu_ns = Some(self.last_imu_ns.map_or(sample.host_time_ns, |t| t.max(sample.host_time_ns)));
-            self.imu.pop();
-            self.stats.imu_samples += 1;
-            any = true;
+        for lane in &mut self.lanes {
+            any |= lane.drain_imu();
         }
         any
     }
@@ -239,8 +364,10 @@ impl FusionLoop {
                 || (!self.settings.lossless && c.len() > 1)
             {
                 c.pop();
-                self.stats.stale_frames_dropped += 1;
-                self.dropped_since_publish += 1;
+                for lane in &mut self.lanes {
+                    lane.stats.stale_frames_dropped += 1;
+                    lane.dropped_since_publish += 1;
+                }
             }
         }
     }
@@ -315,15 +442,20 @@ impl FusionLoop {
             worked = true;
         } else if self.publish_glove_poses() {
             worked = true;
-        } else if self.cameras.iter().enumerate().all(|(v, _)| self.camera_missing(v)) && self.glove_present() {
-            // No camera: IMU-only poses at the camera rate, on the IMU's clock; none before the
-            // last frame tracked (a glove that lags the cameras would send poses back in time).
-            let now = self.last_imu_ns.unwrap_or(0);
-            let after_last = self.last_tracked_ns.is_none_or(|t| now > t);
-            if after_last && now >= self.last_imu_only_ns + self.settings.imu_only_period_ns {
-                self.last_imu_only_ns = now;
-                self.track_imu_only(now);
-                worked = true;
+        } else if self.cameras.iter().enumerate().all(|(v, _)| self.camera_missing(v)) {
+            // No camera: IMU-only poses at the camera rate, on each glove's clock; none before
+            // the last frame tracked (a glove that lags the cameras would send poses back in time).
+            for lane in 0..self.lanes.len() {
+                if !self.glove_present(lane) {
+                    continue;
+                }
+                let now = self.lanes[lane].last_imu_ns.unwrap_or(0);
+                let after_last = self.last_tracked_ns.is_none_or(|t| now > t);
+                if after_last && now >= self.lanes[lane].last_imu_only_ns + self.settings.imu_only_period_ns {
+                    self.lanes[lane].last_imu_only_ns = now;
+                    self.track_imu_only(lane, now);
+                    worked = true;
+                }
             }
         }
         worked
@@ -339,33 +471,42 @@ impl FusionLoop {
         (if capture == u64::MAX { 0 } else { capture }, receive)
     }
 
-    /// Live: whether the frame should wait for glove samples that have not landed yet (the
-    /// glove is streaming, its newest sample is before the frame's time, and the frame arrived
-    /// less than IMU_WAIT_NS ago). A replay pushes a frame after its samples: never waits.
+    /// Live: whether the frame should wait for glove samples that have not landed yet (a glove
+    /// is streaming, its newest sample is before the frame's time, and the frame arrived less
+    /// than IMU_WAIT_NS ago). A replay pushes a frame after its samples: never waits. With two
+    /// gloves the frame waits for the later one, never longer than IMU_WAIT_NS; a glove that
+    /// stopped streaming is not waited for.
     fn imu_late_for(&mut self, use_view: [bool; VIEWS]) -> bool {
-        if self.settings.lossless || !self.glove_present() {
+        if self.settings.lossless {
             return false;
         }
         let (capture, receive) = self.frame_times(use_view);
-        let wanted = capture as i64 + self.tracker.settings().imu_offset_ns - IMU_HALF_PERIOD_NS;
-        let late = self.last_imu_ns.is_some_and(|t| (t as i64) < wanted);
-        let first_look = self.waiting_for_imu != Some(capture);
-        if late && first_look {
-            self.waiting_for_imu = Some(capture);
-            self.stats.imu_waits += 1;
-        }
-        if !late {
-            return false;
-        }
         let waiting = self.clock.now_ns().saturating_sub(receive) < IMU_WAIT_NS;
-        if !waiting {
-            self.stats.imu_wait_timeouts += 1;
+        let mut wait = false;
+        for lane in 0..self.lanes.len() {
+            if !self.glove_present(lane) {
+                continue;
+            }
+            let l = &mut self.lanes[lane];
+            let wanted = capture as i64 + l.tracker.settings().imu_offset_ns - IMU_HALF_PERIOD_NS;
+            let late = l.last_imu_ns.is_some_and(|t| (t as i64) < wanted);
+            if !late {
+                continue;
+            }
+            if l.waiting_for_imu != Some(capture) {
+                l.waiting_for_imu = Some(capture);
+                l.stats.imu_waits += 1;
+            }
+            if !waiting {
+                l.stats.imu_wait_timeouts += 1;
+            }
+            wait |= waiting;
         }
-        waiting
+        wait
     }
 
     fn track_frame(&mut self, use_view: [bool; VIEWS]) {
-        let glove = self.glove_present();
+        let (now, glove_timeout) = (self.data_now().unwrap_or(0), self.settings.glove_timeout_ns);
         let (capture, receive) = self.frame_times(use_view);
         self.drain_head_poses();
         // The poses that had arrived with the frame: the same whatever the threads' interleaving
@@ -384,44 +525,50 @@ impl FusionLoop {
                 world_from_rig: head,
             };
             if let Some(hook) = self.before_track.as_mut() {
-                hook(capture, &mut self.tracker);
+                hook(capture, &mut self.lanes[0].tracker);
             }
-            let start = monotonic_ns();
-            let result = self.tracker.track(&input, &self.builder, glove, &mut self.pose);
-            let t = &mut self.timings;
-            let stages = self.tracker.last_stages;
-            t.queue.saturating_record(start.saturating_sub(receive));
-            t.track.saturating_record(monotonic_ns() - start);
-            t.imu_window.saturating_record(stages.imu_window_ns);
-            if stages.crop_ns > 0 {
-                t.crop.saturating_record(stages.crop_ns);
+            // The hands one after the other on this thread: each lane's pose goes out as soon as
+            // it is made.
+            for lane in self.lanes.iter_mut() {
+                let glove = lane.glove_present(now, glove_timeout);
+                let start = monotonic_ns();
+                let result = lane.tracker.track(&input, &lane.builder, glove, &mut lane.pose);
+                let t = &mut self.timings;
+                let stages = lane.tracker.last_stages;
+                t.queue.saturating_record(start.saturating_sub(receive));
+                t.track.saturating_record(monotonic_ns() - start);
+                t.imu_window.saturating_record(stages.imu_window_ns);
+                if stages.crop_ns > 0 {
+                    t.crop.saturating_record(stages.crop_ns);
+                }
+                if stages.inference_ns > 0 {
+                    t.inference.saturating_record(stages.inference_ns);
+                }
+                if stages.detector_ns > 0 {
+                    t.detector.saturating_record(stages.detector_ns);
+                }
+                if result.is_ok()
+                    && let Some(g) = lane.glove_poses.as_mut()
+                {
+                    // Carried forward by the samples that had come when the frame did (live, no
+                    // later one exists yet), so it is no older than the glove poses already out.
+                    g.on_camera_pose(&lane.tracker, &lane.builder, receive, &mut lane.pose);
+                }
+                let frames = use_view.iter().filter(|u| **u).count() as u32;
+                let published = lane.note_result(result, frames, &mut self.timings, self.record.as_ref());
+                if published {
+                    let p = &lane.pose;
+                    // From the frame's own times (a glove-rate pose's capture time is its newest sample's).
+                    self.timings.receive_to_publish.saturating_record(p.publish_time_ns.saturating_sub(receive));
+                    self.timings.capture_to_publish.saturating_record(p.publish_time_ns.saturating_sub(capture));
+                }
+                lane.stats.frames += 1;
+                if use_view.iter().all(|u| *u) {
+                    lane.stats.paired_frames += 1;
+                } else {
+                    lane.stats.single_view_frames += 1;
+                }
             }
-            if stages.inference_ns > 0 {
-                t.inference.saturating_record(stages.inference_ns);
-            }
-            if stages.detector_ns > 0 {
-                t.detector.saturating_record(stages.detector_ns);
-            }
-            if result.is_ok()
-                && let Some(g) = self.glove_poses.as_mut()
-            {
-                // Carried forward by the samples that had come when the frame did (live, no later
-                // one exists yet), so it is no older than the glove poses already out.
-                g.on_camera_pose(&self.tracker, &self.builder, receive, &mut self.pose);
-            }
-            let published = self.note_result(result, use_view.iter().filter(|u| **u).count() as u32);
-            if published {
-                let p = &self.pose;
-                // From the frame's own times (a glove-rate pose's capture time is its newest sample's).
-                self.timings.receive_to_publish.saturating_record(p.publish_time_ns.saturating_sub(receive));
-                self.timings.capture_to_publish.saturating_record(p.publish_time_ns.saturating_sub(capture));
-            }
-        }
-        self.stats.frames += 1;
-        if use_view.iter().all(|u| *u) {
-            self.stats.paired_frames += 1;
-        } else {
-            self.stats.single_view_frames += 1;
         }
         for v in 0..VIEWS {
             if use_view[v] {
@@ -430,40 +577,43 @@ impl FusionLoop {
         }
     }
 
-    /// Publishes a glove pose for each sample that came since the last pose and before the
-    /// waiting camera frame's arrival (that frame's own pose comes next). Returns whether any was.
     /// Record every pose published from now on (`avi-htd --record`).
     pub fn record_poses(&mut self, tap: crate::record::RecordTap) {
         self.record = Some(tap);
     }
 
+    /// Publishes a glove pose for each sample that came since the last pose and before the
+    /// waiting camera frame's arrival (that frame's own pose comes next), for every hand.
+    /// Returns whether any was.
     fn publish_glove_poses(&mut self) -> bool {
-        let Some(g) = self.glove_poses.as_mut() else { return false };
         let limit = (0..VIEWS)
             .filter_map(|v| self.cameras.get(v).and_then(|c| c.front()).map(|f| f.receive_ns))
             .min()
             .unwrap_or(u64::MAX);
         let mut any = false;
-        while g.next(&self.tracker, &self.builder, limit, &mut self.pose) {
-            let sent = self.publisher.publish(&mut self.pose);
-            self.stats.publish_errors = self.publisher.publish_errors();
-            match sent {
-                Ok(()) => {
-                    self.stats.published += 1;
-                    if let Some(tap) = &self.record {
-                        tap.pose(&self.pose);
+        for lane in &mut self.lanes {
+            let Some(g) = lane.glove_poses.as_mut() else { continue };
+            while g.next(&lane.tracker, &lane.builder, limit, &mut lane.pose) {
+                let sent = lane.publisher.publish(&mut lane.pose);
+                lane.stats.publish_errors = lane.publisher.publish_errors();
+                match sent {
+                    Ok(()) => {
+                        lane.stats.published += 1;
+                        if let Some(tap) = &self.record {
+                            tap.pose(&lane.pose);
+                        }
                     }
+                    Err(e) => tracing::warn!("publishing a glove pose failed: {e}"),
                 }
-                Err(e) => tracing::warn!("publishing a glove pose failed: {e}"),
+                lane.stats.glove_poses = g.published;
+                any = true;
             }
-            self.stats.glove_poses = g.published;
-            any = true;
         }
         any
     }
 
-    fn track_imu_only(&mut self, now: u64) {
-        let glove = self.glove_present();
+    fn track_imu_only(&mut self, lane: usize, now: u64) {
+        let glove = self.glove_present(lane);
         let input = FrameInput {
             views: [None, None],
             capture_ns: now,
@@ -473,56 +623,11 @@ impl FusionLoop {
         };
         // A camera frame from before this pose that turns up late (its camera stalled and was
         // taken for missing) is stale now.
-        self.last_tracked_ns = Some(now);
-        let result = self.tracker.track(&input, &self.builder, glove, &mut self.pose);
-        self.stats.imu_only_poses += 1;
-        self.note_result(result, 0);
-    }
-
-    /// Publishes a tracked pose, or counts the `camera_frames` it was made from as dropped.
-    /// Returns whether a pose was published.
-    fn note_result(&mut self, result: Result<(), TrackError>, camera_frames: u32) -> bool {
-        let mut published = false;
-        match result {
-            Ok(()) => {
-                self.last_error = None;
-                self.pose.dropped_frames = self.dropped_since_publish;
-                let _s = tracing::trace_span!("publish").entered();
-                let start = monotonic_ns();
-                let sent = self.publisher.publish(&mut self.pose);
-                self.timings.publish.saturating_record(monotonic_ns() - start);
-                // The publisher counts its failures (sends and wake-ups); the stats show its count.
-                self.stats.publish_errors = self.publisher.publish_errors();
-                match sent {
-                    Ok(()) => {
-                        self.stats.published += 1;
-                        self.dropped_since_publish = 0;
-                        published = true;
-                        if let Some(tap) = &self.record {
-                            tap.pose(&self.pose);
-                        }
-                    }
-                    Err(e) => tracing::warn!("publishing failed: {e}"),
-                }
-            }
-            Err(e) => {
-                self.stats.untracked_frames += 1;
-                self.dropped_since_publish += camera_frames;
-                // Say it once per change, not per frame.
-                if self.last_error.as_ref() != Some(&e) {
-                    tracing::warn!("frame not tracked: {e}");
-                    self.last_error = Some(e);
-                }
-            }
-        }
-        self.stats.acquisitions = self.tracker.acquisitions;
-        self.stats.inferences = self.tracker.inferences;
-        self.stats.detections = self.tracker.detections;
-        self.stats.wrong_tracks = self.tracker.wrong_tracks;
-        self.stats.no_hand_frames = self.tracker.no_hand_frames;
-        self.stats.non_finite_outputs = self.tracker.non_finite_outputs;
-        self.stats.out_of_range_outputs = self.tracker.out_of_range_outputs;
-        published
+        self.last_tracked_ns = Some(self.last_tracked_ns.map_or(now, |t| t.max(now)));
+        let l = &mut self.lanes[lane];
+        let result = l.tracker.track(&input, &l.builder, glove, &mut l.pose);
+        l.stats.imu_only_poses += 1;
+        l.note_result(result, 0, &mut self.timings, self.record.as_ref());
     }
 
     /// Runs until `stop` or until every source has finished. `tick` runs every iteration (the
@@ -535,7 +640,9 @@ impl FusionLoop {
         mut report: impl FnMut(&FusionStats),
     ) -> FusionStats {
         let mut last_report = Instant::now();
-        self.imu.wake_this_thread_on_push();
+        for lane in &self.lanes {
+            lane.imu.wake_this_thread_on_push();
+        }
         for c in &self.cameras {
             c.wake_this_thread_on_push();
         }
@@ -547,7 +654,7 @@ impl FusionLoop {
             tick();
             if last_report.elapsed() >= report_every {
                 last_report = Instant::now();
-                report(&self.stats);
+                report(&self.lanes[0].stats);
             }
             if !worked {
                 if self.finished() {
@@ -559,7 +666,9 @@ impl FusionLoop {
                 std::thread::park_timeout(Duration::from_millis(1));
             }
         }
-        self.stats.publish_errors = self.publisher.publish_errors();
-        self.stats.clone()
+        for lane in &mut self.lanes {
+            lane.stats.publish_errors = lane.publisher.publish_errors();
+        }
+        self.lanes[0].stats.clone()
     }
 }

@@ -71,6 +71,12 @@ pub fn run_links(
     stop: Arc<AtomicBool>,
     tick: impl FnMut(),
 ) -> Result<RunReport, DaemonError> {
+    if config.hands().len() > 1 {
+        return Err(DaemonError::Source(
+            "hand = \"both\" runs on replays for now: live devices take one glove (set hand = \"left\" or \"right\")"
+                .into(),
+        ));
+    }
     let views = calibration.rig.cameras.len().min(VIEWS);
     if camera_connectors.len() != views {
         return Err(DaemonError::Source(format!("{} camera drivers for {views} rig cameras", camera_connectors.len())));
@@ -95,7 +101,8 @@ pub fn run_links(
     let tap = recorder.as_ref().and_then(Recorder::tap);
     // No head-tracker driver on this path yet: `head_poses` is dropped, and a model that takes
     // the headset's gravity runs without it (status HEAD_GRAVITY_MISSING).
-    let Pipeline { mut fusion, glove, cameras, head_poses: _ } = Pipeline::build(config, calibration, false)?;
+    let Pipeline { mut fusion, gloves, cameras, head_poses: _ } = Pipeline::build(config, calibration, false)?;
+    let glove = gloves.into_iter().next().ok_or_else(|| DaemonError::Source("no hand to track".into()))?;
     if let Some(tap) = &tap {
         fusion.record_poses(tap.clone());
     }
@@ -137,7 +144,7 @@ pub fn run_links(
     for (i, h) in camera_handles.into_iter().enumerate() {
         cameras.push(h.join().map_err(|_| DaemonError::Source(format!("camera thread {i} panicked")))?);
     }
-    let mut run = report(config, &fusion, stats, None, &glove, &cameras);
+    let mut run = report(config, &fusion, stats, None, std::slice::from_ref(&glove), &cameras);
     // The last counters, then every tap is gone with the threads (and the fusion loop's with
     // it): the writer drains what is queued and closes the file.
     if let Some(tap) = tap {

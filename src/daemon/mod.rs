@@ -96,6 +96,41 @@ pub struct RunReport {
     pub timings: timings::StageSummaries,
     /// What `--record` wrote (None: not recording).
     pub record: Option<crate::record::RecordSummary>,
+    /// With `hand = "both"`: the second hand's service, counts and glove (the fields above are
+    /// the first hand's, the left one; the frame counts are the same in both).
+    pub other_hand: Option<HandRunReport>,
+}
+
+/// One hand's part of a run report.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct HandRunReport {
+    pub service: String,
+    pub fusion: FusionStats,
+    pub glove_connects: u64,
+    pub glove_malformed_reports: u64,
+    pub glove_missing_samples: u64,
+    pub glove_dropped_samples: u64,
+    pub glove_claimed_rate_hz: u64,
+    pub glove_measured_rate_hz: f64,
+    pub glove_rate_mismatches: u64,
+}
+
+impl HandRunReport {
+    fn of(lane: &fusion::HandLane, glove: &GloveIngest) -> Self {
+        use std::sync::atomic::Ordering::Relaxed;
+        let (malformed, missing) = glove.parser_counts();
+        HandRunReport {
+            service: lane.publisher().service_name().to_string(),
+            fusion: lane.stats().clone(),
+            glove_connects: glove.status.connects.load(Relaxed),
+            glove_malformed_reports: malformed,
+            glove_missing_samples: missing,
+            glove_dropped_samples: glove.status.dropped_samples.load(Relaxed),
+            glove_claimed_rate_hz: glove.status.claimed_rate_hz.load(Relaxed),
+            glove_measured_rate_hz: glove.status.measured_rate_mhz.load(Relaxed) as f64 / 1000.0,
+            glove_rate_mismatches: glove.status.rate_mismatches.load(Relaxed),
+        }
+    }
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -137,8 +172,8 @@ impl From<&ReplayStats> for ReplayReport {
     }
 }
 
-fn side_of(config: &Config) -> HandSide {
-    match config.hand {
+fn side_of(hand: Hand) -> HandSide {
+    match hand {
         Hand::Right => HandSide::Right,
         Hand::Left => HandSide::Left,
     }
@@ -172,17 +207,20 @@ fn load_calibration(config: &Config, recording: Option<&Recording>) -> Result<Tr
         (None, Some(r)) => r.hand_model.clone(),
         (None, None) => return Err(missing("hand_model")),
     };
-    let side = side_of(config);
-    if let Some(r) = &recorded
-        && r.hand_side != side
-    {
-        return Err(DaemonError::Calibration(format!(
-            "the recording is of a {:?} hand but the config says hand = {:?}",
-            r.hand_side,
-            config.hand.name()
-        )));
+    // A replay tracks hands its recording has: a two-hand recording has both.
+    if let Some(r) = &recorded {
+        let recorded: Vec<HandSide> = std::iter::once(r.hand_side).chain(r.other_hand_side).collect();
+        if let Some(&missing) = config.hands().iter().find(|&&h| !recorded.contains(&side_of(h))) {
+            let has = recorded.iter().map(|s| s.name()).collect::<Vec<_>>().join(" and ");
+            return Err(DaemonError::Calibration(format!(
+                "the recording is of the {has} hand but the config says hand = {:?} (it has no {} hand)",
+                config.hand.name(),
+                missing.name()
+            )));
+        }
     }
-    Ok(TrackerCalibration { rig, glove, hand, side })
+    // The first configured hand's; each hand's tracker takes its own side (`Pipeline::build`).
+    Ok(TrackerCalibration { rig, glove, hand, side: side_of(config.hands()[0]) })
 }
 
 /// The calibration for live devices: the files named in the config.
@@ -469,7 +507,7 @@ pub fn run_replay(
     let lossless = pace == Pace::Fast;
     let loops = config.source.loops;
     let camera_topics: Vec<String> = calibration.rig.cameras.iter().map(|c| topics::camera_image(&c.name)).collect();
-    let Pipeline { fusion, mut glove, mut cameras, mut head_poses } = Pipeline::build(config, calibration, lossless)?;
+    let Pipeline { fusion, mut gloves, mut cameras, mut head_poses } = Pipeline::build(config, calibration, lossless)?;
     let mut fusion = fusion.with_clock(clock.clone());
     if let Some(hook) = before_track {
         fusion.set_before_track(hook);
@@ -483,7 +521,7 @@ pub fn run_replay(
                 pace,
                 loops,
                 &faults,
-                &mut glove,
+                &mut gloves,
                 &mut cameras,
                 &camera_topics,
                 &mut head_poses,
@@ -491,7 +529,7 @@ pub fn run_replay(
                 &replay_stop,
                 clock.as_ref(),
             );
-            (stats, glove, cameras)
+            (stats, gloves, cameras)
         })
         .map_err(|e| DaemonError::Source(format!("cannot start the replay thread: {e}")))?;
     let report_every = Duration::from_secs(5);
@@ -500,9 +538,9 @@ pub fn run_replay(
     });
     // The replay ends on its own; when the fusion loop stopped first, stop the replay too.
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    let ((replayed, ended), glove, cameras) =
+    let ((replayed, ended), gloves, cameras) =
         source.join().map_err(|_| DaemonError::Source("the replay thread panicked".into()))?;
-    let mut run_report = report(config, &fusion, stats, Some(ReplayReport::from(&replayed)), &glove, &cameras);
+    let mut run_report = report(config, &fusion, stats, Some(ReplayReport::from(&replayed)), &gloves, &cameras);
     match ended {
         Ok(()) => Ok(run_report),
         Err(source) => {
@@ -519,57 +557,87 @@ pub(crate) fn report(
     fusion: &FusionLoop,
     stats: FusionStats,
     replay: Option<ReplayReport>,
-    glove: &GloveIngest,
+    gloves: &[GloveIngest],
     cameras: &[CameraIngest],
 ) -> RunReport {
     use std::sync::atomic::Ordering::Relaxed;
-    let (malformed, missing) = glove.parser_counts();
+    let first = HandRunReport::of(&fusion.lanes()[0], &gloves[0]);
+    let other_hand = match (fusion.lanes().get(1), gloves.get(1)) {
+        (Some(lane), Some(glove)) => Some(HandRunReport::of(lane, glove)),
+        _ => None,
+    };
     RunReport {
-        service: fusion.publisher().service_name().to_string(),
+        service: first.service,
         mode: config.mode.name().to_string(),
         fusion: stats,
         replay,
-        glove_connects: glove.status.connects.load(Relaxed),
-        glove_malformed_reports: malformed,
-        glove_missing_samples: missing,
-        glove_dropped_samples: glove.status.dropped_samples.load(Relaxed),
-        glove_claimed_rate_hz: glove.status.claimed_rate_hz.load(Relaxed),
-        glove_measured_rate_hz: glove.status.measured_rate_mhz.load(Relaxed) as f64 / 1000.0,
-        glove_rate_mismatches: glove.status.rate_mismatches.load(Relaxed),
+        glove_connects: first.glove_connects,
+        glove_malformed_reports: first.glove_malformed_reports,
+        glove_missing_samples: first.glove_missing_samples,
+        glove_dropped_samples: first.glove_dropped_samples,
+        glove_claimed_rate_hz: first.glove_claimed_rate_hz,
+        glove_measured_rate_hz: first.glove_measured_rate_hz,
+        glove_rate_mismatches: first.glove_rate_mismatches,
         camera_frames: cameras.iter().map(|c| c.status.frames.load(Relaxed)).collect(),
         camera_dropped_frames: cameras.iter().map(|c| c.status.dropped_frames.load(Relaxed)).collect(),
         camera_malformed_frames: cameras.iter().map(|c| c.status.malformed_frames.load(Relaxed)).collect(),
         timings: fusion.timings().summaries(),
         record: None,
+        other_hand,
     }
 }
 
-/// The parts every source shares: rings, ingests, tracker, publisher, fusion loop.
+/// The parts every source shares: rings, ingests, trackers, publishers, fusion loop.
 pub(crate) struct Pipeline {
     pub fusion: FusionLoop,
-    pub glove: GloveIngest,
+    /// One per tracked hand, in the fusion loop's lane order (left first).
+    pub gloves: Vec<GloveIngest>,
     pub cameras: Vec<CameraIngest>,
     /// Where a head tracker's poses go (a source without one drops it).
     pub head_poses: Producer<ReceivedHeadPose>,
 }
 
 impl Pipeline {
+    /// `calibration` is the rig, glove and hand model every hand shares; each hand's lane gets
+    /// its own side, IMU ring, glove ingest, models, tracker and publisher.
     pub(crate) fn build(
         config: &Config,
         calibration: TrackerCalibration,
         lossless: bool,
     ) -> Result<Pipeline, DaemonError> {
-        let models = load_models(config, Unloadable::Warn)?;
-        let side = calibration.side;
-        let builder = ImuFeatureBuilder::new(&calibration.glove, side);
-        let (imu_tx, imu_rx) = ring(IMU_RING, ImuSample::zeroed);
-        let glove = GloveIngest::new(
-            calibration.glove.clone(),
-            side,
-            config.glove.fixed_latency_us as i64 * 1000,
-            imu_tx,
-            lossless,
-        );
+        let mut lanes = Vec::new();
+        let mut gloves = Vec::new();
+        for &hand in config.hands() {
+            let side = side_of(hand);
+            let calibration = TrackerCalibration { side, ..calibration.clone() };
+            // Each hand's own sessions: a model's recurrent state is its hand's.
+            let models = load_models(config, Unloadable::Warn)?;
+            let builder = ImuFeatureBuilder::new(&calibration.glove, side);
+            let (imu_tx, imu_rx) = ring(IMU_RING, ImuSample::zeroed);
+            let glove = GloveIngest::new(
+                calibration.glove.clone(),
+                side,
+                config.glove.fixed_latency_us as i64 * 1000,
+                imu_tx,
+                lossless,
+            );
+            let publisher = PosePublisher::new(&config.publish.service_prefix, hand)?;
+            tracing::info!("publishing on {}", publisher.service_name());
+            let mut tracker = Tracker::new(calibration, models, tracker_settings(config))?;
+            if let Some(detector) = load_detector(config, Unloadable::Warn)? {
+                tracker = tracker.with_detector(detector);
+            }
+            let status = glove.status.clone();
+            lanes.push(fusion::HandLane::new(
+                imu_rx,
+                builder,
+                tracker,
+                publisher,
+                status,
+                config.publish.glove_rate_poses,
+            ));
+            gloves.push(glove);
+        }
         let mut cameras = Vec::new();
         let mut consumers = Vec::new();
         for camera in calibration.rig.cameras.iter().take(VIEWS) {
@@ -581,12 +649,6 @@ impl Pipeline {
             consumers.push(rx);
         }
         let frame_rate = calibration.rig.frame_rate_hz.max(1.0);
-        let publisher = PosePublisher::new(&config.publish.service_prefix, config.hand())?;
-        tracing::info!("publishing on {}", publisher.service_name());
-        let mut tracker = Tracker::new(calibration, models, tracker_settings(config))?;
-        if let Some(detector) = load_detector(config, Unloadable::Warn)? {
-            tracker = tracker.with_detector(detector);
-        }
         let settings = FusionSettings {
             lossless,
             pair_tolerance_ns: config.cameras.pair_tolerance_us as u64 * 1000,
@@ -596,8 +658,7 @@ impl Pipeline {
             glove_rate_poses: config.publish.glove_rate_poses,
         };
         let (head_tx, head_rx) = ring(HEAD_POSE_RING, ReceivedHeadPose::empty);
-        let fusion =
-            FusionLoop::new(imu_rx, consumers, head_rx, builder, tracker, publisher, glove.status.clone(), settings);
-        Ok(Pipeline { fusion, glove, cameras, head_poses: head_tx })
+        let fusion = FusionLoop::with_lanes(lanes, consumers, head_rx, settings);
+        Ok(Pipeline { fusion, gloves, cameras, head_poses: head_tx })
     }
 }

@@ -121,6 +121,11 @@ impl GloveIngest {
         Ok(info)
     }
 
+    /// The hand this ingest takes a glove for.
+    pub fn side(&self) -> HandSide {
+        self.side
+    }
+
     pub fn disconnect(&mut self) {
         if let Some(stream) = self.stream.take() {
             self.fold_stats(&stream);

@@ -12,7 +12,7 @@ use avi_ht_core::camera::CameraRig;
 use avi_ht_core::clock::{Clock, shifted_ns};
 use avi_ht_core::features::ReceivedHeadPose;
 use avi_ht_core::glove::GloveCalibration;
-use avi_ht_core::hand::HandModel;
+use avi_ht_core::hand::{HandModel, HandSide};
 use avi_ht_core::json::JsonFile;
 use avi_ht_core::recording::{
     CalibrationMessage, GroundTruthMessage, HeadPoseMessage, Recording, RecordingError, topics,
@@ -53,6 +53,8 @@ pub struct ReplayFaults {
     /// Recording-time intervals (s from the first message) during which the glove is unplugged:
     /// its reports are withheld, and it reconnects (device-information report again) after.
     pub glove_unplugged_s: Vec<(f64, f64)>,
+    /// With two gloves: the hand whose glove `glove_unplugged_s` unplugs (None: every glove).
+    pub glove_unplugged_hand: Option<HandSide>,
     /// Cameras (by index in the rig) whose frames are withheld for the whole replay.
     pub cameras_missing: Vec<usize>,
     /// Intervals during which every camera's frames are withheld.
@@ -103,6 +105,22 @@ pub struct ReplayStats {
     /// one before (a clock step, a corrupt time, a paused recorder): replayed at once, and the
     /// timeline goes on from them instead of waiting out the gap.
     pub time_jumps: u64,
+}
+
+/// The tracked glove a one-glove recording's device information belongs to: the only one, or
+/// the one of the side it says (remembered for the reports that follow). None: no glove of
+/// that side is tracked (or the report does not decode; the glove's connect would refuse it).
+fn one_glove_lane_of(info: &[u8], sides: &[HandSide], lane: &mut Option<usize>) -> Option<usize> {
+    if sides.len() > 1 {
+        let side = avi_ht_drivers::glove::DeviceInfo::decode(info).ok().map(|i| i.side);
+        *lane = sides.iter().position(|s| {
+            Some(match s {
+                HandSide::Left => avi_ht_drivers::glove::protocol::GloveSide::Left,
+                HandSide::Right => avi_ht_drivers::glove::protocol::GloveSide::Right,
+            }) == side
+        });
+    }
+    *lane
 }
 
 /// The longest gap between consecutive messages that a real-time replay waits out. A recording
@@ -209,7 +227,7 @@ pub fn replay(
     pace: Pace,
     loops: u32,
     faults: &ReplayFaults,
-    glove: &mut GloveIngest,
+    gloves: &mut [GloveIngest],
     cameras: &mut [CameraIngest],
     camera_topics: &[String],
     head_poses: &mut Producer<ReceivedHeadPose>,
@@ -230,7 +248,7 @@ pub fn replay(
             pace,
             start_ns,
             faults,
-            glove,
+            gloves,
             cameras,
             camera_topics,
             head_poses,
@@ -253,8 +271,10 @@ pub fn replay(
         }
     }
     stats.duration_s = total_s.max(stats.duration_s);
-    glove.disconnect();
-    glove.close();
+    for glove in gloves.iter_mut() {
+        glove.disconnect();
+        glove.close();
+    }
     for c in cameras.iter() {
         c.close();
     }
@@ -271,7 +291,7 @@ fn replay_inner(
     pace: Pace,
     start_ns: u64,
     faults: &ReplayFaults,
-    glove: &mut GloveIngest,
+    gloves: &mut [GloveIngest],
     cameras: &mut [CameraIngest],
     camera_topics: &[String],
     head_poses: &mut Producer<ReceivedHeadPose>,
@@ -281,8 +301,16 @@ fn replay_inner(
     stats: &mut ReplayStats,
 ) -> Result<(), RecordingError> {
     let mut timeline = Timeline::default();
-    let mut info_report: Option<Vec<u8>> = None;
-    let mut unplugged = false;
+    // Per tracked glove: the device information it connected with, whether a fault has it
+    // unplugged, and its channels in a two-glove recording.
+    let mut info_report: Vec<Option<Vec<u8>>> = vec![None; gloves.len()];
+    let mut unplugged = vec![false; gloves.len()];
+    let sides: Vec<HandSide> = gloves.iter().map(GloveIngest::side).collect();
+    let hid_topics: Vec<String> = sides.iter().map(|s| topics::glove_hid_of(s.name())).collect();
+    let info_topics: Vec<String> = sides.iter().map(|s| topics::glove_info_of(s.name())).collect();
+    // A one-glove recording's channels go to the glove of its device information's side (with
+    // one glove tracked, to that one: it refuses the wrong side when it connects).
+    let mut one_glove_lane: Option<usize> = (gloves.len() == 1).then_some(0);
     for message in recording.messages()? {
         if stop.load(Ordering::Relaxed) {
             break;
@@ -350,19 +378,28 @@ fn replay_inner(
                     stats.malformed_head_poses += 1;
                 }
             }
-        } else if topic == topics::GLOVE_INFO {
-            info_report = Some(message.data.to_vec());
-            if let Err(e) = glove.connect(&message.data) {
+        } else if let Some(lane) = info_topics.iter().position(|t| t == topic).or_else(|| {
+            (topic == topics::GLOVE_INFO)
+                .then(|| one_glove_lane_of(&message.data, &sides, &mut one_glove_lane))
+                .flatten()
+        }) {
+            info_report[lane] = Some(message.data.to_vec());
+            if let Err(e) = gloves[lane].connect(&message.data) {
                 tracing::warn!("replayed glove refused: {e}");
             }
-        } else if topic == topics::GLOVE_HID {
-            let out = within(&faults.glove_unplugged_s, t);
-            if out != unplugged {
-                unplugged = out;
+        } else if let Some(lane) = hid_topics.iter().position(|t| t == topic).or(if topic == topics::GLOVE_HID {
+            one_glove_lane
+        } else {
+            None
+        }) {
+            let applies = faults.glove_unplugged_hand.is_none_or(|side| side == sides[lane]);
+            let out = applies && within(&faults.glove_unplugged_s, t);
+            if out != unplugged[lane] {
+                unplugged[lane] = out;
                 if out {
-                    glove.disconnect();
-                } else if let Some(info) = &info_report
-                    && let Err(e) = glove.connect(info)
+                    gloves[lane].disconnect();
+                } else if let Some(info) = &info_report[lane]
+                    && let Err(e) = gloves[lane].connect(info)
                 {
                     tracing::warn!("replayed glove refused on reconnect: {e}");
                 }
@@ -372,7 +409,7 @@ fn replay_inner(
                 continue;
             }
             stats.glove_reports += 1;
-            glove.push_report(&message.data, receive_ns);
+            gloves[lane].push_report(&message.data, receive_ns);
         } else if let Some(i) = camera_topics.iter().position(|c| c == topic) {
             if faults.cameras_missing.contains(&i) || within(&faults.cameras_dark_s, t) {
                 stats.withheld_frames += 1;
@@ -443,6 +480,7 @@ mod tests {
             glove_unplugged_s: vec![(1.0, 2.0)],
             cameras_missing: vec![1],
             cameras_dark_s: vec![(0.5, 0.6)],
+            glove_unplugged_hand: None,
         };
         assert_eq!(ok.validate(2), Ok(()));
         let camera = ReplayFaults { cameras_missing: vec![5], ..Default::default() };

@@ -51,6 +51,8 @@ pub enum DatasetError {
     #[error(transparent)]
     Session(#[from] SessionError),
     #[error(transparent)]
+    Bimanual(#[from] avi_ht_sim::bimanual::BimanualError),
+    #[error(transparent)]
     Npz(#[from] NpzError),
     #[error("cannot write {path}: {source}")]
     Io { path: String, source: std::io::Error },

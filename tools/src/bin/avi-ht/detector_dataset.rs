@@ -40,7 +40,8 @@ pub fn run(args: DetectorDatasetArgs) -> Result<()> {
         frame_stride: args.stride,
     };
     let started = Instant::now();
-    let total = config.subjects as usize * avi_ht_sim::activities::activity_names().len();
+    let total = config.subjects as usize
+        * (avi_ht_sim::activities::activity_names().len() + avi_ht_sim::activities::bimanual_activity_names().len());
     let mut done = 0;
     let manifest = avi_ht_tools::detector_dataset::generate_detector_dataset(
         &config,
@@ -51,12 +52,13 @@ pub fn run(args: DetectorDatasetArgs) -> Result<()> {
             done += 1;
             let elapsed = started.elapsed().as_secs_f64();
             println!(
-                "{done:>3}/{total} {elapsed:>6.1} s (about {:.0} s left)  {:<5} {:<44} {:>4} frames, {:>4} views with the hand, {} distractors",
+                "{done:>3}/{total} {elapsed:>6.1} s (about {:.0} s left)  {:<5} {:<44} {:>4} frames, {:>4} views with a hand ({} with two), {} distractors",
                 elapsed / done as f64 * (total - done) as f64,
                 format!("{:?}", s.split).to_lowercase(),
                 s.file,
                 s.frames,
                 s.views_with_hand,
+                s.views_with_two_hands,
                 s.distractors
             );
         },
