@@ -529,6 +529,7 @@ impl FusionLoop {
             }
             // The hands one after the other on this thread: each lane's pose goes out as soon as
             // it is made.
+            let mut last_publish_ns = None;
             for lane in self.lanes.iter_mut() {
                 let glove = lane.glove_present(now, glove_timeout);
                 let start = monotonic_ns();
@@ -561,6 +562,7 @@ impl FusionLoop {
                     // From the frame's own times (a glove-rate pose's capture time is its newest sample's).
                     self.timings.receive_to_publish.saturating_record(p.publish_time_ns.saturating_sub(receive));
                     self.timings.capture_to_publish.saturating_record(p.publish_time_ns.saturating_sub(capture));
+                    last_publish_ns = Some(p.publish_time_ns);
                 }
                 lane.stats.frames += 1;
                 if use_view.iter().all(|u| *u) {
@@ -568,6 +570,9 @@ impl FusionLoop {
                 } else {
                     lane.stats.single_view_frames += 1;
                 }
+            }
+            if let Some(last) = last_publish_ns {
+                self.timings.receive_to_all_published.saturating_record(last.saturating_sub(receive));
             }
         }
         for v in 0..VIEWS {

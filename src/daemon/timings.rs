@@ -29,6 +29,9 @@ pub struct StageHistograms {
     pub receive_to_publish: Histogram<u64>,
     /// Mid-exposure to the pose published (includes the camera's read-out before arrival).
     pub capture_to_publish: Histogram<u64>,
+    /// Frame arrival to the last of its hands' poses published (with one hand, the same as
+    /// `receive_to_publish`): what a two-hand frame costs.
+    pub receive_to_all_published: Histogram<u64>,
 }
 
 impl Default for StageHistograms {
@@ -43,6 +46,7 @@ impl Default for StageHistograms {
             publish: histogram(),
             receive_to_publish: histogram(),
             capture_to_publish: histogram(),
+            receive_to_all_published: histogram(),
         }
     }
 }
@@ -85,6 +89,8 @@ pub struct StageSummaries {
     pub publish: LatencySummary,
     pub receive_to_publish: LatencySummary,
     pub capture_to_publish: LatencySummary,
+    #[serde(default)]
+    pub receive_to_all_published: LatencySummary,
 }
 
 impl StageHistograms {
@@ -99,6 +105,7 @@ impl StageHistograms {
             publish: LatencySummary::of(&self.publish),
             receive_to_publish: LatencySummary::of(&self.receive_to_publish),
             capture_to_publish: LatencySummary::of(&self.capture_to_publish),
+            receive_to_all_published: LatencySummary::of(&self.receive_to_all_published),
         }
     }
 }

@@ -80,7 +80,8 @@ pub fn bimanual_detector_session(activity: usize, subject: u32, seconds: f64) ->
     for side in HandSide::BOTH {
         config.hand_mut(side).hand_away = away_times(&mut rng, seconds);
     }
-    config.hand_mut(HandSide::Right).distractors = if rng.uniform() < 0.4 { 0 } else { 1 + (rng.uniform() * 4.0) as u32 };
+    config.hand_mut(HandSide::Right).distractors =
+        if rng.uniform() < 0.4 { 0 } else { 1 + (rng.uniform() * 4.0) as u32 };
     config
 }
 
@@ -187,7 +188,9 @@ fn write_shard(
     npz.add("activity", &[n], &vec![of.activity_id as u16; n])?;
     npz.add("distractors", &[n], &vec![of.distractors as u8; n])?;
     npz.finish()?;
-    let views = |r: &FrameRecord, at_least: u8| (0..2).filter(|v| r.present[v * SIDES] + r.present[v * SIDES + 1] >= at_least).count();
+    let views = |r: &FrameRecord, at_least: u8| {
+        (0..2).filter(|v| r.present[v * SIDES] + r.present[v * SIDES + 1] >= at_least).count()
+    };
     Ok(DetectorShardSummary {
         file,
         split: of.split,

@@ -16,8 +16,15 @@ fn each_hand_is_labelled_on_its_own_side_and_a_two_hand_session_labels_both() {
     let rig = CameraRig::default_rig();
     let glove = GloveCalibration::default_for(&default_left_hand());
     let (index, _) = find_bimanual_activity("bimanual_typing").unwrap();
-    let two = export_bimanual_detector_session(BimanualConfig::new(index, 1, 7, 2.0), &rig, &glove, 6, Split::Train, tmp.path())
-        .unwrap();
+    let two = export_bimanual_detector_session(
+        BimanualConfig::new(index, 1, 7, 2.0),
+        &rig,
+        &glove,
+        6,
+        Split::Train,
+        tmp.path(),
+    )
+    .unwrap();
     assert_eq!(two.side, "both");
     assert!(two.views_with_two_hands > 20, "{two:?}");
     let mut z = NpzReader::open(&tmp.path().join(&two.file)).unwrap();
@@ -36,7 +43,12 @@ fn each_hand_is_labelled_on_its_own_side_and_a_two_hand_session_labels_both() {
             let at = |s: usize| f * 4 + v * 2 + s;
             if present.data[at(0)] == 1.0 && present.data[at(1)] == 1.0 {
                 let wrist_x = |s: usize| keypoints.data[(f * 4 + v * 2 + s) * 8];
-                assert!(wrist_x(0) < wrist_x(1), "frame {f} view {v}: left wrist at x {} and right at {}", wrist_x(0), wrist_x(1));
+                assert!(
+                    wrist_x(0) < wrist_x(1),
+                    "frame {f} view {v}: left wrist at x {} and right at {}",
+                    wrist_x(0),
+                    wrist_x(1)
+                );
                 both += 1;
             }
         }

@@ -274,3 +274,51 @@ fn a_hand_sent_away_is_scored_apart_with_its_returns() {
     let files = std::fs::read_dir(&recordings).unwrap().count();
     assert_eq!(files, 2, "one recording with the hand away, one without");
 }
+
+#[test]
+fn two_hands_are_scored_each_against_its_own_truth_beside_the_same_hands_alone() {
+    let dir = scratch("eval-two-hands");
+    let (recordings, out) = (dir.join("recordings"), dir.join("out"));
+    let args = ["--two-hands", "--activities", "bimanual_dealing_cards", "--seconds", "3"];
+    let run = eval(&args, &recordings, &out);
+    let stderr = String::from_utf8_lossy(&run.stderr).to_string();
+    assert!(run.status.success(), "{stderr}");
+    // The two-hand recording and each hand's own.
+    let mut files: Vec<String> =
+        std::fs::read_dir(&recordings).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into()).collect();
+    files.sort();
+    assert_eq!(
+        files,
+        [
+            "bimanual_dealing_cards_s05_n00_both.mcap",
+            "bimanual_dealing_cards_s05_n00_left.mcap",
+            "bimanual_dealing_cards_s05_n00_right.mcap"
+        ]
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("two_hands.json")).unwrap()).unwrap();
+    let hands = report["hands"].as_array().unwrap();
+    assert_eq!(hands.iter().map(|h| h["hand"].as_str().unwrap()).collect::<Vec<_>>(), ["left", "right"]);
+    for h in hands {
+        for kind in ["two_hands", "alone"] {
+            // 3 s at 60 Hz, the first second left out.
+            let frames = h[kind]["frames"].as_u64().unwrap();
+            assert!((115..=121).contains(&frames), "{kind}: {h}");
+            let mkpe_t = h[kind]["mkpe_t"].as_f64().unwrap();
+            assert!(mkpe_t > 0.1 && mkpe_t < 25.0, "{kind}: {h}");
+        }
+    }
+    assert_eq!(report["sequence_gaps"], 0, "{report}");
+    assert!(report["swap_checked"].as_u64().unwrap() > 0, "{report}");
+    let frames: u64 = hands.iter().map(|h| h["two_hands"]["frames"].as_u64().unwrap()).sum();
+    assert_eq!(report["two_hands"]["frames"].as_u64(), Some(frames));
+    let md = std::fs::read_to_string(out.join("two_hands.md")).unwrap();
+    assert!(md.contains("| bimanual_dealing_cards_s05_n00 | left |"), "{md}");
+    assert!(md.contains("MKPE with both hands / alone:"), "{md}");
+
+    // A one-hand activity is not a two-hand session.
+    let wrong = eval(&["--two-hands", "--activities", "typing_on_keyboard", "--seconds", "3"], &recordings, &out);
+    assert!(!wrong.status.success());
+    let stderr = String::from_utf8_lossy(&wrong.stderr);
+    assert!(stderr.contains("`typing_on_keyboard` is not one of bimanual_opening_jar"), "{stderr}");
+}

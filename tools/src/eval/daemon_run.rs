@@ -72,10 +72,24 @@ pub fn replay_through_daemon(
     overrides: &[(String, String)],
     extras: ReplayExtras,
 ) -> Result<DaemonRun, DaemonRunError> {
+    replay_hand_through_daemon(recording, models, mode, Hand::Right, prefix, overrides, extras)
+}
+
+/// `replay_through_daemon` for the hand `hand` (a one-hand recording of it, or that hand of a
+/// two-hand one), publishing on `avi-ht/<prefix>/<hand>/pose`.
+pub fn replay_hand_through_daemon(
+    recording: &Path,
+    models: &Path,
+    mode: &str,
+    hand: Hand,
+    prefix: &str,
+    overrides: &[(String, String)],
+    extras: ReplayExtras,
+) -> Result<DaemonRun, DaemonRunError> {
     let text = daemon_config(
         recording,
         models,
-        Hand::Right,
+        hand,
         mode,
         "fast",
         BenchReplay { loops: 1 },
@@ -88,7 +102,7 @@ pub fn replay_through_daemon(
     config.revalidate("avi-ht eval").map_err(|e| DaemonRunError::Config(e.to_string()))?;
 
     // Subscribed before the daemon starts, so that no pose goes unseen.
-    let subscriber = PoseSubscriber::open(prefix, Hand::Right)?;
+    let subscriber = PoseSubscriber::open(prefix, hand)?;
     let stop = Arc::new(AtomicBool::new(false));
     let started = Instant::now();
     let daemon = {
@@ -119,6 +133,80 @@ pub fn replay_through_daemon(
     }
     let report = daemon.join().map_err(|_| DaemonRunError::Panicked)??;
     Ok(DaemonRun { poses, report, sequence_gaps: gaps, wall_s })
+}
+
+/// Replays `recording` through the daemon with `hand = "both"` (`docs/daemon.md`, "Two hands")
+/// and keeps both hands' poses: one `DaemonRun` per hand, left first, each with the run's report
+/// holding that hand's counts in `fusion`.
+pub fn replay_both_hands_through_daemon(
+    recording: &Path,
+    models: &Path,
+    mode: &str,
+    prefix: &str,
+    overrides: &[(String, String)],
+) -> Result<[DaemonRun; 2], DaemonRunError> {
+    let text = daemon_config(
+        recording,
+        models,
+        Hand::Right,
+        mode,
+        "fast",
+        BenchReplay { loops: 1 },
+        BenchInference { intra_threads: 1, spinning: false },
+    );
+    let mut overrides = overrides.to_vec();
+    overrides.push(("hand".into(), "\"both\"".into()));
+    let text = with_overrides(&text, &overrides)?;
+    let mut config =
+        Config::from_toml(&text, "avi-ht eval", Path::new(".")).map_err(|e| DaemonRunError::Config(e.to_string()))?;
+    config.publish.service_prefix = prefix.to_string();
+    config.revalidate("avi-ht eval").map_err(|e| DaemonRunError::Config(e.to_string()))?;
+    let subscribers = [PoseSubscriber::open(prefix, Hand::Left)?, PoseSubscriber::open(prefix, Hand::Right)?];
+    let stop = Arc::new(AtomicBool::new(false));
+    let started = Instant::now();
+    let daemon = {
+        let stop = stop.clone();
+        std::thread::Builder::new()
+            .name("avi-ht-eval-daemon".into())
+            .spawn(move || avi_htd::daemon::run_replay(&config, ReplayExtras::default(), stop, || {}))
+            .map_err(DaemonRunError::Spawn)?
+    };
+    let mut poses: [Vec<HandPose>; 2] = [Vec::with_capacity(4096), Vec::with_capacity(4096)];
+    let mut gaps = [0u64; 2];
+    let mut drain = |poses: &mut [Vec<HandPose>; 2], first: Option<HandPose>| -> Result<(), DaemonRunError> {
+        let mut keep = |k: usize, p: HandPose| {
+            if let Some(last) = poses[k].last() {
+                gaps[k] += p.sequence.saturating_sub(last.sequence + 1);
+            }
+            poses[k].push(p);
+        };
+        if let Some(p) = first {
+            keep(0, p);
+        }
+        for (k, s) in subscribers.iter().enumerate() {
+            while let Some(p) = s.try_receive()? {
+                keep(k, p);
+            }
+        }
+        Ok(())
+    };
+    // Woken by the left hand's poses (every frame publishes both), then both drained.
+    while !daemon.is_finished() {
+        let first = subscribers[0].wait(Duration::from_millis(5))?;
+        drain(&mut poses, first)?;
+    }
+    let wall_s = started.elapsed().as_secs_f64();
+    drain(&mut poses, None)?;
+    let report = daemon.join().map_err(|_| DaemonRunError::Panicked)??;
+    let [left, right] = poses;
+    let mut right_report = report.clone();
+    if let Some(other) = &report.other_hand {
+        right_report.fusion = other.fusion.clone();
+    }
+    Ok([
+        DaemonRun { poses: left, report, sequence_gaps: gaps[0], wall_s },
+        DaemonRun { poses: right, report: right_report, sequence_gaps: gaps[1], wall_s },
+    ])
 }
 
 #[cfg(test)]

@@ -13,6 +13,7 @@ pub mod metrics;
 pub mod report;
 pub mod truth;
 pub mod truth_crops;
+pub mod two_hands;
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};

@@ -58,6 +58,12 @@ pub struct EvalArgs {
     /// and score them at their instants against the last camera-frame pose held.
     #[arg(long)]
     pub glove_rate: bool,
+    /// Two hands (docs/daemon.md, "Two hands"): each bimanual session (--activities names them;
+    /// default all 6) replayed with `hand = "both"` and its two paired one-hand sessions with
+    /// their hand, every hand scored against its own truth, in avi-ht mode. Writes
+    /// OUTPUT/two_hands.md and two_hands.json.
+    #[arg(long)]
+    pub two_hands: bool,
     #[arg(short, long, default_value = "out/eval-daemon")]
     pub output: PathBuf,
 }
@@ -78,11 +84,52 @@ pub fn run(args: EvalArgs) -> Result<()> {
         python_results,
         frames_csv,
         glove_rate,
+        two_hands,
         output,
     } = args;
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     if !(seconds > 2.0 && seconds <= 3600.0) {
         bail!("--seconds must be more than 2 (the first second is warm-up) and at most 3600, got {seconds}");
+    }
+    let overrides = set
+        .iter()
+        .map(|kv| match kv.split_once('=') {
+            Some((k, v)) => Ok((k.trim().to_string(), v.trim().to_string())),
+            None => bail!("--set {kv:?}: expected section.key=value"),
+        })
+        .collect::<Result<Vec<_>>>()?;
+    if two_hands {
+        let names = avi_ht_sim::activities::bimanual_activity_names();
+        let activities = activities
+            .iter()
+            .map(|a| {
+                names.iter().position(|n| n == a).with_context(|| {
+                    format!("--two-hands takes bimanual activities; `{a}` is not one of {}", names.join(", "))
+                })
+            })
+            .collect::<Result<_>>()?;
+        let config = avi_ht_tools::eval::two_hands::TwoHandConfig {
+            subjects,
+            activities,
+            seconds,
+            models,
+            recordings,
+            shard_stride: 6,
+            overrides,
+        };
+        let started = Instant::now();
+        let report =
+            avi_ht_tools::eval::two_hands::evaluate_two_hands(&config, &load_rig(None)?, &load_glove(None)?, |line| {
+                eprintln!("{:>7.1} s  {line}", started.elapsed().as_secs_f64())
+            })?;
+        let command = format!("avi-ht {}", std::env::args().skip(1).collect::<Vec<_>>().join(" "));
+        let md = format!("# Two hands through the daemon\n\n`{command}`\n\n{report}");
+        std::fs::create_dir_all(&output).with_context(|| format!("creating {}", output.display()))?;
+        std::fs::write(output.join("two_hands.md"), &md)?;
+        std::fs::write(output.join("two_hands.json"), serde_json::to_string_pretty(&report)?)?;
+        print!("{md}");
+        println!("wrote {} and two_hands.json", output.join("two_hands.md").display());
+        return Ok(());
     }
     let config = avi_ht_tools::eval::EvalConfig {
         subjects,
@@ -91,13 +138,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         modes,
         models,
         recordings,
-        overrides: set
-            .iter()
-            .map(|kv| match kv.split_once('=') {
-                Some((k, v)) => Ok((k.trim().to_string(), v.trim().to_string())),
-                None => bail!("--set {kv:?}: expected section.key=value"),
-            })
-            .collect::<Result<_>>()?,
+        overrides,
         crops_from_truth,
         hand_away: hand_away.iter().map(|s| parse_interval(s, "--hand-away", s)).collect::<Result<_>>()?,
         distractors,
