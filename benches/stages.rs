@@ -195,6 +195,7 @@ fn daemon_stages(c: &mut Criterion, s: &SimSession, samples: &[ImuSample], image
         receive_ns: exposure_ns,
         gravity_in_rig: None,
         world_from_rig: None,
+        detections: None,
     };
     let mut pose = HandPose::empty();
     // The first call searches for the hand (re-acquisition); later ones track from the prior.

@@ -73,3 +73,45 @@ fn the_c_engine_sample_renders_the_live_daemons_hand() {
     assert!(frames >= 300.0, "{summary}");
     assert!(new_poses >= 120.0 && active >= 0.9 * new_poses, "{summary}");
 }
+
+#[test]
+fn the_c_engine_sample_renders_both_hands_of_a_two_hand_daemon() {
+    use avi_ht_sim::bimanual::{BimanualConfig, BimanualSession};
+    let _serial = one_daemon_at_a_time();
+    let dir = scratch("c-sample-both");
+    let exe = dir.join("render_loop");
+    compile_sample(&exe);
+    let rec = dir.join("two-hands.mcap");
+    let (activity, _) = avi_ht_sim::activities::find_bimanual_activity("bimanual_dealing_cards").unwrap();
+    let glove = avi_ht_core::glove::GloveCalibration::default_for(&avi_ht_core::hand::default_left_hand());
+    let session = BimanualSession::new(
+        BimanualConfig::new(activity, 5, 0, 3.0),
+        &avi_ht_core::camera::CameraRig::default_rig(),
+        &glove,
+    )
+    .unwrap();
+    avi_ht_sim::export::write_bimanual_recording(&session, &rec).unwrap();
+    let cfg = config(&dir, &rec, "realtime", "# source\nloops = 100");
+    let text = std::fs::read_to_string(&cfg).unwrap().replacen("hand = \"right\"", "hand = \"both\"", 1);
+    std::fs::write(&cfg, text).unwrap();
+    let prefix = format!("csboth{}", std::process::id());
+    let mut daemon = start_daemon(&cfg, &prefix, &[]);
+    let sample = Command::new(&exe)
+        .args(["both", "--seconds", "4", "--hz", "90", "--prefix", &prefix])
+        .env_remove("LD_LIBRARY_PATH")
+        .output()
+        .unwrap();
+    daemon.kill().ok();
+    daemon.wait().ok();
+    let text = String::from_utf8_lossy(&sample.stdout);
+    assert!(sample.status.success(), "{}\n{text}", String::from_utf8_lossy(&sample.stderr));
+    // Once a second, each hand: its index tip with every flag set while it is tracked.
+    for hand in ["left", "right"] {
+        let lines: Vec<&str> = text.lines().filter(|l| l.starts_with(&format!("{hand} frame "))).collect();
+        assert!(lines.len() >= 2, "{hand}: {text}");
+    }
+    let summary = text.lines().find(|l| l.starts_with("summary:")).unwrap_or_else(|| panic!("{text}"));
+    let (frames, new_poses) = (count_before(summary, " frames"), count_before(summary, " new poses"));
+    // Both hands at 60 Hz each, read at 90 Hz: about twice the one-hand sample's new poses.
+    assert!(frames >= 300.0 && new_poses >= 240.0, "{summary}");
+}

@@ -259,10 +259,13 @@ fn an_unplugged_glove_degrades_to_vision_only_and_recovers_on_replug() {
     for p in &during {
         assert!(p.has(status::GLOVE_MISSING | status::DEGRADED), "status {:#x}", p.status);
         assert_eq!(p.mode(), Some(FusionMode::Vision));
-        // A frame whose partner went stale on a loaded machine is tracked on one view, and a one-view
-        // wrist is not published as valid (tracking.single_view_wrist).
-        assert!(p.has(status::WRIST_VALID) || p.cameras_used_mask != 0b11, "vision still tracks the hand");
     }
+    // Vision still tracks the hand. A frame whose partner went stale on a loaded machine is
+    // tracked on one view, and a one-view wrist is not published as valid
+    // (tracking.single_view_wrist); a frame on which the detector sees the hand in neither view
+    // is not tracked (docs/detector.md: one of the 30 here with the two-hand detector).
+    let tracked = during.iter().filter(|p| p.has(status::WRIST_VALID) || p.cameras_used_mask != 0b11).count();
+    assert!(tracked * 10 >= during.len() * 9, "vision tracks the hand on {tracked} of {} frames", during.len());
     for p in &after {
         assert!(!p.has(status::GLOVE_MISSING) && !p.has(status::DEGRADED), "status {:#x}", p.status);
         assert_eq!(p.mode(), Some(FusionMode::AviHt));

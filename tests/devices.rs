@@ -16,6 +16,8 @@ use avi_ht_client::{FusionMode, Hand, HandPose, PoseSubscriber, status};
 use avi_ht_core::clock::monotonic_ns;
 use avi_ht_core::recording::ImageHeader;
 use avi_ht_core::recording::{Recording, topics};
+use avi_ht_drivers::glove::GloveSide;
+use avi_ht_drivers::glove::handedness::open_glove_of_side;
 use avi_ht_drivers::glove::protocol::{CONFIG_FEATURE_ID, DeviceConfig, INFO_FEATURE_ID};
 use avi_ht_drivers::glove::usb::HotplugCounters;
 use avi_ht_drivers::link::{CameraConnector, CameraLink, FrameInfo, GloveConnector, GloveLink, LinkError};
@@ -47,7 +49,12 @@ fn session() -> Session {
             *made = true;
         }
     }
-    let rec = Recording::open(&path).unwrap();
+    load_session(&path, topics::GLOVE_INFO, topics::GLOVE_HID)
+}
+
+/// A recording's cameras and the glove on `info_topic` / `hid_topic`.
+fn load_session(path: &std::path::Path, info_topic: &str, hid_topic: &str) -> Session {
+    let rec = Recording::open(path).unwrap();
     let c = recorded_calibration(&rec).unwrap().unwrap();
     let names: Vec<String> = c.camera_rig.cameras.iter().map(|c| topics::camera_image(&c.name)).collect();
     let mut s = Session {
@@ -60,9 +67,9 @@ fn session() -> Session {
     for m in rec.messages().unwrap() {
         let m = m.unwrap();
         let topic = m.channel.topic.as_str();
-        if topic == topics::GLOVE_INFO {
+        if topic == info_topic {
             s.info_report = m.data.to_vec();
-        } else if topic == topics::GLOVE_HID {
+        } else if topic == hid_topic {
             s.t0 = s.t0.min(m.log_time);
             s.reports.push((m.log_time, m.data.to_vec()));
         } else if let Some(v) = names.iter().position(|n| n == topic) {
@@ -110,6 +117,24 @@ struct GloveScript {
     corrupted: u64,
     configured: Vec<DeviceConfig>,
     connects: u64,
+}
+
+impl GloveScript {
+    /// A glove that streams `reports` as recorded, with no fault.
+    fn idle(clock: Clock, info_report: Vec<u8>, reports: Vec<(u64, Vec<u8>)>) -> Self {
+        GloveScript {
+            clock,
+            info_report,
+            reports,
+            next: 0,
+            unplugged: None,
+            corrupt_every: usize::MAX,
+            stalled: None,
+            corrupted: 0,
+            configured: Vec::new(),
+            connects: 0,
+        }
+    }
 }
 
 struct FakeGloveConnector(Arc<Mutex<GloveScript>>);
@@ -232,6 +257,9 @@ impl CameraLink for FakeCamera {
     }
 }
 
+/// The live runs are real time: one at a time, so that they do not slow each other.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
 struct Run {
     poses: Vec<HandPose>,
     report: avi_htd::daemon::RunReport,
@@ -255,7 +283,6 @@ fn run(
     glove_stall_s: Option<f64>,
     record: &str,
 ) -> Run {
-    static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
     let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let s = session();
     let models = root().join("models");
@@ -338,7 +365,7 @@ fn run(
     let report = avi_htd::daemon::live::run_links(
         &config,
         s.calibration,
-        Box::new(FakeGloveConnector(glove.clone())),
+        vec![Box::new(FakeGloveConnector(glove.clone()))],
         cameras,
         hotplug,
         stop,
@@ -564,18 +591,11 @@ fn a_recording_into_a_missing_folder_is_refused_and_one_at_its_limit_stops_whole
     let err = avi_htd::daemon::live::run_links(
         &config,
         s.calibration,
-        Box::new(FakeGloveConnector(Arc::new(Mutex::new(GloveScript {
-            clock: Clock { start_ns: 0, t0: 0 },
-            info_report: Vec::new(),
-            reports: Vec::new(),
-            next: 0,
-            unplugged: None,
-            corrupt_every: usize::MAX,
-            stalled: None,
-            corrupted: 0,
-            configured: Vec::new(),
-            connects: 0,
-        })))),
+        vec![Box::new(FakeGloveConnector(Arc::new(Mutex::new(GloveScript::idle(
+            Clock { start_ns: 0, t0: 0 },
+            Vec::new(),
+            Vec::new(),
+        )))))],
         (0..2)
             .map(|_| {
                 Box::new(FakeCameraConnector {
@@ -605,4 +625,129 @@ fn a_recording_into_a_missing_folder_is_refused_and_one_at_its_limit_stops_whole
     let messages = rec.messages().unwrap().map(|m| m.unwrap()).count() as u64;
     assert_eq!(messages, summary.messages + 1, "the calibration and what was written before the limit");
     assert!(r.report.fusion.published > 150, "tracking went on: {:?}", r.report.fusion);
+}
+
+/// Two gloves on one bus, as `glove::hid::HidGloveConnector::for_side` sees them: each hand's
+/// connector opens every glove and keeps the one whose device information says its side.
+struct FakeBusConnector {
+    side: GloveSide,
+    /// In bus order (the right glove first, so that "the first glove found" would be wrong for
+    /// the left hand).
+    gloves: Vec<Arc<Mutex<GloveScript>>>,
+}
+
+impl GloveConnector for FakeBusConnector {
+    fn connect(&mut self) -> Result<Box<dyn GloveLink>, LinkError> {
+        let opened = self
+            .gloves
+            .iter()
+            .enumerate()
+            .map(|(i, g)| (format!("/dev/hidraw{i}"), FakeGloveConnector(g.clone()).connect()))
+            .collect::<Vec<_>>();
+        open_glove_of_side(self.side, opened)
+    }
+}
+
+/// `hand = "both"` on live devices: two gloves (each with its own serial, side and reports)
+/// and the shared cameras of a two-hand session; each hand's connector finds its glove by its
+/// side, and both hands are tracked from every frame, each on its own service.
+#[test]
+fn two_live_gloves_are_each_found_by_their_side_and_both_hands_tracked() {
+    use avi_ht_sim::bimanual::{BimanualConfig, BimanualSession};
+    let path = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("devices-two-hands.mcap");
+    let (activity, _) = avi_ht_sim::activities::find_bimanual_activity("bimanual_dealing_cards").unwrap();
+    let glove = avi_ht_core::glove::GloveCalibration::default_for(&avi_ht_core::hand::default_left_hand());
+    let session = BimanualSession::new(
+        BimanualConfig::new(activity, 5, 0, 3.0),
+        &avi_ht_core::camera::CameraRig::default_rig(),
+        &glove,
+    )
+    .unwrap();
+    avi_ht_sim::export::write_bimanual_recording(&session, &path).unwrap();
+    let [left, right] =
+        ["left", "right"].map(|side| load_session(&path, &topics::glove_info_of(side), &topics::glove_hid_of(side)));
+    assert!(!left.info_report.is_empty() && !right.info_report.is_empty());
+    assert_ne!(left.info_report, right.info_report, "each glove its own device information");
+    let models = root().join("models");
+    let prefix = format!("dev{}both", std::process::id());
+    let text = format!(
+        "hand = \"both\"\n[inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\n[publish]\nservice_prefix = \"{prefix}\"\n",
+        models.join("avi_ht_ume.onnx"),
+        models.join("umetrack_vision.onnx"),
+        models.join("imu_tracker.onnx"),
+    );
+    let config = Config::from_toml(&text, "test", &root()).unwrap();
+    let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let clock = Clock { start_ns: monotonic_ns() + 2_500_000_000, t0: left.t0.min(right.t0) };
+    let scripts = [&right, &left]
+        .map(|s| Arc::new(Mutex::new(GloveScript::idle(clock, s.info_report.clone(), s.reports.clone()))));
+    let end_ns = clock.host(left.reports.last().unwrap().0.max(right.reports.last().unwrap().0));
+    let recorded_frames: Vec<u64> = left.frames.iter().map(|f| f.len() as u64).collect();
+    let cameras: Vec<Box<dyn CameraConnector>> = left
+        .frames
+        .into_iter()
+        .zip(["/dev/video0", "/dev/video1"])
+        .map(|(f, name)| {
+            Box::new(FakeCameraConnector { clock, frames: Some(Arc::new(f)), name, end_ns }) as Box<dyn CameraConnector>
+        })
+        .collect();
+    let gloves: Vec<Box<dyn GloveConnector>> = [GloveSide::Left, GloveSide::Right]
+        .into_iter()
+        .map(|side| Box::new(FakeBusConnector { side, gloves: scripts.to_vec() }) as Box<dyn GloveConnector>)
+        .collect();
+    let done = Arc::new(AtomicBool::new(false));
+    let (subscribed_tx, subscribed) = std::sync::mpsc::channel();
+    let collector = {
+        let (done, prefix) = (done.clone(), prefix.clone());
+        std::thread::spawn(move || {
+            let subscribers = [Hand::Left, Hand::Right].map(|h| PoseSubscriber::open(&prefix, h).unwrap());
+            subscribed_tx.send(()).unwrap();
+            let mut poses: [Vec<HandPose>; 2] = Default::default();
+            loop {
+                let finished = done.load(Ordering::Acquire);
+                for (s, out) in subscribers.iter().zip(poses.iter_mut()) {
+                    while let Some(p) = s.try_receive().unwrap() {
+                        out.push(p);
+                    }
+                }
+                if finished {
+                    return poses;
+                }
+                std::thread::sleep(Duration::from_micros(500));
+            }
+        })
+    };
+    subscribed.recv().unwrap();
+    let report = avi_htd::daemon::live::run_links(
+        &config,
+        left.calibration,
+        gloves,
+        cameras,
+        Arc::new(HotplugCounters::default()),
+        Arc::new(AtomicBool::new(false)),
+        || {},
+    )
+    .unwrap();
+    std::thread::sleep(Duration::from_millis(50));
+    done.store(true, Ordering::Release);
+    let poses = collector.join().unwrap();
+    let other = report.other_hand.as_ref().expect("the right hand's part of the report");
+    // Each glove connected once, to its own hand, and configured once.
+    assert_eq!((report.glove_connects, other.glove_connects), (1, 1), "{report:?}");
+    assert!(scripts.iter().all(|g| g.lock().unwrap().configured.len() == 1));
+    assert_eq!(report.camera_frames, recorded_frames);
+    for (k, hand_poses) in poses.iter().enumerate() {
+        let fusion = if k == 0 { &report.fusion } else { &other.fusion };
+        assert_eq!(fusion.published, hand_poses.len() as u64, "hand {k}");
+        assert!(fusion.paired_frames >= 150, "hand {k}: {fusion:?}");
+        assert!(hand_poses.iter().all(|p| p.hand_side as usize == k));
+        for w in hand_poses.windows(2) {
+            assert_eq!(w[1].sequence, w[0].sequence + 1);
+        }
+        // After the first IMU window, until the last frame: each hand with its glove.
+        let t = |p: &HandPose| (p.capture_time_ns as f64 - clock.start_ns as f64) * 1e-9;
+        let settled: Vec<&HandPose> = hand_poses.iter().filter(|p| (0.3..2.9).contains(&t(p))).collect();
+        let missing = settled.iter().filter(|p| p.has(status::GLOVE_MISSING)).count();
+        assert!(settled.len() > 120 && missing == 0, "hand {k}: {missing} of {} without a glove", settled.len());
+    }
 }

@@ -161,6 +161,12 @@ fn both_hands_are_tracked_from_one_pair_of_cameras_each_on_its_own_service() {
         );
         assert_eq!(swaps, 0, "{side:?}");
     }
+    // One detector run per frame: the left hand's tracker runs it, the right one decodes its
+    // output (the detector checks every frame by default).
+    let [left, right] = reports.map(|r| &r["fusion"]);
+    assert_eq!(left["shared_detections"], 0, "{left}");
+    assert_eq!(right["shared_detections"], right["detections"], "{right}");
+    assert!(right["detections"].as_u64().unwrap() * 10 >= frames * 9, "{right}");
     // The hand the detector finds is tracked as well as alone (the detector is issue 27's next
     // step: trained on one hand per view, it finds the second hand of a frame rarely).
     let right = wrist_distances(&poses[1], HandSide::Right, &truth);
@@ -222,13 +228,26 @@ fn a_replay_tracks_only_hands_its_recording_has() {
     let _serial = one_daemon_at_a_time();
     let one_hand = common::daemon::recording("plain", Default::default());
     let dir = scratch("two-hands-refused");
+    // The config says "right"; `--hand both` overrides it.
     let cfg = config(&dir, &one_hand, "fast", "");
-    let text = std::fs::read_to_string(&cfg).unwrap().replacen("hand = \"right\"", "hand = \"both\"", 1);
-    std::fs::write(&cfg, text).unwrap();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_avi-htd")).arg("--config").arg(&cfg).output().unwrap();
+    let daemon = |hand: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_avi-htd"))
+            .arg("--config")
+            .arg(&cfg)
+            .args(["--hand", hand])
+            .output()
+            .unwrap()
+    };
+    let out = daemon("both");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
         !out.status.success() && err.contains("the recording is of the right hand") && err.contains("no left hand"),
+        "{err}"
+    );
+    let out = daemon("bofh");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("unknown hand `bofh`, expected one of \"left\", \"right\", \"both\""),
         "{err}"
     );
     // One hand of a two-hand recording: its glove's channels only.

@@ -25,6 +25,9 @@ struct Args {
     /// Fusion mode: avi-ht, vision, imu or ekf.
     #[arg(long)]
     mode: Option<String>,
+    /// The hand to track: left, right or both (docs/daemon.md, "Two hands").
+    #[arg(long)]
+    hand: Option<String>,
     /// Service prefix (services are avi-ht/<prefix>/<hand>/pose).
     #[arg(long)]
     service_prefix: Option<String>,
@@ -77,6 +80,10 @@ fn main() -> Result<()> {
     }
     if let Some(m) = &args.mode {
         config.mode = daemon::config::parse_mode(m)?;
+        overridden = true;
+    }
+    if let Some(h) = &args.hand {
+        config.hand = daemon::config::parse_hands(h)?;
         overridden = true;
     }
     if let Some(p) = &args.service_prefix {

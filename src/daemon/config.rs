@@ -201,6 +201,15 @@ impl std::str::FromStr for ReplayPace {
 }
 
 /// A fusion mode by its config name, for command-line overrides.
+/// For command-line overrides: the config's `hand` names ("left", "right", "both").
+pub fn parse_hands(name: &str) -> Result<Hands, UnknownName> {
+    Hands::ALL.into_iter().find(|h| h.name() == name).ok_or_else(|| UnknownName {
+        what: "hand",
+        given: name.into(),
+        allowed: allowed(&Hands::ALL, Hands::name),
+    })
+}
+
 pub fn parse_mode(name: &str) -> Result<FusionMode, UnknownName> {
     FusionMode::from_name(name).ok_or_else(|| UnknownName {
         what: "fusion mode",
@@ -557,10 +566,26 @@ impl Config {
                 ));
             }
         }
+        if let (Some(path), Hands::Both) = (&self.record.path, self.hand) {
+            // The recorder's glove channels are one glove's (docs/recording.md).
+            return Err(bad(
+                "record.path",
+                format!("{path:?}"),
+                "records one hand's glove: set hand = \"left\" or \"right\" to record (not \"both\" yet)",
+            ));
+        }
         if !(1..=1 << 20).contains(&self.record.max_mib) {
             return Err(bad("record.max_mib", self.record.max_mib.to_string(), "must be 1..=1048576"));
         }
         let g = &self.glove;
+        if self.hand == Hands::Both && !g.serial.is_empty() {
+            // Both hands' connectors would look for this one glove (docs/daemon.md, "Two hands").
+            return Err(bad(
+                "glove.serial",
+                format!("{:?}", g.serial),
+                "names one glove; with hand = \"both\" leave it empty (each hand finds its glove by its side)",
+            ));
+        }
         if !avi_ht_drivers::glove::protocol::SUPPORTED_RATES_HZ.contains(&g.sample_rate_hz) {
             return Err(bad("glove.sample_rate_hz", g.sample_rate_hz.to_string(), "the glove supports 100 or 200"));
         }
@@ -762,6 +787,8 @@ mod tests {
             ("hand = \"left\"\n[tracking]\nmin_wrist_distance_mm = -5.0", "`tracking.min_wrist_distance_mm`", "-5"),
             ("hand = \"left\"\n[tracking]\nmin_wrist_distance_mm = 950.0", "`tracking.min_wrist_distance_mm`", "950"),
             ("hand = \"left\"\n[record]\nmax_mib = 0", "`record.max_mib`", "0"),
+            ("hand = \"both\"\n[record]\npath = \"two.mcap\"", "`record.path`", "\"two.mcap\""),
+            ("hand = \"both\"\n[glove]\nserial = \"AVI-0042\"", "`glove.serial`", "\"AVI-0042\""),
             (
                 "hand = \"left\"\n[source]\nkind = \"replay\"\nrecording = \"r.mcap\"\n[record]\npath = \"out.mcap\"",
                 "`record.path`",

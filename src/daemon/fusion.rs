@@ -5,17 +5,22 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use avi_ht_client::HandPose;
+use avi_ht_client::{HandPose, status};
 
 use super::glove_poses::GlovePoses;
 use super::publish::PosePublisher;
+use super::same_hand::{self, SameHand};
 use super::timings::StageHistograms;
 use crate::frame::CameraFrame;
 use crate::sources::glove_ingest::GloveStatus;
-use crate::tracker::{FrameInput, TrackError, Tracker, VIEWS};
+use crate::tracker::{FrameDetections, FrameInput, TrackError, Tracker, VIEWS};
 use avi_ht_core::clock::{Clock, HostClock, monotonic_ns};
 use avi_ht_core::features::{HeadPoseTrack, ImuFeatureBuilder, ImuSample, ReceivedHeadPose};
 use avi_ht_core::ring::Consumer;
+
+/// The hand detector's output for a stereo frame: [view][channel][row][column].
+const DETECTOR_OUTPUT_LEN: usize =
+    VIEWS * avi_ht_core::detection::DETECTOR_CHANNELS * avi_ht_core::detection::DETECTOR_CELLS;
 
 /// How long a frame waits for its stereo partner after arriving (live pacing).
 const PARTNER_WAIT_NS: u64 = 4_000_000;
@@ -61,9 +66,15 @@ pub struct FusionStats {
     pub imu_wait_timeouts: u64,
     pub acquisitions: u64,
     pub inferences: u64,
-    /// Hand-detector runs, and tracks it found on something else (dropped).
+    /// Frames the hand detector's output was read on, and tracks it found on something else
+    /// (dropped).
     pub detections: u64,
     pub wrong_tracks: u64,
+    /// Of `detections`, the frames whose detector output came from the other hand's run on the
+    /// same frame (two hands: one detector run per frame).
+    pub shared_detections: u64,
+    /// Two hands: this hand's track dropped because it lay on the other hand's (`same_hand`).
+    pub same_hand_drops: u64,
     /// Camera frames published with no hand (the detector found none): no crop or pose model ran.
     pub no_hand_frames: u64,
     pub non_finite_outputs: u64,
@@ -100,6 +111,11 @@ pub struct HandLane {
     last_error: Option<TrackError>,
     /// Glove-rate poses, when the settings ask for them.
     glove_poses: Option<GlovePoses>,
+    /// Camera frames in a row this hand's poses said `HAND_PRESENT` (`same_hand`: the younger
+    /// of two tracks on one hand goes).
+    track_age: u32,
+    /// The other hand found this hand's track on its own hand: dropped before the next frame.
+    drop_track_pending: bool,
 }
 
 impl HandLane {
@@ -125,6 +141,8 @@ impl HandLane {
             waiting_for_imu: None,
             pose: HandPose::empty(),
             last_error: None,
+            track_age: 0,
+            drop_track_pending: false,
         }
     }
 
@@ -209,6 +227,7 @@ impl HandLane {
         s.acquisitions = t.acquisitions;
         s.inferences = t.inferences;
         s.detections = t.detections;
+        s.shared_detections = t.shared_detections;
         s.wrong_tracks = t.wrong_tracks;
         s.no_hand_frames = t.no_hand_frames;
         s.non_finite_outputs = t.non_finite_outputs;
@@ -239,6 +258,11 @@ pub struct FusionLoop {
     last_tracked_ns: Option<u64>,
     /// `--record`: every published pose is also recorded (never waits: `crate::record`).
     record: Option<crate::record::RecordTap>,
+    /// With two hands: the detector's output on the frame being tracked, copied from the first
+    /// hand whose tracker ran it, for the other to decode (one detector run per frame). Sized
+    /// at start: the copy allocates nothing.
+    shared_grid: Vec<f32>,
+    shared_views: [bool; VIEWS],
 }
 
 impl FusionLoop {
@@ -278,6 +302,8 @@ impl FusionLoop {
             last_frame_ns: [None; VIEWS],
             first_data_ns: None,
             last_tracked_ns: None,
+            shared_grid: Vec::with_capacity(DETECTOR_OUTPUT_LEN),
+            shared_views: [false; VIEWS],
         }
     }
 
@@ -523,6 +549,7 @@ impl FusionLoop {
                 receive_ns: receive,
                 gravity_in_rig,
                 world_from_rig: head,
+                detections: None,
             };
             if let Some(hook) = self.before_track.as_mut() {
                 hook(capture, &mut self.lanes[0].tracker);
@@ -530,10 +557,55 @@ impl FusionLoop {
             // The hands one after the other on this thread: each lane's pose goes out as soon as
             // it is made.
             let mut last_publish_ns = None;
-            for lane in self.lanes.iter_mut() {
+            let (two_hands, mut shared) = (self.lanes.len() > 1, false);
+            for k in 0..self.lanes.len() {
+                let (before, rest) = self.lanes.split_at_mut(k);
+                let Some((lane, after)) = rest.split_first_mut() else { break };
+                if std::mem::take(&mut lane.drop_track_pending) {
+                    lane.tracker.reset();
+                }
                 let glove = lane.glove_present(now, glove_timeout);
                 let start = monotonic_ns();
+                let input = FrameInput {
+                    detections: shared.then_some(FrameDetections { grid: &self.shared_grid, views: self.shared_views }),
+                    ..input
+                };
                 let result = lane.tracker.track(&input, &lane.builder, glove, &mut lane.pose);
+                if two_hands
+                    && !shared
+                    && let Some(d) = lane.tracker.detections_of_this_frame()
+                {
+                    self.shared_grid.clear();
+                    self.shared_grid.extend_from_slice(d.grid);
+                    self.shared_views = d.views;
+                    shared = true;
+                }
+                if result.is_ok() && two_hands {
+                    // The other hand's newest pose: this frame's when it was tracked first, else
+                    // the frame before's (16 ms older: the hand moves a few mm in it).
+                    for other in before.iter_mut().chain(after.iter_mut()) {
+                        match same_hand::judge(&lane.pose, lane.track_age, &other.pose, other.track_age) {
+                            SameHand::Apart => {}
+                            SameHand::DropThis => {
+                                lane.tracker.reset();
+                                lane.pose.status &= !status::HAND_PRESENT;
+                                lane.pose.status |= status::REACQUIRING;
+                                lane.pose.hand_present = 0.0;
+                                lane.stats.same_hand_drops += 1;
+                            }
+                            SameHand::DropOther => {
+                                other.drop_track_pending = true;
+                                other.track_age = 0;
+                                other.stats.same_hand_drops += 1;
+                            }
+                        }
+                    }
+                }
+                lane.track_age = if result.is_ok() && lane.pose.has(status::HAND_PRESENT) {
+                    lane.track_age.saturating_add(1)
+                } else {
+                    0
+                };
                 let t = &mut self.timings;
                 let stages = lane.tracker.last_stages;
                 t.queue.saturating_record(start.saturating_sub(receive));
@@ -625,6 +697,7 @@ impl FusionLoop {
             receive_ns: now,
             gravity_in_rig: None,
             world_from_rig: None,
+            detections: None,
         };
         // A camera frame from before this pose that turns up late (its camera stalled and was
         // taken for missing) is stale now.

@@ -1,5 +1,6 @@
-//! The daemon on live devices: the glove (HID, USB hotplug) and the cameras (V4L2) named in the
-//! config, or anything else behind the hardware traits (`run_links`: what the device tests
+//! The daemon on live devices: the glove (HID, USB hotplug; with `hand = "both"` one glove per
+//! hand, each found by the side its device information says) and the cameras (V4L2) named in
+//! the config, or anything else behind the hardware traits (`run_links`: what the device tests
 //! drive with the protocol's real bytes). One thread per device (`sources::devices`), the
 //! fusion loop on the caller's thread.
 
@@ -13,17 +14,28 @@ use avi_ht_drivers::link::{CameraConnector, GloveConnector, HotplugCounters};
 
 use super::{Config, DaemonError, Pipeline, RunReport, report};
 use crate::record::{RecordSettings, Recorder};
-use crate::sources::CameraIngest;
 use crate::sources::devices::{camera_thread, glove_thread};
+use crate::sources::{CameraIngest, GloveIngest};
 use crate::tracker::TrackerCalibration;
 use avi_ht_core::contract::VIEWS;
 
 /// Runs the daemon on the glove (HID) and the cameras (V4L2) named in the config.
 #[cfg(feature = "devices")]
 pub fn run_devices(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -> Result<RunReport, DaemonError> {
+    use avi_ht_drivers::glove::GloveSide;
+    use avi_ht_drivers::glove::hid::HidGloveConnector;
     let calibration = super::load_device_calibration(config)?;
-    let glove_connector: Box<dyn GloveConnector> =
-        Box::new(avi_ht_drivers::glove::hid::HidGloveConnector::new(&config.glove.serial));
+    let glove_connectors: Vec<Box<dyn GloveConnector>> = match config.hands() {
+        // One hand: the glove found (the ingest refuses one of the other side, by name).
+        [_] => vec![Box::new(HidGloveConnector::new(&config.glove.serial))],
+        hands => hands
+            .iter()
+            .map(|h| {
+                let side = if *h == avi_ht_client::Hand::Left { GloveSide::Left } else { GloveSide::Right };
+                Box::new(HidGloveConnector::for_side(&config.glove.serial, side)) as Box<dyn GloveConnector>
+            })
+            .collect(),
+    };
     let mut camera_connectors: Vec<Box<dyn CameraConnector>> = Vec::new();
     for (device, camera) in super::camera_devices(config, &calibration)? {
         camera_connectors.push(Box::new(avi_ht_drivers::camera::v4l2::V4l2Connector::new(
@@ -54,28 +66,31 @@ pub fn run_devices(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -
             })
             .map_err(|e| DaemonError::Source(format!("cannot start the USB hotplug thread: {e}")))?
     };
-    let report = run_links(config, calibration, glove_connector, camera_connectors, hotplug, stop.clone(), tick);
+    let report = run_links(config, calibration, glove_connectors, camera_connectors, hotplug, stop.clone(), tick);
     stop.store(true, Ordering::Relaxed);
     let _ = usb_thread.join();
     report
 }
 
-/// Runs the daemon on whatever sits behind the hardware traits: one thread for the glove and one
-/// per camera, each reconnecting on its own, and the fusion loop on the caller's thread.
+/// Runs the daemon on whatever sits behind the hardware traits: one thread per glove (one
+/// connector per configured hand, in `config.hands()` order: left first) and one per camera,
+/// each reconnecting on its own, and the fusion loop on the caller's thread.
 pub fn run_links(
     config: &Config,
     calibration: TrackerCalibration,
-    glove_connector: Box<dyn GloveConnector>,
+    glove_connectors: Vec<Box<dyn GloveConnector>>,
     camera_connectors: Vec<Box<dyn CameraConnector>>,
     hotplug: Arc<HotplugCounters>,
     stop: Arc<AtomicBool>,
     tick: impl FnMut(),
 ) -> Result<RunReport, DaemonError> {
-    if config.hands().len() > 1 {
-        return Err(DaemonError::Source(
-            "hand = \"both\" runs on replays for now: live devices take one glove (set hand = \"left\" or \"right\")"
-                .into(),
-        ));
+    let hands = config.hands().len();
+    if glove_connectors.len() != hands {
+        return Err(DaemonError::Source(format!(
+            "{} glove drivers for hand = {:?} ({hands} gloves)",
+            glove_connectors.len(),
+            config.hand.name()
+        )));
     }
     let views = calibration.rig.cameras.len().min(VIEWS);
     if camera_connectors.len() != views {
@@ -102,22 +117,23 @@ pub fn run_links(
     // No head-tracker driver on this path yet: `head_poses` is dropped, and a model that takes
     // the headset's gravity runs without it (status HEAD_GRAVITY_MISSING).
     let Pipeline { mut fusion, gloves, cameras, head_poses: _ } = Pipeline::build(config, calibration, false)?;
-    let glove = gloves.into_iter().next().ok_or_else(|| DaemonError::Source("no hand to track".into()))?;
     if let Some(tap) = &tap {
         fusion.record_poses(tap.clone());
     }
-    let glove_thread_handle = {
-        let stop = stop.clone();
-        let mut glove = glove;
-        let tap = tap.clone();
-        std::thread::Builder::new()
-            .name("avi-htd-glove".into())
-            .spawn(move || {
-                glove_thread(glove_connector, &mut glove, device_config, &stop, &hotplug, tap);
-                glove
-            })
-            .map_err(|e| DaemonError::Source(format!("cannot start the glove thread: {e}")))?
-    };
+    let mut glove_handles: Vec<JoinHandle<GloveIngest>> = Vec::new();
+    for (connector, mut glove) in glove_connectors.into_iter().zip(gloves) {
+        let (stop, hotplug, tap) = (stop.clone(), hotplug.clone(), tap.clone());
+        let name = format!("avi-htd-glove-{}", glove.side().name());
+        glove_handles.push(
+            std::thread::Builder::new()
+                .name(name.clone())
+                .spawn(move || {
+                    glove_thread(connector, &mut glove, device_config, &stop, &hotplug, tap);
+                    glove
+                })
+                .map_err(|e| DaemonError::Source(format!("cannot start the thread {name}: {e}")))?,
+        );
+    }
     let mut camera_handles: Vec<JoinHandle<CameraIngest>> = Vec::new();
     for (i, (connector, mut ingest)) in camera_connectors.into_iter().zip(cameras).enumerate() {
         let stop = stop.clone();
@@ -139,12 +155,15 @@ pub fn run_links(
         }
     });
     stop.store(true, Ordering::Relaxed);
-    let glove = glove_thread_handle.join().map_err(|_| DaemonError::Source("the glove thread panicked".into()))?;
+    let mut gloves = Vec::new();
+    for h in glove_handles {
+        gloves.push(h.join().map_err(|_| DaemonError::Source("a glove thread panicked".into()))?);
+    }
     let mut cameras = Vec::new();
     for (i, h) in camera_handles.into_iter().enumerate() {
         cameras.push(h.join().map_err(|_| DaemonError::Source(format!("camera thread {i} panicked")))?);
     }
-    let mut run = report(config, &fusion, stats, None, std::slice::from_ref(&glove), &cameras);
+    let mut run = report(config, &fusion, stats, None, &gloves, &cameras);
     // The last counters, then every tap is gone with the threads (and the fusion loop's with
     // it): the writer drains what is queued and closes the file.
     if let Some(tap) = tap {

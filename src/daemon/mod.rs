@@ -8,6 +8,7 @@ pub mod fusion;
 pub mod glove_poses;
 pub mod live;
 pub mod publish;
+pub mod same_hand;
 pub mod systemd;
 pub mod timings;
 

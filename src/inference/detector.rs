@@ -118,4 +118,9 @@ impl DetectorModel {
         }
         Ok(self.output.extract_tensor().1)
     }
+
+    /// The output grid of the last `run` (as `run` returned it).
+    pub fn last_output(&self) -> &[f32] {
+        self.output.extract_tensor().1
+    }
 }

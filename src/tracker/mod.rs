@@ -169,12 +169,25 @@ pub enum TrackerError {
 /// One frame to track: up to two views (missing cameras are None), its times, and the
 /// headset's gravity direction in the rig and its rotation in the world at capture (None: no
 /// head tracker, or it lost tracking; `features::HeadPoseTrack`).
+#[derive(Clone, Copy)]
 pub struct FrameInput<'a> {
     pub views: [Option<&'a CameraFrame>; VIEWS],
     pub capture_ns: u64,
     pub receive_ns: u64,
     pub gravity_in_rig: Option<DVec3>,
     pub world_from_rig: Option<DMat3>,
+    /// The hand detector's output on these views, when another hand's tracker already ran it
+    /// on this frame (`Tracker::detections_of_this_frame`): decoded for this hand's side
+    /// instead of running the detector again (one run per frame for both hands).
+    pub detections: Option<FrameDetections<'a>>,
+}
+
+/// One run of the hand detector on a frame's views: its output grid ([view][channel][row]
+/// [column], `docs/detector.md`) and which views it saw (an image it could not take is zeros).
+#[derive(Clone, Copy)]
+pub struct FrameDetections<'a> {
+    pub grid: &'a [f32],
+    pub views: [bool; VIEWS],
 }
 
 /// Why a frame produced no pose at all.
@@ -227,6 +240,10 @@ pub struct Tracker {
     /// The detector's keypoints in the wrist frame of the neutral hand.
     detector_model_points: [DVec3; avi_ht_core::detection::DETECTOR_KEYPOINTS.len()],
     frames_since_check: u32,
+    /// The detector model ran on the frame being tracked (its output is that frame's), on
+    /// these views.
+    detector_ran_this_frame: bool,
+    detector_views: [bool; VIEWS],
     /// The highest presence of the tracked side in any view on the detector's last run.
     best_presence: f32,
     /// Frames in a row the track's depth disagreed with the triangulated detection.
@@ -235,9 +252,11 @@ pub struct Tracker {
     wrist_rotation: WristRotationFilter,
     /// Statistics for the daemon's status log.
     pub acquisitions: u64,
-    /// Detector runs, and tracks it found on the wrong thing.
+    /// Frames the detector's output was read on, and tracks it found on the wrong thing.
     pub detections: u64,
     pub wrong_tracks: u64,
+    /// Of `detections`, those taken from another hand's run on the frame (`FrameInput::detections`).
+    pub shared_detections: u64,
     /// Camera frames on which the detector found no hand to acquire: no crop, no pose model.
     pub no_hand_frames: u64,
     pub inferences: u64,
@@ -309,10 +328,13 @@ impl Tracker {
             found: [None; VIEWS],
             detector_model_points,
             frames_since_check: 0,
+            detector_ran_this_frame: false,
+            detector_views: [false; VIEWS],
             best_presence: 0.0,
             depth_off: decisions::InARow::new(settings.detection.depth_after_frames),
             wrist_rotation: WristRotationFilter::default(),
             detections: 0,
+            shared_detections: 0,
             wrong_tracks: 0,
             no_hand_frames: 0,
             ekf,
@@ -404,6 +426,7 @@ impl Tracker {
     ) -> Result<(), TrackError> {
         let _span = tracing::trace_span!("track").entered();
         self.last_stages = StageTimes::default();
+        self.detector_ran_this_frame = false;
         *out = HandPose::empty();
         out.capture_time_ns = frame.capture_ns;
         out.receive_time_ns = frame.receive_ns;
@@ -603,41 +626,57 @@ impl Tracker {
         Ok(used)
     }
 
-    /// Runs the hand detector on the frame's views into `found` (the tracked side's views at
-    /// or above the threshold) and `best_presence`.
+    /// The detector's output on the frame just tracked, if this tracker's model ran on it:
+    /// what another hand's tracker takes as `FrameInput::detections`.
+    pub fn detections_of_this_frame(&self) -> Option<FrameDetections<'_>> {
+        let detector = self.detector.as_ref().filter(|_| self.detector_ran_this_frame)?;
+        Some(FrameDetections { grid: detector.last_output(), views: self.detector_views })
+    }
+
+    /// Runs the hand detector on the frame's views (or takes its output from the frame, when
+    /// another hand's tracker ran it) into `found` (the tracked side's views at or above the
+    /// threshold) and `best_presence`.
     fn run_detector(&mut self, frame: &FrameInput) -> Result<(), TrackError> {
         let side = self.calibration.side;
         let threshold = self.settings.detection.keep_threshold.min(self.detector_threshold);
         let Some(detector) = self.detector.as_mut() else { return Ok(()) };
         let _s = tracing::trace_span!("detector").entered();
         let t0 = monotonic_ns();
-        let mut delivered = [false; VIEWS];
-        for (v, delivered) in delivered.iter_mut().enumerate() {
-            let input = detector.input_mut(v);
-            *delivered = frame.views[v].is_some_and(|image| {
-                downsample_for_detector(&image.pixels, image.width as usize, image.height as usize, input).is_ok()
-            });
-            if !*delivered {
-                input.fill(0.0);
-            }
-        }
-        let result = detector.run();
         self.detections += 1;
         self.frames_since_check = 0;
-        let grid = match result {
-            Ok(grid) => grid,
-            Err(e) => {
-                self.last_stages.detector_ns += monotonic_ns() - t0;
-                return Err(e.into());
+        let detections = match frame.detections {
+            Some(shared) => {
+                self.shared_detections += 1;
+                shared
+            }
+            None => {
+                let mut delivered = [false; VIEWS];
+                for (v, delivered) in delivered.iter_mut().enumerate() {
+                    let input = detector.input_mut(v);
+                    *delivered = frame.views[v].is_some_and(|image| {
+                        downsample_for_detector(&image.pixels, image.width as usize, image.height as usize, input)
+                            .is_ok()
+                    });
+                    if !*delivered {
+                        input.fill(0.0);
+                    }
+                }
+                if let Err(e) = detector.run() {
+                    self.last_stages.detector_ns += monotonic_ns() - t0;
+                    return Err(e.into());
+                }
+                self.detector_ran_this_frame = true;
+                self.detector_views = delivered;
+                FrameDetections { grid: detector.last_output(), views: delivered }
             }
         };
         self.best_presence = 0.0;
         for v in 0..VIEWS {
             self.found[v] = None;
-            if !delivered[v] {
+            if !detections.views[v] {
                 continue;
             }
-            let d = detection::decode_view(grid, v, side);
+            let d = detection::decode_view(detections.grid, v, side);
             // A NaN presence is no hand (it fails every comparison).
             if d.presence > self.best_presence {
                 self.best_presence = d.presence;

@@ -233,3 +233,33 @@ def test_watch_polls_the_newest_pose_as_a_render_loop(recording, tmp_path):
     reads, new, skipped = int(m[1]), int(m[2]), int(m[3])
     # 150 poses at 60 Hz read at 90 Hz: about 1.5 reads per pose, and a pose is rarely skipped.
     assert new == 150 and reads >= new and skipped < new, summary[0]
+
+
+def test_watch_both_receives_every_pose_of_both_hands_in_order(tmp_path):
+    """`avi-ht-watch both` in its own process beside a daemon with `hand = "both"` replaying a
+    two-hand session in real time: every pose of each hand arrives, in order, on its own service."""
+    rec = tmp_path / "two.mcap"
+    subprocess.run([str(BIN), "sim", "--hand", "both", "--activity", "bimanual_dealing_cards", "--subject", "5",
+                    "--duration", "3", "-o", str(rec)], check=True, stdout=subprocess.DEVNULL)
+    config = write_config(tmp_path, rec)
+    config.write_text(config.read_text().replace('hand = "right"', 'hand = "both"'))
+    prefix = f"pyboth{os.getpid()}"
+    report_path = tmp_path / "report.json"
+    watcher = subprocess.Popen([str(WATCH), "both", "--prefix", prefix, "--idle-timeout", "3"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(1.0)  # the watcher's subscribers exist before the first pose
+        subprocess.run([str(DAEMON), "--config", str(config), "--service-prefix", prefix, "--report", str(report_path)],
+                       env={**os.environ, "RUST_LOG": "warn"}, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                       check=True, timeout=120)
+        out, err = watcher.communicate(timeout=30)
+    finally:
+        watcher.kill()
+    assert watcher.returncode == 0, err
+    assert "waiting for left hand poses" in err and "waiting for right hand poses" in err, err
+    report = json.loads(report_path.read_text())
+    published = {"left": report["fusion"]["published"], "right": report["other_hand"]["fusion"]["published"]}
+    assert min(published.values()) > 150, published  # 3 s at 60 Hz
+    for hand in ("left", "right"):
+        sequences = [int(m[1]) for m in re.finditer(rf"^{hand} +#(\d+) ", out, flags=re.M)]
+        assert sequences == list(range(published[hand])), (hand, sequences[:5], len(sequences), published)

@@ -1,11 +1,13 @@
 /* An engine's render loop reading the hand through libavi_ht (client/include/avi_ht.h): once per
  * display frame take the newest pose, predict OpenXR's 26 joints and their velocities to the
- * frame's display time (here: one frame period ahead), and draw (here: print, once a second). Build and run (from the repository root):
+ * frame's display time (here: one frame period ahead), and draw (here: print, once a second). With
+ * `both` it reads the two hands of a daemon with `hand = "both"`: one subscriber and one predictor
+ * per hand. Build and run (from the repository root):
  *
  *   cargo build --release -p avi-ht-client-c
  *   cc -std=c11 -Iclient/include client/examples/c/render_loop.c -Ltarget/release -lavi_ht \
  *      -Wl,-rpath,$PWD/target/release -o target/render_loop
- *   target/render_loop right --seconds 10 [--prefix headset] [--hz 90]
+ *   target/render_loop <left|right|both> --seconds 10 [--prefix headset] [--hz 90]
  *
  * It also compiles as C++ (the header has extern "C").
  */
@@ -45,12 +47,28 @@ static void sleep_until(uint64_t t_ns) {
     nanosleep(&d, NULL);
 }
 
+/* One hand the loop draws: its subscriber, its predictor and its newest pose. */
+typedef struct {
+    const char *name;
+    AviHtSubscriber *poses;
+    AviHtPredictor *predictor;
+    AviHtHandPose pose;
+    int have_pose;
+} Hand;
+
+static void close_hands(Hand *hands, int n) {
+    for (int h = 0; h < n; h++) {
+        avi_ht_subscriber_close(hands[h].poses);
+        avi_ht_predictor_free(hands[h].predictor);
+    }
+}
+
 int main(int argc, char **argv) {
-    if (argc < 2 || (strcmp(argv[1], "left") != 0 && strcmp(argv[1], "right") != 0)) {
-        fprintf(stderr, "usage: %s <left|right> [--seconds S] [--prefix P] [--hz HZ]\n", argv[0]);
+    int both = argc >= 2 && strcmp(argv[1], "both") == 0;
+    if (argc < 2 || (!both && strcmp(argv[1], "left") != 0 && strcmp(argv[1], "right") != 0)) {
+        fprintf(stderr, "usage: %s <left|right|both> [--seconds S] [--prefix P] [--hz HZ]\n", argv[0]);
         return 2;
     }
-    uint8_t hand = strcmp(argv[1], "left") == 0 ? AVI_HT_HAND_LEFT : AVI_HT_HAND_RIGHT;
     double seconds = 10.0, hz = 90.0;
     const char *prefix = NULL;
     for (int i = 2; i + 1 < argc; i += 2) {
@@ -64,64 +82,78 @@ int main(int argc, char **argv) {
                 AVI_HT_LAYOUT_VERSION);
         return 1;
     }
-    AviHtSubscriber *poses = avi_ht_subscriber_open(prefix, hand);
-    if (poses == NULL) {
-        fprintf(stderr, "cannot subscribe: %s\n", avi_ht_last_error());
-        return 1;
+    Hand hands[2];
+    int n_hands = both ? 2 : 1;
+    for (int h = 0; h < n_hands; h++) {
+        uint8_t side = both ? (h == 0 ? AVI_HT_HAND_LEFT : AVI_HT_HAND_RIGHT)
+                            : (strcmp(argv[1], "left") == 0 ? AVI_HT_HAND_LEFT : AVI_HT_HAND_RIGHT);
+        hands[h].name = side == AVI_HT_HAND_LEFT ? "left" : "right";
+        hands[h].poses = avi_ht_subscriber_open(prefix, side);
+        hands[h].predictor = avi_ht_predictor_new(0); /* the default 50-ms horizon */
+        hands[h].have_pose = 0;
+        if (hands[h].poses == NULL) {
+            fprintf(stderr, "cannot subscribe to the %s hand: %s\n", hands[h].name, avi_ht_last_error());
+            close_hands(hands, h + 1);
+            return 1;
+        }
     }
-    AviHtHandPose pose;
-    int have_pose = 0;
-    AviHtPredictor *predictor = avi_ht_predictor_new(0); /* the default 50-ms horizon */
     AviHtXrJointLocation joints[AVI_HT_NUM_XR_JOINTS];
     AviHtXrJointVelocity velocities[AVI_HT_NUM_XR_JOINTS];
     uint64_t frame_ns = (uint64_t)(1e9 / hz), start = now_ns(), next = start, next_print = start;
     unsigned long frames = 0, new_poses = 0, active_frames = 0, skipped_total = 0, samples = 0;
     while (now_ns() - start < (uint64_t)(seconds * 1e9)) {
-        uint64_t skipped = 0;
-        int got = avi_ht_subscriber_latest(poses, &pose, &skipped);
-        if (got < 0) {
-            fprintf(stderr, "reading failed: %s\n", avi_ht_last_error());
-            avi_ht_subscriber_close(poses);
-            avi_ht_predictor_free(predictor);
-            return 1;
-        }
+        int print = now_ns() >= next_print;
         frames++;
-        if (got == 1) {
-            new_poses++;
-            skipped_total += skipped;
-            uint64_t read_ns = now_ns();
-            if (samples < MAX_SAMPLES) {
-                publish_to_read[samples] = (double)(read_ns - pose.publish_time_ns) / 1e6;
-                capture_to_read[samples] = (double)(read_ns - pose.capture_time_ns) / 1e6;
-                samples++;
+        for (int h = 0; h < n_hands; h++) {
+            Hand *hand = &hands[h];
+            uint64_t skipped = 0;
+            int got = avi_ht_subscriber_latest(hand->poses, &hand->pose, &skipped);
+            if (got < 0) {
+                fprintf(stderr, "reading the %s hand failed: %s\n", hand->name, avi_ht_last_error());
+                close_hands(hands, n_hands);
+                return 1;
             }
-            avi_ht_predictor_push(predictor, &pose);
-            have_pose = 1;
+            if (got == 1) {
+                new_poses++;
+                skipped_total += skipped;
+                uint64_t read_ns = now_ns();
+                if (samples < MAX_SAMPLES) {
+                    publish_to_read[samples] = (double)(read_ns - hand->pose.publish_time_ns) / 1e6;
+                    capture_to_read[samples] = (double)(read_ns - hand->pose.capture_time_ns) / 1e6;
+                    samples++;
+                }
+                avi_ht_predictor_push(hand->predictor, &hand->pose);
+                hand->have_pose = 1;
+            }
+            /* The hand at this frame's display time (an OpenXR engine: predictedDisplayTime). */
+            int active =
+                hand->have_pose ? avi_ht_predictor_predict(hand->predictor, now_ns() + frame_ns, joints, velocities) : 0;
+            if (got == 1 && active >= 1) active_frames++;
+            /* ... an engine would draw the 26 joints here, and hide the hand when active is 0 ... */
+            if (hand->have_pose && print) {
+                const AviHtXrJointLocation *tip = &joints[AVI_HT_XR_INDEX_TIP];
+                printf("%s%sframe %lu: %s, index tip (%.3f %.3f %.3f) m flags 0x%llx, radius %.1f mm, "
+                       "speed x %.2f m/s, sequence %llu\n",
+                       both ? hand->name : "", both ? " " : "", frames,
+                       active == 2   ? "beyond horizon"
+                       : active == 1 ? "active"
+                                     : "hidden",
+                       tip->pose.position[0], tip->pose.position[1], tip->pose.position[2],
+                       (unsigned long long)tip->location_flags, tip->radius * 1e3,
+                       velocities[AVI_HT_XR_INDEX_TIP].linear_velocity[0], (unsigned long long)hand->pose.sequence);
+                fflush(stdout);
+            }
         }
-        /* The hand at this frame's display time (an OpenXR engine: predictedDisplayTime). */
-        int active = have_pose ? avi_ht_predictor_predict(predictor, now_ns() + frame_ns, joints, velocities) : 0;
-        if (got == 1 && active >= 1) active_frames++;
-        /* ... an engine would draw the 26 joints here, and hide the hand when active is 0 ... */
-        if (have_pose && now_ns() >= next_print) {
-            const AviHtXrJointLocation *tip = &joints[AVI_HT_XR_INDEX_TIP];
-            printf("frame %lu: %s, index tip (%.3f %.3f %.3f) m flags 0x%llx, radius %.1f mm, "
-                   "speed x %.2f m/s, sequence %llu\n",
-                   frames, active == 2 ? "beyond horizon" : active == 1 ? "active" : "hidden", tip->pose.position[0],
-                   tip->pose.position[1], tip->pose.position[2], (unsigned long long)tip->location_flags,
-                   tip->radius * 1e3, velocities[AVI_HT_XR_INDEX_TIP].linear_velocity[0],
-                   (unsigned long long)pose.sequence);
-            fflush(stdout);
-            next_print += 1000000000ull;
-        }
+        if (print) next_print += 1000000000ull;
         next += frame_ns;
         sleep_until(next);
     }
+    /* Over every hand read: new poses, active ones and skipped ones are counted per hand. */
     printf("summary: %lu frames at %g Hz, %lu new poses, %lu active, %lu skipped", frames, hz, new_poses, active_frames,
            skipped_total);
     print_spread("publish->read", publish_to_read, samples);
     print_spread("capture->read", capture_to_read, samples);
     printf("\n");
-    avi_ht_subscriber_close(poses);
-    avi_ht_predictor_free(predictor);
+    close_hands(hands, n_hands);
     return 0;
 }

@@ -1,10 +1,11 @@
-//! `avi-ht-watch`: prints a hand's poses as they arrive:
-//! `cargo run --release -p avi-ht-client --bin avi-ht-watch -- <left|right> [--prefix P]
+//! `avi-ht-watch`: prints a hand's poses, or both hands', as they arrive:
+//! `cargo run --release -p avi-ht-client --bin avi-ht-watch -- <left|right|both> [--prefix P]
 //! [--count N] [--idle-timeout S] [--poll-hz HZ]` (the Python package's `avi-ht-watch` takes the
 //! same arguments).
-//! Sleeps on the daemon's event between poses (no busy polling); with `--poll-hz` it reads the
-//! newest pose at that rate instead, as a render loop does, and ends with how old the poses
-//! were when read.
+//! Sleeps on the daemon's event between poses (no busy polling; with both hands, on the left
+//! hand's event for at most 5 ms, then both services are drained); with `--poll-hz` it reads the
+//! newest pose of each hand at that rate instead, as a render loop does, and ends with how old
+//! the poses were when read.
 
 use std::time::{Duration, Instant};
 
@@ -15,6 +16,8 @@ use clap::{Parser, ValueEnum};
 enum Side {
     Left,
     Right,
+    /// Both hands (a daemon with `hand = "both"`), each line starting with its hand.
+    Both,
 }
 
 #[derive(Parser)]
@@ -48,14 +51,19 @@ const FLAGS: [(u32, &str); 9] = [
     (status::HEAD_GRAVITY_MISSING, "no-head-gravity"),
 ];
 
-fn print_pose(p: &HandPose) {
+fn print_pose(p: &HandPose, with_side: bool) {
     let latency_us = (p.publish_time_ns.saturating_sub(p.capture_time_ns)) as f64 / 1e3;
     let mode = p.mode().map_or("?", FusionMode::name);
     let flags: Vec<&str> = FLAGS.iter().filter(|(bit, _)| p.status & bit != 0).map(|(_, name)| *name).collect();
     let [x, y, z] = p.wrist_position_mm;
     let tip = p.landmarks_mm[landmark::INDEX_TIP];
+    let side = match (with_side, p.hand_side) {
+        (false, _) => "",
+        (true, 0) => "left  ",
+        (true, _) => "right ",
+    };
     println!(
-        "#{:<5} {mode:<6} wrist ({x:7.1} {y:7.1} {z:7.1}) mm  index tip ({:7.1} {:7.1} {:7.1})  capture->publish {latency_us:6.0} us  confidence {:.2} [{}]",
+        "{side}#{:<5} {mode:<6} wrist ({x:7.1} {y:7.1} {z:7.1}) mm  index tip ({:7.1} {:7.1} {:7.1})  capture->publish {latency_us:6.0} us  confidence {:.2} [{}]",
         p.sequence,
         tip[0],
         tip[1],
@@ -79,38 +87,63 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // iceoryx2 logs at info to stdout; only its errors concern someone watching poses.
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     let args = Args::parse();
-    let hand = match args.hand {
-        Side::Left => Hand::Left,
-        Side::Right => Hand::Right,
+    let hands = match args.hand {
+        Side::Left => vec![Hand::Left],
+        Side::Right => vec![Hand::Right],
+        Side::Both => vec![Hand::Left, Hand::Right],
     };
-    let poses = PoseSubscriber::open(&args.prefix, hand)?;
-    eprintln!("waiting for {} hand poses on {}", hand.name(), avi_ht_client::pose_service_name(&args.prefix, hand));
+    let with_side = hands.len() > 1;
+    let subscribers = hands.iter().map(|h| PoseSubscriber::open(&args.prefix, *h)).collect::<Result<Vec<_>, _>>()?;
+    for hand in &hands {
+        eprintln!(
+            "waiting for {} hand poses on {}",
+            hand.name(),
+            avi_ht_client::pose_service_name(&args.prefix, *hand)
+        );
+    }
     let idle_timeout = Duration::from_secs_f64(args.idle_timeout);
     let mut received = 0u64;
     let mut last_pose = Instant::now();
     let (mut reads, mut skipped, mut publish_to_read, mut capture_to_read) = (0u64, 0u64, Vec::new(), Vec::new());
     let period = args.poll_hz.map(|hz| Duration::from_secs_f64(1.0 / hz));
     let mut next_read = Instant::now();
+    let mut arrived = Vec::with_capacity(2 * subscribers.len());
     while args.count.is_none_or(|c| received < c) && last_pose.elapsed() < idle_timeout {
-        let pose = match period {
-            None => poses.wait(Duration::from_millis(200))?,
+        arrived.clear();
+        match period {
+            None if subscribers.len() == 1 => arrived.extend(subscribers[0].wait(Duration::from_millis(200))?),
+            None => {
+                // Woken by the left hand's event (a daemon tracking both publishes both every
+                // frame), or after 5 ms for a right hand published alone.
+                arrived.extend(subscribers[0].wait(Duration::from_millis(5))?);
+                for s in &subscribers {
+                    while let Some(p) = s.try_receive()? {
+                        arrived.push(p);
+                    }
+                }
+            }
             Some(period) => {
                 next_read += period;
                 std::thread::sleep(next_read.saturating_duration_since(Instant::now()));
                 reads += 1;
-                poses.latest()?.map(|l| {
-                    let now = monotonic_ns();
-                    skipped += l.skipped;
-                    publish_to_read.push(now.saturating_sub(l.pose.publish_time_ns) as f64 / 1e6);
-                    capture_to_read.push(now.saturating_sub(l.pose.capture_time_ns) as f64 / 1e6);
-                    l.pose
-                })
+                for s in &subscribers {
+                    if let Some(l) = s.latest()? {
+                        let now = monotonic_ns();
+                        skipped += l.skipped;
+                        publish_to_read.push(now.saturating_sub(l.pose.publish_time_ns) as f64 / 1e6);
+                        capture_to_read.push(now.saturating_sub(l.pose.capture_time_ns) as f64 / 1e6);
+                        arrived.push(l.pose);
+                    }
+                }
             }
-        };
-        if let Some(p) = pose {
+        }
+        for p in &arrived {
+            if args.count.is_some_and(|c| received >= c) {
+                break;
+            }
             last_pose = Instant::now();
             received += 1;
-            print_pose(&p);
+            print_pose(p, with_side);
         }
     }
     if last_pose.elapsed() >= idle_timeout {

@@ -1,22 +1,31 @@
 //! The glove over Linux hidraw (`hidapi`, pure-Rust backend): finds the AVI-HT glove by its USB
-//! ids (and serial, if configured), reads and writes feature reports, reads input reports.
+//! ids (and serial, if configured; and its side, when two gloves share the host), reads and
+//! writes feature reports, reads input reports.
 
 use std::time::Duration;
 
 use hidapi::{HidApi, HidDevice, HidError};
 
-use super::protocol::{PRODUCT_ID, VENDOR_ID};
+use super::handedness::open_glove_of_side;
+use super::protocol::{GloveSide, PRODUCT_ID, VENDOR_ID};
 use crate::link::{GloveConnector, GloveLink, LinkError};
 
 pub struct HidGloveConnector {
     serial: String,
+    side: Option<GloveSide>,
     api: Option<HidApi>,
 }
 
 impl HidGloveConnector {
     /// `serial`: only this glove; empty: the first one found.
     pub fn new(serial: &str) -> Self {
-        HidGloveConnector { serial: serial.to_string(), api: None }
+        HidGloveConnector { serial: serial.to_string(), side: None, api: None }
+    }
+
+    /// The glove whose device information says `side` (`glove::handedness`): with two gloves
+    /// plugged in, each hand's connector finds its own.
+    pub fn for_side(serial: &str, side: GloveSide) -> Self {
+        HidGloveConnector { serial: serial.to_string(), side: Some(side), api: None }
     }
 }
 
@@ -30,23 +39,33 @@ fn classify(e: &HidError, what: &str) -> LinkError {
 }
 
 impl HidGloveConnector {
-    /// The glove's device info, enumerating afresh; NotFound when it is not plugged in.
-    fn find(&mut self) -> Result<(&HidApi, hidapi::DeviceInfo), LinkError> {
+    /// Every glove with our USB ids (and the serial, if configured), enumerating afresh.
+    fn candidates(&mut self) -> Result<(&HidApi, Vec<hidapi::DeviceInfo>), LinkError> {
         if self.api.is_none() {
             self.api = Some(HidApi::new().map_err(|e| LinkError::NotFound(format!("hidapi: {e}")))?);
         }
         let api = self.api.as_mut().expect("just set");
         api.refresh_devices().map_err(|e| LinkError::NotFound(format!("hidapi enumerate: {e}")))?;
-        let found = api.device_list().find(|d| {
-            d.vendor_id() == VENDOR_ID
-                && d.product_id() == PRODUCT_ID
-                && (self.serial.is_empty() || d.serial_number() == Some(self.serial.as_str()))
-        });
-        let Some(info) = found.cloned() else {
+        let found: Vec<hidapi::DeviceInfo> = api
+            .device_list()
+            .filter(|d| {
+                d.vendor_id() == VENDOR_ID
+                    && d.product_id() == PRODUCT_ID
+                    && (self.serial.is_empty() || d.serial_number() == Some(self.serial.as_str()))
+            })
+            .cloned()
+            .collect();
+        if found.is_empty() {
             let which = if self.serial.is_empty() { String::new() } else { format!(" with serial {}", self.serial) };
             return Err(LinkError::NotFound(format!("no glove {VENDOR_ID:04x}:{PRODUCT_ID:04x}{which}")));
-        };
-        Ok((api, info))
+        }
+        Ok((api, found))
+    }
+
+    /// The first glove found; NotFound when none is plugged in.
+    fn find(&mut self) -> Result<(&HidApi, hidapi::DeviceInfo), LinkError> {
+        let (api, mut found) = self.candidates()?;
+        Ok((api, found.swap_remove(0)))
     }
 
     /// The glove's hidraw path, without opening it (`avi-htd --check` checks its permissions).
@@ -57,6 +76,19 @@ impl HidGloveConnector {
 
 impl GloveConnector for HidGloveConnector {
     fn connect(&mut self) -> Result<Box<dyn GloveLink>, LinkError> {
+        if let Some(side) = self.side {
+            let (api, found) = self.candidates()?;
+            // Opened one at a time: a glove of the other side is closed before the next opens.
+            let opened = found.into_iter().map(|info| {
+                let path = info.path().to_string_lossy().into_owned();
+                let link = info
+                    .open_device(api)
+                    .map(|device| Box::new(HidGlove { device, path: path.clone() }) as Box<dyn GloveLink>)
+                    .map_err(|e| classify(&e, &path));
+                (path, link)
+            });
+            return open_glove_of_side(side, opened);
+        }
         let (api, info) = self.find()?;
         let path = info.path().to_string_lossy().into_owned();
         let device = info.open_device(api).map_err(|e| classify(&e, &path))?;

@@ -1,5 +1,6 @@
 //! The AVI-HT glove: 12 six-axis IMUs behind a USB full-speed HID interface.
 
+pub mod handedness;
 #[cfg(feature = "hid")]
 pub mod hid;
 pub mod protocol;
