@@ -167,14 +167,12 @@ fn both_hands_are_tracked_from_one_pair_of_cameras_each_on_its_own_service() {
     assert_eq!(left["shared_detections"], 0, "{left}");
     assert_eq!(right["shared_detections"], right["detections"], "{right}");
     assert!(right["detections"].as_u64().unwrap() * 10 >= frames * 9, "{right}");
-    // The hand the detector finds is tracked as well as alone (the detector is issue 27's next
-    // step: trained on one hand per view, it finds the second hand of a frame rarely).
-    let right = wrist_distances(&poses[1], HandSide::Right, &truth);
-    assert!(
-        right.len() > 50 && median(right.iter().map(|x| x.0).collect()) < 15.0,
-        "{} right-hand wrists",
-        right.len()
-    );
+    // Both hands are found and tracked (the two-hand detector; BENCHMARKS.md, "Two hands").
+    for side in HandSide::BOTH {
+        let d = wrist_distances(&poses[side.index()], side, &truth);
+        let m = median(d.iter().map(|x| x.0).collect());
+        assert!(d.len() > 120 && m < 15.0, "{side:?}: {} wrists, median error {m:.1} mm", d.len());
+    }
 }
 
 #[test]
