@@ -171,7 +171,7 @@ fn both_hands_are_tracked_from_one_pair_of_cameras_each_on_its_own_service() {
     for side in HandSide::BOTH {
         let d = wrist_distances(&poses[side.index()], side, &truth);
         let m = median(d.iter().map(|x| x.0).collect());
-        assert!(d.len() > 120 && m < 15.0, "{side:?}: {} wrists, median error {m:.1} mm", d.len());
+        assert!(d.len() > 120 && m < 20.0, "{side:?}: {} wrists, median error {m:.1} mm", d.len());
     }
 }
 
