@@ -36,6 +36,23 @@ fn compile_sample(exe: &Path) {
     assert!(out.status.success(), "the sample does not compile:\n{}", String::from_utf8_lossy(&out.stderr));
 }
 
+/// Runs the sample (`hand`: left, right or both) for 4 s at 90 Hz beside the daemon on `cfg`;
+/// its output, once it exited cleanly.
+fn run_sample_beside_daemon(exe: &Path, cfg: &Path, hand: &str, prefix: &str) -> String {
+    let mut daemon = start_daemon(cfg, prefix, &[]);
+    let sample = Command::new(exe)
+        .args([hand, "--seconds", "4", "--hz", "90", "--prefix", prefix])
+        // The rpath's library, not an older copy on cargo's LD_LIBRARY_PATH.
+        .env_remove("LD_LIBRARY_PATH")
+        .output()
+        .unwrap();
+    daemon.kill().ok();
+    daemon.wait().ok();
+    let text = String::from_utf8_lossy(&sample.stdout).to_string();
+    assert!(sample.status.success(), "{}\n{text}", String::from_utf8_lossy(&sample.stderr));
+    text
+}
+
 /// The number just before `label` in the sample's summary line.
 fn count_before(line: &str, label: &str) -> f64 {
     let end = line.find(label).unwrap_or_else(|| panic!("no {label:?} in {line}"));
@@ -50,18 +67,7 @@ fn the_c_engine_sample_renders_the_live_daemons_hand() {
     compile_sample(&exe);
     let rec = recording("plain", Default::default());
     let cfg = config(&dir, &rec, "realtime", "# source\nloops = 100");
-    let prefix = format!("csample{}", std::process::id());
-    let mut daemon = start_daemon(&cfg, &prefix, &[]);
-    let sample = Command::new(&exe)
-        .args(["right", "--seconds", "4", "--hz", "90", "--prefix", &prefix])
-        // The rpath's library, not an older copy on cargo's LD_LIBRARY_PATH.
-        .env_remove("LD_LIBRARY_PATH")
-        .output()
-        .unwrap();
-    daemon.kill().ok();
-    daemon.wait().ok();
-    let text = String::from_utf8_lossy(&sample.stdout);
-    assert!(sample.status.success(), "{}\n{text}", String::from_utf8_lossy(&sample.stderr));
+    let text = run_sample_beside_daemon(&exe, &cfg, "right", &format!("csample{}", std::process::id()));
     // Once a second: the index tip in metres in front of the headset, every flag set.
     let tracked: Vec<&str> =
         text.lines().filter(|l| l.contains("active, index tip") && l.contains("flags 0xf")).collect();
@@ -76,35 +82,16 @@ fn the_c_engine_sample_renders_the_live_daemons_hand() {
 
 #[test]
 fn the_c_engine_sample_renders_both_hands_of_a_two_hand_daemon() {
-    use avi_ht_sim::bimanual::{BimanualConfig, BimanualSession};
     let _serial = one_daemon_at_a_time();
     let dir = scratch("c-sample-both");
     let exe = dir.join("render_loop");
     compile_sample(&exe);
     let rec = dir.join("two-hands.mcap");
-    let (activity, _) = avi_ht_sim::activities::find_bimanual_activity("bimanual_dealing_cards").unwrap();
-    let glove = avi_ht_core::glove::GloveCalibration::default_for(&avi_ht_core::hand::default_left_hand());
-    let session = BimanualSession::new(
-        BimanualConfig::new(activity, 5, 0, 3.0),
-        &avi_ht_core::camera::CameraRig::default_rig(),
-        &glove,
-    )
-    .unwrap();
-    avi_ht_sim::export::write_bimanual_recording(&session, &rec).unwrap();
+    common::simulate_two_hand_session(&rec, "bimanual_dealing_cards", avi_ht_sim::bimanual::HandsPresent::Both);
     let cfg = config(&dir, &rec, "realtime", "# source\nloops = 100");
     let text = std::fs::read_to_string(&cfg).unwrap().replacen("hand = \"right\"", "hand = \"both\"", 1);
     std::fs::write(&cfg, text).unwrap();
-    let prefix = format!("csboth{}", std::process::id());
-    let mut daemon = start_daemon(&cfg, &prefix, &[]);
-    let sample = Command::new(&exe)
-        .args(["both", "--seconds", "4", "--hz", "90", "--prefix", &prefix])
-        .env_remove("LD_LIBRARY_PATH")
-        .output()
-        .unwrap();
-    daemon.kill().ok();
-    daemon.wait().ok();
-    let text = String::from_utf8_lossy(&sample.stdout);
-    assert!(sample.status.success(), "{}\n{text}", String::from_utf8_lossy(&sample.stderr));
+    let text = run_sample_beside_daemon(&exe, &cfg, "both", &format!("csboth{}", std::process::id()));
     // Once a second, each hand: its index tip with every flag set while it is tracked.
     for hand in ["left", "right"] {
         let lines: Vec<&str> = text.lines().filter(|l| l.starts_with(&format!("{hand} frame "))).collect();

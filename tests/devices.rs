@@ -653,17 +653,8 @@ impl GloveConnector for FakeBusConnector {
 /// side, and both hands are tracked from every frame, each on its own service.
 #[test]
 fn two_live_gloves_are_each_found_by_their_side_and_both_hands_tracked() {
-    use avi_ht_sim::bimanual::{BimanualConfig, BimanualSession};
     let path = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("devices-two-hands.mcap");
-    let (activity, _) = avi_ht_sim::activities::find_bimanual_activity("bimanual_dealing_cards").unwrap();
-    let glove = avi_ht_core::glove::GloveCalibration::default_for(&avi_ht_core::hand::default_left_hand());
-    let session = BimanualSession::new(
-        BimanualConfig::new(activity, 5, 0, 3.0),
-        &avi_ht_core::camera::CameraRig::default_rig(),
-        &glove,
-    )
-    .unwrap();
-    avi_ht_sim::export::write_bimanual_recording(&session, &path).unwrap();
+    common::simulate_two_hand_session(&path, "bimanual_dealing_cards", avi_ht_sim::bimanual::HandsPresent::Both);
     let [left, right] =
         ["left", "right"].map(|side| load_session(&path, &topics::glove_info_of(side), &topics::glove_hid_of(side)));
     assert!(!left.info_report.is_empty() && !right.info_report.is_empty());

@@ -12,12 +12,9 @@ use std::time::{Duration, Instant};
 use glam::{DAffine3, DVec3};
 
 use avi_ht_client::{Hand, HandPose, PoseSubscriber, status};
-use avi_ht_core::camera::CameraRig;
-use avi_ht_core::glove::GloveCalibration;
-use avi_ht_core::hand::{HandSide, default_left_hand};
+use avi_ht_core::hand::HandSide;
 use avi_ht_core::recording::{GroundTruthMessage, Recording, topics};
-use avi_ht_sim::activities::find_bimanual_activity;
-use avi_ht_sim::bimanual::{BimanualConfig, BimanualSession, HandsPresent};
+use avi_ht_sim::bimanual::HandsPresent;
 use avi_htd::daemon::{Config, ReplayExtras};
 use avi_htd::sources::replay::ReplayFaults;
 
@@ -39,12 +36,7 @@ fn recording_of(activity: &str, present: HandsPresent) -> PathBuf {
     let key = format!("{activity}-{which}");
     let path = scratch("recordings").join(format!("two-hands-{key}.mcap"));
     if !made.contains(&key) {
-        let (index, _) = find_bimanual_activity(activity).unwrap();
-        let glove = GloveCalibration::default_for(&default_left_hand());
-        let mut config = BimanualConfig::new(index, 5, 0, 3.0);
-        config.present = present;
-        let session = BimanualSession::new(config, &CameraRig::default_rig(), &glove).expect("a valid session");
-        avi_ht_sim::export::write_bimanual_recording(&session, &path).expect("write the recording");
+        common::simulate_two_hand_session(&path, activity, present);
         made.push(key);
     }
     path

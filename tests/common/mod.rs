@@ -42,3 +42,16 @@ pub fn simulate_session(path: &Path, faults: &SimFaults) {
     let sim = SimSession::new(config, &CameraRig::default_rig(), &glove).expect("a valid session");
     avi_ht_sim::export::write_recording(&sim, path).expect("write the recording");
 }
+
+/// Simulates 3 s of the bimanual `activity` (subject 5, the test subject) with `present` hands
+/// into `path`: two gloves and the shared cameras (`avi-ht sim --hand both`).
+#[allow(dead_code)] // Not every test binary simulates two hands.
+pub fn simulate_two_hand_session(path: &Path, activity: &str, present: avi_ht_sim::bimanual::HandsPresent) {
+    use avi_ht_sim::bimanual::{BimanualConfig, BimanualSession};
+    let (index, _) = avi_ht_sim::activities::find_bimanual_activity(activity).expect("a bimanual activity");
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let mut config = BimanualConfig::new(index, 5, 0, 3.0);
+    config.present = present;
+    let session = BimanualSession::new(config, &CameraRig::default_rig(), &glove).expect("a valid session");
+    avi_ht_sim::export::write_bimanual_recording(&session, path).expect("write the recording");
+}
