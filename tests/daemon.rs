@@ -22,29 +22,9 @@ use avi_htd::sources::replay::ReplayFaults;
 use common::daemon::{config, one_daemon_at_a_time, recording, root, scratch, start_daemon};
 
 /// Receives until the daemon exits (and a little after); returns the poses and the daemon's report.
-fn collect(subscriber: &PoseSubscriber, mut daemon: Child, dir: &Path) -> (Vec<HandPose>, serde_json::Value, String) {
-    let mut poses = Vec::new();
-    let deadline = Instant::now() + Duration::from_secs(120);
-    let mut exited_at: Option<Instant> = None;
-    loop {
-        while let Some(p) = subscriber.try_receive().unwrap() {
-            poses.push(p);
-        }
-        if exited_at.is_none() && daemon.try_wait().unwrap().is_some() {
-            exited_at = Some(Instant::now());
-        }
-        if exited_at.is_some_and(|t| t.elapsed() > Duration::from_millis(300)) || Instant::now() > deadline {
-            break;
-        }
-        std::thread::sleep(Duration::from_micros(500));
-    }
-    let out = daemon.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
-    assert!(out.status.success(), "avi-htd failed:\n{stderr}");
-    let _ = dir;
-    let json_start = stderr.find("{\n").unwrap_or_else(|| panic!("no report in:\n{stderr}"));
-    let report: serde_json::Value = serde_json::from_str(&stderr[json_start..]).unwrap();
-    (poses, report, stderr)
+fn collect(subscriber: &PoseSubscriber, daemon: Child, _dir: &Path) -> (Vec<HandPose>, serde_json::Value, String) {
+    let (mut poses, report, stderr) = common::daemon::collect_poses(std::slice::from_ref(subscriber), daemon);
+    (poses.swap_remove(0), report, stderr)
 }
 
 fn ground_truth(path: &Path) -> Vec<GroundTruthMessage> {

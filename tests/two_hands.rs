@@ -95,28 +95,9 @@ fn run_daemon(name: &str, rec: &Path, hand: &str) -> ([Vec<HandPose>; 2], serde_
     std::fs::write(&cfg, text).unwrap();
     let prefix = format!("t{}{name}", std::process::id());
     let subscribers = [Hand::Left, Hand::Right].map(|h| PoseSubscriber::open(&prefix, h).unwrap());
-    let mut daemon = start_daemon(&cfg, &prefix, &[]);
-    let mut poses: [Vec<HandPose>; 2] = Default::default();
-    let deadline = Instant::now() + Duration::from_secs(120);
-    let mut exited_at: Option<Instant> = None;
-    loop {
-        for (s, out) in subscribers.iter().zip(poses.iter_mut()) {
-            while let Some(p) = s.try_receive().unwrap() {
-                out.push(p);
-            }
-        }
-        if exited_at.is_none() && daemon.try_wait().unwrap().is_some() {
-            exited_at = Some(Instant::now());
-        }
-        if exited_at.is_some_and(|t| t.elapsed() > Duration::from_millis(300)) || Instant::now() > deadline {
-            break;
-        }
-        std::thread::sleep(Duration::from_micros(500));
-    }
-    let out = daemon.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
-    assert!(out.status.success(), "avi-htd failed:\n{stderr}");
-    let report: serde_json::Value = serde_json::from_str(&stderr[stderr.find("{\n").unwrap()..]).unwrap();
+    let daemon = start_daemon(&cfg, &prefix, &[]);
+    let (poses, report, _) = common::daemon::collect_poses(&subscribers, daemon);
+    let poses: [Vec<HandPose>; 2] = poses.try_into().unwrap();
     (poses, report)
 }
 

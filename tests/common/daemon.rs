@@ -92,3 +92,36 @@ pub fn start_daemon(config: &Path, prefix: &str, extra: &[&str]) -> Child {
         .spawn()
         .unwrap()
 }
+
+/// Receives every subscriber's poses until `daemon` has exited (and 300 ms after, for the last
+/// ones), at most 120 s; then the daemon's run report from its stderr, and that stderr. The
+/// daemon must have succeeded.
+pub fn collect_poses(
+    subscribers: &[avi_ht_client::PoseSubscriber],
+    mut daemon: Child,
+) -> (Vec<Vec<avi_ht_client::HandPose>>, serde_json::Value, String) {
+    use std::time::{Duration, Instant};
+    let mut poses = vec![Vec::new(); subscribers.len()];
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let mut exited_at: Option<Instant> = None;
+    loop {
+        for (s, out) in subscribers.iter().zip(poses.iter_mut()) {
+            while let Some(p) = s.try_receive().unwrap() {
+                out.push(p);
+            }
+        }
+        if exited_at.is_none() && daemon.try_wait().unwrap().is_some() {
+            exited_at = Some(Instant::now());
+        }
+        if exited_at.is_some_and(|t| t.elapsed() > Duration::from_millis(300)) || Instant::now() > deadline {
+            break;
+        }
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    let out = daemon.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(out.status.success(), "avi-htd failed:\n{stderr}");
+    let json_start = stderr.find("{\n").unwrap_or_else(|| panic!("no report in:\n{stderr}"));
+    let report: serde_json::Value = serde_json::from_str(&stderr[json_start..]).unwrap();
+    (poses, report, stderr)
+}
