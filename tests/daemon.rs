@@ -109,9 +109,11 @@ fn a_replayed_session_reaches_a_subscriber_in_another_process_every_frame_in_ord
     let f = &report["fusion"];
     let stale = f["stale_frames_dropped"].as_u64().unwrap();
     let (paired, single) = (f["paired_frames"].as_u64().unwrap(), f["single_view_frames"].as_u64().unwrap());
-    assert!(stale <= 8, "{report}");
     assert_eq!(frames, paired + single, "{report}");
     let camera_frames = recorded_frames + report["camera_frames"][1].as_u64().unwrap();
+    // A share, not a count: how many go stale depends on the machine's load (a quiet 2-core
+    // machine drops a few at the start, a CI runner beside other jobs up to ~7%).
+    assert!(stale * 10 <= camera_frames, "{report}");
     let dropped_by_source: u64 = (0..2).map(|c| report["camera_dropped_frames"][c].as_u64().unwrap()).sum();
     assert_eq!(
         2 * paired + single + stale + dropped_by_source,
