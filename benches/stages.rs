@@ -220,6 +220,31 @@ fn daemon_stages(c: &mut Criterion, s: &SimSession, samples: &[ImuSample], image
         "tracker with the detector: {} detector runs, {} tracks dropped as wrong, {} acquisitions",
         checked.detections, checked.wrong_tracks, checked.acquisitions
     );
+    // Two hands' trackers on one frame (`hand = "both"`): one after the other, and at once with
+    // the second on a scoped thread started for the frame, as the fusion loop runs them
+    // (`daemon::fusion::track_in_parallel`); and what starting and joining that thread costs.
+    let mut second = new_tracker();
+    let mut second_pose = HandPose::empty();
+    second.track(&input, &builder, true, &mut second_pose).expect("tracks");
+    c.bench_function("two hands: both trackers on one frame, one after the other", |b| {
+        b.iter(|| {
+            let first = tracker.track(black_box(&input), &builder, true, &mut pose);
+            (first, second.track(black_box(&input), &builder, true, &mut second_pose))
+        })
+    });
+    c.bench_function("two hands: both trackers on one frame, the second on a scoped thread", |b| {
+        b.iter(|| {
+            std::thread::scope(|scope| {
+                let other = scope.spawn(|| second.track(black_box(&input), &builder, true, &mut second_pose));
+                let first = tracker.track(black_box(&input), &builder, true, &mut pose);
+                (first, other.join().expect("tracks"))
+            })
+        })
+    });
+    c.bench_function("two hands: start and join a scoped thread (nothing on it)", |b| {
+        b.iter(|| std::thread::scope(|scope| scope.spawn(|| black_box(1)).join().expect("joins")))
+    });
+
     let mut alone = detector();
     c.bench_function("detector: downsample both views and run the hand detector", |b| {
         b.iter(|| {

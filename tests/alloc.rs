@@ -8,6 +8,10 @@
 //! bytes) on every loan; its public API has no way around it. The test measures that on its own
 //! and requires every frame to allocate exactly that much and nothing else. (ONNX Runtime's own
 //! C++ heap use is not seen by a Rust allocator.)
+//!
+//! One hand. With two hands and `inference.hands_in_parallel` the second hand's tracker runs on
+//! a thread started for each frame, which allocates (its stack and handle;
+//! `daemon::fusion::track_in_parallel` says why, BENCHMARKS.md "Two hands" what it costs).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -106,6 +110,7 @@ fn steady_state_frames_allocate_nothing_but_the_iceoryx2_sample_handle() {
         glove_timeout_ns: 100_000_000,
         imu_only_period_ns: 16_666_667,
         glove_rate_poses: false,
+        hands_in_parallel: true,
     };
     let status = glove_in.status.clone();
     // The head tracker's poses go through their ring too (the fused model may read them).

@@ -89,8 +89,19 @@ fn assert_in_order(poses: &[HandPose]) {
 /// Replays `rec` in real time through `avi-htd` with `hand` ("both", "left", "right") and
 /// receives every hand's poses in this process: (poses by hand, left first; the report).
 fn run_daemon(name: &str, rec: &Path, hand: &str) -> ([Vec<HandPose>; 2], serde_json::Value) {
+    run_daemon_with(name, rec, hand, "realtime", "")
+}
+
+/// `run_daemon` at `pace` with `extra` config lines (`common::daemon::config`).
+fn run_daemon_with(
+    name: &str,
+    rec: &Path,
+    hand: &str,
+    pace: &str,
+    extra: &str,
+) -> ([Vec<HandPose>; 2], serde_json::Value) {
     let dir = scratch(name);
-    let cfg = config(&dir, rec, "realtime", "");
+    let cfg = config(&dir, rec, pace, extra);
     let text = std::fs::read_to_string(&cfg).unwrap().replacen("hand = \"right\"", &format!("hand = {hand:?}"), 1);
     std::fs::write(&cfg, text).unwrap();
     let prefix = format!("t{}{name}", std::process::id());
@@ -134,12 +145,12 @@ fn both_hands_are_tracked_from_one_pair_of_cameras_each_on_its_own_service() {
         );
         assert_eq!(swaps, 0, "{side:?}");
     }
-    // One detector run per frame: the left hand's tracker runs it, the right one decodes its
-    // output (the detector checks every frame by default).
-    let [left, right] = reports.map(|r| &r["fusion"]);
-    assert_eq!(left["shared_detections"], 0, "{left}");
-    assert_eq!(right["shared_detections"], right["detections"], "{right}");
-    assert!(right["detections"].as_u64().unwrap() * 10 >= frames * 9, "{right}");
+    // One detector run per frame, before both hands, and each hand decodes its output (the
+    // detector checks every frame by default).
+    for fusion in reports.map(|r| &r["fusion"]) {
+        assert_eq!(fusion["shared_detections"], fusion["detections"], "{fusion}");
+        assert!(fusion["detections"].as_u64().unwrap() * 10 >= frames * 9, "{fusion}");
+    }
     // Both hands are found and tracked (the two-hand detector; BENCHMARKS.md, "Two hands").
     for side in HandSide::BOTH {
         let d = wrist_distances(&poses[side.index()], side, &truth);
@@ -227,4 +238,28 @@ fn a_replay_tracks_only_hands_its_recording_has() {
     assert!(report["other_hand"].is_null() && poses[1].is_empty(), "{report}");
     assert_eq!(report["glove_connects"], 1);
     assert!(poses[0].iter().filter(|p| p.has(status::GLOVE_MISSING)).count() * 20 < poses[0].len());
+}
+
+/// The two hands' trackers at once on two threads (the default) track exactly what they track
+/// one after the other: a replay of every frame in order publishes the same poses either way.
+#[test]
+fn hands_tracked_in_parallel_publish_what_hands_tracked_in_turn_do() {
+    let _serial = one_daemon_at_a_time();
+    let rec = two_hand_recording("bimanual_dealing_cards");
+    let run = |name: &str, parallel: bool| {
+        run_daemon_with(name, &rec, "both", "fast", &format!("# inference\nhands_in_parallel = {parallel}"))
+    };
+    let (parallel, _) = run("parallel", true);
+    let (in_turn, report) = run("in-turn", false);
+    for side in HandSide::BOTH {
+        let (a, b) = (&parallel[side.index()], &in_turn[side.index()]);
+        assert_eq!(a.len(), b.len(), "{side:?}: {report}");
+        assert!(a.iter().filter(|p| p.has(status::HAND_PRESENT)).count() * 2 > a.len(), "{side:?} barely tracked");
+        for (p, q) in a.iter().zip(b) {
+            let what = |p: &HandPose| {
+                (p.status, p.fusion_mode, p.hand_present, p.wrist_position_mm, p.wrist_rotation_xyzw, p.landmarks_mm)
+            };
+            assert_eq!(what(p), what(q), "{side:?} pose {}", p.sequence);
+        }
+    }
 }

@@ -326,6 +326,9 @@ pub struct InferenceConfig {
     pub detector_model: Option<PathBuf>,
     pub intra_threads: usize,
     pub spinning: bool,
+    /// With `hand = "both"`: the two hands' trackers run at once on two threads (else one after
+    /// the other on the fusion thread).
+    pub hands_in_parallel: bool,
     /// The rate the models' recurrent state was trained at (Hz): the state is carried from the
     /// frame camera_rate / state_rate_hz frames back (the committed models: 10-Hz clips).
     pub state_rate_hz: f64,
@@ -341,6 +344,7 @@ impl Default for InferenceConfig {
             detector_model: Some("models/hand_detector.onnx".into()),
             intra_threads: 1,
             spinning: false,
+            hands_in_parallel: true,
             state_rate_hz: 10.0,
         }
     }

@@ -45,6 +45,8 @@ pub struct FusionSettings {
     pub imu_only_period_ns: u64,
     /// Publish a pose for every glove sample between camera frames (`publish.glove_rate_poses`).
     pub glove_rate_poses: bool,
+    /// Two hands' trackers at once on two threads (`inference.hands_in_parallel`).
+    pub hands_in_parallel: bool,
 }
 
 /// What the fusion thread counted.
@@ -114,8 +116,6 @@ pub struct HandLane {
     /// Camera frames in a row this hand's poses said `HAND_PRESENT` (`same_hand`: the younger
     /// of two tracks on one hand goes).
     track_age: u32,
-    /// The other hand found this hand's track on its own hand: dropped before the next frame.
-    drop_track_pending: bool,
 }
 
 impl HandLane {
@@ -142,12 +142,27 @@ impl HandLane {
             pose: HandPose::empty(),
             last_error: None,
             track_age: 0,
-            drop_track_pending: false,
         }
     }
 
     pub fn stats(&self) -> &FusionStats {
         &self.stats
+    }
+
+    /// Tracks the frame into this hand's pose.
+    fn track(&mut self, input: &FrameInput, now_ns: u64, glove_timeout_ns: u64) -> LaneTracked {
+        let glove = self.glove_present(now_ns, glove_timeout_ns);
+        track_hand(&mut self.tracker, &self.builder, glove, &mut self.pose, input)
+    }
+
+    /// This hand's track was found on the other hand (`same_hand`): the pose says no hand and
+    /// the next frame re-acquires.
+    fn drop_track(&mut self) {
+        self.tracker.reset();
+        self.pose.status &= !status::HAND_PRESENT;
+        self.pose.status |= status::REACQUIRING;
+        self.pose.hand_present = 0.0;
+        self.stats.same_hand_drops += 1;
     }
 
     pub fn publisher(&self) -> &PosePublisher {
@@ -236,6 +251,63 @@ impl HandLane {
     }
 }
 
+/// One hand per lane, at most two.
+const MAX_LANES: usize = 2;
+
+/// One hand's tracking of one frame: its result and when it started and ended (host ns).
+struct LaneTracked {
+    result: Result<(), TrackError>,
+    start_ns: u64,
+    end_ns: u64,
+}
+
+/// Tracks the frame for both hands at once: the second hand on a thread of its own, so the two
+/// hands' pose models run on two cores (each session has one intra-op thread) and both poses are
+/// out about when one hand's would be (`docs/daemon.md`, "Two hands"). A scoped thread per
+/// frame, which allocates (its stack and handle), because the frame's images are borrowed from
+/// the camera rings and a long-lived worker could not hold them without unsafe code; starting
+/// and joining it costs ~80 us on the 2-core VM against a hand's ~4-6 ms of inference
+/// (BENCHMARKS.md, "Two hands"). A thread that cannot be started leaves the second hand to this
+/// thread, after the first.
+/// One hand's tracker on the frame, from the parts of its lane that can go to another thread
+/// (its publisher cannot: iceoryx2's ports are single-threaded).
+fn track_hand(
+    tracker: &mut Tracker,
+    builder: &ImuFeatureBuilder,
+    glove_connected: bool,
+    pose: &mut HandPose,
+    input: &FrameInput,
+) -> LaneTracked {
+    let start_ns = monotonic_ns();
+    let result = tracker.track(input, builder, glove_connected, pose);
+    LaneTracked { result, start_ns, end_ns: monotonic_ns() }
+}
+
+fn track_in_parallel(
+    first: &mut HandLane,
+    second: &mut HandLane,
+    input: &FrameInput,
+    now_ns: u64,
+    glove_timeout_ns: u64,
+) -> (LaneTracked, LaneTracked) {
+    let second_glove = second.glove_present(now_ns, glove_timeout_ns);
+    let (a, b) = std::thread::scope(|scope| {
+        let (tracker, builder, pose) = (&mut second.tracker, &second.builder, &mut second.pose);
+        let worker = std::thread::Builder::new()
+            .name("avi-ht-hand".into())
+            .spawn_scoped(scope, move || track_hand(tracker, builder, second_glove, pose, input));
+        let a = first.track(input, now_ns, glove_timeout_ns);
+        (a, worker.ok().map(|w| w.join()))
+    });
+    let b = match b {
+        Some(Ok(b)) => b,
+        // The tracker panicked on its thread: as it would have on this one.
+        Some(Err(panic)) => std::panic::resume_unwind(panic),
+        None => second.track(input, now_ns, glove_timeout_ns),
+    };
+    (a, b)
+}
+
 pub struct FusionLoop {
     /// One per tracked hand, in the config's order (left first).
     lanes: Vec<HandLane>,
@@ -282,13 +354,16 @@ impl FusionLoop {
         FusionLoop::with_lanes(vec![lane], cameras, head_poses, settings)
     }
 
-    /// A loop tracking one hand per lane from the same cameras.
+    /// A loop tracking one hand per lane from the same cameras: one or two lanes (left first);
+    /// lanes after the second are not tracked (there are two hands).
     pub fn with_lanes(
-        lanes: Vec<HandLane>,
+        mut lanes: Vec<HandLane>,
         cameras: Vec<Consumer<CameraFrame>>,
         head_poses: Consumer<ReceivedHeadPose>,
         settings: FusionSettings,
     ) -> Self {
+        debug_assert!(lanes.len() <= MAX_LANES, "{} lanes", lanes.len());
+        lanes.truncate(MAX_LANES);
         FusionLoop {
             lanes,
             cameras,
@@ -554,53 +629,53 @@ impl FusionLoop {
             if let Some(hook) = self.before_track.as_mut() {
                 hook(capture, &mut self.lanes[0].tracker);
             }
-            // The hands one after the other on this thread: each lane's pose goes out as soon as
-            // it is made.
-            let mut last_publish_ns = None;
-            let (two_hands, mut shared) = (self.lanes.len() > 1, false);
-            for k in 0..self.lanes.len() {
-                let (before, rest) = self.lanes.split_at_mut(k);
-                let Some((lane, after)) = rest.split_first_mut() else { break };
-                if std::mem::take(&mut lane.drop_track_pending) {
-                    lane.tracker.reset();
-                }
-                let glove = lane.glove_present(now, glove_timeout);
-                let start = monotonic_ns();
-                let input = FrameInput {
-                    detections: shared.then_some(FrameDetections { grid: &self.shared_grid, views: self.shared_views }),
-                    ..input
-                };
-                let result = lane.tracker.track(&input, &lane.builder, glove, &mut lane.pose);
-                if two_hands
-                    && !shared
-                    && let Some(d) = lane.tracker.detections_of_this_frame()
-                {
+            // With two hands the detector runs once, before either hand, when either reads it
+            // this frame; both decode its output (`docs/daemon.md`, "Two hands").
+            let mut shared = false;
+            if self.lanes.len() > 1 && self.lanes.iter().any(|l| l.tracker.detector_due()) {
+                let t0 = monotonic_ns();
+                // A failed run shares nothing: each hand then runs the detector itself and
+                // reports the error as one hand would.
+                if let Ok(Some(d)) = self.lanes[0].tracker.detect(&input) {
                     self.shared_grid.clear();
                     self.shared_grid.extend_from_slice(d.grid);
                     self.shared_views = d.views;
                     shared = true;
                 }
-                if result.is_ok() && two_hands {
-                    // The other hand's newest pose: this frame's when it was tracked first, else
-                    // the frame before's (16 ms older: the hand moves a few mm in it).
-                    for other in before.iter_mut().chain(after.iter_mut()) {
-                        match same_hand::judge(&lane.pose, lane.track_age, &other.pose, other.track_age) {
+                self.timings.detector.saturating_record(monotonic_ns() - t0);
+            }
+            let input = FrameInput {
+                detections: shared.then_some(FrameDetections { grid: &self.shared_grid, views: self.shared_views }),
+                ..input
+            };
+            let mut tracked: [Option<LaneTracked>; MAX_LANES] = [None, None];
+            let parallel = self.settings.hands_in_parallel;
+            match &mut self.lanes[..] {
+                [first, second] => {
+                    let (a, b) = if parallel {
+                        track_in_parallel(first, second, &input, now, glove_timeout)
+                    } else {
+                        (first.track(&input, now, glove_timeout), second.track(&input, now, glove_timeout))
+                    };
+                    tracked = [Some(a), Some(b)];
+                    // Two tracks on one hand: the younger goes before either is published.
+                    if tracked.iter().flatten().all(|t| t.result.is_ok()) {
+                        match same_hand::judge(&first.pose, first.track_age, &second.pose, second.track_age) {
                             SameHand::Apart => {}
-                            SameHand::DropThis => {
-                                lane.tracker.reset();
-                                lane.pose.status &= !status::HAND_PRESENT;
-                                lane.pose.status |= status::REACQUIRING;
-                                lane.pose.hand_present = 0.0;
-                                lane.stats.same_hand_drops += 1;
-                            }
-                            SameHand::DropOther => {
-                                other.drop_track_pending = true;
-                                other.track_age = 0;
-                                other.stats.same_hand_drops += 1;
-                            }
+                            SameHand::DropThis => first.drop_track(),
+                            SameHand::DropOther => second.drop_track(),
                         }
                     }
                 }
+                lanes => {
+                    for (lane, tracked) in lanes.iter_mut().zip(&mut tracked) {
+                        *tracked = Some(lane.track(&input, now, glove_timeout));
+                    }
+                }
+            }
+            let mut last_publish_ns = None;
+            for (lane, tracked) in self.lanes.iter_mut().zip(tracked) {
+                let Some(LaneTracked { result, start_ns: start, end_ns }) = tracked else { break };
                 lane.track_age = if result.is_ok() && lane.pose.has(status::HAND_PRESENT) {
                     lane.track_age.saturating_add(1)
                 } else {
@@ -609,7 +684,7 @@ impl FusionLoop {
                 let t = &mut self.timings;
                 let stages = lane.tracker.last_stages;
                 t.queue.saturating_record(start.saturating_sub(receive));
-                t.track.saturating_record(monotonic_ns() - start);
+                t.track.saturating_record(end_ns - start);
                 t.imu_window.saturating_record(stages.imu_window_ns);
                 if stages.crop_ns > 0 {
                     t.crop.saturating_record(stages.crop_ns);
@@ -617,7 +692,8 @@ impl FusionLoop {
                 if stages.inference_ns > 0 {
                     t.inference.saturating_record(stages.inference_ns);
                 }
-                if stages.detector_ns > 0 {
+                // A shared run is timed above (what the hands spent here is decoding it).
+                if stages.detector_ns > 0 && !shared {
                     t.detector.saturating_record(stages.detector_ns);
                 }
                 if result.is_ok()

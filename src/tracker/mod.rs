@@ -176,9 +176,9 @@ pub struct FrameInput<'a> {
     pub receive_ns: u64,
     pub gravity_in_rig: Option<DVec3>,
     pub world_from_rig: Option<DMat3>,
-    /// The hand detector's output on these views, when another hand's tracker already ran it
-    /// on this frame (`Tracker::detections_of_this_frame`): decoded for this hand's side
-    /// instead of running the detector again (one run per frame for both hands).
+    /// The hand detector's output on these views, when the loop already ran it on this frame
+    /// (`Tracker::detect`): decoded for this hand's side instead of running the detector again
+    /// (one run per frame for both hands).
     pub detections: Option<FrameDetections<'a>>,
 }
 
@@ -240,10 +240,6 @@ pub struct Tracker {
     /// The detector's keypoints in the wrist frame of the neutral hand.
     detector_model_points: [DVec3; avi_ht_core::detection::DETECTOR_KEYPOINTS.len()],
     frames_since_check: u32,
-    /// The detector model ran on the frame being tracked (its output is that frame's), on
-    /// these views.
-    detector_ran_this_frame: bool,
-    detector_views: [bool; VIEWS],
     /// The highest presence of the tracked side in any view on the detector's last run.
     best_presence: f32,
     /// Frames in a row the track's depth disagreed with the triangulated detection.
@@ -328,8 +324,6 @@ impl Tracker {
             found: [None; VIEWS],
             detector_model_points,
             frames_since_check: 0,
-            detector_ran_this_frame: false,
-            detector_views: [false; VIEWS],
             best_presence: 0.0,
             depth_off: decisions::InARow::new(settings.detection.depth_after_frames),
             wrist_rotation: WristRotationFilter::default(),
@@ -426,7 +420,6 @@ impl Tracker {
     ) -> Result<(), TrackError> {
         let _span = tracing::trace_span!("track").entered();
         self.last_stages = StageTimes::default();
-        self.detector_ran_this_frame = false;
         *out = HandPose::empty();
         out.capture_time_ns = frame.capture_ns;
         out.receive_time_ns = frame.receive_ns;
@@ -626,50 +619,74 @@ impl Tracker {
         Ok(used)
     }
 
-    /// The detector's output on the frame just tracked, if this tracker's model ran on it:
-    /// what another hand's tracker takes as `FrameInput::detections`.
-    pub fn detections_of_this_frame(&self) -> Option<FrameDetections<'_>> {
-        let detector = self.detector.as_ref().filter(|_| self.detector_ran_this_frame)?;
-        Some(FrameDetections { grid: detector.last_output(), views: self.detector_views })
+    /// Whether the next `track` reads the detector (no track, or the track's check is due); it
+    /// may also read it when the track leaves every view. With two hands the loop runs the
+    /// detector once before the hands when either is due (`detect`).
+    pub fn detector_due(&self) -> bool {
+        let next_check = self.frames_since_check.saturating_add(1);
+        self.detector.is_some()
+            && (self.prior.is_none() || next_check >= self.settings.detection.check_every_frames.max(1))
+    }
+
+    /// Runs the hand detector on the frame's views and returns its output, for every hand's
+    /// tracker to decode (`FrameInput::detections`); `None` without a detector. Counts nothing:
+    /// each tracker counts the detections it reads.
+    pub fn detect(&mut self, frame: &FrameInput) -> Result<Option<FrameDetections<'_>>, TrackError> {
+        let _s = tracing::trace_span!("detector").entered();
+        let views = self.run_detector_model(frame)?;
+        Ok(self.detector.as_ref().map(|d| FrameDetections { grid: d.last_output(), views }))
+    }
+
+    /// The detector model on the frame's views (an image it cannot take is zeros); returns which
+    /// views it saw. No detector: no view.
+    fn run_detector_model(&mut self, frame: &FrameInput) -> Result<[bool; VIEWS], TrackError> {
+        let mut delivered = [false; VIEWS];
+        let Some(detector) = self.detector.as_mut() else { return Ok(delivered) };
+        for (v, delivered) in delivered.iter_mut().enumerate() {
+            let input = detector.input_mut(v);
+            *delivered = frame.views[v].is_some_and(|image| {
+                downsample_for_detector(&image.pixels, image.width as usize, image.height as usize, input).is_ok()
+            });
+            if !*delivered {
+                input.fill(0.0);
+            }
+        }
+        detector.run()?;
+        Ok(delivered)
     }
 
     /// Runs the hand detector on the frame's views (or takes its output from the frame, when
-    /// another hand's tracker ran it) into `found` (the tracked side's views at or above the
+    /// the loop ran it for both hands) into `found` (the tracked side's views at or above the
     /// threshold) and `best_presence`.
     fn run_detector(&mut self, frame: &FrameInput) -> Result<(), TrackError> {
         let side = self.calibration.side;
         let threshold = self.settings.detection.keep_threshold.min(self.detector_threshold);
-        let Some(detector) = self.detector.as_mut() else { return Ok(()) };
+        if self.detector.is_none() {
+            return Ok(());
+        }
         let _s = tracing::trace_span!("detector").entered();
         let t0 = monotonic_ns();
         self.detections += 1;
         self.frames_since_check = 0;
-        let detections = match frame.detections {
+        let views = match frame.detections {
             Some(shared) => {
                 self.shared_detections += 1;
-                shared
+                shared.views
             }
-            None => {
-                let mut delivered = [false; VIEWS];
-                for (v, delivered) in delivered.iter_mut().enumerate() {
-                    let input = detector.input_mut(v);
-                    *delivered = frame.views[v].is_some_and(|image| {
-                        downsample_for_detector(&image.pixels, image.width as usize, image.height as usize, input)
-                            .is_ok()
-                    });
-                    if !*delivered {
-                        input.fill(0.0);
-                    }
-                }
-                if let Err(e) = detector.run() {
+            None => match self.run_detector_model(frame) {
+                Ok(views) => views,
+                Err(e) => {
                     self.last_stages.detector_ns += monotonic_ns() - t0;
-                    return Err(e.into());
+                    return Err(e);
                 }
-                self.detector_ran_this_frame = true;
-                self.detector_views = delivered;
-                FrameDetections { grid: detector.last_output(), views: delivered }
-            }
+            },
         };
+        // The detector is there (checked above); its output is this frame's when not shared.
+        let grid = match frame.detections {
+            Some(shared) => shared.grid,
+            None => self.detector.as_ref().map_or(&[][..], |d| d.last_output()),
+        };
+        let detections = FrameDetections { grid, views };
         self.best_presence = 0.0;
         for v in 0..VIEWS {
             self.found[v] = None;
