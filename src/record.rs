@@ -15,6 +15,7 @@ use std::thread::JoinHandle;
 use crossbeam_channel::{Receiver, Sender, TrySendError, bounded};
 
 use avi_ht_client::HandPose;
+use avi_ht_core::hand::HandSide;
 use avi_ht_core::recording::{CalibrationMessage, ImageHeader, RecordingError, RecordingWriter};
 use avi_ht_drivers::glove::protocol::REPORT_LEN;
 
@@ -42,9 +43,13 @@ pub enum RecordError {
     Thread(std::io::Error),
 }
 
+/// Which glove a glove item came from: `None` in a one-hand recording (the one-glove channels),
+/// the glove's side in a two-hand one (`/glove/<side>/...`, `docs/recording.md`).
+type GloveSide = Option<HandSide>;
+
 enum Item {
-    GloveInfo { host_ns: u64, len: usize, bytes: [u8; REPORT_LEN] },
-    GloveReport { host_ns: u64, len: usize, bytes: [u8; REPORT_LEN] },
+    GloveInfo { glove: GloveSide, host_ns: u64, len: usize, bytes: [u8; REPORT_LEN] },
+    GloveReport { glove: GloveSide, host_ns: u64, len: usize, bytes: [u8; REPORT_LEN] },
     Image { camera: usize, arrival_ns: u64, header: ImageHeader, pixels: Vec<u8> },
     Pose { log_ns: u64, pose: HandPose },
     Status { host_ns: u64, json: Vec<u8> },
@@ -70,9 +75,16 @@ pub struct RecordTap {
     free: Receiver<Vec<u8>>,
     give_back: Sender<Vec<u8>>,
     counters: Arc<RecordCounters>,
+    /// The glove this tap's glove items come from (`for_glove`).
+    glove: GloveSide,
 }
 
 impl RecordTap {
+    /// A tap whose glove items are the glove on `side`'s, for a two-hand recording.
+    pub fn for_glove(&self, side: HandSide) -> RecordTap {
+        RecordTap { glove: Some(side), ..self.clone() }
+    }
+
     fn send(&self, item: Item) {
         if self.counters.full.load(Ordering::Relaxed) {
             return;
@@ -91,13 +103,13 @@ impl RecordTap {
     /// The glove's device-information report, as read at a connect.
     pub fn glove_info(&self, host_ns: u64, report: &[u8]) {
         let (len, bytes) = fixed(report);
-        self.send(Item::GloveInfo { host_ns, len, bytes });
+        self.send(Item::GloveInfo { glove: self.glove, host_ns, len, bytes });
     }
 
     /// One glove input report, as read.
     pub fn glove_report(&self, host_ns: u64, report: &[u8]) {
         let (len, bytes) = fixed(report);
-        self.send(Item::GloveReport { host_ns, len, bytes });
+        self.send(Item::GloveReport { glove: self.glove, host_ns, len, bytes });
     }
 
     /// One camera frame: `rows` of `width` bytes each `stride` apart, packed into a buffer from
@@ -151,25 +163,30 @@ pub struct Recorder {
 
 impl Recorder {
     /// Creates the file (an error names it) and starts the writer thread; the calibration goes
-    /// in first, so that the replay tracks with what the daemon tracked with.
+    /// in first, so that the replay tracks with what the daemon tracked with. `hands`: the hands
+    /// the daemon tracks, first the one the calibration is said to be of; with two, each glove's
+    /// tap is `RecordTap::for_glove`.
     pub fn start(
         settings: &RecordSettings,
         calibration: &TrackerCalibration,
+        hands: &[HandSide],
         frame_bytes: usize,
     ) -> Result<Recorder, RecordError> {
+        let side = hands.first().copied().unwrap_or(calibration.side);
+        let other_hand = hands.get(1).copied();
         let names: Vec<String> = calibration.rig.cameras.iter().map(|c| c.name.clone()).collect();
         let create_error = |source| RecordError::Create { path: settings.path.display().to_string(), source };
         let mut writer = RecordingWriter::create(&settings.path, &names).map_err(create_error)?;
         let message = CalibrationMessage {
             camera_rig: calibration.rig.clone(),
             glove: calibration.glove.clone(),
-            hand_side: calibration.side,
+            hand_side: side,
             hand_model: calibration.hand.clone(),
-            other_hand_side: None,
+            other_hand_side: other_hand,
         };
         let now = avi_ht_core::clock::monotonic_ns();
         writer.calibration(now, &message).map_err(create_error)?;
-        writer.metadata(live_metadata(calibration)).map_err(create_error)?;
+        writer.metadata(live_metadata(calibration, side, other_hand)).map_err(create_error)?;
         let (items, received) = bounded(QUEUE);
         let (pool, free) = bounded(FRAME_BUFFERS);
         for _ in 0..FRAME_BUFFERS {
@@ -184,7 +201,7 @@ impl Recorder {
             .spawn(move || write_all(writer, received, pool, &thread_counters, max_bytes))
             .map_err(RecordError::Thread)?;
         Ok(Recorder {
-            tap: Some(RecordTap { items, free, give_back, counters: counters.clone() }),
+            tap: Some(RecordTap { items, free, give_back, counters: counters.clone(), glove: None }),
             writer: Some(writer),
             counters,
             path: settings.path.clone(),
@@ -228,11 +245,13 @@ pub struct RecordSummary {
     pub error: Option<String>,
 }
 
-fn live_metadata(calibration: &TrackerCalibration) -> std::collections::BTreeMap<String, String> {
-    let side = match calibration.side {
-        avi_ht_core::hand::HandSide::Left => "left",
-        avi_ht_core::hand::HandSide::Right => "right",
-    };
+fn live_metadata(
+    calibration: &TrackerCalibration,
+    side: HandSide,
+    other_hand: Option<HandSide>,
+) -> std::collections::BTreeMap<String, String> {
+    // As the simulator writes it: the hand, or "both".
+    let side = if other_hand.is_some() { "both" } else { side.name() };
     std::collections::BTreeMap::from([
         ("hand_side".to_string(), side.to_string()),
         ("hand_scale".to_string(), calibration.hand.hand_scale.to_string()),
@@ -279,12 +298,18 @@ fn write_all(
 /// Writes one item; returns its message bytes.
 fn write_one(writer: &mut RecordingWriter, item: Item, pool: &Sender<Vec<u8>>) -> Result<usize, RecordingError> {
     let bytes = match item {
-        Item::GloveInfo { host_ns, len, bytes } => {
-            writer.glove_info(host_ns, &bytes[..len])?;
+        Item::GloveInfo { glove, host_ns, len, bytes } => {
+            match glove {
+                Some(side) => writer.glove_info_of(side, host_ns, &bytes[..len])?,
+                None => writer.glove_info(host_ns, &bytes[..len])?,
+            }
             len
         }
-        Item::GloveReport { host_ns, len, bytes } => {
-            writer.glove_report(host_ns, &bytes[..len])?;
+        Item::GloveReport { glove, host_ns, len, bytes } => {
+            match glove {
+                Some(side) => writer.glove_report_of(side, host_ns, &bytes[..len])?,
+                None => writer.glove_report(host_ns, &bytes[..len])?,
+            }
             len
         }
         Item::Image { camera, arrival_ns, header, pixels } => {

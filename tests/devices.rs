@@ -14,6 +14,7 @@ use std::time::Duration;
 
 use avi_ht_client::{FusionMode, Hand, HandPose, PoseSubscriber, status};
 use avi_ht_core::clock::monotonic_ns;
+use avi_ht_core::hand::HandSide;
 use avi_ht_core::recording::ImageHeader;
 use avi_ht_core::recording::{Recording, topics};
 use avi_ht_drivers::glove::GloveSide;
@@ -647,15 +648,18 @@ impl GloveConnector for FakeBusConnector {
             .enumerate()
             .map(|(i, g)| (format!("/dev/hidraw{i}"), FakeGloveConnector(g.clone()).connect()))
             .collect::<Vec<_>>();
-        open_glove_of_side(self.side, opened)
+        open_glove_of_side(self.side, opened).map(|(_, link)| link)
     }
 }
 
 /// `hand = "both"` on live devices: two gloves (each with its own serial, side and reports)
 /// and the shared cameras of a two-hand session; each hand's connector finds its glove by its
-/// side, and both hands are tracked from every frame, each on its own service.
+/// side, and both hands are tracked from every frame, each on its own service. Recorded
+/// (`--record`), each glove on its own side's channels, and the recording replays both hands.
 #[test]
 fn two_live_gloves_are_each_found_by_their_side_and_both_hands_tracked() {
+    let dir = tempfile::tempdir().unwrap();
+    let recorded = dir.path().join("two-gloves.mcap");
     let path = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("devices-two-hands.mcap");
     common::simulate_two_hand_session(&path, "bimanual_dealing_cards", avi_ht_sim::bimanual::HandsPresent::Both);
     let [left, right] =
@@ -665,7 +669,7 @@ fn two_live_gloves_are_each_found_by_their_side_and_both_hands_tracked() {
     let models = root().join("models");
     let prefix = format!("dev{}both", std::process::id());
     let text = format!(
-        "hand = \"both\"\n[inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\n[publish]\nservice_prefix = \"{prefix}\"\n",
+        "hand = \"both\"\n[inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\n[publish]\nservice_prefix = \"{prefix}\"\n[record]\npath = {recorded:?}\n",
         models.join("avi_ht_ume.onnx"),
         models.join("umetrack_vision.onnx"),
         models.join("imu_tracker.onnx"),
@@ -744,5 +748,61 @@ fn two_live_gloves_are_each_found_by_their_side_and_both_hands_tracked() {
         let settled: Vec<&HandPose> = hand_poses.iter().filter(|p| (0.3..2.9).contains(&t(p))).collect();
         let missing = settled.iter().filter(|p| p.has(status::GLOVE_MISSING)).count();
         assert!(settled.len() > 120 && missing == 0, "hand {k}: {missing} of {} without a glove", settled.len());
+    }
+
+    // The recording: each glove's device information and every report it streamed on its own
+    // side's channels (none on the one-glove ones), both hands' poses, a two-hand calibration.
+    let summary = report.record.as_ref().expect("a recording summary");
+    assert_eq!((summary.dropped, &summary.error), (0, &None), "{summary:?}");
+    let rec = Recording::open(&recorded).unwrap();
+    let mut count = std::collections::BTreeMap::<String, u64>::new();
+    let mut recorded_poses: [Vec<HandPose>; 2] = Default::default();
+    for m in rec.messages().unwrap() {
+        let m = m.unwrap();
+        *count.entry(m.channel.topic.clone()).or_default() += 1;
+        if m.channel.topic == topics::CALIBRATION {
+            let c: avi_ht_core::recording::CalibrationMessage = serde_json::from_slice(&m.data).unwrap();
+            assert_eq!((c.hand_side, c.other_hand_side), (HandSide::Left, Some(HandSide::Right)));
+        }
+        for (k, side) in ["left", "right"].into_iter().enumerate() {
+            if m.channel.topic == topics::tracker_pose(side) {
+                recorded_poses[k].push(HandPose::from_bytes(&m.data).unwrap());
+            }
+        }
+    }
+    assert!(!count.contains_key(topics::GLOVE_HID) && !count.contains_key(topics::GLOVE_INFO), "{count:?}");
+    // `scripts` is in bus order: the right glove first.
+    for (side, script) in ["right", "left"].into_iter().zip(&scripts) {
+        let streamed = script.lock().unwrap().next as u64;
+        assert!(streamed > 500, "{side}: {streamed}");
+        assert_eq!(count[&topics::glove_hid_of(side)], streamed, "{side}: every report read: {count:?}");
+        assert_eq!(count[&topics::glove_info_of(side)], 1, "{side}: {count:?}");
+    }
+    assert_eq!(recorded_poses, poses, "the recorded poses are the ones the subscribers received");
+
+    // It replays as a two-hand recording: both hands, each from its own glove.
+    let text = format!(
+        "hand = \"both\"\n[source]\nkind = \"replay\"\nrecording = {recorded:?}\npace = \"fast\"\n\
+         [inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\n\
+         [publish]\nservice_prefix = \"dev{}bothreplayed\"\n",
+        models.join("avi_ht_ume.onnx"),
+        models.join("umetrack_vision.onnx"),
+        models.join("imu_tracker.onnx"),
+        std::process::id(),
+    );
+    let config = Config::from_toml(&text, "test", &root()).unwrap();
+    let replayed =
+        avi_htd::daemon::run_replay(&config, Default::default(), Arc::new(AtomicBool::new(false)), || {}).unwrap();
+    let replayed_other = replayed.other_hand.as_ref().expect("the right hand replayed");
+    assert_eq!(replayed.camera_frames, report.camera_frames);
+    assert_eq!((replayed.glove_connects, replayed_other.glove_connects), (1, 1), "{replayed:?}");
+    for (live, again) in [(&report.fusion, &replayed.fusion), (&other.fusion, &replayed_other.fusion)] {
+        assert!(again.published * 10 >= live.published * 9, "{} replayed, {} live", again.published, live.published);
+        assert!(
+            again.imu_samples * 10 >= live.imu_samples * 9,
+            "{} replayed, {} live",
+            again.imu_samples,
+            live.imu_samples
+        );
     }
 }

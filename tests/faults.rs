@@ -402,8 +402,25 @@ fn check_refuses_what_a_start_would_miss_and_states_the_memory() {
         "{}",
         stderr(&camera)
     );
-    // Live devices with no camera rig named: a start could not track.
+    // The cameras there, no glove: the glove is named; with both hands, the glove of each side
+    // is looked for (by its device information), the left first.
     let text = std::fs::read_to_string(&devices).unwrap();
+    let present: Vec<PathBuf> = (0..2).map(|i| dir.join(format!("video-present-{i}"))).collect();
+    for p in &present {
+        std::fs::write(p, b"").unwrap();
+    }
+    let with_cameras = text
+        .replace(&format!("{:?}", dir.join("video-absent-0")), &format!("{:?}", present[0]))
+        .replace(&format!("{:?}", dir.join("video-absent-1")), &format!("{:?}", present[1]));
+    for (hand, named) in [("right", "glove: "), ("both", "left glove: ")] {
+        let cfg = dir.join(format!("devices-{hand}.toml"));
+        std::fs::write(&cfg, with_cameras.replacen("hand = \"right\"", &format!("hand = {hand:?}"), 1)).unwrap();
+        let glove = check(&cfg);
+        let e = stderr(&glove);
+        assert!(!glove.status.success() && e.contains(named) && e.contains("no glove"), "{hand}: {e}");
+        assert!(hand == "right" || !e.contains("error: glove: "), "{e}");
+    }
+    // Live devices with no camera rig named: a start could not track.
     let without: String = text.lines().filter(|l| !l.starts_with("camera_rig")).map(|l| format!("{l}\n")).collect();
     std::fs::write(&devices, without).unwrap();
     let calibration = check(&devices);

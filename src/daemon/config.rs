@@ -570,14 +570,6 @@ impl Config {
                 ));
             }
         }
-        if let (Some(path), Hands::Both) = (&self.record.path, self.hand) {
-            // The recorder's glove channels are one glove's (docs/recording.md).
-            return Err(bad(
-                "record.path",
-                format!("{path:?}"),
-                "records one hand's glove: set hand = \"left\" or \"right\" to record (not \"both\" yet)",
-            ));
-        }
         if !(1..=1 << 20).contains(&self.record.max_mib) {
             return Err(bad("record.max_mib", self.record.max_mib.to_string(), "must be 1..=1048576"));
         }
@@ -791,7 +783,6 @@ mod tests {
             ("hand = \"left\"\n[tracking]\nmin_wrist_distance_mm = -5.0", "`tracking.min_wrist_distance_mm`", "-5"),
             ("hand = \"left\"\n[tracking]\nmin_wrist_distance_mm = 950.0", "`tracking.min_wrist_distance_mm`", "950"),
             ("hand = \"left\"\n[record]\nmax_mib = 0", "`record.max_mib`", "0"),
-            ("hand = \"both\"\n[record]\npath = \"two.mcap\"", "`record.path`", "\"two.mcap\""),
             ("hand = \"both\"\n[glove]\nserial = \"AVI-0042\"", "`glove.serial`", "\"AVI-0042\""),
             (
                 "hand = \"left\"\n[source]\nkind = \"replay\"\nrecording = \"r.mcap\"\n[record]\npath = \"out.mcap\"",

@@ -22,7 +22,6 @@ use avi_ht_core::contract::VIEWS;
 /// Runs the daemon on the glove (HID) and the cameras (V4L2) named in the config.
 #[cfg(feature = "devices")]
 pub fn run_devices(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -> Result<RunReport, DaemonError> {
-    use avi_ht_drivers::glove::GloveSide;
     use avi_ht_drivers::glove::hid::HidGloveConnector;
     let calibration = super::load_device_calibration(config)?;
     let glove_connectors: Vec<Box<dyn GloveConnector>> = match config.hands() {
@@ -30,8 +29,8 @@ pub fn run_devices(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -
         [_] => vec![Box::new(HidGloveConnector::new(&config.glove.serial))],
         hands => hands
             .iter()
-            .map(|h| {
-                let side = if *h == avi_ht_client::Hand::Left { GloveSide::Left } else { GloveSide::Right };
+            .map(|&h| {
+                let side = super::glove_side_of(h);
                 Box::new(HidGloveConnector::for_side(&config.glove.serial, side)) as Box<dyn GloveConnector>
             })
             .collect(),
@@ -107,7 +106,8 @@ pub fn run_links(
         Some(path) => {
             let settings = RecordSettings { path: config.resolve(path), max_bytes: config.record.max_mib << 20 };
             let frame_bytes = calibration.rig.cameras.iter().map(|c| c.width * c.height).max().unwrap_or(0) as usize;
-            let recorder = Recorder::start(&settings, &calibration, frame_bytes)?;
+            let hands: Vec<_> = config.hands().iter().copied().map(super::side_of).collect();
+            let recorder = Recorder::start(&settings, &calibration, &hands, frame_bytes)?;
             tracing::info!("recording into {}", settings.path.display());
             Some(recorder)
         }
@@ -122,7 +122,10 @@ pub fn run_links(
     }
     let mut glove_handles: Vec<JoinHandle<GloveIngest>> = Vec::new();
     for (connector, mut glove) in glove_connectors.into_iter().zip(gloves) {
-        let (stop, hotplug, tap) = (stop.clone(), hotplug.clone(), tap.clone());
+        // With two gloves each records on its own side's channels.
+        let two_gloves = config.hands().len() > 1;
+        let tap = tap.as_ref().map(|t| if two_gloves { t.for_glove(glove.side()) } else { t.clone() });
+        let (stop, hotplug) = (stop.clone(), hotplug.clone());
         let name = format!("avi-htd-glove-{}", glove.side().name());
         glove_handles.push(
             std::thread::Builder::new()

@@ -173,7 +173,16 @@ impl From<&ReplayStats> for ReplayReport {
     }
 }
 
-fn side_of(hand: Hand) -> HandSide {
+/// The side a glove of `hand` says in its device information.
+#[cfg(feature = "devices")]
+pub(crate) fn glove_side_of(hand: Hand) -> avi_ht_drivers::glove::GloveSide {
+    match hand {
+        Hand::Right => avi_ht_drivers::glove::GloveSide::Right,
+        Hand::Left => avi_ht_drivers::glove::GloveSide::Left,
+    }
+}
+
+pub(crate) fn side_of(hand: Hand) -> HandSide {
     match hand {
         Hand::Right => HandSide::Right,
         Hand::Left => HandSide::Left,
@@ -441,10 +450,21 @@ fn check_devices(
     }
     #[cfg(feature = "devices")]
     {
-        let mut glove = avi_ht_drivers::glove::hid::HidGloveConnector::new(&config.glove.serial);
-        let path = glove.locate().map_err(|e| DaemonError::Source(format!("glove: {e}")))?;
-        accessible(&path, "glove")?;
-        checked.push(format!("glove {path}"));
+        use avi_ht_drivers::glove::hid::HidGloveConnector;
+        // With both hands, one glove of each side (by its device information, as a start
+        // finds them); with one, the configured or first glove.
+        let two = config.hands().len() > 1;
+        for &hand in config.hands() {
+            let (mut glove, what) = if two {
+                let side = glove_side_of(hand);
+                (HidGloveConnector::for_side(&config.glove.serial, side), format!("{} glove", hand.name()))
+            } else {
+                (HidGloveConnector::new(&config.glove.serial), "glove".to_string())
+            };
+            let path = glove.locate().map_err(|e| DaemonError::Source(format!("{what}: {e}")))?;
+            accessible(&path, &what)?;
+            checked.push(format!("{what} {path}"));
+        }
     }
     Ok(())
 }

@@ -13,14 +13,14 @@ pub fn side_name(side: GloveSide) -> &'static str {
     }
 }
 
-/// The first candidate (`(path, opened)`) whose device information says `side`. None of that
-/// side: `NotFound` naming what each candidate was (another side, unreadable, not openable);
+/// The first candidate (`(path, opened)`) whose device information says `side`, with its path.
+/// None of that side: `NotFound` naming what each candidate was (another side, unreadable, not openable);
 /// every candidate refused for permission: that `Permission` error, so that the udev hint
 /// reaches the user.
 pub fn open_glove_of_side(
     side: GloveSide,
     candidates: impl IntoIterator<Item = (String, Result<Box<dyn GloveLink>, LinkError>)>,
-) -> Result<Box<dyn GloveLink>, LinkError> {
+) -> Result<(String, Box<dyn GloveLink>), LinkError> {
     let mut seen = Vec::new();
     let mut permission = None;
     let mut others = 0;
@@ -45,7 +45,7 @@ pub fn open_glove_of_side(
             .get_feature_report(&mut info)
             .and_then(|n| DeviceInfo::decode(&info[..n]).map_err(|e| LinkError::Unusable(e.to_string())));
         match decoded {
-            Ok(d) if d.side == side => return Ok(link),
+            Ok(d) if d.side == side => return Ok((path, link)),
             Ok(d) => seen.push(format!("{path}: a {} glove (serial {})", side_name(d.side), d.serial)),
             Err(e) => {
                 seen.push(format!("{path}: {e}"));
@@ -102,12 +102,14 @@ mod tests {
         Ok(Box::new(Glove(Some(info(side, serial)))))
     }
 
-    /// Which glove a link is, by asking it again.
-    fn serial_of(mut link: Box<dyn GloveLink>) -> String {
+    /// Which glove a link is, by asking it again (and its path).
+    fn serial_of((path, mut link): (String, Box<dyn GloveLink>)) -> String {
         let mut buf = [0u8; REPORT_LEN];
         buf[0] = INFO_FEATURE_ID;
         let n = link.get_feature_report(&mut buf).unwrap();
-        DeviceInfo::decode(&buf[..n]).unwrap().serial
+        let serial = DeviceInfo::decode(&buf[..n]).unwrap().serial;
+        assert_eq!(path.ends_with('4'), serial.starts_with('L'), "{path} is not {serial}'s");
+        serial
     }
 
     #[test]

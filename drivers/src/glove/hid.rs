@@ -68,26 +68,36 @@ impl HidGloveConnector {
         Ok((api, found.swap_remove(0)))
     }
 
-    /// The glove's hidraw path, without opening it (`avi-htd --check` checks its permissions).
+    /// The glove's hidraw path (`avi-htd --check` checks its permissions). Without a side it is
+    /// not opened; with one each candidate is opened and its device information read, as a
+    /// connect would (nothing is written: a glove in use is not disturbed).
     pub fn locate(&mut self) -> Result<String, LinkError> {
+        if let Some(side) = self.side {
+            return self.open_of_side(side).map(|(path, _)| path);
+        }
         self.find().map(|(_, info)| info.path().to_string_lossy().into_owned())
+    }
+
+    /// The glove of `side` among the candidates, opened, with its path.
+    fn open_of_side(&mut self, side: GloveSide) -> Result<(String, Box<dyn GloveLink>), LinkError> {
+        let (api, found) = self.candidates()?;
+        // Opened one at a time: a glove of the other side is closed before the next opens.
+        let opened = found.into_iter().map(|info| {
+            let path = info.path().to_string_lossy().into_owned();
+            let link = info
+                .open_device(api)
+                .map(|device| Box::new(HidGlove { device, path: path.clone() }) as Box<dyn GloveLink>)
+                .map_err(|e| classify(&e, &path));
+            (path, link)
+        });
+        open_glove_of_side(side, opened)
     }
 }
 
 impl GloveConnector for HidGloveConnector {
     fn connect(&mut self) -> Result<Box<dyn GloveLink>, LinkError> {
         if let Some(side) = self.side {
-            let (api, found) = self.candidates()?;
-            // Opened one at a time: a glove of the other side is closed before the next opens.
-            let opened = found.into_iter().map(|info| {
-                let path = info.path().to_string_lossy().into_owned();
-                let link = info
-                    .open_device(api)
-                    .map(|device| Box::new(HidGlove { device, path: path.clone() }) as Box<dyn GloveLink>)
-                    .map_err(|e| classify(&e, &path));
-                (path, link)
-            });
-            return open_glove_of_side(side, opened);
+            return self.open_of_side(side).map(|(_, link)| link);
         }
         let (api, info) = self.find()?;
         let path = info.path().to_string_lossy().into_owned();
