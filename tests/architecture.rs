@@ -42,7 +42,7 @@ fn assert_none_of(package: &str, forbidden: &[&str]) {
 #[test]
 fn rule_1_the_daemon_builds_without_simulator_renderer_png_zip_or_rayon() {
     // The renderer (`viz`, `plot`) lives in the tools crate.
-    assert_none_of("avi-htd", &["avi-ht-sim", "avi-ht-tools", "png", "zip", "rayon"]);
+    assert_none_of("avi-htd", &["avi-ht-sim", "avi-ht-tools", "png", "zip", "rayon", "foxglove"]);
     // The check sees them where they are.
     let tools = closure("avi-ht-tools");
     for present in ["avi-ht-sim", "avi-htd", "png", "zip", "rayon"] {

@@ -115,6 +115,22 @@ pub mod status {
     /// The model takes the headset's gravity and there was none this frame (no head tracker,
     /// or it lost tracking): the wrist's tilt rests on vision alone.
     pub const HEAD_GRAVITY_MISSING: u32 = 1 << 11;
+
+    /// Every bit with the name `docs/ipc.md` and the C header give it, in bit order.
+    pub const NAMES: [(u32, &str); 12] = [
+        (WRIST_VALID, "WRIST_VALID"),
+        (FINGERS_VALID, "FINGERS_VALID"),
+        (HAND_PRESENT, "HAND_PRESENT"),
+        (GLOVE_MISSING, "GLOVE_MISSING"),
+        (LEFT_CAMERA_MISSING, "LEFT_CAMERA_MISSING"),
+        (RIGHT_CAMERA_MISSING, "RIGHT_CAMERA_MISSING"),
+        (DEGRADED, "DEGRADED"),
+        (REACQUIRING, "REACQUIRING"),
+        (IMU_GAP_BRIDGED, "IMU_GAP_BRIDGED"),
+        (IMU_SENSOR_MISSING, "IMU_SENSOR_MISSING"),
+        (CLOCK_SETTLING, "CLOCK_SETTLING"),
+        (HEAD_GRAVITY_MISSING, "HEAD_GRAVITY_MISSING"),
+    ];
 }
 
 /// What produced a pose ([`HandPose::fusion_mode`]).

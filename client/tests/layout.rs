@@ -45,10 +45,11 @@ fn rust_layout() -> Vec<(&'static str, usize, usize)> {
     )
 }
 
-/// The status bits, by the name docs/ipc.md and the C header give them.
+/// The status bits, by the name docs/ipc.md and the C header give them (`status::NAMES`, each
+/// name checked against its constant here).
 fn status_bits() -> [(&'static str, u32); 12] {
     use avi_ht_client::status::*;
-    [
+    let bits = [
         ("WRIST_VALID", WRIST_VALID),
         ("FINGERS_VALID", FINGERS_VALID),
         ("HAND_PRESENT", HAND_PRESENT),
@@ -61,7 +62,9 @@ fn status_bits() -> [(&'static str, u32); 12] {
         ("IMU_SENSOR_MISSING", IMU_SENSOR_MISSING),
         ("CLOCK_SETTLING", CLOCK_SETTLING),
         ("HEAD_GRAVITY_MISSING", HEAD_GRAVITY_MISSING),
-    ]
+    ];
+    assert_eq!(bits.map(|(n, b)| (b, n)), NAMES, "status::NAMES");
+    bits
 }
 
 /// Rows `| first | second | ... |` of the Markdown table whose header starts with `header`.

@@ -11,6 +11,7 @@ pub mod dataset;
 pub mod detector_dataset;
 pub mod ekf_offline;
 pub mod eval;
+pub mod foxglove;
 pub mod inspect;
 pub mod npz;
 pub mod plot;

@@ -7,6 +7,7 @@ mod dataset;
 mod detector_dataset;
 mod ekf;
 mod eval;
+mod foxglove;
 mod gyro_bias;
 mod inspect;
 mod render;
@@ -52,6 +53,9 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Print a recording's channels, rates, gaps and duration.
     Inspect(inspect::InspectArgs),
+    /// Write a recording as Foxglove shows it: images, transforms, the truth's and the
+    /// tracker's hand skeletons in 3D, IMU readings and pose fields to plot (docs/foxglove.md).
+    Foxglove(foxglove::FoxgloveArgs),
 }
 
 fn main() -> Result<()> {
@@ -73,5 +77,6 @@ fn main() -> Result<()> {
         Command::BenchIpcPeer(args) => bench::run_ipc_peer(args),
         Command::Eval(args) => eval::run(args),
         Command::Inspect(args) => inspect::run(args),
+        Command::Foxglove(args) => foxglove::run(args),
     }
 }
