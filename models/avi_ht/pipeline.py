@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 from .names import CONTROL_NAME, NAMES
+from .progress import status_line
 
 REPO = Path(__file__).resolve().parents[2]
 MODELS = REPO / "models"
@@ -79,6 +80,7 @@ class Stage:
     def __init__(self, kind, args, runs: Path, run_name=None, init_from=None, epochs=None):
         self.run_dir = runs / (run_name or kind)
         epochs = epochs or args.epochs or EPOCHS[args.profile][kind]
+        self.epochs = int(epochs)
         cmd = [sys.executable, "-m", "avi_ht.train"] if args.gpus <= 1 else [
             sys.executable, "-m", "torch.distributed.run", f"--nproc_per_node={args.gpus}", "-m", "avi_ht.train"]
         cmd += ["--kind", kind, "--data", args.data, "--run-dir", self.run_dir, "--epochs", epochs,
@@ -121,6 +123,9 @@ def run_wave(stages, threads: int, jobs: int):
         return
     share = max(1, threads // min(jobs, len(todo)))
     pending, running = list(todo), []
+    # On a terminal, one line that says how far each stage has got (their output is in their
+    # logs); off a terminal nothing extra (the logs are the record).
+    tty = sys.stdout.isatty()
     try:
         while pending or running:
             while pending and len(running) < jobs:
@@ -131,12 +136,17 @@ def run_wave(stages, threads: int, jobs: int):
                 print("+", " ".join(cmd), f"> {s.run_dir / 'train.log'}", flush=True)
                 running.append((s, subprocess.Popen(cmd, cwd=MODELS, stdout=log, stderr=subprocess.STDOUT), log))
             time.sleep(1.0)
+            if tty and running:
+                line = status_line([(s.run_dir.name, s.run_dir / "train.log", s.epochs) for s, _, _ in running])
+                print(f"\r\033[K{line}", end="", flush=True)
             for item in list(running):
                 s, proc, log = item
                 if proc.poll() is None:
                     continue
                 running.remove(item)
                 log.close()
+                if tty:
+                    print("\r\033[K", end="", flush=True)
                 if proc.returncode != 0:
                     raise SystemExit(f"{s.run_dir.name}: training failed (exit {proc.returncode}); "
                                      f"see {s.run_dir / 'train.log'}")

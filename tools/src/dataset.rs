@@ -309,6 +309,20 @@ impl Default for DatasetConfig {
     }
 }
 
+impl DatasetConfig {
+    /// How many sessions (one shard each) `generate` writes.
+    pub fn sessions(&self) -> usize {
+        let activities = if self.activities.is_empty() { activity_names().len() } else { self.activities.len() };
+        let subjects = (0..self.subjects)
+            .filter(|&s| {
+                let split = split_of(s, &self.val_subjects, &self.test_subjects);
+                self.splits.is_empty() || self.splits.contains(&split)
+            })
+            .count();
+        subjects * activities * self.sessions_per_activity as usize
+    }
+}
+
 /// Generates every shard into `dir` and writes `manifest.json`.
 pub fn generate(
     config: &DatasetConfig,

@@ -15,4 +15,5 @@ pub mod foxglove;
 pub mod inspect;
 pub mod npz;
 pub mod plot;
+pub mod progress;
 pub mod viz;

@@ -507,12 +507,22 @@ fn scored_frames(sim: &SimSession, shard_stride: u32) -> HashMap<u32, bool> {
     frames
 }
 
-/// Runs the evaluation; `progress` gets a line per step.
+impl EvalConfig {
+    /// How many sessions `evaluate` runs (each in every mode).
+    pub fn sessions(&self) -> usize {
+        let activities = if self.activities.is_empty() { activity_names().len() } else { self.activities.len() };
+        self.subjects.len() * activities
+    }
+}
+
+/// Runs the evaluation; `progress` gets a line per step, `session_done` each session's name
+/// once all its runs are done.
 pub fn evaluate(
     config: &EvalConfig,
     rig: &CameraRig,
     glove: &GloveCalibration,
     mut progress: impl FnMut(&str),
+    mut session_done: impl FnMut(&str),
 ) -> Result<EvalReport, EvalError> {
     for m in &config.modes {
         if !MODES.iter().any(|(name, _)| name == m) {
@@ -597,6 +607,7 @@ pub fn evaluate(
                     progress(&format!("{name} avi-ht with glove-rate poses: {} poses", glove.poses.len()));
                 }
             }
+            session_done(&name);
             sessions.push(name);
         }
     }

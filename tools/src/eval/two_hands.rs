@@ -129,11 +129,14 @@ pub fn swaps(poses: &[HandPose], shift_ns: i64, own: &SessionTruth, other: &Sess
     (swapped, checked)
 }
 
+/// Runs the two-hand evaluation; `progress` gets a line per hand and session, `session_done`
+/// each session's name once its three runs are done.
 pub fn evaluate_two_hands(
     config: &TwoHandConfig,
     rig: &CameraRig,
     glove: &GloveCalibration,
     mut progress: impl FnMut(&str),
+    mut session_done: impl FnMut(&str),
 ) -> Result<TwoHandReport, EvalError> {
     let started = std::time::Instant::now();
     let io = |p: &Path| {
@@ -236,6 +239,7 @@ pub fn evaluate_two_hands(
                 ));
                 hands.push(comparison);
             }
+            session_done(&name);
         }
     }
     Ok(TwoHandReport {

@@ -188,10 +188,15 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let started = Instant::now();
     let pid = daemon.id();
     let mut status = None;
+    // Real time: the replay takes the recording's length once per loop.
+    let replay_s = recording_seconds(&recording).unwrap_or(duration) * args.loops.max(1) as f64;
+    let bar = avi_ht_tools::progress::Progress::new("bench", replay_s.ceil() as u64, "s replayed");
     let process = avi_ht_tools::bench::watch_process(pid, steady_after, || {
+        bar.set_position(started.elapsed().as_secs());
         status = daemon.try_wait().ok().flatten();
         status.is_some()
     });
+    bar.finish();
     let status = match status {
         Some(s) => s,
         None => daemon.wait()?,
@@ -358,3 +363,10 @@ fn spawn_ready(command: &mut std::process::Command, what: &str) -> Result<std::p
 
 /// Rate of the IPC comparison: the camera rate.
 const IPC_RATE_HZ: f64 = 60.0;
+
+/// The recording's length (first to last message), if its summary says.
+fn recording_seconds(path: &std::path::Path) -> Option<f64> {
+    let summary = avi_ht_core::recording::Recording::open(path).ok()?.summary().ok()??;
+    let stats = summary.stats?;
+    Some(stats.message_end_time.saturating_sub(stats.message_start_time) as f64 * 1e-9)
+}

@@ -96,18 +96,24 @@ pub fn run(args: DatasetArgs) -> Result<()> {
     let rig = load_rig(None)?;
     let glove = load_glove(None)?;
     let started = Instant::now();
+    let bar = avi_ht_tools::progress::Progress::new("dataset", config.sessions() as u64, "sessions");
     let manifest = avi_ht_tools::dataset::generate(&config, &rig, &glove, &output, |s| {
-        println!(
-            "{:>7.1} s  {:<5} {:<40} {:>4} frames  occlusion {:.2}  (no IMU window {}, views without crop {})",
-            started.elapsed().as_secs_f64(),
-            format!("{:?}", s.split).to_lowercase(),
-            s.file,
-            s.frames,
-            s.mean_occlusion_ratio,
-            s.frames_without_imu_window,
-            s.views_without_crop
+        bar.println(
+            &format!(
+                "{:>7.1} s  {:<5} {:<40} {:>4} frames  occlusion {:.2}  (no IMU window {}, views without crop {})",
+                started.elapsed().as_secs_f64(),
+                format!("{:?}", s.split).to_lowercase(),
+                s.file,
+                s.frames,
+                s.mean_occlusion_ratio,
+                s.frames_without_imu_window,
+                s.views_without_crop
+            ),
+            false,
         );
+        bar.step(s.file.clone());
     })?;
+    bar.finish();
     println!(
         "wrote {} shards, {} frames, {:.1} MB to {} in {:.1} s ({:.1} frames/s)",
         manifest.shards.len(),

@@ -43,6 +43,7 @@ pub fn run(args: DetectorDatasetArgs) -> Result<()> {
     let total = config.subjects as usize
         * (avi_ht_sim::activities::activity_names().len() + avi_ht_sim::activities::bimanual_activity_names().len());
     let mut done = 0;
+    let bar = avi_ht_tools::progress::Progress::new("detector-dataset", total as u64, "sessions");
     let manifest = avi_ht_tools::detector_dataset::generate_detector_dataset(
         &config,
         &load_rig(None)?,
@@ -51,18 +52,23 @@ pub fn run(args: DetectorDatasetArgs) -> Result<()> {
         |s| {
             done += 1;
             let elapsed = started.elapsed().as_secs_f64();
-            println!(
-                "{done:>3}/{total} {elapsed:>6.1} s (about {:.0} s left)  {:<5} {:<44} {:>4} frames, {:>4} views with a hand ({} with two), {} distractors",
-                elapsed / done as f64 * (total - done) as f64,
-                format!("{:?}", s.split).to_lowercase(),
-                s.file,
-                s.frames,
-                s.views_with_hand,
-                s.views_with_two_hands,
-                s.distractors
+            bar.println(
+                &format!(
+                    "{done:>3}/{total} {elapsed:>6.1} s (about {:.0} s left)  {:<5} {:<44} {:>4} frames, {:>4} views with a hand ({} with two), {} distractors",
+                    elapsed / done as f64 * (total - done) as f64,
+                    format!("{:?}", s.split).to_lowercase(),
+                    s.file,
+                    s.frames,
+                    s.views_with_hand,
+                    s.views_with_two_hands,
+                    s.distractors
+                ),
+                false,
             );
+            bar.step(s.file.clone());
         },
     )?;
+    bar.finish();
     println!(
         "wrote {} shards, {} frames to {} in {:.1} s",
         manifest.shards.len(),

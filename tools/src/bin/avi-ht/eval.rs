@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
+use avi_ht_tools::progress::Progress;
 
 use crate::args::{load_glove, load_rig, parse_activity, parse_interval};
 
@@ -118,10 +119,17 @@ pub fn run(args: EvalArgs) -> Result<()> {
             overrides,
         };
         let started = Instant::now();
-        let report =
-            avi_ht_tools::eval::two_hands::evaluate_two_hands(&config, &load_rig(None)?, &load_glove(None)?, |line| {
-                eprintln!("{:>7.1} s  {line}", started.elapsed().as_secs_f64())
-            })?;
+        let all = avi_ht_sim::activities::bimanual_activity_names().len();
+        let sessions = config.subjects.len() * if config.activities.is_empty() { all } else { config.activities.len() };
+        let bar = Progress::new("eval --two-hands", sessions as u64, "sessions");
+        let report = avi_ht_tools::eval::two_hands::evaluate_two_hands(
+            &config,
+            &load_rig(None)?,
+            &load_glove(None)?,
+            |line| bar.println(&format!("{:>7.1} s  {line}", started.elapsed().as_secs_f64()), true),
+            |session| bar.step(session.to_string()),
+        )?;
+        bar.finish();
         let command = format!("avi-ht {}", std::env::args().skip(1).collect::<Vec<_>>().join(" "));
         let md = format!("# Two hands through the daemon\n\n`{command}`\n\n{report}");
         std::fs::create_dir_all(&output).with_context(|| format!("creating {}", output.display()))?;
@@ -151,9 +159,15 @@ pub fn run(args: EvalArgs) -> Result<()> {
         std::fs::create_dir_all(&output).with_context(|| format!("creating {}", output.display()))?;
     }
     let started = Instant::now();
-    let report = avi_ht_tools::eval::evaluate(&config, &load_rig(None)?, &load_glove(None)?, |line| {
-        eprintln!("{:>7.1} s  {line}", started.elapsed().as_secs_f64())
-    })?;
+    let bar = Progress::new("eval", config.sessions() as u64, "sessions");
+    let report = avi_ht_tools::eval::evaluate(
+        &config,
+        &load_rig(None)?,
+        &load_glove(None)?,
+        |line| bar.println(&format!("{:>7.1} s  {line}", started.elapsed().as_secs_f64()), true),
+        |session| bar.step(session.to_string()),
+    )?;
+    bar.finish();
     // Python's tables score the dataset's test split, which the defaults are: compare only
     // on the same frames.
     let split = avi_ht_tools::eval::EvalConfig::default();
