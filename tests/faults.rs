@@ -117,6 +117,47 @@ fn sigterm_and_sighup_stop_a_real_time_replay_at_once_with_a_report() {
     }
 }
 
+/// `--duration`: a run stops by itself after that long, as on SIGTERM (report written); a
+/// duration that is not a positive number of seconds is refused by name.
+#[test]
+fn duration_stops_a_run_after_that_long_with_a_report() {
+    let _serial = one_daemon_at_a_time();
+    let rec = recording("plain", Default::default());
+    let dir = scratch("duration");
+    let report = dir.join("report.json");
+    std::fs::remove_file(&report).ok();
+    // 100 passes: five minutes of replay, stopped by itself after 2 s.
+    let cfg = config(&dir, &rec, "realtime", "# source\nloops = 100");
+    let started = Instant::now();
+    let (out, _) = run_daemon(
+        &cfg,
+        &prefix("dur"),
+        &["--duration", "2", "--report", report.to_str().unwrap()],
+        Duration::from_secs(60),
+    );
+    let took = started.elapsed();
+    assert!(out.status.success(), "{}", stderr(&out));
+    // Model loading comes first; then about 2 s of replay (60 stereo frames a second), counted
+    // from READY.
+    assert!(took < Duration::from_secs(30), "{took:?}");
+    let r = report_file(&report);
+    let frames = r["fusion"]["frames"].as_u64().unwrap();
+    assert!((90..=150).contains(&frames), "{frames} frames in a 2-s run: {r}");
+    for bad in ["0", "-1", "nan", "soon"] {
+        let out = Command::new(env!("CARGO_BIN_EXE_avi-htd"))
+            .arg("--config")
+            .arg(&cfg)
+            .arg(format!("--duration={bad}"))
+            .output()
+            .unwrap();
+        assert!(
+            !out.status.success() && stderr(&out).contains(&format!("`{bad}` is not a number of seconds")),
+            "{bad}: {}",
+            stderr(&out)
+        );
+    }
+}
+
 #[test]
 fn a_cut_off_recording_is_tracked_to_the_cut_and_its_report_says_why_it_ended() {
     let _serial = one_daemon_at_a_time();

@@ -41,9 +41,20 @@ struct Args {
     /// Stop recording after this many MiB (the daemon goes on tracking).
     #[arg(long, value_name = "MIB")]
     record_max_mib: Option<u64>,
+    /// Stop after this many seconds, as on SIGTERM (the report written, a recording finished):
+    /// `--record still.mcap --duration 10` for the gyro-bias step (deploy/README.md).
+    #[arg(long, value_name = "SECONDS", value_parser = positive_seconds)]
+    duration: Option<f64>,
     /// Check the config and the models, then exit.
     #[arg(long)]
     check: bool,
+}
+
+fn positive_seconds(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(s) if s.is_finite() && s > 0.0 && s <= 1e7 => Ok(s),
+        _ => Err(format!("`{text}` is not a number of seconds above 0 (and at most 10^7)")),
+    }
 }
 
 static SIGNALLED: AtomicBool = AtomicBool::new(false);
@@ -141,13 +152,24 @@ fn main() -> Result<()> {
         [hand] => format!("the {} hand", hand.name()),
         _ => "both hands".to_string(),
     };
+    // `--duration` counts from READY (the models loaded, the devices or the replay running), so
+    // that a recording holds that much data.
+    let duration = args.duration.map(std::time::Duration::from_secs_f64);
+    let started = std::cell::Cell::new(None::<std::time::Instant>);
     let report = daemon::run(&config, stop.clone(), || {
         if !ready.get() {
             ready.set(true);
+            started.set(Some(std::time::Instant::now()));
             notify.ready();
             notify.status(&format!("tracking {which} ({} mode) on {service}", config.mode.name()));
         }
         notify.watchdog();
+        if let (Some(d), Some(t)) = (duration, started.get())
+            && t.elapsed() >= d
+            && !stop.swap(true, Ordering::Relaxed)
+        {
+            tracing::info!("--duration {:.1} s reached: stopping", d.as_secs_f64());
+        }
     });
     notify.stopping();
     stop.store(true, Ordering::Relaxed);
