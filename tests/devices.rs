@@ -566,17 +566,7 @@ fn a_live_run_records_what_the_devices_delivered_and_the_recording_replays() {
 
     // The recording replays: the same frames and reports reach the pipeline, corrupt ones as
     // corrupt, and the replay tracks as the live run did.
-    let models = root().join("models");
-    let text = format!(
-        "hand = \"right\"\n[source]\nkind = \"replay\"\nrecording = {path:?}\npace = \"fast\"\n\
-         [inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\n\
-         [publish]\nservice_prefix = \"dev{}replayed\"\n",
-        models.join("avi_ht_ume.onnx"),
-        models.join("umetrack_vision.onnx"),
-        models.join("imu_tracker.onnx"),
-        std::process::id(),
-    );
-    let config = Config::from_toml(&text, "test", &root()).unwrap();
+    let config = replay_config(&path, "right", "replayed");
     let stop = Arc::new(AtomicBool::new(false));
     let replayed = avi_htd::daemon::run_replay(&config, Default::default(), stop, || {}).unwrap();
     assert_eq!(replayed.camera_frames, r.report.camera_frames);
@@ -781,16 +771,7 @@ fn two_live_gloves_are_each_found_by_their_side_and_both_hands_tracked() {
     assert_eq!(recorded_poses, poses, "the recorded poses are the ones the subscribers received");
 
     // It replays as a two-hand recording: both hands, each from its own glove.
-    let text = format!(
-        "hand = \"both\"\n[source]\nkind = \"replay\"\nrecording = {recorded:?}\npace = \"fast\"\n\
-         [inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\n\
-         [publish]\nservice_prefix = \"dev{}bothreplayed\"\n",
-        models.join("avi_ht_ume.onnx"),
-        models.join("umetrack_vision.onnx"),
-        models.join("imu_tracker.onnx"),
-        std::process::id(),
-    );
-    let config = Config::from_toml(&text, "test", &root()).unwrap();
+    let config = replay_config(&recorded, "both", "bothreplayed");
     let replayed =
         avi_htd::daemon::run_replay(&config, Default::default(), Arc::new(AtomicBool::new(false)), || {}).unwrap();
     let replayed_other = replayed.other_hand.as_ref().expect("the right hand replayed");
@@ -805,4 +786,20 @@ fn two_live_gloves_are_each_found_by_their_side_and_both_hands_tracked() {
             live.imu_samples
         );
     }
+}
+
+/// A lossless replay of `recording` tracking `hand` with the committed models, publishing on
+/// a prefix of this process and `name`.
+fn replay_config(recording: &std::path::Path, hand: &str, name: &str) -> Config {
+    let models = root().join("models");
+    let text = format!(
+        "hand = {hand:?}\n[source]\nkind = \"replay\"\nrecording = {recording:?}\npace = \"fast\"\n\
+         [inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\n\
+         [publish]\nservice_prefix = \"dev{}{name}\"\n",
+        models.join("avi_ht_ume.onnx"),
+        models.join("umetrack_vision.onnx"),
+        models.join("imu_tracker.onnx"),
+        std::process::id(),
+    );
+    Config::from_toml(&text, "test", &root()).unwrap()
 }

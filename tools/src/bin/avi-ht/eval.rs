@@ -118,18 +118,12 @@ pub fn run(args: EvalArgs) -> Result<()> {
             shard_stride: 6,
             overrides,
         };
-        let started = Instant::now();
         let all = avi_ht_sim::activities::bimanual_activity_names().len();
         let sessions = config.subjects.len() * if config.activities.is_empty() { all } else { config.activities.len() };
-        let bar = Progress::new("eval --two-hands", sessions as u64, "sessions");
-        let report = avi_ht_tools::eval::two_hands::evaluate_two_hands(
-            &config,
-            &load_rig(None)?,
-            &load_glove(None)?,
-            |line| bar.println(&format!("{:>7.1} s  {line}", started.elapsed().as_secs_f64()), true),
-            |session| bar.step(session.to_string()),
-        )?;
-        bar.finish();
+        let (rig, glove) = (load_rig(None)?, load_glove(None)?);
+        let report = with_progress("eval --two-hands", sessions, |line, done| {
+            avi_ht_tools::eval::two_hands::evaluate_two_hands(&config, &rig, &glove, line, done)
+        })?;
         let command = format!("avi-ht {}", std::env::args().skip(1).collect::<Vec<_>>().join(" "));
         let md = format!("# Two hands through the daemon\n\n`{command}`\n\n{report}");
         std::fs::create_dir_all(&output).with_context(|| format!("creating {}", output.display()))?;
@@ -158,16 +152,10 @@ pub fn run(args: EvalArgs) -> Result<()> {
     if frames_csv {
         std::fs::create_dir_all(&output).with_context(|| format!("creating {}", output.display()))?;
     }
-    let started = Instant::now();
-    let bar = Progress::new("eval", config.sessions() as u64, "sessions");
-    let report = avi_ht_tools::eval::evaluate(
-        &config,
-        &load_rig(None)?,
-        &load_glove(None)?,
-        |line| bar.println(&format!("{:>7.1} s  {line}", started.elapsed().as_secs_f64()), true),
-        |session| bar.step(session.to_string()),
-    )?;
-    bar.finish();
+    let (rig, glove) = (load_rig(None)?, load_glove(None)?);
+    let report = with_progress("eval", config.sessions(), |line, done| {
+        avi_ht_tools::eval::evaluate(&config, &rig, &glove, line, done)
+    })?;
     // Python's tables score the dataset's test split, which the defaults are: compare only
     // on the same frames.
     let split = avi_ht_tools::eval::EvalConfig::default();
@@ -198,4 +186,20 @@ pub fn run(args: EvalArgs) -> Result<()> {
         bail!("--frames-csv: {e} (results.md and results.json were written)");
     }
     Ok(())
+}
+
+/// Runs `job` under a progress bar over `sessions`: the lines it reports are printed above the
+/// bar (to stderr, with the time since the start), and the bar steps at each session it finishes.
+fn with_progress<T>(
+    what: &str,
+    sessions: usize,
+    job: impl FnOnce(&mut dyn FnMut(&str), &mut dyn FnMut(&str)) -> T,
+) -> T {
+    let started = Instant::now();
+    let bar = Progress::new(what, sessions as u64, "sessions");
+    let mut line = |line: &str| bar.println(&format!("{:>7.1} s  {line}", started.elapsed().as_secs_f64()), true);
+    let mut done = |session: &str| bar.step(session.to_string());
+    let out = job(&mut line, &mut done);
+    bar.finish();
+    out
 }
