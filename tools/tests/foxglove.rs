@@ -16,6 +16,12 @@ use avi_ht_core::recording::{ImageHeader, Recording, RecordingWriter, topics};
 use avi_ht_sim::session::{SessionConfig, SimSession};
 use avi_ht_tools::foxglove::{FoxgloveOptions, export};
 
+/// A one-hand session of the test subject (5): `activity`, `seconds` long.
+fn session(activity: usize, seconds: f64) -> SimSession {
+    let glove = GloveCalibration::default_for(&avi_ht_core::hand::default_left_hand());
+    SimSession::new(SessionConfig::new(activity, 5, 0, seconds), &CameraRig::default_rig(), &glove).unwrap()
+}
+
 fn scratch(name: &str) -> PathBuf {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
     std::fs::create_dir_all(&dir).unwrap();
@@ -25,12 +31,7 @@ fn scratch(name: &str) -> PathBuf {
 /// A recording as `avi-htd --record` writes one: the calibration, a camera frame, a corrupt
 /// glove report, a corrupt image, and two published poses (the hand, then no hand).
 fn live_like_recording(path: &std::path::Path) -> [HandPose; 2] {
-    let sim = SimSession::new(
-        SessionConfig::new(3, 5, 0, 0.5),
-        &CameraRig::default_rig(),
-        &GloveCalibration::default_for(&avi_ht_core::hand::default_left_hand()),
-    )
-    .unwrap();
+    let sim = session(3, 0.5);
     let rig = CameraRig::default_rig();
     let names: Vec<String> = rig.cameras.iter().map(|c| c.name.clone()).collect();
     let mut w = RecordingWriter::create(path, &names).unwrap();
@@ -122,12 +123,7 @@ fn a_live_recording_s_poses_become_skeletons_and_plottable_fields() {
 fn a_cut_off_recording_is_exported_up_to_the_cut() {
     let dir = scratch("foxglove-cut");
     let (input, output) = (dir.join("whole.mcap"), dir.join("cut.foxglove.mcap"));
-    let sim = SimSession::new(
-        SessionConfig::new(1, 5, 0, 1.0),
-        &CameraRig::default_rig(),
-        &GloveCalibration::default_for(&avi_ht_core::hand::default_left_hand()),
-    )
-    .unwrap();
+    let sim = session(1, 1.0);
     avi_ht_sim::export::write_recording(&sim, &input).unwrap();
     let bytes = std::fs::read(&input).unwrap();
     let cut = dir.join("cut.mcap");
@@ -182,12 +178,7 @@ fn the_exported_channels_are_the_documented_ones() {
     let session = avi_ht_sim::bimanual::BimanualSession::new(config, &CameraRig::default_rig(), &glove).unwrap();
     avi_ht_sim::export::write_bimanual_recording(&session, &two).unwrap();
     let one = dir.join("one.mcap");
-    let sim = SimSession::new(
-        SessionConfig::new(2, 5, 0, 0.5),
-        &CameraRig::default_rig(),
-        &GloveCalibration::default_for(&avi_ht_core::hand::default_left_hand()),
-    )
-    .unwrap();
+    let sim = session(2, 0.5);
     avi_ht_sim::export::write_recording(&sim, &one).unwrap();
     let live = dir.join("live.mcap");
     live_like_recording(&live);
