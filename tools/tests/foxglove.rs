@@ -175,8 +175,8 @@ fn the_exported_channels_are_the_documented_ones() {
     let two = dir.join("two.mcap");
     let glove = GloveCalibration::default_for(&avi_ht_core::hand::default_left_hand());
     let config = avi_ht_sim::bimanual::BimanualConfig::new(0, 5, 0, 0.5);
-    let session = avi_ht_sim::bimanual::BimanualSession::new(config, &CameraRig::default_rig(), &glove).unwrap();
-    avi_ht_sim::export::write_bimanual_recording(&session, &two).unwrap();
+    let bimanual = avi_ht_sim::bimanual::BimanualSession::new(config, &CameraRig::default_rig(), &glove).unwrap();
+    avi_ht_sim::export::write_bimanual_recording(&bimanual, &two).unwrap();
     let one = dir.join("one.mcap");
     let sim = session(2, 0.5);
     avi_ht_sim::export::write_recording(&sim, &one).unwrap();
