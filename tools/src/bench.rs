@@ -51,6 +51,29 @@ pub struct SubscriberReport {
     /// Capture to receive, per minute of the run (a soak's latency over time: flat or not).
     #[serde(default)]
     pub capture_to_receive_by_minute: Vec<LatencySummary>,
+    /// How old the newest pose this process held was at every millisecond of the run (from its
+    /// first pose to its last): what a renderer reading the newest pose at an arbitrary instant
+    /// sees (`pose_age_at_instants`); its capture time is the camera's mid-exposure, or the
+    /// newest glove sample's for a glove-rate pose.
+    #[serde(default)]
+    pub pose_age_at_instants: Option<LatencySummary>,
+}
+
+/// The age of the newest pose held at each instant `step_ns` apart from the first receive to
+/// the last: `received` is (receive time, capture time) in the order received, host ns.
+pub fn pose_age_at_instants(received: &[(u64, u64)], step_ns: u64) -> Histogram<u64> {
+    let mut ages = histogram();
+    let (Some(first), Some(last)) = (received.first(), received.last()) else { return ages };
+    let mut newest = 0usize;
+    let mut t = first.0;
+    while t <= last.0 {
+        while newest + 1 < received.len() && received[newest + 1].0 <= t {
+            newest += 1;
+        }
+        ages.saturating_record(t.saturating_sub(received[newest].1));
+        t += step_ns.max(1);
+    }
+    ages
 }
 
 fn histogram() -> Histogram<u64> {
@@ -73,6 +96,9 @@ pub fn run_subscriber(
     let mut by_minute: Vec<Histogram<u64>> = Vec::new();
     let (mut received, mut gaps, mut dropped) = (0u64, 0u64, 0u64);
     let mut last_sequence: Option<u64> = None;
+    // (receive, capture) of every pose, for the ages at instants (a bench process: a soak's
+    // 100 k poses are 1.6 MB).
+    let mut timeline: Vec<(u64, u64)> = Vec::new();
     let started = Instant::now();
     let mut last_pose = Instant::now();
     loop {
@@ -93,6 +119,7 @@ pub fn run_subscriber(
         let now = monotonic_ns();
         last_pose = Instant::now();
         received += 1;
+        timeline.push((now, p.capture_time_ns));
         capture.saturating_record(now.saturating_sub(p.capture_time_ns));
         let minute = (started.elapsed().as_secs() / 60) as usize;
         if by_minute.len() <= minute {
@@ -115,6 +142,8 @@ pub fn run_subscriber(
         capture_to_receive: LatencySummary::of(&capture),
         publish_to_receive: LatencySummary::of(&ipc),
         capture_to_receive_by_minute: by_minute.iter().filter(|h| h.len() > 0).map(LatencySummary::of).collect(),
+        pose_age_at_instants: (timeline.len() > 1)
+            .then(|| LatencySummary::of(&pose_age_at_instants(&timeline, 1_000_000))),
     })
 }
 
@@ -268,6 +297,8 @@ pub struct BenchInference {
 pub struct BenchReplay {
     /// The recording played this many times over (a long soak from a short recording).
     pub loops: u32,
+    /// A pose for every glove sample between camera frames too (`publish.glove_rate_poses`).
+    pub glove_rate_poses: bool,
 }
 
 /// The daemon config for a harness run: `recording` replayed at `pace` ("realtime" for the
@@ -283,7 +314,8 @@ pub fn daemon_config(
 ) -> String {
     format!(
         "hand = \"{}\"\nmode = \"{mode}\"\n[source]\nkind = \"replay\"\nrecording = {:?}\npace = \"{pace}\"\nloops = {}\n\
-         [inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\ndetector_model = {:?}\nintra_threads = {}\nspinning = {}\n",
+         [inference]\nfused_model = {:?}\nvision_model = {:?}\nimu_model = {:?}\ndetector_model = {:?}\nintra_threads = {}\nspinning = {}\n\
+         [publish]\nglove_rate_poses = {}\n",
         hand.name(),
         recording,
         replay.loops,
@@ -293,6 +325,7 @@ pub fn daemon_config(
         models.join("hand_detector.onnx"),
         inference.intra_threads,
         inference.spinning,
+        replay.glove_rate_poses,
     )
 }
 
@@ -405,4 +438,31 @@ pub fn ipc_receive(
         iceoryx2_received: n_iox,
         unix_socket_received: n_uds,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_newest_pose_s_age_at_every_instant() {
+        // A pose every 16 ms, each received 10 ms after its capture: at any instant the newest
+        // one is 10 to 26 ms old, 18 ms at the median.
+        let ms = 1_000_000u64;
+        let received: Vec<(u64, u64)> =
+            (0..100).map(|k| (1000 * ms + k * 16 * ms + 10 * ms, 1000 * ms + k * 16 * ms)).collect();
+        let ages = pose_age_at_instants(&received, ms);
+        assert_eq!(ages.len(), 99 * 16 + 1);
+        // (The histogram keeps 3 significant digits.)
+        let at = |v: u64| v as f64 / ms as f64;
+        assert!((at(ages.min()) - 10.0).abs() < 0.02, "{}", at(ages.min()));
+        assert!((25.0..=26.05).contains(&at(ages.max())), "{}", at(ages.max()));
+        let p50 = ages.value_at_quantile(0.5) as f64 / ms as f64;
+        assert!((17.0..=19.0).contains(&p50), "{p50}");
+        // Twice as many poses in between (glove-rate): half the spread.
+        let dense: Vec<(u64, u64)> =
+            (0..200).map(|k| (1000 * ms + k * 8 * ms + 10 * ms, 1000 * ms + k * 8 * ms)).collect();
+        assert!(at(pose_age_at_instants(&dense, ms).max()) <= 18.05);
+        assert_eq!(pose_age_at_instants(&[], ms).len(), 0);
+    }
 }

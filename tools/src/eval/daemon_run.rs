@@ -92,7 +92,7 @@ pub fn replay_hand_through_daemon(
         hand,
         mode,
         "fast",
-        BenchReplay { loops: 1 },
+        BenchReplay { loops: 1, glove_rate_poses: false },
         BenchInference { intra_threads: 1, spinning: false },
     );
     let text = with_overrides(&text, overrides)?;
@@ -151,7 +151,7 @@ pub fn replay_both_hands_through_daemon(
         Hand::Right,
         mode,
         "fast",
-        BenchReplay { loops: 1 },
+        BenchReplay { loops: 1, glove_rate_poses: false },
         BenchInference { intra_threads: 1, spinning: false },
     );
     let mut overrides = overrides.to_vec();

@@ -47,6 +47,9 @@ pub struct BenchArgs {
     /// Let ONNX Runtime's threads spin between runs.
     #[arg(long)]
     pub spinning: bool,
+    /// A pose for every glove sample between camera frames too (`publish.glove_rate_poses`).
+    #[arg(long)]
+    pub glove_rate_poses: bool,
     #[arg(short, long, default_value = "out/bench")]
     pub output: PathBuf,
 }
@@ -149,7 +152,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             avi_ht_client::Hand::Right,
             mode,
             "realtime",
-            avi_ht_tools::bench::BenchReplay { loops: args.loops },
+            avi_ht_tools::bench::BenchReplay { loops: args.loops, glove_rate_poses: args.glove_rate_poses },
             inference,
         ),
     )?;
@@ -311,6 +314,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         let wait = s.wait.name();
         row(&format!("sub {i} ({wait}): publish->recv"), &s.publish_to_receive);
         row(&format!("sub {i} ({wait}): capture->recv"), &s.capture_to_receive);
+        if let Some(age) = &s.pose_age_at_instants {
+            row(&format!("sub {i} ({wait}): age at any ms"), age);
+        }
         println!("sub {i} ({wait}): received {} of {published}, {} sequence gaps", s.received, s.sequence_gaps);
     }
     if let Some(c) = &ipc {
