@@ -50,10 +50,14 @@ struct Args {
     check: bool,
 }
 
-fn positive_seconds(text: &str) -> Result<f64, String> {
+#[derive(Debug, thiserror::Error)]
+#[error("`{0}` is not a number of seconds above 0 (and at most 10^7)")]
+struct NotSeconds(String);
+
+fn positive_seconds(text: &str) -> Result<f64, NotSeconds> {
     match text.parse::<f64>() {
         Ok(s) if s.is_finite() && s > 0.0 && s <= 1e7 => Ok(s),
-        _ => Err(format!("`{text}` is not a number of seconds above 0 (and at most 10^7)")),
+        _ => Err(NotSeconds(text.to_string())),
     }
 }
 
