@@ -124,7 +124,7 @@ impl State {
     fn convert(&mut self, out: &mut Out, topic: &str, t: u64, data: &[u8]) -> Result<bool, FoxgloveError> {
         if topic == topics::CALIBRATION {
             let Ok(calibration) = serde_json::from_slice::<CalibrationMessage>(data) else { return Ok(false) };
-            out.log(&camera_topic("transforms"), t, &rig_transforms(&calibration.camera_rig, t))?;
+            out.log(&rig_topic("transforms"), t, &rig_transforms(&calibration.camera_rig, t))?;
             self.rig = Some(calibration.camera_rig);
             return Ok(true);
         }
@@ -177,7 +177,7 @@ impl State {
                 // The rig's transforms again with each first camera's frame, so that a viewer
                 // that seeks into the file has them (they are static).
                 if rig.cameras.first().is_some_and(|c| c.name == name) {
-                    out.log(&camera_topic("transforms"), t, &rig_transforms(rig, t))?;
+                    out.log(&rig_topic("transforms"), t, &rig_transforms(rig, t))?;
                 }
             }
             return Ok(true);
@@ -250,7 +250,7 @@ fn glove_channel(topic: &str) -> Option<GloveChannel> {
     })
 }
 
-fn camera_topic(what: &str) -> String {
+fn rig_topic(what: &str) -> String {
     format!("/foxglove/rig/{what}")
 }
 
