@@ -261,14 +261,6 @@ struct LaneTracked {
     end_ns: u64,
 }
 
-/// Tracks the frame for both hands at once: the second hand on a thread of its own, so the two
-/// hands' pose models run on two cores (each session has one intra-op thread) and both poses are
-/// out about when one hand's would be (`docs/daemon.md`, "Two hands"). A scoped thread per
-/// frame, which allocates (its stack and handle), because the frame's images are borrowed from
-/// the camera rings and a long-lived worker could not hold them without unsafe code; starting
-/// and joining it costs ~80 us on the 2-core VM against a hand's ~4-6 ms of inference
-/// (BENCHMARKS.md, "Two hands"). A thread that cannot be started leaves the second hand to this
-/// thread, after the first.
 /// One hand's tracker on the frame, from the parts of its lane that can go to another thread
 /// (its publisher cannot: iceoryx2's ports are single-threaded).
 fn track_hand(
@@ -283,6 +275,14 @@ fn track_hand(
     LaneTracked { result, start_ns, end_ns: monotonic_ns() }
 }
 
+/// Tracks the frame for both hands at once: the second hand on a thread of its own, so the two
+/// hands' pose models run on two cores (each session has one intra-op thread) and both poses are
+/// out about when one hand's would be (`docs/daemon.md`, "Two hands"). A scoped thread per
+/// frame, which allocates (its stack and handle), because the frame's images are borrowed from
+/// the camera rings and a long-lived worker could not hold them without unsafe code; starting
+/// and joining it costs 60-80 us on the 2-core VM against a hand's ~4-6 ms of inference
+/// (BENCHMARKS.md, "Two hands"). A thread that cannot be started leaves the second hand to this
+/// thread, after the first.
 fn track_in_parallel(
     first: &mut HandLane,
     second: &mut HandLane,
