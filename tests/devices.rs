@@ -331,29 +331,7 @@ fn run(
         }),
     ];
     let stop = Arc::new(AtomicBool::new(false));
-    let done = Arc::new(AtomicBool::new(false));
-    let (subscribed_tx, subscribed) = std::sync::mpsc::channel();
-    let collector = {
-        let done = done.clone();
-        let prefix = prefix.clone();
-        std::thread::spawn(move || {
-            // iceoryx2 ports stay on the thread that made them.
-            let subscriber = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
-            subscribed_tx.send(()).unwrap();
-            let mut poses = Vec::new();
-            loop {
-                let finished = done.load(Ordering::Acquire);
-                while let Some(p) = subscriber.try_receive().unwrap() {
-                    poses.push(p);
-                }
-                if finished {
-                    return poses;
-                }
-                std::thread::sleep(Duration::from_micros(500));
-            }
-        })
-    };
-    subscribed.recv().unwrap();
+    let (done, collector) = collect_poses(&prefix, &[Hand::Right]);
     // The USB hotplug event of the replug, as rusb would deliver it.
     let hotplug = Arc::new(HotplugCounters::default());
     let plugged_back = unplug_s.map(|(_, b)| {
@@ -379,7 +357,7 @@ fn run(
     std::thread::sleep(Duration::from_millis(50));
     done.store(true, Ordering::Release);
     Run {
-        poses: collector.join().unwrap(),
+        poses: collector.join().unwrap().remove(0),
         report,
         glove,
         clock,
@@ -683,29 +661,7 @@ fn two_live_gloves_are_each_found_by_their_side_and_both_hands_tracked() {
         .into_iter()
         .map(|side| Box::new(FakeBusConnector { side, gloves: scripts.to_vec() }) as Box<dyn GloveConnector>)
         .collect();
-    let done = Arc::new(AtomicBool::new(false));
-    let (subscribed_tx, subscribed) = std::sync::mpsc::channel();
-    let collector = {
-        let (done, prefix) = (done.clone(), prefix.clone());
-        std::thread::spawn(move || {
-            let subscribers = [Hand::Left, Hand::Right].map(|h| PoseSubscriber::open(&prefix, h).unwrap());
-            subscribed_tx.send(()).unwrap();
-            let mut poses: [Vec<HandPose>; 2] = Default::default();
-            loop {
-                let finished = done.load(Ordering::Acquire);
-                for (s, out) in subscribers.iter().zip(poses.iter_mut()) {
-                    while let Some(p) = s.try_receive().unwrap() {
-                        out.push(p);
-                    }
-                }
-                if finished {
-                    return poses;
-                }
-                std::thread::sleep(Duration::from_micros(500));
-            }
-        })
-    };
-    subscribed.recv().unwrap();
+    let (done, collector) = collect_poses(&prefix, &[Hand::Left, Hand::Right]);
     let report = avi_htd::daemon::live::run_links(
         &config,
         left.calibration,
@@ -768,7 +724,7 @@ fn two_live_gloves_are_each_found_by_their_side_and_both_hands_tracked() {
         assert_eq!(count[&topics::glove_hid_of(side)], streamed, "{side}: every report read: {count:?}");
         assert_eq!(count[&topics::glove_info_of(side)], 1, "{side}: {count:?}");
     }
-    assert_eq!(recorded_poses, poses, "the recorded poses are the ones the subscribers received");
+    assert_eq!(recorded_poses[..], poses[..], "the recorded poses are the ones the subscribers received");
 
     // It replays as a two-hand recording: both hands, each from its own glove.
     let config = replay_config(&recorded, "both", "bothreplayed");
@@ -802,4 +758,35 @@ fn replay_config(recording: &std::path::Path, hand: &str, name: &str) -> Config 
         std::process::id(),
     );
     Config::from_toml(&text, "test", &root()).unwrap()
+}
+
+/// Receives every pose of `hands` on `prefix` on a thread of its own (iceoryx2 ports stay on the
+/// thread that made them), subscribed before this returns, until `done` is set: then the poses,
+/// by hand in `hands`' order.
+fn collect_poses(prefix: &str, hands: &[Hand]) -> (Arc<AtomicBool>, std::thread::JoinHandle<Vec<Vec<HandPose>>>) {
+    let done = Arc::new(AtomicBool::new(false));
+    let (subscribed_tx, subscribed) = std::sync::mpsc::channel();
+    let collector = {
+        let (done, prefix, hands) = (done.clone(), prefix.to_string(), hands.to_vec());
+        std::thread::spawn(move || {
+            let subscribers: Vec<PoseSubscriber> =
+                hands.iter().map(|&h| PoseSubscriber::open(&prefix, h).unwrap()).collect();
+            subscribed_tx.send(()).unwrap();
+            let mut poses = vec![Vec::new(); subscribers.len()];
+            loop {
+                let finished = done.load(Ordering::Acquire);
+                for (s, out) in subscribers.iter().zip(poses.iter_mut()) {
+                    while let Some(p) = s.try_receive().unwrap() {
+                        out.push(p);
+                    }
+                }
+                if finished {
+                    return poses;
+                }
+                std::thread::sleep(Duration::from_micros(500));
+            }
+        })
+    };
+    subscribed.recv().unwrap();
+    (done, collector)
 }
