@@ -111,6 +111,7 @@ fn steady_state_frames_allocate_nothing_but_the_iceoryx2_sample_handle() {
         imu_only_period_ns: 16_666_667,
         glove_rate_poses: false,
         hands_in_parallel: true,
+        glove_poses_while_tracking: true,
     };
     let status = glove_in.status.clone();
     // The head tracker's poses go through their ring too (the fused model may read them).

@@ -685,6 +685,11 @@ fn glove_rate_poses_come_between_the_frames_in_time_order() {
     assert_eq!(camera as u64, fusion["frames"].as_u64().unwrap() - fusion["untracked_frames"].as_u64().unwrap());
     // 200-Hz samples, 60-Hz frames: about 2.3 glove poses per frame while the hand is tracked.
     assert!(glove.len() > camera * 3 / 2, "{} glove poses for {camera} frames", glove.len());
+    // Live pacing: the samples that came while a frame was tracked went out then (the trackers
+    // on their own thread), not after the frame's pose: a sample every 5 ms against a few ms of
+    // tracking per 16.7-ms frame.
+    let while_tracking = fusion["glove_poses_while_tracking"].as_u64().unwrap();
+    assert!(while_tracking > camera as u64 / 10, "{while_tracking} glove poses while tracking, {camera} frames");
     for w in poses.windows(2) {
         assert!(
             w[1].capture_time_ns >= w[0].capture_time_ns,

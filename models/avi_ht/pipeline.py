@@ -48,7 +48,7 @@ FUSED_IMU_LR_SCALE = 0.1
 FUSED_IMU_FINGER_BASE = True
 # train.CROP_RECIPES' names, spelled out so that parsing the arguments does not import torch;
 # tests/test_pipeline.py holds them equal.
-CROP_RECIPE_NAMES = ["shard", "tracker", "shard-half", "plain"]
+CROP_RECIPE_NAMES = ["shard", "tracker", "loop", "shard-half", "plain"]
 # The simulator's default distal flexion (sim/src/session.rs DEFAULT_DISTAL_FLEX_RAD, rad), which the
 # committed models are trained on; tests/test_pipeline.py holds them equal.
 DISTAL_FLEX_RAD = 0.5

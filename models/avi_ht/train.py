@@ -35,6 +35,13 @@ CROP_RECIPES = {
     # crop errors"): 40% of the views aimed far off, one view
     # dropped in 10% of frames, hand_present = share of the hand inside the crops.
     "tracker": {"p_wide": 0.4, "fill_background": True, "view_dropout": 0.1, "graded_presence": True},
+    # The tracking loop's needs without the pose cost `tracker` measured: the pose is trained on the
+    # shard recipe's small crop errors, with one view dropped in 10% of the frames (the one-view wrist);
+    # hand_present learns the share of the hand in the crops, and an extra presence-only pass shows it
+    # crops aimed far off the hand (as a lost track plans them) beside the shuffled no-hand crops, so
+    # the confidence learns "off the hand" without the pose head paying for those crops.
+    "loop": {"p_wide": 0.0, "fill_background": False, "view_dropout": 0.1, "graded_presence": True,
+             "off_hand_presence": True},
     # Diagnosis only (BENCHMARKS.md, "The shards' crops say where the hand is"): the committed loop
     # (clips, negatives) with half the views turned and half the frames photometric, and with neither
     # augmentation. Without the turn a model reads the wrist off the crop's placement and loses the
@@ -78,7 +85,8 @@ def parse_args(argv=None):
     p.add_argument("--crop-recipe", choices=list(CROP_RECIPES), default="shard",
                    help="crop augmentation (models/README.md): 'shard' made the committed models; 'tracker' "
                         "adds the tracker's own crop errors, view dropout and a graded hand_present; "
-                        "'shard-half' and 'plain' augment half of the crops and none (diagnosis)")
+                        "'loop' keeps shard's pose training and adds view dropout and a graded hand_present that also sees crops "
+                        "far off the hand; 'shard-half' and 'plain' augment half of the crops and none (diagnosis)")
     p.add_argument("--validate-turned", action="store_true",
                    help="also validate on crops turned as the fast-motion augmentation turns them "
                         "(val_turned_mkpe; logged, not used to pick best.pt): the check that a recipe "
@@ -207,8 +215,25 @@ def run_clip(model, split, starts, clip_len, device, gen, aligned_weight, train=
                     negatives["crop_valid"][:k], negatives["imu_window"][:k], negatives["imu_valid"][:k],
                     torch.zeros((k,) + core.state_shape()[1:], device=device), negatives["gravity_in_rig"][:k])
         total = total + (-torch.log((1 - out["hand_present"]).clamp_min(1e-6)).mean())
+        if recipe.get("off_hand_presence"):
+            total = total + off_hand_presence_loss(model, core, negatives, k, gen, device)
     merged = {k: float(np.mean([s[k] for s in stats])) for k in stats[0]}
     return total / clip_len, merged
+
+
+def off_hand_presence_loss(model, core, batch, k, gen, device):
+    """hand_present on crops aimed far off the hand (the `loop` recipe): `k` of the batch's frames
+    re-rendered with the `tracker` recipe's large crop errors (up to 16 deg, 20 of roll, zoom x0.67-1.5,
+    background fill), zero state as after a re-acquisition, and the share of the hand still inside
+    the crops as the target. Only the presence is trained here: the pose head is not asked to answer
+    from crops the tracker would not keep."""
+    part = {name: value[-k:].clone() for name, value in batch.items()}
+    D.fast_motion(part, gen, p_wide=1.0, fill_background=True)
+    target = D.hand_in_view(part)[:, None]
+    out = model(part["crops"], part["crop_intrinsics"], part["rig_from_crop"], part["crop_valid"],
+                part["imu_window"], part["imu_valid"], torch.zeros((k,) + core.state_shape()[1:], device=device),
+                part["gravity_in_rig"])
+    return torch.nn.functional.binary_cross_entropy(out["hand_present"].clamp(1e-6, 1 - 1e-6), target)
 
 
 @torch.no_grad()

@@ -139,3 +139,38 @@ def test_last_query_block_equals_full_block_on_the_last_token():
     full, _ = block(x)
     last, _ = block(x, last_query_only=True)
     assert torch.allclose(full[:, -1], last[:, 0], atol=1e-5)
+
+
+def test_off_hand_presence_sees_crops_far_off_the_hand_and_leaves_the_batch_alone():
+    """The `loop` recipe's presence-only pass: its crops are aimed far off (less of the hand inside
+    than the small turns leave), its target is that share, and the training batch is not changed."""
+    from avi_ht.train import off_hand_presence_loss
+
+    hand = torch.tensor([0.0, 0.0, 400.0]) + torch.randn(21, 3, generator=torch.Generator().manual_seed(6)) * 25.0
+    batch = synthetic_batch(hand[None], b=400)
+    batch["crop_intrinsics"][..., 0] = 220.0  # the shards' crops: f 200-250 px, the hand fills the crop
+    for name, shape in (("imu_window", (16, 23, 6)), ("imu_valid", (12,)), ("gravity_in_rig", (3,))):
+        batch[name] = torch.zeros((400,) + shape)
+    before = {k: v.clone() for k, v in batch.items()}
+    small = {k: v.clone() for k, v in batch.items()}
+    D.fast_motion(small, torch.Generator().manual_seed(7))
+
+    class Core:
+        def state_shape(self):
+            return (1, 2, 3, 3)
+
+    seen = {}
+
+    def model(crops, intrinsics, rig_from_crop, valid, imu, imu_valid, state, gravity):
+        seen["target"] = D.hand_in_view({"landmarks_rig": batch["landmarks_rig"][:len(crops)], "crop_intrinsics": intrinsics,
+                                         "rig_from_crop": rig_from_crop, "crop_valid": valid})
+        assert state.shape == (len(crops), 2, 3, 3) and not state.any(), "zero state, as after a re-acquisition"
+        return {"hand_present": torch.full((len(crops), 1), 0.5)}
+
+    loss = off_hand_presence_loss(model, Core(), batch, 300, torch.Generator().manual_seed(8), "cpu")
+    for k, v in before.items():
+        assert torch.equal(batch[k], v), k
+    target = seen["target"]
+    assert target.mean() < D.hand_in_view(small).mean() - 0.05, (target.mean(), D.hand_in_view(small).mean())
+    expected = torch.nn.functional.binary_cross_entropy(torch.full((300, 1), 0.5), target[:, None])
+    assert torch.allclose(loss, expected)

@@ -490,11 +490,18 @@ pub struct PublishConfig {
     /// Also publish a pose for every glove sample (200 Hz) between camera frames: the last
     /// frame's pose carried forward by the glove (`docs/daemon.md`, "Glove-rate poses").
     pub glove_rate_poses: bool,
+    /// With glove-rate poses, live: go on publishing them while a camera frame is tracked (the
+    /// trackers on threads of their own); off, they wait for the frame's pose.
+    pub glove_poses_while_tracking: bool,
 }
 
 impl Default for PublishConfig {
     fn default() -> Self {
-        PublishConfig { service_prefix: avi_ht_client::DEFAULT_PREFIX.into(), glove_rate_poses: false }
+        PublishConfig {
+            service_prefix: avi_ht_client::DEFAULT_PREFIX.into(),
+            glove_rate_poses: false,
+            glove_poses_while_tracking: true,
+        }
     }
 }
 

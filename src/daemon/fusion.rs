@@ -22,6 +22,10 @@ use avi_ht_core::ring::Consumer;
 const DETECTOR_OUTPUT_LEN: usize =
     VIEWS * avi_ht_core::detection::DETECTOR_CHANNELS * avi_ht_core::detection::DETECTOR_CELLS;
 
+/// Glove samples taken while a frame is tracked, at most (320 ms at 200 Hz; more stay in the
+/// ring): they reach the feature builder once the tracker is done with it.
+const PENDING_SAMPLES: usize = 64;
+
 /// How long a frame waits for its stereo partner after arriving (live pacing).
 const PARTNER_WAIT_NS: u64 = 4_000_000;
 /// How long a frame waits after arriving for glove samples up to its exposure (live pacing):
@@ -47,6 +51,9 @@ pub struct FusionSettings {
     pub glove_rate_poses: bool,
     /// Two hands' trackers at once on two threads (`inference.hands_in_parallel`).
     pub hands_in_parallel: bool,
+    /// Live, with glove-rate poses: keep publishing them while a frame is tracked, the
+    /// trackers on threads of their own (`publish.glove_poses_while_tracking`).
+    pub glove_poses_while_tracking: bool,
 }
 
 /// What the fusion thread counted.
@@ -84,6 +91,9 @@ pub struct FusionStats {
     pub out_of_range_outputs: u64,
     /// Poses published from the glove between camera frames (`publish.glove_rate_poses`).
     pub glove_poses: u64,
+    /// Of `glove_poses`, those published while a camera frame was being tracked
+    /// (`publish.glove_poses_while_tracking`).
+    pub glove_poses_while_tracking: u64,
 }
 
 /// Runs on the fusion thread just before a frame is tracked, with the frame's capture time
@@ -116,6 +126,76 @@ pub struct HandLane {
     /// Camera frames in a row this hand's poses said `HAND_PRESENT` (`same_hand`: the younger
     /// of two tracks on one hand goes).
     track_age: u32,
+    /// Samples taken from the ring while the tracker held the feature builder (sized at start).
+    pending: Vec<ImuSample>,
+}
+
+/// What one hand's tracker needs of its lane for a frame: it may run on another thread.
+struct TrackJob<'a> {
+    tracker: &'a mut Tracker,
+    builder: &'a ImuFeatureBuilder,
+    pose: &'a mut HandPose,
+    glove_connected: bool,
+}
+
+impl TrackJob<'_> {
+    fn run(self, input: &FrameInput) -> LaneTracked {
+        track_hand(self.tracker, self.builder, self.glove_connected, self.pose, input)
+    }
+}
+
+/// The rest of a lane while its tracker works on a frame: its glove's samples, its glove
+/// poses and its publisher, served on the fusion thread.
+struct GloveSide<'a> {
+    imu: &'a mut Consumer<ImuSample>,
+    pending: &'a mut Vec<ImuSample>,
+    last_imu_ns: &'a mut Option<u64>,
+    glove_poses: &'a mut GlovePoses,
+    publisher: &'a mut PosePublisher,
+    stats: &'a mut FusionStats,
+}
+
+impl GloveSide<'_> {
+    /// Takes the samples that have come (up to PENDING_SAMPLES in all) and publishes each one's
+    /// glove pose. Returns whether any sample was taken.
+    fn serve(&mut self, record: Option<&crate::record::RecordTap>) -> bool {
+        let mut any = false;
+        while self.pending.len() < PENDING_SAMPLES
+            && let Some(&sample) = self.imu.front()
+        {
+            self.imu.pop();
+            *self.last_imu_ns = Some(self.last_imu_ns.map_or(sample.host_time_ns, |t| t.max(sample.host_time_ns)));
+            self.stats.imu_samples += 1;
+            self.pending.push(sample);
+            any = true;
+            if let Some(pose) = self.glove_poses.step_sample(&sample) {
+                publish_glove_pose(self.publisher, pose, self.stats, record);
+                self.stats.glove_poses_while_tracking += 1;
+            }
+            self.stats.glove_poses = self.glove_poses.published;
+        }
+        any
+    }
+}
+
+/// Publishes one glove pose and counts it (a failure is counted by the publisher and logged).
+fn publish_glove_pose(
+    publisher: &mut PosePublisher,
+    pose: &mut HandPose,
+    stats: &mut FusionStats,
+    record: Option<&crate::record::RecordTap>,
+) {
+    let sent = publisher.publish(pose);
+    stats.publish_errors = publisher.publish_errors();
+    match sent {
+        Ok(()) => {
+            stats.published += 1;
+            if let Some(tap) = record {
+                tap.pose(pose);
+            }
+        }
+        Err(e) => tracing::warn!("publishing a glove pose failed: {e}"),
+    }
 }
 
 impl HandLane {
@@ -142,7 +222,32 @@ impl HandLane {
             pose: HandPose::empty(),
             last_error: None,
             track_age: 0,
+            pending: Vec::with_capacity(PENDING_SAMPLES),
         }
+    }
+
+    /// The parts of the lane its tracker needs, and the rest (None: no glove poses).
+    fn split(&mut self, now_ns: u64, glove_timeout_ns: u64) -> (TrackJob<'_>, Option<GloveSide<'_>>) {
+        let glove_connected = self.glove_present(now_ns, glove_timeout_ns);
+        let job =
+            TrackJob { tracker: &mut self.tracker, builder: &self.builder, pose: &mut self.pose, glove_connected };
+        let side = self.glove_poses.as_mut().map(|glove_poses| GloveSide {
+            imu: &mut self.imu,
+            pending: &mut self.pending,
+            last_imu_ns: &mut self.last_imu_ns,
+            glove_poses,
+            publisher: &mut self.publisher,
+            stats: &mut self.stats,
+        });
+        (job, side)
+    }
+
+    /// The samples taken while the tracker ran go to the feature builder, in order.
+    fn push_pending(&mut self) {
+        for sample in &self.pending {
+            self.builder.push(sample);
+        }
+        self.pending.clear();
     }
 
     pub fn stats(&self) -> &FusionStats {
@@ -306,6 +411,88 @@ fn track_in_parallel(
         None => second.track(input, now_ns, glove_timeout_ns),
     };
     (a, b)
+}
+
+/// Live with glove-rate poses: the hands' trackers run on scoped threads (both at once with
+/// `parallel`, else one after the other on one) while this thread goes on taking the gloves'
+/// samples and publishing their poses, so a subscriber's newest pose is at most a glove period
+/// old instead of an inference (`docs/daemon.md`, "Glove-rate poses"). The frame's own results
+/// are those of tracking it on this thread: the trackers read the feature builder as it was
+/// when the frame came, and the samples taken meanwhile reach it afterwards. One or two thread
+/// starts per frame (60-80 us each on the 2-core VM, BENCHMARKS.md "Two hands"); a thread that
+/// cannot be started leaves its hands to this thread, after the others.
+fn track_publishing_glove_poses(
+    lanes: &mut [HandLane],
+    input: &FrameInput,
+    now_ns: u64,
+    glove_timeout_ns: u64,
+    parallel: bool,
+    record: Option<&crate::record::RecordTap>,
+) -> [Option<LaneTracked>; MAX_LANES] {
+    let mut tracked: [Option<LaneTracked>; MAX_LANES] = [None, None];
+    let mut not_started = [false; MAX_LANES];
+    std::thread::scope(|scope| {
+        let mut groups: [[Option<TrackJob>; MAX_LANES]; MAX_LANES] = [[None, None], [None, None]];
+        let mut sides: [Option<GloveSide>; MAX_LANES] = [None, None];
+        for (i, lane) in lanes.iter_mut().enumerate().take(MAX_LANES) {
+            let (job, side) = lane.split(now_ns, glove_timeout_ns);
+            groups[if parallel { i } else { 0 }][i] = Some(job);
+            sides[i] = side;
+        }
+        let fusion_thread = std::thread::current();
+        let workers = groups.map(|group| {
+            let in_group = group.each_ref().map(Option::is_some);
+            if !in_group.iter().any(|g| *g) {
+                return None;
+            }
+            let wake = fusion_thread.clone();
+            let worker = std::thread::Builder::new().name("avi-ht-hand".into()).spawn_scoped(scope, move || {
+                let done = group.map(|job| job.map(|j| j.run(input)));
+                wake.unpark();
+                done
+            });
+            if worker.is_err() {
+                for (n, g) in not_started.iter_mut().zip(in_group) {
+                    *n |= g;
+                }
+            }
+            worker.ok()
+        });
+        loop {
+            let busy = workers.iter().flatten().any(|w| !w.is_finished());
+            let mut took = false;
+            for side in sides.iter_mut().flatten() {
+                took |= side.serve(record);
+            }
+            if !busy {
+                break;
+            }
+            if !took {
+                // Until a glove sample (the IMU rings wake this thread) or a tracker's end.
+                std::thread::park_timeout(Duration::from_millis(1));
+            }
+        }
+        for worker in workers.into_iter().flatten() {
+            match worker.join() {
+                Ok(done) => {
+                    for (slot, result) in tracked.iter_mut().zip(done) {
+                        if result.is_some() {
+                            *slot = result;
+                        }
+                    }
+                }
+                // A tracker panicked on its thread: as it would have on this one.
+                Err(panic) => std::panic::resume_unwind(panic),
+            }
+        }
+    });
+    for (i, lane) in lanes.iter_mut().enumerate().take(MAX_LANES) {
+        lane.push_pending();
+        if not_started[i] {
+            tracked[i] = Some(lane.track(input, now_ns, glove_timeout_ns));
+        }
+    }
+    tracked
 }
 
 pub struct FusionLoop {
@@ -534,7 +721,8 @@ impl FusionLoop {
             // threads interleave (a replay pushes a frame after its samples; live, it is fresher).
             self.drain_imu();
             if self.imu_late_for(use_view) {
-                return worked;
+                // The samples the frame waits for go out as glove poses meanwhile.
+                return self.publish_glove_poses() || worked;
             }
             // The glove's poses from before this frame arrived go out first (a replay may have
             // queued the frame already).
@@ -648,29 +836,41 @@ impl FusionLoop {
                 detections: shared.then_some(FrameDetections { grid: &self.shared_grid, views: self.shared_views }),
                 ..input
             };
-            let mut tracked: [Option<LaneTracked>; MAX_LANES] = [None, None];
             let parallel = self.settings.hands_in_parallel;
-            match &mut self.lanes[..] {
-                [first, second] => {
-                    let (a, b) = if parallel {
-                        track_in_parallel(first, second, &input, now, glove_timeout)
-                    } else {
-                        (first.track(&input, now, glove_timeout), second.track(&input, now, glove_timeout))
-                    };
-                    tracked = [Some(a), Some(b)];
-                    // Two tracks on one hand: the younger goes before either is published.
-                    if tracked.iter().flatten().all(|t| t.result.is_ok()) {
-                        match same_hand::judge(&first.pose, first.track_age, &second.pose, second.track_age) {
-                            SameHand::Apart => {}
-                            SameHand::DropThis => first.drop_track(),
-                            SameHand::DropOther => second.drop_track(),
+            let settings = &self.settings;
+            let while_tracking = settings.glove_rate_poses && settings.glove_poses_while_tracking && !settings.lossless;
+            let tracked = if while_tracking {
+                track_publishing_glove_poses(
+                    &mut self.lanes,
+                    &input,
+                    now,
+                    glove_timeout,
+                    parallel,
+                    self.record.as_ref(),
+                )
+            } else {
+                let mut tracked: [Option<LaneTracked>; MAX_LANES] = [None, None];
+                match &mut self.lanes[..] {
+                    [first, second] if parallel => {
+                        let (a, b) = track_in_parallel(first, second, &input, now, glove_timeout);
+                        tracked = [Some(a), Some(b)];
+                    }
+                    lanes => {
+                        for (lane, tracked) in lanes.iter_mut().zip(&mut tracked) {
+                            *tracked = Some(lane.track(&input, now, glove_timeout));
                         }
                     }
                 }
-                lanes => {
-                    for (lane, tracked) in lanes.iter_mut().zip(&mut tracked) {
-                        *tracked = Some(lane.track(&input, now, glove_timeout));
-                    }
+                tracked
+            };
+            // Two tracks on one hand: the younger goes before either is published.
+            if let [first, second] = &mut self.lanes[..]
+                && tracked.iter().all(|t| t.as_ref().is_some_and(|t| t.result.is_ok()))
+            {
+                match same_hand::judge(&first.pose, first.track_age, &second.pose, second.track_age) {
+                    SameHand::Apart => {}
+                    SameHand::DropThis => first.drop_track(),
+                    SameHand::DropOther => second.drop_track(),
                 }
             }
             let mut last_publish_ns = None;
@@ -701,7 +901,7 @@ impl FusionLoop {
                 {
                     // Carried forward by the samples that had come when the frame did (live, no
                     // later one exists yet), so it is no older than the glove poses already out.
-                    g.on_camera_pose(&lane.tracker, &lane.builder, receive, &mut lane.pose);
+                    g.on_camera_pose(&lane.builder, receive, &mut lane.pose);
                 }
                 let frames = use_view.iter().filter(|u| **u).count() as u32;
                 let published = lane.note_result(result, frames, &mut self.timings, self.record.as_ref());
@@ -746,18 +946,8 @@ impl FusionLoop {
         let mut any = false;
         for lane in &mut self.lanes {
             let Some(g) = lane.glove_poses.as_mut() else { continue };
-            while g.next(&lane.tracker, &lane.builder, limit, &mut lane.pose) {
-                let sent = lane.publisher.publish(&mut lane.pose);
-                lane.stats.publish_errors = lane.publisher.publish_errors();
-                match sent {
-                    Ok(()) => {
-                        lane.stats.published += 1;
-                        if let Some(tap) = &self.record {
-                            tap.pose(&lane.pose);
-                        }
-                    }
-                    Err(e) => tracing::warn!("publishing a glove pose failed: {e}"),
-                }
+            while let Some(pose) = g.next(&lane.builder, limit) {
+                publish_glove_pose(&mut lane.publisher, pose, &mut lane.stats, self.record.as_ref());
                 lane.stats.glove_poses = g.published;
                 any = true;
             }

@@ -678,6 +678,7 @@ impl Pipeline {
             imu_only_period_ns: (1e9 / frame_rate) as u64,
             glove_rate_poses: config.publish.glove_rate_poses,
             hands_in_parallel: config.inference.hands_in_parallel,
+            glove_poses_while_tracking: config.publish.glove_poses_while_tracking,
         };
         let (head_tx, head_rx) = ring(HEAD_POSE_RING, ReceivedHeadPose::empty);
         let fusion = FusionLoop::with_lanes(lanes, consumers, head_rx, settings);

@@ -9,6 +9,7 @@ mod acquire;
 pub mod decisions;
 pub mod detection;
 pub mod glove_rate;
+pub mod kinematics;
 pub mod modes;
 pub mod wrist_rotation;
 
@@ -29,8 +30,9 @@ use avi_ht_core::crop::{CROP_PIXELS, crop_view, hand_points};
 use avi_ht_core::detection::downsample_for_detector;
 use avi_ht_core::features::{ImuFeatureBuilder, ImuWindow, WindowError, model_gravity};
 use avi_ht_core::glove::{GloveCalibration, HAND_BACK, NUM_SENSORS};
-use avi_ht_core::hand::{HandModel, HandSide, NUM_DOFS, XrSkeleton, XrSkeletonError};
+use avi_ht_core::hand::{HandModel, HandSide, NUM_DOFS, XrSkeletonError};
 use detection::ViewDetection;
+use kinematics::PoseKinematics;
 use wrist_rotation::WristRotationFilter;
 
 pub use avi_ht_core::contract::VIEWS;
@@ -227,8 +229,8 @@ pub struct Tracker {
     /// Last wrist pose from vision, held in IMU-only mode, and the capture time of its frame.
     held_wrist: DAffine3,
     held_wrist_capture_ns: u64,
-    /// The hand model's OpenXR joints for this side (published with every pose).
-    xr: XrSkeleton,
+    /// The hand model's kinematics for this side (landmarks and OpenXR joints of every pose).
+    kinematics: PoseKinematics,
     candidates: Vec<Prior>,
     /// The hand detector, if loaded; then it, not the grid of priors, re-acquires the hand.
     detector: Option<DetectorModel>,
@@ -315,9 +317,9 @@ impl Tracker {
         let candidates = settings.acquisition.candidates(calibration.side, calibration.hand.neutral_pose());
         let detector_model_points =
             detection::keypoints_in_wrist(&calibration.hand, &calibration.hand.neutral_pose(), calibration.side);
-        let xr = XrSkeleton::new(&calibration.hand, calibration.side)?;
+        let kinematics = PoseKinematics::new(&calibration.hand, calibration.side)?;
         Ok(Tracker {
-            xr,
+            kinematics,
             held_wrist_capture_ns: 0,
             detector: None,
             detector_threshold: 0.5,
@@ -1009,24 +1011,12 @@ impl Tracker {
     /// Writes a hand's wrist, angles, landmarks and OpenXR joints (the hand model's forward
     /// kinematics) into `out`; the other fields are left as they are.
     pub fn write_kinematics(&self, angles: &[f64; NUM_DOFS], rig_from_wrist: DAffine3, out: &mut HandPose) {
-        let c = &self.calibration;
-        let q = DQuat::from_mat3(&rig_from_wrist.matrix3).normalize();
-        out.wrist_rotation_xyzw = [q.x as f32, q.y as f32, q.z as f32, q.w as f32];
-        out.wrist_position_mm = rig_from_wrist.translation.as_vec3().to_array();
-        for (dst, a) in out.joint_angles_rad.iter_mut().zip(angles) {
-            *dst = *a as f32;
-        }
-        let frames = c.hand.skinning_frames(angles, rig_from_wrist, c.side);
-        let landmarks = c.hand.skin_landmarks(&frames, c.side);
-        for (dst, p) in out.landmarks_mm.iter_mut().zip(&landmarks) {
-            *dst = p.as_vec3().to_array();
-        }
-        for (j, joint) in self.xr.pose(&frames, &landmarks).iter().enumerate() {
-            out.xr_joint_position_mm[j] = joint.position_mm.as_vec3().to_array();
-            let q = joint.orientation.as_quat();
-            out.xr_joint_rotation_xyzw[j] = [q.x, q.y, q.z, q.w];
-            out.xr_joint_radius_mm[j] = joint.radius_mm as f32;
-        }
+        self.kinematics.write(angles, rig_from_wrist, out);
+    }
+
+    /// The hand model's kinematics the poses are written with.
+    pub fn kinematics(&self) -> &PoseKinematics {
+        &self.kinematics
     }
 }
 

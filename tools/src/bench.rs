@@ -57,20 +57,39 @@ pub struct SubscriberReport {
     /// newest glove sample's for a glove-rate pose.
     #[serde(default)]
     pub pose_age_at_instants: Option<LatencySummary>,
+    /// The same over the instants whose newest pose said `HAND_PRESENT` (the hand tracked:
+    /// glove-rate poses come then; while the hand is lost only the camera's do), and the share
+    /// of the instants those are.
+    #[serde(default)]
+    pub pose_age_with_hand: Option<LatencySummary>,
+    #[serde(default)]
+    pub instants_with_hand: f64,
+}
+
+/// One pose as a subscriber held it, for the ages at instants.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Held {
+    pub receive_ns: u64,
+    pub capture_ns: u64,
+    pub hand_present: bool,
 }
 
 /// The age of the newest pose held at each instant `step_ns` apart from the first receive to
-/// the last: `received` is (receive time, capture time) in the order received, host ns.
-pub fn pose_age_at_instants(received: &[(u64, u64)], step_ns: u64) -> Histogram<u64> {
+/// the last (`received` in the order received, host ns); with `only_with_hand`, at the instants
+/// whose newest pose said `HAND_PRESENT` only.
+pub fn pose_age_at_instants(received: &[Held], step_ns: u64, only_with_hand: bool) -> Histogram<u64> {
     let mut ages = histogram();
     let (Some(first), Some(last)) = (received.first(), received.last()) else { return ages };
     let mut newest = 0usize;
-    let mut t = first.0;
-    while t <= last.0 {
-        while newest + 1 < received.len() && received[newest + 1].0 <= t {
+    let mut t = first.receive_ns;
+    while t <= last.receive_ns {
+        while newest + 1 < received.len() && received[newest + 1].receive_ns <= t {
             newest += 1;
         }
-        ages.saturating_record(t.saturating_sub(received[newest].1));
+        let held = &received[newest];
+        if held.hand_present || !only_with_hand {
+            ages.saturating_record(t.saturating_sub(held.capture_ns));
+        }
         t += step_ns.max(1);
     }
     ages
@@ -96,9 +115,9 @@ pub fn run_subscriber(
     let mut by_minute: Vec<Histogram<u64>> = Vec::new();
     let (mut received, mut gaps, mut dropped) = (0u64, 0u64, 0u64);
     let mut last_sequence: Option<u64> = None;
-    // (receive, capture) of every pose, for the ages at instants (a bench process: a soak's
-    // 100 k poses are 1.6 MB).
-    let mut timeline: Vec<(u64, u64)> = Vec::new();
+    // Every pose held, for the ages at instants (a bench process: a soak's 100 k poses are
+    // 2.4 MB).
+    let mut timeline: Vec<Held> = Vec::new();
     let started = Instant::now();
     let mut last_pose = Instant::now();
     loop {
@@ -119,7 +138,11 @@ pub fn run_subscriber(
         let now = monotonic_ns();
         last_pose = Instant::now();
         received += 1;
-        timeline.push((now, p.capture_time_ns));
+        timeline.push(Held {
+            receive_ns: now,
+            capture_ns: p.capture_time_ns,
+            hand_present: p.has(avi_ht_client::status::HAND_PRESENT),
+        });
         capture.saturating_record(now.saturating_sub(p.capture_time_ns));
         let minute = (started.elapsed().as_secs() / 60) as usize;
         if by_minute.len() <= minute {
@@ -134,6 +157,10 @@ pub fn run_subscriber(
         }
         last_sequence = Some(p.sequence);
     }
+    let (all, with_hand) =
+        (pose_age_at_instants(&timeline, 1_000_000, false), pose_age_at_instants(&timeline, 1_000_000, true));
+    let instants_with_hand = if all.len() > 0 { with_hand.len() as f64 / all.len() as f64 } else { 0.0 };
+    let pose_age_with_hand = (with_hand.len() > 0).then(|| LatencySummary::of(&with_hand));
     Ok(SubscriberReport {
         wait,
         received,
@@ -142,8 +169,9 @@ pub fn run_subscriber(
         capture_to_receive: LatencySummary::of(&capture),
         publish_to_receive: LatencySummary::of(&ipc),
         capture_to_receive_by_minute: by_minute.iter().filter(|h| h.len() > 0).map(LatencySummary::of).collect(),
-        pose_age_at_instants: (timeline.len() > 1)
-            .then(|| LatencySummary::of(&pose_age_at_instants(&timeline, 1_000_000))),
+        pose_age_at_instants: (timeline.len() > 1).then(|| LatencySummary::of(&all)),
+        pose_age_with_hand,
+        instants_with_hand,
     })
 }
 
@@ -449,9 +477,10 @@ mod tests {
         // A pose every 16 ms, each received 10 ms after its capture: at any instant the newest
         // one is 10 to 26 ms old, 18 ms at the median.
         let ms = 1_000_000u64;
-        let received: Vec<(u64, u64)> =
-            (0..100).map(|k| (1000 * ms + k * 16 * ms + 10 * ms, 1000 * ms + k * 16 * ms)).collect();
-        let ages = pose_age_at_instants(&received, ms);
+        let held = |receive_ns, capture_ns, hand_present| Held { receive_ns, capture_ns, hand_present };
+        let received: Vec<Held> =
+            (0..100).map(|k| held(1000 * ms + k * 16 * ms + 10 * ms, 1000 * ms + k * 16 * ms, true)).collect();
+        let ages = pose_age_at_instants(&received, ms, false);
         assert_eq!(ages.len(), 99 * 16 + 1);
         // (The histogram keeps 3 significant digits.)
         let at = |v: u64| v as f64 / ms as f64;
@@ -460,9 +489,17 @@ mod tests {
         let p50 = ages.value_at_quantile(0.5) as f64 / ms as f64;
         assert!((17.0..=19.0).contains(&p50), "{p50}");
         // Twice as many poses in between (glove-rate): half the spread.
-        let dense: Vec<(u64, u64)> =
-            (0..200).map(|k| (1000 * ms + k * 8 * ms + 10 * ms, 1000 * ms + k * 8 * ms)).collect();
-        assert!(at(pose_age_at_instants(&dense, ms).max()) <= 18.05);
-        assert_eq!(pose_age_at_instants(&[], ms).len(), 0);
+        let dense: Vec<Held> =
+            (0..200).map(|k| held(1000 * ms + k * 8 * ms + 10 * ms, 1000 * ms + k * 8 * ms, true)).collect();
+        assert!(at(pose_age_at_instants(&dense, ms, false).max()) <= 18.05);
+        assert_eq!(pose_age_at_instants(&[], ms, false).len(), 0);
+        // Only the instants whose newest pose has a hand: every other pose without one leaves
+        // half of the instants, the same ages.
+        let half: Vec<Held> =
+            received.iter().enumerate().map(|(k, h)| Held { hand_present: k % 2 == 0, ..*h }).collect();
+        let with_hand = pose_age_at_instants(&half, ms, true);
+        assert_eq!(with_hand.len(), 50 * 16);
+        assert!((at(with_hand.min()) - 10.0).abs() < 0.02 && at(with_hand.max()) <= 26.05);
+        assert_eq!(pose_age_at_instants(&half, ms, false).len(), ages.len());
     }
 }

@@ -106,3 +106,13 @@ mod tests {
         assert!(e.contains("subject 2 is in both"), "{e}");
     }
 }
+
+/// `--set section.key=value` arguments (daemon settings, `docs/daemon.md`) as (key, TOML value).
+pub fn parse_overrides(set: &[String]) -> Result<Vec<(String, String)>> {
+    set.iter()
+        .map(|kv| match kv.split_once('=') {
+            Some((k, v)) => Ok((k.trim().to_string(), v.trim().to_string())),
+            None => bail!("--set {kv:?}: expected section.key=value"),
+        })
+        .collect()
+}

@@ -50,6 +50,10 @@ pub struct BenchArgs {
     /// A pose for every glove sample between camera frames too (`publish.glove_rate_poses`).
     #[arg(long)]
     pub glove_rate_poses: bool,
+    /// A daemon setting for the run, section.key=value (docs/daemon.md; repeatable), e.g.
+    /// --set publish.glove_poses_while_tracking=false.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     #[arg(short, long, default_value = "out/bench")]
     pub output: PathBuf,
 }
@@ -144,18 +148,17 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let recording = std::fs::canonicalize(&recording).with_context(|| format!("recording {}", recording.display()))?;
     let models = std::fs::canonicalize(models).with_context(|| format!("models folder {}", models.display()))?;
     let config_path = output.join("avi-htd.toml");
-    std::fs::write(
-        &config_path,
-        avi_ht_tools::bench::daemon_config(
-            &recording,
-            &models,
-            avi_ht_client::Hand::Right,
-            mode,
-            "realtime",
-            avi_ht_tools::bench::BenchReplay { loops: args.loops, glove_rate_poses: args.glove_rate_poses },
-            inference,
-        ),
-    )?;
+    let config = avi_ht_tools::bench::daemon_config(
+        &recording,
+        &models,
+        avi_ht_client::Hand::Right,
+        mode,
+        "realtime",
+        avi_ht_tools::bench::BenchReplay { loops: args.loops, glove_rate_poses: args.glove_rate_poses },
+        inference,
+    );
+    let config = avi_ht_tools::eval::daemon_run::with_overrides(&config, &crate::args::parse_overrides(&args.set)?)?;
+    std::fs::write(&config_path, config)?;
     let exe = std::env::current_exe()?;
     let daemon_exe = exe.with_file_name("avi-htd");
     if !daemon_exe.is_file() {
@@ -316,6 +319,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         row(&format!("sub {i} ({wait}): capture->recv"), &s.capture_to_receive);
         if let Some(age) = &s.pose_age_at_instants {
             row(&format!("sub {i} ({wait}): age at any ms"), age);
+        }
+        if let Some(age) = &s.pose_age_with_hand {
+            let share = 100.0 * s.instants_with_hand;
+            row(&format!("sub {i} ({wait}): age, hand ({share:.0}%)"), age);
         }
         println!("sub {i} ({wait}): received {} of {published}, {} sequence gaps", s.received, s.sequence_gaps);
     }

@@ -92,13 +92,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     if !(seconds > 2.0 && seconds <= 3600.0) {
         bail!("--seconds must be more than 2 (the first second is warm-up) and at most 3600, got {seconds}");
     }
-    let overrides = set
-        .iter()
-        .map(|kv| match kv.split_once('=') {
-            Some((k, v)) => Ok((k.trim().to_string(), v.trim().to_string())),
-            None => bail!("--set {kv:?}: expected section.key=value"),
-        })
-        .collect::<Result<Vec<_>>>()?;
+    let overrides = crate::args::parse_overrides(&set)?;
     if two_hands {
         let names = avi_ht_sim::activities::bimanual_activity_names();
         let activities = activities
