@@ -6,8 +6,9 @@ use std::io::Read;
 use avi_ht_core::camera::CameraRig;
 use avi_ht_core::glove::GloveCalibration;
 use avi_ht_core::hand::default_left_hand;
+use avi_ht_sim::bimanual::BimanualConfig;
 use avi_ht_sim::session::SessionConfig;
-use avi_ht_tools::dataset::{DatasetConfig, Split, export_session, generate, split_of};
+use avi_ht_tools::dataset::{DatasetConfig, Split, export_bimanual_session, export_session, generate, split_of};
 
 /// Minimal .npy reader: (descr, shape, data bytes).
 fn read_npz(path: &std::path::Path) -> BTreeMap<String, (String, Vec<usize>, Vec<u8>)> {
@@ -124,4 +125,64 @@ fn splits_are_by_subject_and_the_manifest_lists_every_shard() {
     assert_eq!(json["format"], "avi-ht-shards/1");
     assert_eq!(json["activities"][7], "drinking_from_cup");
     assert_eq!(json["frames"].as_u64().unwrap() as usize, manifest.shards.iter().map(|s| s.frames).sum::<usize>());
+}
+
+fn f32s(bytes: &[u8]) -> Vec<f32> {
+    bytes.chunks(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()
+}
+
+/// `avi-ht dataset --bimanual`: a bimanual session gives a shard per hand, each with its own
+/// side, truth, crops and glove, named by the bimanual activity's id.
+#[test]
+fn a_bimanual_session_gives_a_shard_per_hand_with_its_own_truth_and_glove() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().to_path_buf();
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let config = BimanualConfig::new(0, 3, 0, 2.2);
+    let [left, right] =
+        export_bimanual_session(config, &CameraRig::default_rig(), &glove, 6, Split::Train, &dir).unwrap();
+    assert_eq!((left.frames, right.frames), (12, 12)); // 10 Hz from the 1-s warm-up to 2.2 s
+    assert!(left.file.contains("_left_") && right.file.contains("_right_"), "{} {}", left.file, right.file);
+    assert_eq!((left.frames_without_imu_window, right.frames_without_imu_window), (0, 0));
+    let (l, r) = (read_npz(&dir.join(&left.file)), read_npz(&dir.join(&right.file)));
+    assert_eq!(l.len(), 21, "the one-hand shard's arrays");
+    assert_eq!((l["hand_side"].2[0], r["hand_side"].2[0]), (0, 1));
+    let id = |a: &BTreeMap<String, (String, Vec<usize>, Vec<u8>)>| {
+        u16::from_le_bytes([a["activity"].2[0], a["activity"].2[1]])
+    };
+    assert_eq!((id(&l), id(&r)), (100, 100), "BIMANUAL_ID_BASE + 0");
+    // Two hands apart in the rig: the wrists (rig_from_wrist's translation) are far apart.
+    let (lw, rw) = (f32s(&l["rig_from_wrist"].2), f32s(&r["rig_from_wrist"].2));
+    let apart = ((lw[3] - rw[3]).powi(2) + (lw[7] - rw[7]).powi(2) + (lw[11] - rw[11]).powi(2)).sqrt();
+    assert!(apart > 100.0, "wrists {apart} mm apart");
+    // Each hand's crops are its own (centred on its own hand), and each glove its own.
+    assert_ne!(l["crops"].2, r["crops"].2);
+    assert_ne!(l["imu_window"].2, r["imu_window"].2);
+    assert!(l["crop_valid"].2.iter().chain(&r["crop_valid"].2).filter(|v| **v == 1).count() > 24);
+}
+
+#[test]
+fn the_bimanual_shards_are_counted_and_named_in_the_manifest() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().to_path_buf();
+    let config = DatasetConfig {
+        subjects: 1,
+        val_subjects: vec![],
+        test_subjects: vec![],
+        seconds_per_session: 1.3,
+        frame_stride: 12,
+        activities: vec![0],
+        bimanual: true,
+        ..DatasetConfig::default()
+    };
+    let glove = GloveCalibration::default_for(&default_left_hand());
+    let mut seen = 0;
+    let manifest = generate(&config, &CameraRig::default_rig(), &glove, &dir, |_| seen += 1).unwrap();
+    assert_eq!((seen, manifest.shards.len(), config.shards()), (13, 13, 13), "1 one-hand + 2 x 6 bimanual");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(json["bimanual"], true);
+    assert_eq!(json["bimanual_id_base"], 100);
+    assert_eq!(json["bimanual_activities"][0], "bimanual_opening_jar");
+    assert_eq!(manifest.shards.iter().filter(|s| s.activity.starts_with("bimanual_")).count(), 12);
 }

@@ -40,7 +40,9 @@ class Split:
     shard_of_frame: np.ndarray
     shard_starts: list
     shard_names: list
-    activities: list
+    # Activity names by the shards' `activity` id: the one-hand activities by index, the
+    # bimanual ones from `bimanual_id_base` (docs/dataset.md).
+    activities: dict
     # Optional arrays some shard did not have (zeros stand in for them).
     lacking: list
 
@@ -84,7 +86,16 @@ def load_split(dataset_dir: Path, split: str, max_shards: int | None = None) -> 
         names.append(shard["file"])
         total += n
     arrays = {k: np.concatenate(v) for k, v in parts.items()}
-    return Split(arrays, np.concatenate(owner), starts, names, manifest["activities"], sorted(lacking))
+    return Split(arrays, np.concatenate(owner), starts, names, activity_names(manifest), sorted(lacking))
+
+
+def activity_names(manifest: dict) -> dict:
+    """Activity names by the shards' `activity` id (`docs/dataset.md`; manifests from before the
+    bimanual shards list the one-hand activities only)."""
+    names = dict(enumerate(manifest["activities"]))
+    base = manifest.get("bimanual_id_base", 100)
+    names.update({base + i: name for i, name in enumerate(manifest.get("bimanual_activities", []))})
+    return names
 
 
 def batch_tensors(split: Split, idx: np.ndarray, device) -> dict:

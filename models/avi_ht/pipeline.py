@@ -59,18 +59,25 @@ def run(cmd, **kw):
     subprocess.run([str(c) for c in cmd], check=True, **kw)
 
 
-def ensure_dataset(data: Path, distal_flex=None):
-    """Make the dataset if it is missing; with `distal_flex` (rad, `avi-ht dataset --distal-flex`) make
-    it so, or refuse one that was made otherwise, so that a path never stands for other data."""
+def ensure_dataset(data: Path, distal_flex=None, bimanual=None):
+    """Make the dataset if it is missing; with `distal_flex` (rad, `avi-ht dataset --distal-flex`) or
+    `bimanual` (`avi-ht dataset --bimanual`, two-hand shards too) make it so, or refuse one that was
+    made otherwise, so that a path never stands for other data."""
     manifest = data / "manifest.json"
     if manifest.exists():
-        made_with = json.loads(manifest.read_text()).get("distal_flex_rad")
+        made = json.loads(manifest.read_text())
+        made_with = made.get("distal_flex_rad")
         if distal_flex is not None and made_with != distal_flex:
             raise SystemExit(f"--distal-flex {distal_flex}: {data} was made with distal_flex_rad {made_with} "
+                             f"({manifest}); give another --data or remove it")
+        if bimanual is not None and bool(made.get("bimanual", False)) != bimanual:
+            has = "has" if made.get("bimanual") else "has no"
+            raise SystemExit(f"{'--bimanual' if bimanual else 'without --bimanual'}: {data} {has} two-hand shards "
                              f"({manifest}); give another --data or remove it")
         return
     run(["cargo", "build", "--release", "--bin", "avi-ht"], cwd=REPO)
     extra = [] if distal_flex is None else ["--distal-flex", distal_flex]
+    extra += ["--bimanual"] if bimanual else []
     run([REPO / "target" / "release" / "avi-ht", "dataset", "-o", data, *extra], cwd=REPO)
 
 
@@ -175,6 +182,9 @@ def parse_args(argv=None):
     p.add_argument("--distal-flex", type=float, default=DISTAL_FLEX_RAD,
                    help="rad: make the dataset with `avi-ht dataset --distal-flex`, or check that --data was made so "
                         "(default: the simulator's, %(default)s)")
+    p.add_argument("--bimanual", action="store_true",
+                   help="train on the two-hand shards too (`avi-ht dataset --bimanual`, docs/dataset.md): a "
+                        "crop may hold the other hand, as in the tracker's two-hand sessions")
     p.add_argument("--skip-eval", action="store_true")
     p.add_argument("--detector-data", type=Path, default=REPO / "out" / "detector-dataset",
                    help="the hand detector's shards (`avi-ht detector-dataset`; made if missing)")
@@ -195,7 +205,7 @@ def main(argv=None):
     args = parse_args(argv)
     runs = args.runs.resolve()
     t0 = time.time()
-    ensure_dataset(args.data, args.distal_flex)
+    ensure_dataset(args.data, args.distal_flex, args.bimanual)
     # Two waves: vision-only and IMU-only do not depend on each other; the fused model starts from
     # both, the control from vision-only.
     run_wave([Stage("vision", args, runs), Stage("imu", args, runs)], args.threads, args.jobs)

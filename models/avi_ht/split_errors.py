@@ -134,7 +134,7 @@ def score(fk, split, heavy, pred, with_wrist, shown, by_activity):
 def wrist_by_activity(split, heavy, wrist_mm, wrist_deg, min_frames=20) -> str:
     """Per activity with at least `min_frames` heavily occluded frames: their count and the wrist's
     mean position (mm) and rotation (deg) errors on them."""
-    activity = np.array([split.activities[s] for s in split.shard_of_frame])
+    activity = np.array([split.activities[int(a)] for a in split.arrays["activity"]])
     lines = []
     for name in sorted(set(activity)):
         sel = heavy & (activity == name)

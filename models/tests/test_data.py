@@ -174,3 +174,9 @@ def test_off_hand_presence_sees_crops_far_off_the_hand_and_leaves_the_batch_alon
     assert target.mean() < D.hand_in_view(small).mean() - 0.05, (target.mean(), D.hand_in_view(small).mean())
     expected = torch.nn.functional.binary_cross_entropy(torch.full((300, 1), 0.5), target[:, None])
     assert torch.allclose(loss, expected)
+
+
+def test_activity_names_are_by_id_the_bimanual_ones_from_their_base():
+    manifest = {"activities": ["cutting", "typing"], "bimanual_id_base": 100, "bimanual_activities": ["jar", "cards"]}
+    assert D.activity_names(manifest) == {0: "cutting", 1: "typing", 100: "jar", 101: "cards"}
+    assert D.activity_names({"activities": ["cutting"]}) == {0: "cutting"}, "a manifest from before"

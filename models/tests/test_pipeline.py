@@ -52,6 +52,17 @@ def test_a_dataset_made_without_the_asked_distal_flexion_is_refused(tmp_path):
     ensure_dataset(tmp_path)  # not asked: any dataset there is used
 
 
+def test_a_dataset_with_or_without_two_hand_shards_is_refused_for_the_other(tmp_path):
+    (tmp_path / "manifest.json").write_text(json.dumps({"distal_flex_rad": 0.5}))  # from before --bimanual
+    with pytest.raises(SystemExit, match=r"--bimanual: .* has no two-hand shards"):
+        ensure_dataset(tmp_path, 0.5, bimanual=True)
+    ensure_dataset(tmp_path, 0.5, bimanual=False)
+    (tmp_path / "manifest.json").write_text(json.dumps({"distal_flex_rad": 0.5, "bimanual": True}))
+    with pytest.raises(SystemExit, match=r"without --bimanual: .* has two-hand shards"):
+        ensure_dataset(tmp_path, 0.5, bimanual=False)
+    ensure_dataset(tmp_path, 0.5, bimanual=True)
+
+
 class FakeStage:
     """A stage whose command is a small Python script instead of avi_ht.train."""
 

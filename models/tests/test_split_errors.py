@@ -62,8 +62,9 @@ def test_wrist_rotation_error_is_the_angle_between_the_orientations():
 
 def test_wrist_by_activity_lists_only_activities_with_enough_occluded_frames():
     class Split:
-        activities = ["typing", "pouring"]
-        shard_of_frame = np.array([0] * 30 + [1] * 30)
+        # Names by activity id (not by shard: a split's shards need not follow the id order).
+        activities = {7: "typing", 100: "pouring"}
+        arrays = {"activity": np.array([7] * 30 + [100] * 30, np.uint16)}
     heavy = np.zeros(60, bool)
     heavy[:25] = True  # 25 occluded typing frames
     heavy[30:35] = True  # 5 occluded pouring frames: too few

@@ -15,8 +15,10 @@ use avi_ht_core::features::{
     model_gravity,
 };
 use avi_ht_core::glove::{GloveCalibration, NUM_SENSORS};
-use avi_ht_core::hand::{NUM_DOFS, NUM_LANDMARKS};
-use avi_ht_sim::activities::activity_names;
+use avi_ht_core::hand::{HandSide, NUM_DOFS, NUM_LANDMARKS};
+use avi_ht_sim::activities::{activity_names, bimanual_activity_names};
+use avi_ht_sim::bimanual::{BimanualConfig, BimanualSession};
+use avi_ht_sim::head_tracker::TimedHeadPose;
 use avi_ht_sim::session::{FrameTiming, SessionConfig, SessionError, SimSession};
 
 /// Fixed part of the simulated glove's delivery latency: the 0.35-ms ready delay, 0.08 ms on
@@ -79,23 +81,28 @@ struct FrameRecord {
     truth: avi_ht_sim::session::FrameTruth,
 }
 
-/// Renders the frame and makes both crops from the previous frame's pose (what a tracker has).
-fn frame_record(session: &SimSession, timing: &FrameTiming, previous: &FrameTiming) -> FrameRecord {
-    let frame = session.render_frame(timing);
-    let prior = session.motion.state_at(previous.exposure_s);
+/// Both crops of `hand` in the frame's `images`, made from the hand's pose at the previous frame
+/// (what a tracker has), with the hand's truth of the frame.
+fn frame_record(
+    hand: &SimSession,
+    images: &[Vec<u8>],
+    truth: avi_ht_sim::session::FrameTruth,
+    previous: &FrameTiming,
+) -> FrameRecord {
+    let prior = hand.motion.state_at(previous.exposure_s);
     let rig_from_wrist = prior.world_from_rig.inverse() * prior.world_from_wrist;
-    let points_in_rig = hand_points(&session.model, &prior.angles, rig_from_wrist, session.config.side);
+    let points_in_rig = hand_points(&hand.model, &prior.angles, rig_from_wrist, hand.config.side);
     let mut record = FrameRecord {
         crops: vec![0; 2 * CROP_PIXELS],
         intrinsics: [0.0; 6],
         rig_from_crop: [0.0; 32],
         crop_valid: [0; 2],
-        truth: frame.truth,
+        truth,
     };
-    for (v, camera) in session.cameras.rig.cameras.iter().enumerate().take(2) {
+    for (v, camera) in hand.cameras.rig.cameras.iter().enumerate().take(2) {
         let pixels: &mut [u8; CROP_PIXELS] =
             (&mut record.crops[v * CROP_PIXELS..(v + 1) * CROP_PIXELS]).try_into().expect("one crop");
-        let Some(view) = crop_view(camera, &frame.images[v], &points_in_rig, session.config.side, pixels) else {
+        let Some(view) = crop_view(camera, &images[v], &points_in_rig, hand.config.side, pixels) else {
             continue;
         };
         record.intrinsics[3 * v..3 * v + 3].copy_from_slice(&view.intrinsics);
@@ -115,31 +122,24 @@ pub fn shard_frames(timings: &[FrameTiming], frame_stride: u32) -> Vec<usize> {
         .collect()
 }
 
-/// Simulates one session and writes its shard. Returns its summary.
-pub fn export_session(
-    config: SessionConfig,
-    rig: &CameraRig,
-    glove: &GloveCalibration,
-    frame_stride: u32,
-    split: Split,
-    dir: &Path,
-) -> Result<ShardSummary, DatasetError> {
-    let session = SimSession::new(config, rig, glove)?;
-    let c = session.config.clone();
-    let (reports, _) = session.glove_reports();
-    let timings = session.frame_timings();
-    let chosen = shard_frames(&timings, frame_stride);
-
-    // IMU windows: causal, in host-time order, exactly as a tracker would build them.
-    let mut stream = ImuStream::new(ImuScales::new(&session.device_info(), &session.glove), SIM_GLOVE_FIXED_LATENCY_NS);
-    let mut builder = ImuFeatureBuilder::new(&session.glove, c.side);
+/// One hand's IMU windows and headset gravity at the `chosen` frames: causal, in host-time
+/// order, exactly as a tracker would build them from its glove's reports and the head poses
+/// that had arrived with each frame.
+fn imu_inputs(
+    hand: &SimSession,
+    timings: &[FrameTiming],
+    chosen: &[usize],
+    head_poses: &[TimedHeadPose],
+) -> (Vec<Option<ImuWindow>>, Vec<f32>) {
+    let side = hand.config.side;
+    let (reports, _) = hand.glove_reports();
+    let mut stream = ImuStream::new(ImuScales::new(&hand.device_info(), &hand.glove), SIM_GLOVE_FIXED_LATENCY_NS);
+    let mut builder = ImuFeatureBuilder::new(&hand.glove, side);
     let mut windows: Vec<Option<ImuWindow>> = Vec::with_capacity(chosen.len());
-    // The headset's gravity, from the head poses that had arrived with the frame.
-    let head_poses = session.head_poses();
     let mut head = HeadPoseTrack::default();
     let mut gravity: Vec<f32> = Vec::with_capacity(3 * chosen.len());
     let (mut next, mut next_pose) = (0, 0);
-    for &i in &chosen {
+    for &i in chosen {
         let t = &timings[i];
         while next < reports.len() && reports[next].host_receive_ns <= t.arrival_ns {
             if let Some(sample) = stream.push_report(&reports[next].bytes, reports[next].host_receive_ns) {
@@ -154,14 +154,90 @@ pub fn export_session(
         }
         let mut w = ImuWindow::default();
         windows.push(builder.window(t.exposure_ns, 0, &mut w).ok().map(|_| w));
-        gravity.extend(model_gravity(head.gravity_in_rig(t.exposure_ns, t.arrival_ns), c.side));
+        gravity.extend(model_gravity(head.gravity_in_rig(t.exposure_ns, t.arrival_ns), side));
     }
+    (windows, gravity)
+}
 
-    let records: Vec<FrameRecord> =
-        chosen.par_iter().map(|&i| frame_record(&session, &timings[i], &timings[i - 1])).collect();
+/// Simulates one session and writes its shard. Returns its summary.
+pub fn export_session(
+    config: SessionConfig,
+    rig: &CameraRig,
+    glove: &GloveCalibration,
+    frame_stride: u32,
+    split: Split,
+    dir: &Path,
+) -> Result<ShardSummary, DatasetError> {
+    let session = SimSession::new(config, rig, glove)?;
+    let timings = session.frame_timings();
+    let chosen = shard_frames(&timings, frame_stride);
+    let (windows, gravity) = imu_inputs(&session, &timings, &chosen, &session.head_poses());
+    let records: Vec<FrameRecord> = chosen
+        .par_iter()
+        .map(|&i| {
+            let frame = session.render_frame(&timings[i]);
+            frame_record(&session, &frame.images, frame.truth, &timings[i - 1])
+        })
+        .collect();
+    let c = &session.config;
+    let file = format!("{}_s{:02}_n{:02}.npz", session.activity.name, c.subject, c.session);
+    write_shard(&session, session.activity.name, file, &records, &windows, &gravity, split, dir)
+}
+
+/// Simulates one bimanual session (both hands in the scene) and writes a shard per hand: each
+/// hand's crops (the other hand may be in them), its own glove's IMU windows and its truth.
+/// Returns the left hand's summary, then the right's.
+pub fn export_bimanual_session(
+    config: BimanualConfig,
+    rig: &CameraRig,
+    glove: &GloveCalibration,
+    frame_stride: u32,
+    split: Split,
+    dir: &Path,
+) -> Result<[ShardSummary; 2], DatasetError> {
+    let session = BimanualSession::new(config, rig, glove)?;
+    let timings = session.frame_timings();
+    let chosen = shard_frames(&timings, frame_stride);
+    let head_poses = session.head_poses();
+    let sides = session.config.present_sides();
+    let of_side = |side: HandSide| sides.iter().position(|s| *s == side).expect("both hands are in the scene");
+    // One render per frame for both hands' crops.
+    let (left, right): (Vec<FrameRecord>, Vec<FrameRecord>) = chosen
+        .par_iter()
+        .map(|&i| {
+            let frame = session.render_frame(&timings[i]);
+            let [left, right] = HandSide::BOTH.map(|side| {
+                let truth = frame.hands[of_side(side)].clone();
+                frame_record(session.hand(side), &frame.images, truth, &timings[i - 1])
+            });
+            (left, right)
+        })
+        .unzip();
+    let name = session.activity.name;
+    let write = |side: HandSide, records: &[FrameRecord]| {
+        let hand = session.hand(side);
+        let (windows, gravity) = imu_inputs(hand, &timings, &chosen, &head_poses);
+        let c = &hand.config;
+        let file = format!("{name}_{}_s{:02}_n{:02}.npz", side.name(), c.subject, c.session);
+        write_shard(hand, name, file, records, &windows, &gravity, split, dir)
+    };
+    Ok([write(HandSide::Left, &left)?, write(HandSide::Right, &right)?])
+}
+
+/// Writes one hand's shard (`docs/dataset.md`). Returns its summary.
+#[allow(clippy::too_many_arguments)]
+fn write_shard(
+    hand: &SimSession,
+    activity_name: &str,
+    file: String,
+    records: &[FrameRecord],
+    windows: &[Option<ImuWindow>],
+    gravity: &[f32],
+    split: Split,
+    dir: &Path,
+) -> Result<ShardSummary, DatasetError> {
+    let c = &hand.config;
     let n = records.len();
-    let activity_name = session.activity.name.to_string();
-    let file = format!("{}_s{:02}_n{:02}.npz", activity_name, c.subject, c.session);
     let path: PathBuf = dir.join(&file);
     let mut npz = NpzWriter::create(&path)?;
     let flat = |f: &dyn Fn(&FrameRecord) -> Vec<f32>| records.iter().flat_map(f).collect::<Vec<f32>>();
@@ -185,7 +261,7 @@ pub fn export_session(
         })
         .collect();
     npz.add("imu_valid", &[n, NUM_SENSORS], &imu_valid)?;
-    npz.add("gravity_in_rig", &[n, 3], &gravity)?;
+    npz.add("gravity_in_rig", &[n, 3], gravity)?;
     npz.add("joint_angles", &[n, NUM_DOFS], &flat(&|r| r.truth.angles.map(|a| a as f32).to_vec()))?;
     npz.add("rig_from_wrist", &[n, 4, 4], &flat(&|r| affine_to_row_major(r.truth.rig_from_wrist()).to_vec()))?;
     let rig_from_world = |r: &FrameRecord| r.truth.world_from_rig.inverse();
@@ -227,14 +303,14 @@ pub fn export_session(
     npz.add("activity", &[n], &vec![c.activity as u16; n])?;
     npz.add("subject", &[n], &vec![c.subject as u16; n])?;
     npz.add("session", &[n], &vec![c.session as u16; n])?;
-    npz.add("hand_side", &[n], &vec![u8::from(c.side == avi_ht_core::hand::HandSide::Right); n])?;
-    npz.add("hand_scale", &[n], &vec![session.model.hand_scale as f32; n])?;
+    npz.add("hand_side", &[n], &vec![u8::from(c.side == HandSide::Right); n])?;
+    npz.add("hand_scale", &[n], &vec![hand.model.hand_scale as f32; n])?;
     npz.finish()?;
 
     Ok(ShardSummary {
         file,
         split,
-        activity: activity_name,
+        activity: activity_name.to_string(),
         subject: c.subject,
         session: c.session,
         frames: n,
@@ -258,6 +334,12 @@ pub struct DatasetManifest {
     pub imu_bias_scale: f64,
     pub finger_lift_rad: f64,
     pub distal_flex_rad: f64,
+    /// Whether the bimanual activities are in it (a shard per hand of each session).
+    pub bimanual: bool,
+    /// The bimanual activities' names: a shard's `activity` id `bimanual_id_base + i` is the
+    /// i-th (`docs/dataset.md`).
+    pub bimanual_activities: Vec<&'static str>,
+    pub bimanual_id_base: u32,
     pub frames: usize,
     pub bytes: u64,
     pub wall_s: f64,
@@ -287,6 +369,8 @@ pub struct DatasetConfig {
     pub finger_lift_rad: f64,
     /// The sessions' distal flexion independent of the MCP (`SessionConfig::distal_flex_rad`).
     pub distal_flex_rad: f64,
+    /// Also every bimanual activity, both hands in the scene, a shard per hand.
+    pub bimanual: bool,
 }
 
 impl Default for DatasetConfig {
@@ -305,21 +389,36 @@ impl Default for DatasetConfig {
             imu_bias_scale: 1.0,
             finger_lift_rad: avi_ht_sim::session::DEFAULT_FINGER_LIFT_RAD,
             distal_flex_rad: avi_ht_sim::session::DEFAULT_DISTAL_FLEX_RAD,
+            bimanual: false,
         }
     }
 }
 
 impl DatasetConfig {
-    /// How many sessions (one shard each) `generate` writes.
-    pub fn sessions(&self) -> usize {
+    /// How many shards `generate` writes: one per one-hand session, two per bimanual one.
+    pub fn shards(&self) -> usize {
         let activities = if self.activities.is_empty() { activity_names().len() } else { self.activities.len() };
+        let bimanual = if self.bimanual { 2 * bimanual_activity_names().len() } else { 0 };
         let subjects = (0..self.subjects)
             .filter(|&s| {
                 let split = split_of(s, &self.val_subjects, &self.test_subjects);
                 self.splits.is_empty() || self.splits.contains(&split)
             })
             .count();
-        subjects * activities * self.sessions_per_activity as usize
+        subjects * (activities + bimanual) * self.sessions_per_activity as usize
+    }
+
+    /// One hand's session settings as the config asks for them.
+    fn session(&self, activity: usize, subject: u32, session: u32) -> SessionConfig {
+        let mut c = SessionConfig::new(activity, subject, session, self.seconds_per_session);
+        self.apply(&mut c);
+        c
+    }
+
+    fn apply(&self, c: &mut SessionConfig) {
+        c.imu = c.imu.with_noise_scale(self.imu_noise_scale).with_bias_scale(self.imu_bias_scale);
+        c.finger_lift_rad = self.finger_lift_rad;
+        c.distal_flex_rad = self.distal_flex_rad;
     }
 }
 
@@ -345,14 +444,21 @@ pub fn generate(
         }
         for &activity in &activities {
             for session in 0..config.sessions_per_activity {
-                let mut session_config = SessionConfig::new(activity, subject, session, config.seconds_per_session);
-                session_config.imu =
-                    session_config.imu.with_noise_scale(config.imu_noise_scale).with_bias_scale(config.imu_bias_scale);
-                session_config.finger_lift_rad = config.finger_lift_rad;
-                session_config.distal_flex_rad = config.distal_flex_rad;
+                let session_config = config.session(activity, subject, session);
                 let summary = export_session(session_config, rig, glove, config.frame_stride, split, dir)?;
                 progress(&summary);
                 shards.push(summary);
+            }
+        }
+        let bimanual = if config.bimanual { bimanual_activity_names().len() } else { 0 };
+        for activity in 0..bimanual {
+            for session in 0..config.sessions_per_activity {
+                let mut both = BimanualConfig::new(activity, subject, session, config.seconds_per_session);
+                both.hands.iter_mut().for_each(|c| config.apply(c));
+                for summary in export_bimanual_session(both, rig, glove, config.frame_stride, split, dir)? {
+                    progress(&summary);
+                    shards.push(summary);
+                }
             }
         }
     }
@@ -372,6 +478,9 @@ pub fn generate(
         imu_bias_scale: config.imu_bias_scale,
         finger_lift_rad: config.finger_lift_rad,
         distal_flex_rad: config.distal_flex_rad,
+        bimanual: config.bimanual,
+        bimanual_activities: bimanual_activity_names(),
+        bimanual_id_base: avi_ht_sim::activities::BIMANUAL_ID_BASE,
         frames,
         bytes,
         wall_s,

@@ -48,6 +48,10 @@ pub struct DatasetArgs {
     /// 0 = lockstep).
     #[arg(long, default_value_t = avi_ht_sim::session::DEFAULT_DISTAL_FLEX_RAD)]
     pub distal_flex: f64,
+    /// Also the bimanual activities (docs/simulator.md), both hands in the scene: a shard per
+    /// hand, whose crops may hold the other hand (not in the committed models' data).
+    #[arg(long)]
+    pub bimanual: bool,
 }
 
 pub fn run(args: DatasetArgs) -> Result<()> {
@@ -65,6 +69,7 @@ pub fn run(args: DatasetArgs) -> Result<()> {
         imu_bias_scale,
         finger_lift,
         distal_flex,
+        bimanual,
     } = args;
     if !(0.0..=100.0).contains(&imu_noise_scale) {
         bail!("--imu-noise-scale must be between 0 and 100, got {imu_noise_scale}");
@@ -92,11 +97,12 @@ pub fn run(args: DatasetArgs) -> Result<()> {
         imu_bias_scale,
         finger_lift_rad: finger_lift,
         distal_flex_rad: distal_flex,
+        bimanual,
     };
     let rig = load_rig(None)?;
     let glove = load_glove(None)?;
     let started = Instant::now();
-    let bar = avi_ht_tools::progress::Progress::new("dataset", config.sessions() as u64, "sessions");
+    let bar = avi_ht_tools::progress::Progress::new("dataset", config.shards() as u64, "shards");
     let manifest = avi_ht_tools::dataset::generate(&config, &rig, &glove, &output, |s| {
         bar.println(
             &format!(
