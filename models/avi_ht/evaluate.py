@@ -23,6 +23,7 @@ from .hand import DOF_NAMES, FINGER_LANDMARKS, HandKinematics
 from .losses import landmarks_in_rig, table_row
 from .nets import OUTPUT_NAMES
 from .names import CONTROL_NAME
+from .progress import StepProgress
 
 REPO = MODELS_DIR.parent
 EVAL_DIR = MODELS_DIR / "eval"
@@ -273,7 +274,8 @@ def motion_settings(data: Path) -> dict:
     return {k: manifest.get(k, 0.0) for k in MOTION_SETTINGS}
 
 
-def noise_study(noise_data: Path, fused, fk, timed, levels=None, activities=None, turn_crops=False, motion=None):
+def noise_study(noise_data: Path, fused, fk, timed, levels=None, activities=None, turn_crops=False, motion=None,
+                note=lambda what: None):
     """Sensitivity to IMU noise: the test split regenerated with the white-noise densities or the bias
     instability (turn-on bias + bias walk) scaled, one knob at a time; one row per level. `motion`
     (motion_settings of the evaluated dataset) is passed on to the regeneration, and a split made
@@ -283,6 +285,7 @@ def noise_study(noise_data: Path, fused, fk, timed, levels=None, activities=None
     for knob, white, bias in levels or NOISE_LEVELS:
         d = noise_data / f"dataset-noise-{white:g}-bias-{bias:g}"
         if not (d / "manifest.json").exists():
+            note(f"making the noise study's test split {d} (`avi-ht dataset`, about a minute)")
             flags = [str(a) for k, v in motion.items() for a in (MOTION_SETTINGS[k], v)]
             subprocess.run([str(REPO / "target" / "release" / "avi-ht"), "dataset", "-o", str(d), "--splits", "test",
                             "--imu-noise-scale", str(white), "--imu-bias-scale", str(bias),
@@ -308,6 +311,15 @@ def fmt_table(rows: dict, columns) -> str:
         cells = [f"{row[c]:.2f}" if c in row else "-" for c in columns]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def last_wall_s(out_dir: Path):
+    """How long the last whole evaluation into `out_dir` took (its results.json), if there was one:
+    the estimate for the progress lines."""
+    try:
+        return float(json.loads((Path(out_dir) / "results.json").read_text())["wall_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 def main(argv=None):
@@ -350,11 +362,13 @@ def main(argv=None):
         D.turn_crops(val)
     models = {k: OnnxModel(n, args.models) for k, n in (("vision", "umetrack_vision"), ("fused", "avi_ht_ume"), ("imu", "imu_tracker"))}
     timing = {}
+    progress = StepProgress("evaluate", expected_s=last_wall_s(EVAL_DIR) if args.max_shards is None else None)
 
     def timed(key, fn):
         t0 = time.time()
         r = fn()
         timing[key] = {"s": time.time() - t0}
+        progress.step(key, timing[key]["s"])
         return r
 
     pred = {k: timed(k, lambda m=m: m.run_split(test)) for k, m in models.items()}
@@ -498,7 +512,8 @@ def main(argv=None):
         shift_rows.append({"shift_s": k * 0.1, "MKPE": float(e[inner].mean()), "MKPE.T": float(e_t[inner].mean())})
     noise_rows = [] if args.max_shards is not None else noise_study(args.noise_data, models["fused"], fk, timed,
                                                                      turn_crops=args.turn_crops,
-                                                                     motion=motion_settings(args.data))
+                                                                     motion=motion_settings(args.data),
+                                                                     note=progress.note)
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     for knob, style in (("white", "o-"), ("bias", "s--")):
         rows = [r for r in noise_rows if r["knob"] == knob and r["scale"] <= 2.0]

@@ -20,3 +20,24 @@ def test_share_done_and_time_left_from_the_newest_step_line(tmp_path):
     assert abs(done - 0.5) < 1e-9 and elapsed == 300 and abs(left - 300) < 1e-9
     line = progress.status_line([("fused", log, 3), ("imu", tmp_path / "absent.log", 8)])
     assert line == "fused 50% (5:00, about 5:00 left)  imu starting", line
+
+
+def test_a_step_line_says_what_finished_and_the_time_left_from_the_last_run():
+    import io
+
+    now = [100.0]
+    out = io.StringIO()
+    steps = progress.StepProgress("evaluate", expected_s=600.0, out=out, clock=lambda: now[0])
+    now[0] += 90.0
+    steps.step("fused", 42.5)
+    steps.note("making the noise study's test split")
+    now[0] += 600.0
+    steps.step("shift_1", 3.0)
+    assert out.getvalue().splitlines() == [
+        "evaluate: fused done in 42.5 s (step 1; 1:30 in, about 8:30 left)",
+        "evaluate: making the noise study's test split",
+        "evaluate: shift_1 done in 3.0 s (step 2; 11:30 in, longer than the last run)",
+    ]
+    quiet = io.StringIO()
+    progress.StepProgress("evaluate", out=quiet, clock=lambda: 0.0).step("vision", 1.0)
+    assert quiet.getvalue() == "evaluate: vision done in 1.0 s (step 1; 0:00 in)\n", "no last run: no estimate"
