@@ -185,4 +185,11 @@ fn the_bimanual_shards_are_counted_and_named_in_the_manifest() {
     assert_eq!(json["bimanual_id_base"], 100);
     assert_eq!(json["bimanual_activities"][0], "bimanual_opening_jar");
     assert_eq!(manifest.shards.iter().filter(|s| s.activity.starts_with("bimanual_")).count(), 12);
+    // Without the one-hand sessions: the bimanual shards alone, the same ones.
+    let only = tempfile::tempdir().unwrap();
+    let config = DatasetConfig { one_hand: false, ..config };
+    let alone = generate(&config, &CameraRig::default_rig(), &glove, only.path(), |_| {}).unwrap();
+    assert_eq!((alone.shards.len(), config.shards()), (12, 12));
+    let file = &alone.shards[3].file;
+    assert_eq!(std::fs::read(only.path().join(file)).unwrap(), std::fs::read(dir.join(file)).unwrap(), "{file}");
 }

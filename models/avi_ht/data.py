@@ -89,6 +89,38 @@ def load_split(dataset_dir: Path, split: str, max_shards: int | None = None) -> 
     return Split(arrays, np.concatenate(owner), starts, names, activity_names(manifest), sorted(lacking))
 
 
+def load_splits(dataset_dirs, split: str, max_shards: int | None = None) -> Split:
+    """One split of several datasets as one (e.g. one-hand shards beside bimanual ones,
+    `avi-ht dataset --bimanual --no-one-hand`): their frames in the order given; a dataset without
+    that split adds nothing, but one of them must have it. `max_shards` applies to each."""
+    dirs = [Path(d) for d in ([dataset_dirs] if isinstance(dataset_dirs, (str, Path)) else dataset_dirs)]
+    parts = []
+    for d in dirs:
+        try:
+            parts.append(load_split(d, split, max_shards))
+        except ValueError as e:
+            if len(dirs) == 1 or "no shards in split" not in str(e):
+                raise
+    if not parts:
+        raise ValueError(f"{', '.join(str(d) for d in dirs)}: no shards in split '{split}'")
+    if len(parts) == 1:
+        return parts[0]
+    keys = parts[0].arrays.keys()
+    arrays = {k: np.concatenate([q.arrays[k] for q in parts]) for k in keys}
+    owner, starts, names, offset, shards = [], [], [], 0, 0
+    for q in parts:
+        owner.append(q.shard_of_frame + shards)
+        starts.extend(b + offset for b in q.shard_starts)
+        names.extend(q.shard_names)
+        offset += len(q)
+        shards += len(q.shard_names)
+    activities = {}
+    for q in parts:
+        activities.update(q.activities)
+    lacking = sorted(set().union(*(q.lacking for q in parts)))
+    return Split(arrays, np.concatenate(owner), starts, names, activities, lacking)
+
+
 def activity_names(manifest: dict) -> dict:
     """Activity names by the shards' `activity` id (`docs/dataset.md`; manifests from before the
     bimanual shards list the one-hand activities only)."""

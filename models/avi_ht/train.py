@@ -70,7 +70,9 @@ PROFILES = {
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--kind", required=True, choices=["vision", "fused", "imu"])
-    p.add_argument("--data", type=Path, required=True, help="dataset directory (avi-ht dataset -o ...)")
+    p.add_argument("--data", type=Path, nargs="+", required=True,
+                   help="dataset directory (avi-ht dataset -o ...); several are trained on together (e.g. a "
+                        "one-hand one and `avi-ht dataset --bimanual --no-one-hand`)")
     p.add_argument("--run-dir", type=Path, required=True, help="run directory (checkpoints, log, final weights)")
     p.add_argument("--epochs", type=int, required=True)
     p.add_argument("--profile", choices=list(PROFILES), default="cpu")
@@ -294,8 +296,8 @@ def main(argv=None):
             raise SystemExit("--imu-finger-base is for the fused model (--kind fused)")
         widths = dataclasses.replace(widths, imu_finger_base=True)
 
-    train = D.load_split(args.data, "train", args.max_train_shards)
-    val = D.load_split(args.data, "val")
+    train = D.load_splits(args.data, "train", args.max_train_shards)
+    val = D.load_splits(args.data, "val")
     if args.head_gravity and "gravity_in_rig" in train.lacking + val.lacking:
         raise SystemExit(f"{args.data}: the shards have no gravity_in_rig (made before the head tracker); "
                          "regenerate them with `avi-ht dataset` (docs/dataset.md)")

@@ -180,3 +180,46 @@ def test_activity_names_are_by_id_the_bimanual_ones_from_their_base():
     manifest = {"activities": ["cutting", "typing"], "bimanual_id_base": 100, "bimanual_activities": ["jar", "cards"]}
     assert D.activity_names(manifest) == {0: "cutting", 1: "typing", 100: "jar", 101: "cards"}
     assert D.activity_names({"activities": ["cutting"]}) == {0: "cutting"}, "a manifest from before"
+
+
+def write_dataset(root, shards, bimanual=False):
+    """A dataset on disk: shards (file, split, activity id, frames) with every array load_split reads."""
+    import json
+
+    import numpy as np
+
+    root.mkdir(parents=True)
+    shapes = {"crops": (2, 96, 96), "crop_intrinsics": (2, 3), "rig_from_crop": (2, 4, 4), "crop_valid": (2,),
+              "imu_window": (14, 23, 3), "imu_valid": (12,), "joint_angles": (22,), "rig_from_wrist": (4, 4),
+              "landmarks_rig": (21, 3), "visibility": (2, 21), "occlusion_ratio": (), "subject": (), "session": (),
+              "hand_side": (), "hand_scale": (), "gravity_in_rig": (3,)}
+    listed = []
+    for file, split, activity, n in shards:
+        arrays = {k: np.zeros((n,) + shape, np.float32) for k, shape in shapes.items()}
+        arrays["activity"] = np.full(n, activity, np.uint16)
+        arrays["frame_index"] = np.arange(n, dtype=np.uint32)
+        np.savez(root / file, **arrays)
+        listed.append({"file": file, "split": split})
+    manifest = {"shards": listed, "activities": ["cutting", "typing"]}
+    if bimanual:
+        manifest.update({"bimanual_id_base": 100, "bimanual_activities": ["jar"]})
+    (root / "manifest.json").write_text(json.dumps(manifest))
+
+
+def test_several_datasets_load_as_one_split(tmp_path):
+    import numpy as np
+    import pytest
+
+    write_dataset(tmp_path / "one", [("a.npz", "train", 0, 5), ("b.npz", "train", 1, 4), ("c.npz", "val", 1, 3)])
+    write_dataset(tmp_path / "two", [("j.npz", "train", 100, 6)], bimanual=True)
+    split = D.load_splits([tmp_path / "one", tmp_path / "two"], "train")
+    assert len(split) == 15 and split.shard_starts == [0, 5, 9]
+    assert split.shard_of_frame.tolist() == [0] * 5 + [1] * 4 + [2] * 6
+    assert split.activities == {0: "cutting", 1: "typing", 100: "jar"}
+    assert split.arrays["activity"].tolist() == [0] * 5 + [1] * 4 + [100] * 6
+    assert [len(s) for s in np.split(np.arange(len(split)), split.shard_starts[1:])] == [5, 4, 6]
+    assert split.clip_starts(3).tolist() == [0, 5, 9, 12], "no clip spans two shards"
+    # The second has no validation shards: the first's alone.
+    assert len(D.load_splits([tmp_path / "one", tmp_path / "two"], "val")) == 3
+    with pytest.raises(ValueError, match="no shards in split 'test'"):
+        D.load_splits([tmp_path / "one", tmp_path / "two"], "test")

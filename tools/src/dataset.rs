@@ -336,6 +336,8 @@ pub struct DatasetManifest {
     pub distal_flex_rad: f64,
     /// Whether the bimanual activities are in it (a shard per hand of each session).
     pub bimanual: bool,
+    /// Whether the one-hand activities are in it.
+    pub one_hand: bool,
     /// The bimanual activities' names: a shard's `activity` id `bimanual_id_base + i` is the
     /// i-th (`docs/dataset.md`).
     pub bimanual_activities: Vec<&'static str>,
@@ -371,6 +373,9 @@ pub struct DatasetConfig {
     pub distal_flex_rad: f64,
     /// Also every bimanual activity, both hands in the scene, a shard per hand.
     pub bimanual: bool,
+    /// The one-hand activities' sessions (off: the bimanual ones only, a dataset to train on
+    /// beside a one-hand one).
+    pub one_hand: bool,
 }
 
 impl Default for DatasetConfig {
@@ -390,6 +395,7 @@ impl Default for DatasetConfig {
             finger_lift_rad: avi_ht_sim::session::DEFAULT_FINGER_LIFT_RAD,
             distal_flex_rad: avi_ht_sim::session::DEFAULT_DISTAL_FLEX_RAD,
             bimanual: false,
+            one_hand: true,
         }
     }
 }
@@ -397,7 +403,11 @@ impl Default for DatasetConfig {
 impl DatasetConfig {
     /// How many shards `generate` writes: one per one-hand session, two per bimanual one.
     pub fn shards(&self) -> usize {
-        let activities = if self.activities.is_empty() { activity_names().len() } else { self.activities.len() };
+        let activities = match (self.one_hand, self.activities.is_empty()) {
+            (false, _) => 0,
+            (true, true) => activity_names().len(),
+            (true, false) => self.activities.len(),
+        };
         let bimanual = if self.bimanual { 2 * bimanual_activity_names().len() } else { 0 };
         let subjects = (0..self.subjects)
             .filter(|&s| {
@@ -442,7 +452,7 @@ pub fn generate(
         if !config.splits.is_empty() && !config.splits.contains(&split) {
             continue;
         }
-        for &activity in &activities {
+        for &activity in activities.iter().filter(|_| config.one_hand) {
             for session in 0..config.sessions_per_activity {
                 let session_config = config.session(activity, subject, session);
                 let summary = export_session(session_config, rig, glove, config.frame_stride, split, dir)?;
@@ -479,6 +489,7 @@ pub fn generate(
         finger_lift_rad: config.finger_lift_rad,
         distal_flex_rad: config.distal_flex_rad,
         bimanual: config.bimanual,
+        one_hand: config.one_hand,
         bimanual_activities: bimanual_activity_names(),
         bimanual_id_base: avi_ht_sim::activities::BIMANUAL_ID_BASE,
         frames,

@@ -52,6 +52,10 @@ pub struct DatasetArgs {
     /// hand, whose crops may hold the other hand (not in the committed models' data).
     #[arg(long)]
     pub bimanual: bool,
+    /// With --bimanual: only the bimanual sessions (a dataset to train on beside a one-hand
+    /// one: `avi_ht.train --data DIR DIR2`; or to score two-hand sessions alone).
+    #[arg(long, requires = "bimanual")]
+    pub no_one_hand: bool,
 }
 
 pub fn run(args: DatasetArgs) -> Result<()> {
@@ -70,6 +74,7 @@ pub fn run(args: DatasetArgs) -> Result<()> {
         finger_lift,
         distal_flex,
         bimanual,
+        no_one_hand,
     } = args;
     if !(0.0..=100.0).contains(&imu_noise_scale) {
         bail!("--imu-noise-scale must be between 0 and 100, got {imu_noise_scale}");
@@ -98,6 +103,7 @@ pub fn run(args: DatasetArgs) -> Result<()> {
         finger_lift_rad: finger_lift,
         distal_flex_rad: distal_flex,
         bimanual,
+        one_hand: !no_one_hand,
     };
     let rig = load_rig(None)?;
     let glove = load_glove(None)?;
