@@ -300,6 +300,12 @@ fn a_hand_that_leaves_every_view_is_not_reported_and_is_tracked_again_soon_after
     assert!(first_tracked <= 10, "tracked {first_tracked} frames after the return: {report}");
     let held = back[first_tracked..].iter().filter(|p| p.has(status::HAND_PRESENT)).count();
     assert!(held * 10 >= (back.len() - first_tracked) * 9, "{held} of {} after: {report}", back.len() - first_tracked);
+    // The hand coming back moves fast: some frames were cropped where the detector saw it, not
+    // where the last pose left it (`detector.recentre_px`); with it off, none.
+    let recentred = report["fusion"]["recentred"].as_u64().unwrap();
+    assert!(recentred > 0 && recentred < poses.len() as u64, "{report}");
+    let (_, off) = run_with("away-no-recentre", &rec, "[detector]\nrecentre_px = 0.0\n", "y");
+    assert_eq!(off["fusion"]["recentred"].as_u64(), Some(0), "{off}");
 }
 
 #[test]

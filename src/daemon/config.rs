@@ -413,6 +413,9 @@ pub struct DetectorConfig {
     pub confidence_sigma_mm: f32,
     /// With one view, the wrist's depth moves this share of the way to the detector's per frame.
     pub one_view_depth_gain: f64,
+    /// A pose whose keypoints project this far (px, mean) from this frame's detection is moved
+    /// sideways onto it before cropping; 0: off.
+    pub recentre_px: f64,
 }
 
 impl Default for DetectorConfig {
@@ -429,6 +432,7 @@ impl Default for DetectorConfig {
             max_ray_gap_mm: d.max_ray_gap_mm,
             confidence_sigma_mm: d.confidence_sigma_mm,
             one_view_depth_gain: d.one_view_depth_gain,
+            recentre_px: d.recentre_px,
         }
     }
 }
@@ -664,6 +668,7 @@ impl Config {
                 "must be in (0, 1] (1: the pose model's rotation alone)",
             ));
         }
+
         let d = &self.detector;
         if !(d.presence_threshold >= 0.0 && d.presence_threshold < 1.0) {
             return Err(bad(
@@ -697,6 +702,9 @@ impl Config {
         }
         if !(d.confidence_sigma_mm.is_finite() && d.confidence_sigma_mm > 0.0 && d.confidence_sigma_mm <= 1000.0) {
             return Err(bad("detector.confidence_sigma_mm", d.confidence_sigma_mm.to_string(), "must be in (0, 1000]"));
+        }
+        if !(d.recentre_px.is_finite() && (0.0..=1000.0).contains(&d.recentre_px)) {
+            return Err(bad("detector.recentre_px", d.recentre_px.to_string(), "must be 0 (off) or up to 1000 px"));
         }
         if !(d.one_view_depth_gain.is_finite() && (0.0..=1.0).contains(&d.one_view_depth_gain)) {
             return Err(bad("detector.one_view_depth_gain", d.one_view_depth_gain.to_string(), "must be in [0, 1]"));
@@ -798,6 +806,7 @@ mod tests {
             ),
             ("hand = \"left\"\n[tracking]\nwrist_rotation_gain = 0.0", "`tracking.wrist_rotation_gain`", "0"),
             ("hand = \"left\"\n[tracking]\nwrist_rotation_gain = 1.5", "`tracking.wrist_rotation_gain`", "1.5"),
+            ("hand = \"left\"\n[detector]\nrecentre_px = -1.0", "`detector.recentre_px`", "-1"),
             ("hand = \"left\"\n[ekf]\nvision_var = [0.1, 0.2]", "`ekf.vision_var`", "[0.1, 0.2]"),
             ("hand = \"left\"\n[ekf]\ngravity_var = -1.0", "`ekf.gravity_var`", "-1"),
             ("hand = \"left\"\n[ekf]\nwrist_tilt_share = 1.5", "`ekf.wrist_tilt_share`", "1.5"),

@@ -79,6 +79,8 @@ pub struct FusionStats {
     /// (dropped).
     pub detections: u64,
     pub wrong_tracks: u64,
+    /// Frames cropped around the last pose moved onto the frame's detection.
+    pub recentred: u64,
     /// Of `detections`, the frames whose detector output came from the other hand's run on the
     /// same frame (two hands: one detector run per frame).
     pub shared_detections: u64,
@@ -349,6 +351,7 @@ impl HandLane {
         s.detections = t.detections;
         s.shared_detections = t.shared_detections;
         s.wrong_tracks = t.wrong_tracks;
+        s.recentred = t.recentred;
         s.no_hand_frames = t.no_hand_frames;
         s.non_finite_outputs = t.non_finite_outputs;
         s.out_of_range_outputs = t.out_of_range_outputs;

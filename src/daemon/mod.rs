@@ -332,6 +332,7 @@ fn tracker_settings(config: &Config) -> TrackerSettings {
             depth_after_frames: config.detector.depth_after_frames,
             confidence_sigma_mm: config.detector.confidence_sigma_mm,
             one_view_depth_gain: config.detector.one_view_depth_gain,
+            recentre_px: config.detector.recentre_px,
             max_ray_gap_mm: config.detector.max_ray_gap_mm,
         },
         ..TrackerSettings::default()

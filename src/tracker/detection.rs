@@ -242,6 +242,25 @@ pub fn wrist_from_one_view(
     (in_front && t.is_finite()).then_some(t)
 }
 
+/// The wrist `prior` moved sideways (across its line of sight from the rig's origin) to where
+/// the detections put it, its depth kept: where to crop a frame whose hand has moved on from the
+/// last pose. Across the line of sight the detector is a few pixels off; along it (the
+/// triangulated depth) tens of millimetres, more than the last pose's depth is. None: no
+/// detection places the wrist.
+pub fn recentred_wrist(
+    rig: &CameraRig,
+    found: &[Option<ViewDetection>; VIEWS],
+    model_points: &[DVec3; KEYPOINTS],
+    prior_wrist: DVec3,
+    max_ray_gap_mm: f64,
+) -> Option<DVec3> {
+    let detected = keypoints_in_rig(rig, found, model_points, max_ray_gap_mm)?[0];
+    let sight = prior_wrist.normalize_or_zero();
+    let off = detected - prior_wrist;
+    let moved = prior_wrist + off - sight * off.dot(sight);
+    moved.is_finite().then_some(moved)
+}
+
 /// Mean distance (camera pixels) between the detected keypoints and the pose's keypoints
 /// projected into the same view, over the views with a detection; None when no view has one
 /// or the pose projects into none of them.
@@ -382,6 +401,27 @@ mod tests {
             *p += DVec2::new(150.0, 0.0);
         }
         assert_eq!(pick([seen(0, 0.7), Some(elsewhere)], Some(0.65)), [false, false], "they disagree");
+    }
+
+    /// The hand moved on 40 mm sideways and 30 mm in depth since the last pose: recentred, the
+    /// last pose's wrist lands on the detection across its line of sight and keeps its depth.
+    #[test]
+    fn recentring_moves_the_wrist_sideways_onto_the_detection_and_keeps_its_depth() {
+        let rig = rig();
+        let now = a_wrist();
+        let (model, points) = hand_at(now);
+        let sight = now.translation.normalize();
+        let across = sight.cross(DVec3::Y).normalize();
+        let last = now.translation + across * 40.0 + sight * 30.0;
+        let seen = |v: usize| Some(ViewDetection { presence: 0.9, keypoints_px: points.map(|p| project(&rig, v, p)) });
+        let moved = recentred_wrist(&rig, &[seen(0), seen(1)], &model, last, 30.0).unwrap();
+        let sight_last = last.normalize();
+        assert!((moved.dot(sight_last) - last.dot(sight_last)).abs() < 1e-6, "the depth is the last pose's");
+        let lateral = |p: DVec3| p - sight_last * p.dot(sight_last);
+        assert!((lateral(moved) - lateral(now.translation)).length() < 1.0, "{moved} against {}", now.translation);
+        // What is left is the depth: the 30 mm, seen along the last pose's line of sight.
+        assert!((moved - now.translation).length() < 35.0 && (last - now.translation).length() > 49.0);
+        assert_eq!(recentred_wrist(&rig, &[None, None], &model, last, 30.0), None, "no detection");
     }
 
     #[test]

@@ -107,7 +107,14 @@ pub struct DetectionSettings {
     /// With one view, the tracked wrist's depth moves this share of the way to the detector's
     /// one-view depth on every frame (`decisions::pull_depth`; 0: off; chosen on validation).
     pub one_view_depth_gain: f64,
+    /// A pose to crop from whose keypoints project this far or more from this frame's detection
+    /// (camera pixels, mean) is moved sideways onto it before cropping
+    /// (`Tracker::recentre_on_detection`); 0: off.
+    pub recentre_px: f64,
 }
+
+/// `DetectionSettings::recentre_px`'s default (BENCHMARKS.md, issue 24).
+pub const RECENTRE_PX: f64 = 10.0;
 
 /// `DetectionSettings::one_view_depth_gain`'s default (BENCHMARKS.md, issue 24's one-camera runs).
 pub const ONE_VIEW_DEPTH_GAIN: f64 = 1.0;
@@ -125,6 +132,7 @@ impl Default for DetectionSettings {
             max_ray_gap_mm: 40.0,
             confidence_sigma_mm: 10.0,
             one_view_depth_gain: ONE_VIEW_DEPTH_GAIN,
+            recentre_px: RECENTRE_PX,
         }
     }
 }
@@ -253,6 +261,8 @@ pub struct Tracker {
     /// Frames the detector's output was read on, and tracks it found on the wrong thing.
     pub detections: u64,
     pub wrong_tracks: u64,
+    /// Frames cropped around a pose moved onto the detection (`recentre_on_detection`).
+    pub recentred: u64,
     /// Of `detections`, those taken from another hand's run on the frame (`FrameInput::detections`).
     pub shared_detections: u64,
     /// Camera frames on which the detector found no hand to acquire: no crop, no pose model.
@@ -332,6 +342,7 @@ impl Tracker {
             detections: 0,
             shared_detections: 0,
             wrong_tracks: 0,
+            recentred: 0,
             no_hand_frames: 0,
             ekf,
             last_ekf_time_ns: None,
@@ -775,7 +786,12 @@ impl Tracker {
             detected = true;
         }
         let used = match self.prior {
-            Some(prior) => self.fill_crops(frame, &prior),
+            Some(mut planned) => {
+                if detected {
+                    self.recentre_on_detection(&mut planned);
+                }
+                self.fill_crops(frame, &planned)
+            }
             None => 0,
         };
         let used = if used == 0 {
@@ -910,6 +926,31 @@ impl Tracker {
             wrist_from_back,
             self.settings.wrist_rotation_gain,
         )
+    }
+
+    /// With this frame's detection `detection.recentre_px` or more off the pose to crop from,
+    /// that pose's wrist moved sideways onto the detection (`detection::recentred_wrist`): a
+    /// hand that moved on is cropped where it is now, not where the last answer left it.
+    fn recentre_on_detection(&mut self, planned: &mut Prior) {
+        let d = &self.settings.detection;
+        if d.recentre_px <= 0.0 {
+            return;
+        }
+        let keypoints = self.detector_model_points.map(|p| planned.rig_from_wrist.transform_point3(p));
+        let off = detection::disagreement_px(&self.calibration.rig, &self.found, &keypoints);
+        if !off.is_some_and(|px| px >= d.recentre_px) {
+            return;
+        }
+        if let Some(wrist) = detection::recentred_wrist(
+            &self.calibration.rig,
+            &self.found,
+            &self.detector_model_points,
+            planned.rig_from_wrist.translation,
+            d.max_ray_gap_mm,
+        ) {
+            planned.rig_from_wrist.translation = wrist;
+            self.recentred += 1;
+        }
     }
 
     /// With one view used and the detector seeing the hand in it, the wrist's depth is pulled

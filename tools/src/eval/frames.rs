@@ -12,7 +12,7 @@ use super::truth::TruthFrame;
 /// The CSV's first line; `docs/daemon.md` lists the same columns.
 pub const HEADER: &str = "mode,session,frame_index,shard_frame,occlusion,mkpe_mm,mkpe_t_mm,wrist_error_mm,\
 hand_present,status,fusion_mode,cameras_used,mean_sigma_mm,wrist_x_mm,wrist_y_mm,wrist_z_mm,\
-true_wrist_x_mm,true_wrist_y_mm,true_wrist_z_mm,wrist_rotation_error_deg";
+true_wrist_x_mm,true_wrist_y_mm,true_wrist_z_mm,wrist_rotation_error_deg,hand_in_view,wrist_in_view";
 
 /// What a row shows of the frame and its published pose, besides its errors.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -29,6 +29,9 @@ pub struct FrameDetail {
     pub true_wrist_mm: [f32; 3],
     /// Angle of the rotation between the published and the true wrist orientation, degrees.
     pub wrist_rotation_error_deg: f32,
+    /// Some landmark (or the wrist) inside some camera's view (truth, visible or occluded).
+    pub hand_in_view: bool,
+    pub wrist_in_view: bool,
 }
 
 impl FrameDetail {
@@ -45,6 +48,8 @@ impl FrameDetail {
             wrist_mm: pose.wrist_position_mm,
             true_wrist_mm: truth.rig_from_wrist.translation.as_vec3().to_array(),
             wrist_rotation_error_deg: rotation_error_deg(truth, pose),
+            hand_in_view: truth.in_view,
+            wrist_in_view: truth.wrist_in_view,
         }
     }
 }
@@ -93,7 +98,7 @@ fn write_rows(out: &mut impl Write, runs: &[ModeFrames]) -> std::io::Result<()> 
             let [tx, ty, tz] = d.true_wrist_mm;
             writeln!(
                 out,
-                "{},{},{},{},{:.3},{},{:.3},{},{:.4},{},{},{},{:.3},{x:.2},{y:.2},{z:.2},{tx:.2},{ty:.2},{tz:.2},{:.2}",
+                "{},{},{},{},{:.3},{},{:.3},{},{:.4},{},{},{},{:.3},{x:.2},{y:.2},{z:.2},{tx:.2},{ty:.2},{tz:.2},{:.2},{},{}",
                 run.mode,
                 r.session,
                 d.frame_index,
@@ -108,6 +113,8 @@ fn write_rows(out: &mut impl Write, runs: &[ModeFrames]) -> std::io::Result<()> 
                 d.cameras_used,
                 d.mean_sigma_mm,
                 d.wrist_rotation_error_deg,
+                u8::from(d.hand_in_view),
+                u8::from(d.wrist_in_view),
             )?;
         }
     }
@@ -131,6 +138,8 @@ mod tests {
             wrist_mm: [1.0, -2.0, -300.0],
             true_wrist_mm: [1.5, -2.0, -310.0],
             wrist_rotation_error_deg: 4.5,
+            hand_in_view: true,
+            wrist_in_view: false,
         };
         let runs = [
             ModeFrames {
@@ -175,6 +184,7 @@ mod tests {
         assert_eq!((second[at("mkpe_mm")], second[at("wrist_error_mm")]), ("", ""));
         assert_eq!(second[at("shard_frame")], "0");
         assert_eq!(first[at("wrist_rotation_error_deg")], "4.50");
+        assert_eq!((first[at("hand_in_view")], first[at("wrist_in_view")]), ("1", "0"));
     }
 
     #[test]
