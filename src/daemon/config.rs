@@ -416,6 +416,8 @@ pub struct DetectorConfig {
     /// A pose whose keypoints project this far (px, mean) from this frame's detection is moved
     /// sideways onto it before cropping; 0: off.
     pub recentre_px: f64,
+    /// ... only while the tracked wrist moves at least this fast, mm/s; 0: at any speed.
+    pub recentre_min_speed_mm_s: f64,
 }
 
 impl Default for DetectorConfig {
@@ -433,6 +435,7 @@ impl Default for DetectorConfig {
             confidence_sigma_mm: d.confidence_sigma_mm,
             one_view_depth_gain: d.one_view_depth_gain,
             recentre_px: d.recentre_px,
+            recentre_min_speed_mm_s: d.recentre_min_speed_mm_s,
         }
     }
 }
@@ -705,6 +708,14 @@ impl Config {
         }
         if !(d.recentre_px.is_finite() && (0.0..=1000.0).contains(&d.recentre_px)) {
             return Err(bad("detector.recentre_px", d.recentre_px.to_string(), "must be 0 (off) or up to 1000 px"));
+        }
+        let speed = d.recentre_min_speed_mm_s;
+        if !(speed.is_finite() && (0.0..=100_000.0).contains(&speed)) {
+            return Err(bad(
+                "detector.recentre_min_speed_mm_s",
+                speed.to_string(),
+                "must be 0 (any speed) or up to 100000 mm/s",
+            ));
         }
         if !(d.one_view_depth_gain.is_finite() && (0.0..=1.0).contains(&d.one_view_depth_gain)) {
             return Err(bad("detector.one_view_depth_gain", d.one_view_depth_gain.to_string(), "must be in [0, 1]"));

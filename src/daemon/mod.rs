@@ -333,6 +333,7 @@ fn tracker_settings(config: &Config) -> TrackerSettings {
             confidence_sigma_mm: config.detector.confidence_sigma_mm,
             one_view_depth_gain: config.detector.one_view_depth_gain,
             recentre_px: config.detector.recentre_px,
+            recentre_min_speed_mm_s: config.detector.recentre_min_speed_mm_s,
             max_ray_gap_mm: config.detector.max_ray_gap_mm,
         },
         ..TrackerSettings::default()

@@ -89,6 +89,15 @@ pub fn pull_depth(camera: DVec3, model_wrist: DVec3, detected_wrist: DVec3, gain
     camera + (model_wrist - camera) * (depth / model_depth)
 }
 
+/// How fast the tracked wrist moved from its last tracked frame (`dt_ns` before) to this one,
+/// mm/s; infinite when that frame is too old (over 100 ms) or not before this one: unknown.
+pub fn wrist_speed_mm_s(last: DVec3, now: DVec3, dt_ns: u64) -> f64 {
+    if dt_ns == 0 || dt_ns > 100_000_000 {
+        return f64::INFINITY;
+    }
+    (now - last).length() / (dt_ns as f64 * 1e-9)
+}
+
 /// Counts frames on which something held, in a row; says when it has held `after` of them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct InARow {
@@ -240,6 +249,14 @@ mod tests {
         let (m, d) = ((model - camera).length(), (detected - camera).length());
         assert!(((half - camera).length() - (m + d) / 2.0).abs() < 1e-9);
         assert_eq!(pull_depth(camera, model, DVec3::NAN, 0.5), model, "no detection, no pull");
+    }
+
+    #[test]
+    fn the_wrist_speed_is_unknown_across_a_gap() {
+        let (a, b) = (DVec3::new(0.0, 0.0, -400.0), DVec3::new(3.0, 4.0, -400.0));
+        assert!((wrist_speed_mm_s(a, b, 10_000_000) - 500.0).abs() < 1e-9, "5 mm in 10 ms");
+        assert_eq!(wrist_speed_mm_s(a, b, 100_000_001), f64::INFINITY, "over 100 ms");
+        assert_eq!(wrist_speed_mm_s(a, b, 0), f64::INFINITY, "the same frame");
     }
 
     #[test]

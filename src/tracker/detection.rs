@@ -243,18 +243,18 @@ pub fn wrist_from_one_view(
 }
 
 /// The wrist `prior` moved sideways (across its line of sight from the rig's origin) to where
-/// the detections put it, its depth kept: where to crop a frame whose hand has moved on from the
-/// last pose. Across the line of sight the detector is a few pixels off; along it (the
-/// triangulated depth) tens of millimetres, more than the last pose's depth is. None: no
-/// detection places the wrist.
+/// the two views' detections put it, its depth kept: where to crop a frame whose hand has moved
+/// on from the last pose. Across the line of sight the detector is a few pixels off; along it
+/// (the triangulated depth) tens of millimetres, more than the last pose's depth is. None unless
+/// both views see the hand and their keypoints triangulate (one view, or two that disagree, is
+/// not evidence enough to move a track).
 pub fn recentred_wrist(
     rig: &CameraRig,
     found: &[Option<ViewDetection>; VIEWS],
-    model_points: &[DVec3; KEYPOINTS],
     prior_wrist: DVec3,
     max_ray_gap_mm: f64,
 ) -> Option<DVec3> {
-    let detected = keypoints_in_rig(rig, found, model_points, max_ray_gap_mm)?[0];
+    let detected = triangulate(rig, found, max_ray_gap_mm)?[0];
     let sight = prior_wrist.normalize_or_zero();
     let off = detected - prior_wrist;
     let moved = prior_wrist + off - sight * off.dot(sight);
@@ -409,19 +409,22 @@ mod tests {
     fn recentring_moves_the_wrist_sideways_onto_the_detection_and_keeps_its_depth() {
         let rig = rig();
         let now = a_wrist();
-        let (model, points) = hand_at(now);
+        let (_, points) = hand_at(now);
         let sight = now.translation.normalize();
         let across = sight.cross(DVec3::Y).normalize();
         let last = now.translation + across * 40.0 + sight * 30.0;
         let seen = |v: usize| Some(ViewDetection { presence: 0.9, keypoints_px: points.map(|p| project(&rig, v, p)) });
-        let moved = recentred_wrist(&rig, &[seen(0), seen(1)], &model, last, 30.0).unwrap();
+        let moved = recentred_wrist(&rig, &[seen(0), seen(1)], last, 30.0).unwrap();
         let sight_last = last.normalize();
         assert!((moved.dot(sight_last) - last.dot(sight_last)).abs() < 1e-6, "the depth is the last pose's");
         let lateral = |p: DVec3| p - sight_last * p.dot(sight_last);
         assert!((lateral(moved) - lateral(now.translation)).length() < 1.0, "{moved} against {}", now.translation);
         // What is left is the depth: the 30 mm, seen along the last pose's line of sight.
         assert!((moved - now.translation).length() < 35.0 && (last - now.translation).length() > 49.0);
-        assert_eq!(recentred_wrist(&rig, &[None, None], &model, last, 30.0), None, "no detection");
+        assert_eq!(recentred_wrist(&rig, &[None, seen(1)], last, 30.0), None, "one view");
+        let mut apart = seen(1).unwrap();
+        apart.keypoints_px[0].y += 60.0;
+        assert_eq!(recentred_wrist(&rig, &[seen(0), Some(apart)], last, 30.0), None, "two views that disagree");
     }
 
     #[test]

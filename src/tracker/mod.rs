@@ -111,10 +111,16 @@ pub struct DetectionSettings {
     /// (camera pixels, mean) is moved sideways onto it before cropping
     /// (`Tracker::recentre_on_detection`); 0: off.
     pub recentre_px: f64,
+    /// ... and only while the tracked wrist moves at least this fast (mm/s, over its last two
+    /// tracked frames; unknown counts as fast); 0: at any speed.
+    pub recentre_min_speed_mm_s: f64,
 }
 
 /// `DetectionSettings::recentre_px`'s default (BENCHMARKS.md, issue 24).
 pub const RECENTRE_PX: f64 = 10.0;
+
+/// `DetectionSettings::recentre_min_speed_mm_s`'s default (BENCHMARKS.md, issue 24).
+pub const RECENTRE_MIN_SPEED_MM_S: f64 = 300.0;
 
 /// `DetectionSettings::one_view_depth_gain`'s default (BENCHMARKS.md, issue 24's one-camera runs).
 pub const ONE_VIEW_DEPTH_GAIN: f64 = 1.0;
@@ -133,6 +139,7 @@ impl Default for DetectionSettings {
             confidence_sigma_mm: 10.0,
             one_view_depth_gain: ONE_VIEW_DEPTH_GAIN,
             recentre_px: RECENTRE_PX,
+            recentre_min_speed_mm_s: RECENTRE_MIN_SPEED_MM_S,
         }
     }
 }
@@ -237,6 +244,9 @@ pub struct Tracker {
     /// Last wrist pose from vision, held in IMU-only mode, and the capture time of its frame.
     held_wrist: DAffine3,
     held_wrist_capture_ns: u64,
+    /// How fast the tracked wrist moved over its last two tracked frames, mm/s (infinite:
+    /// unknown), for `detection.recentre_min_speed_mm_s`.
+    wrist_speed_mm_s: f64,
     /// The hand model's kinematics for this side (landmarks and OpenXR joints of every pose).
     kinematics: PoseKinematics,
     candidates: Vec<Prior>,
@@ -331,6 +341,7 @@ impl Tracker {
         Ok(Tracker {
             kinematics,
             held_wrist_capture_ns: 0,
+            wrist_speed_mm_s: f64::INFINITY,
             detector: None,
             detector_threshold: 0.5,
             found: [None; VIEWS],
@@ -893,6 +904,9 @@ impl Tracker {
         if present {
             self.prior = Some(pose);
             self.loss.hand_seen();
+            let dt_ns = frame.capture_ns.saturating_sub(self.held_wrist_capture_ns);
+            self.wrist_speed_mm_s =
+                decisions::wrist_speed_mm_s(self.held_wrist.translation, pose.rig_from_wrist.translation, dt_ns);
             self.held_wrist = pose.rig_from_wrist;
             self.held_wrist_capture_ns = frame.capture_ns;
             out.status |= status::HAND_PRESENT | status::FINGERS_VALID;
@@ -933,7 +947,9 @@ impl Tracker {
     /// hand that moved on is cropped where it is now, not where the last answer left it.
     fn recentre_on_detection(&mut self, planned: &mut Prior) {
         let d = &self.settings.detection;
-        if d.recentre_px <= 0.0 {
+        // A still track needs no recentring, and a detector biased on a grip (a pen, a phone)
+        // would move a right one: only a moving track is recentred.
+        if d.recentre_px <= 0.0 || self.wrist_speed_mm_s < d.recentre_min_speed_mm_s {
             return;
         }
         let keypoints = self.detector_model_points.map(|p| planned.rig_from_wrist.transform_point3(p));
@@ -944,7 +960,6 @@ impl Tracker {
         if let Some(wrist) = detection::recentred_wrist(
             &self.calibration.rig,
             &self.found,
-            &self.detector_model_points,
             planned.rig_from_wrist.translation,
             d.max_ray_gap_mm,
         ) {
