@@ -818,6 +818,7 @@ mod tests {
             ("hand = \"left\"\n[tracking]\nwrist_rotation_gain = 0.0", "`tracking.wrist_rotation_gain`", "0"),
             ("hand = \"left\"\n[tracking]\nwrist_rotation_gain = 1.5", "`tracking.wrist_rotation_gain`", "1.5"),
             ("hand = \"left\"\n[detector]\nrecentre_px = -1.0", "`detector.recentre_px`", "-1"),
+            ("hand = \"left\"\n[detector]\nrecentre_min_speed_mm_s = nan", "`detector.recentre_min_speed_mm_s`", "NaN"),
             ("hand = \"left\"\n[ekf]\nvision_var = [0.1, 0.2]", "`ekf.vision_var`", "[0.1, 0.2]"),
             ("hand = \"left\"\n[ekf]\ngravity_var = -1.0", "`ekf.gravity_var`", "-1"),
             ("hand = \"left\"\n[ekf]\nwrist_tilt_share = 1.5", "`ekf.wrist_tilt_share`", "1.5"),
