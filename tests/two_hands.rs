@@ -255,6 +255,11 @@ fn hands_tracked_in_parallel_publish_what_hands_tracked_in_turn_do() {
         let (a, b) = (&parallel[side.index()], &in_turn[side.index()]);
         assert_eq!(a.len(), b.len(), "{side:?}: {report}");
         assert!(a.iter().filter(|p| p.has(status::HAND_PRESENT)).count() * 2 > a.len(), "{side:?} barely tracked");
+        // The recording's end is not an unplug: the last frames, queued behind the gloves' last
+        // samples when the replay ended, keep their IMU windows (`glove_present`).
+        for p in a.iter().rev().take(10).chain(b.iter().rev().take(10)) {
+            assert!(!p.has(status::GLOVE_MISSING), "{side:?} pose {}: glove missing at the end", p.sequence);
+        }
         for (p, q) in a.iter().zip(b) {
             let what = |p: &HandPose| {
                 (p.status, p.fusion_mode, p.hand_present, p.wrist_position_mm, p.wrist_rotation_xyzw, p.landmarks_mm)

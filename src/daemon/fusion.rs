@@ -284,9 +284,13 @@ impl HandLane {
         self.tracker.calibration().side
     }
 
-    /// Its glove is connected and its newest sample is at most `timeout_ns` older than `now_ns`.
+    /// Its glove is connected (or its stream ended: a replay's end, not an unplug) and its
+    /// newest sample is at most `timeout_ns` older than `now_ns`. Read in this order: a replay
+    /// closes the ring before it marks the glove disconnected, so a glove seen disconnected at
+    /// the end is also seen ended, and the frames still queued behind its last samples keep
+    /// their IMU windows whatever the threads' interleaving.
     fn glove_present(&self, now_ns: u64, timeout_ns: u64) -> bool {
-        let connected = self.glove.connected.load(Ordering::Acquire);
+        let connected = self.glove.connected.load(Ordering::Acquire) || self.imu.closed();
         connected && self.last_imu_ns.is_some_and(|t| now_ns.saturating_sub(t) <= timeout_ns)
     }
 

@@ -271,9 +271,12 @@ pub fn replay(
         }
     }
     stats.duration_s = total_s.max(stats.duration_s);
+    // The recording's end is not an unplug: each glove's ring is closed before it is marked
+    // disconnected, so the fusion thread, seeing it disconnected, also sees it ended and still
+    // gives the frames queued behind its last samples their IMU windows (`glove_present`).
     for glove in gloves.iter_mut() {
-        glove.disconnect();
         glove.close();
+        glove.disconnect();
     }
     for c in cameras.iter() {
         c.close();
