@@ -230,7 +230,7 @@ impl HandLane {
 
     /// The parts of the lane its tracker needs, and the rest (None: no glove poses).
     fn split(&mut self, now_ns: u64, glove_timeout_ns: u64) -> (TrackJob<'_>, Option<GloveSide<'_>>) {
-        let glove_connected = self.glove_present(now_ns, glove_timeout_ns);
+        let glove_connected = self.glove_for_frame(now_ns, glove_timeout_ns);
         let job =
             TrackJob { tracker: &mut self.tracker, builder: &self.builder, pose: &mut self.pose, glove_connected };
         let side = self.glove_poses.as_mut().map(|glove_poses| GloveSide {
@@ -258,7 +258,7 @@ impl HandLane {
 
     /// Tracks the frame into this hand's pose.
     fn track(&mut self, input: &FrameInput, now_ns: u64, glove_timeout_ns: u64) -> LaneTracked {
-        let glove = self.glove_present(now_ns, glove_timeout_ns);
+        let glove = self.glove_for_frame(now_ns, glove_timeout_ns);
         track_hand(&mut self.tracker, &self.builder, glove, &mut self.pose, input)
     }
 
@@ -284,12 +284,19 @@ impl HandLane {
         self.tracker.calibration().side
     }
 
-    /// Its glove is connected (or its stream ended: a replay's end, not an unplug) and its
-    /// newest sample is at most `timeout_ns` older than `now_ns`. Read in this order: a replay
-    /// closes the ring before it marks the glove disconnected, so a glove seen disconnected at
-    /// the end is also seen ended, and the frames still queued behind its last samples keep
-    /// their IMU windows whatever the threads' interleaving.
+    /// Its glove is connected and its newest sample is at most `timeout_ns` older than `now_ns`.
     fn glove_present(&self, now_ns: u64, timeout_ns: u64) -> bool {
+        let connected = self.glove.connected.load(Ordering::Acquire);
+        connected && self.last_imu_ns.is_some_and(|t| now_ns.saturating_sub(t) <= timeout_ns)
+    }
+
+    /// Whether a camera frame gets this glove's IMU window: as `glove_present`, or its stream
+    /// ended (a replay's end, not an unplug) with samples as recent. Read in this order: a
+    /// replay closes the ring before it marks the glove disconnected, so a glove seen
+    /// disconnected at the end is also seen ended, and the frames still queued behind its last
+    /// samples keep their windows whatever the threads' interleaving. (An ended glove makes no
+    /// IMU-only poses: those follow `glove_present`.)
+    fn glove_for_frame(&self, now_ns: u64, timeout_ns: u64) -> bool {
         let connected = self.glove.connected.load(Ordering::Acquire) || self.imu.closed();
         connected && self.last_imu_ns.is_some_and(|t| now_ns.saturating_sub(t) <= timeout_ns)
     }
@@ -402,7 +409,7 @@ fn track_in_parallel(
     now_ns: u64,
     glove_timeout_ns: u64,
 ) -> (LaneTracked, LaneTracked) {
-    let second_glove = second.glove_present(now_ns, glove_timeout_ns);
+    let second_glove = second.glove_for_frame(now_ns, glove_timeout_ns);
     let (a, b) = std::thread::scope(|scope| {
         let (tracker, builder, pose) = (&mut second.tracker, &second.builder, &mut second.pose);
         let worker = std::thread::Builder::new()
