@@ -671,7 +671,6 @@ impl Config {
                 "must be in (0, 1] (1: the pose model's rotation alone)",
             ));
         }
-
         let d = &self.detector;
         if !(d.presence_threshold >= 0.0 && d.presence_threshold < 1.0) {
             return Err(bad(

@@ -286,8 +286,7 @@ impl HandLane {
 
     /// Its glove is connected and its newest sample is at most `timeout_ns` older than `now_ns`.
     fn glove_present(&self, now_ns: u64, timeout_ns: u64) -> bool {
-        let connected = self.glove.connected.load(Ordering::Acquire);
-        connected && self.last_imu_ns.is_some_and(|t| now_ns.saturating_sub(t) <= timeout_ns)
+        self.glove.connected.load(Ordering::Acquire) && self.sample_within(now_ns, timeout_ns)
     }
 
     /// Whether a camera frame gets this glove's IMU window: as `glove_present`, or its stream
@@ -298,7 +297,12 @@ impl HandLane {
     /// IMU-only poses: those follow `glove_present`.)
     fn glove_for_frame(&self, now_ns: u64, timeout_ns: u64) -> bool {
         let connected = self.glove.connected.load(Ordering::Acquire) || self.imu.closed();
-        connected && self.last_imu_ns.is_some_and(|t| now_ns.saturating_sub(t) <= timeout_ns)
+        connected && self.sample_within(now_ns, timeout_ns)
+    }
+
+    /// Its newest sample is at most `timeout_ns` older than `now_ns`.
+    fn sample_within(&self, now_ns: u64, timeout_ns: u64) -> bool {
+        self.last_imu_ns.is_some_and(|t| now_ns.saturating_sub(t) <= timeout_ns)
     }
 
     fn drain_imu(&mut self) -> bool {

@@ -273,7 +273,7 @@ pub fn replay(
     stats.duration_s = total_s.max(stats.duration_s);
     // The recording's end is not an unplug: each glove's ring is closed before it is marked
     // disconnected, so the fusion thread, seeing it disconnected, also sees it ended and still
-    // gives the frames queued behind its last samples their IMU windows (`glove_present`).
+    // gives the frames queued behind its last samples their IMU windows (`fusion`'s `glove_for_frame`).
     for glove in gloves.iter_mut() {
         glove.close();
         glove.disconnect();
