@@ -47,11 +47,22 @@ def write_cards(runs: Path, results: dict | None):
             f"| parameters | {info['parameters']:,} |",
             f"| data | `avi-ht dataset` defaults: {cfg['train_frames']:,} training frames (subjects 0-3), "
             f"{cfg['val_frames']:,} validation frames (subject 4); test = subject 5 |",
-            "| command | `models/train` (all models, from scratch; resumes if interrupted) |",
-            f"| epochs | {cfg['epochs']} (Adam lr {cfg['lr']}, weight decay {cfg['weight_decay']}, x0.1 at epoch {cfg['decay_epoch']}), "
-            f"{cfg['clips_per_batch']} clips of {cfg['clip_len']} frames per step |",
         ]
-        lines.append(f"| crop augmentation | recipe `{cfg.get('crop_recipe', 'shard')}` (`models/README.md`) |")
+        first = cfg
+        while first.get("fine_tuned_from"):  # the run that trained it from scratch
+            first = first["fine_tuned_from"]
+        lines += [
+            "| command | `models/train` (all models, from scratch; resumes if interrupted) |",
+            f"| epochs | {first['epochs']} (Adam lr {first['lr']}, weight decay {first['weight_decay']}, x0.1 at epoch "
+            f"{first['decay_epoch']}), {first['clips_per_batch']} clips of {first['clip_len']} frames per step |",
+        ]
+        if cfg.get("fine_tuned_from"):
+            lines.append(f"| fine-tuned | `models/train --fine-tune --crop-recipe {cfg.get('crop_recipe', 'shard')}`: the "
+                         f"committed model (recipe `{first.get('crop_recipe', 'shard')}`) rebuilt from its ONNX file "
+                         f"(`avi_ht.from_onnx`) and trained {cfg['epochs']} more epochs (lr {cfg['lr']}, x0.1 at epoch "
+                         f"{cfg['decay_epoch']}) |")
+        recipes = [first.get("crop_recipe", "shard")] + ([cfg.get("crop_recipe", "shard")] if first is not cfg else [])
+        lines.append(f"| crop augmentation | recipe {', then '.join(f'`{r}`' for r in recipes)} (`models/README.md`) |")
         if cfg["widths"].get("head_gravity"):
             lines.append("| headset gravity | reads `gravity_in_rig`: the wrist's tilt is corrected towards the hand-back "
                          "IMU's gravity (`TiltCorrection`, `models/README.md`); without a head tracker it runs on "
@@ -66,11 +77,11 @@ def write_cards(runs: Path, results: dict | None):
         if cfg.get("aligned_weight", 0.1) != 0.1 or cfg.get("imu_lr_scale", 1.0) != 1.0:
             lines.append(f"| articulation | wrist-aligned landmark loss weight {cfg.get('aligned_weight', 0.1)}, IMU encoder "
                          f"learning rate x{cfg.get('imu_lr_scale', 1.0)} (`models/README.md`) |")
-        if cfg.get("init_from"):
-            sources = ", ".join(f"`{Path(p).parent.name}/{Path(p).name}`" for p in cfg["init_from"])
+        if first.get("init_from"):
+            sources = ", ".join(f"`{Path(p).parent.name}/{Path(p).name}`" for p in first["init_from"])
             lines.append(f"| initialised from | {sources} (later ones override where tensors match) |")
         if name == "umetrack_vision_control":
-            lines += control_provenance(cfg)
+            lines += control_provenance(first)
         if summary:
             lines.append(f"| training wall time | {summary['wall_s'] / 60:.1f} min on 2 CPU cores (profile `{cfg['profile']}`) |")
             best = min(summary["history"], key=lambda h: h["val_mkpe"] if h["val_mkpe"] is not None else h["val_mkpe_t"])
@@ -96,6 +107,8 @@ def control_provenance(control_cfg: dict) -> list:
     """A card line where the control did not start from the vision-only checkpoint the fused model
     started from (then the two compare in distribution, not pairwise)."""
     fused = json.loads((MODELS_DIR / "reference" / "avi_ht_ume.json").read_text())["training"]["config"]
+    while fused.get("fine_tuned_from"):  # a fine-tuned pair compares by where each first started
+        fused = fused["fine_tuned_from"]
     fused_vision = Path((fused.get("init_from") or [""])[-1])
     start = Path((control_cfg.get("init_from") or [""])[0])
     # Training runs from models/, so relative paths are relative to it (TRAINING_DIR: the models

@@ -8,6 +8,7 @@ resumes an interrupted one from its checkpoint.
     models/train --no-imu-finger-base # the fused model without the IMU finger base (nets.FingerBase)
     models/train --profile gpu --gpus 8
     models/train --skip-detector      # keep the committed hand detector (trained on its own shards)
+    models/train --fine-tune --crop-recipe loop   # the committed camera models trained on (~35 min)
 """
 
 import argparse
@@ -54,6 +55,18 @@ CROP_RECIPE_NAMES = ["shard", "tracker", "loop", "shard-half", "plain"]
 DISTAL_FLEX_RAD = 0.5
 
 
+# `--fine-tune`: the committed models rebuilt from their ONNX files (avi_ht.from_onnx) and trained on
+# for this many epochs at this learning rate (x0.1 for the last quarter), chosen on validation through
+# the daemon (BENCHMARKS.md, "Issue 24: the committed models fine-tuned on the loop recipe").
+FINE_TUNE_EPOCHS = 5
+FINE_TUNE_LR = 2e-4
+# What --fine-tune trains on: every model that reads the cameras, so that each keeps its one-view
+# wrist (the daemon's `detector.one_view_depth_gain` is one setting for the fused model and its
+# vision-only fall-back), and the control with them (Table 1's control still gets as much training
+# as the fused model). The IMU-only model stays as committed.
+FINE_TUNED = {"fused": "avi_ht_ume", "vision": "umetrack_vision", "vision_control": CONTROL_NAME}
+
+
 def run(cmd, **kw):
     print("+", " ".join(str(c) for c in cmd), flush=True)
     subprocess.run([str(c) for c in cmd], check=True, **kw)
@@ -84,7 +97,7 @@ def ensure_dataset(data: Path, distal_flex=None, bimanual=None):
 class Stage:
     """One model to train: its run directory and its `avi_ht.train` command (without --threads)."""
 
-    def __init__(self, kind, args, runs: Path, run_name=None, init_from=None, epochs=None):
+    def __init__(self, kind, args, runs: Path, run_name=None, init_from=None, epochs=None, lr=None):
         self.run_dir = runs / (run_name or kind)
         epochs = epochs or args.epochs or EPOCHS[args.profile][kind]
         self.epochs = int(epochs)
@@ -92,7 +105,7 @@ class Stage:
             sys.executable, "-m", "torch.distributed.run", f"--nproc_per_node={args.gpus}", "-m", "avi_ht.train"]
         cmd += ["--kind", kind, "--data", args.data, "--run-dir", self.run_dir, "--epochs", epochs,
                 "--profile", TRAIN_PROFILE.get(args.profile, args.profile), "--crop-recipe", args.crop_recipe]
-        if kind == "fused":
+        if kind == "fused" and init_from is None:
             # As in the paper the fused model starts from the trained vision-only model; its IMU encoder
             # and attention start from the IMU-only model (vision weights override where both have them).
             # With the IMU encoder from scratch, 12 fine-tuning epochs left it behind the IMU-only model.
@@ -105,6 +118,8 @@ class Stage:
             cmd += ["--aligned-weight", FUSED_ALIGNED_WEIGHT, "--imu-lr-scale", FUSED_IMU_LR_SCALE]
             if FUSED_IMU_FINGER_BASE and not args.no_imu_finger_base:
                 cmd += ["--imu-finger-base"]
+        if lr is not None:
+            cmd += ["--lr", lr]
         self.cmd = [str(c) for c in cmd]
 
     @property
@@ -185,6 +200,11 @@ def parse_args(argv=None):
     p.add_argument("--bimanual", action="store_true",
                    help="train on the two-hand shards too (`avi-ht dataset --bimanual`, docs/dataset.md): a "
                         "crop may hold the other hand, as in the tracker's two-hand sessions")
+    p.add_argument("--fine-tune", action="store_true",
+                   help="train the committed fused, vision-only and control models on instead of training from "
+                        "scratch: each rebuilt from its ONNX file (avi_ht.from_onnx), trained --epochs more (default "
+                        f"{FINE_TUNE_EPOCHS}) at --lr, exported; the IMU-only and detector models stay")
+    p.add_argument("--lr", type=float, help=f"learning rate of a --fine-tune run (default {FINE_TUNE_LR})")
     p.add_argument("--skip-eval", action="store_true")
     p.add_argument("--detector-data", type=Path, default=REPO / "out" / "detector-dataset",
                    help="the hand detector's shards (`avi-ht detector-dataset`; made if missing)")
@@ -195,6 +215,8 @@ def parse_args(argv=None):
     p.add_argument("--no-imu-finger-base", action="store_true",
                    help="a fused model that learns its fingers in its own head, as before 2026-12-18 (nets.FingerBase)")
     args = p.parse_args(argv)
+    if args.lr is not None and not args.fine_tune:
+        p.error("--lr is for --fine-tune (training from scratch uses the paper's)")
     if args.jobs is None:
         args.jobs = 1 if args.profile == "gpu" or args.gpus > 1 else 2
     args.data = args.data.resolve()
@@ -206,6 +228,10 @@ def main(argv=None):
     runs = args.runs.resolve()
     t0 = time.time()
     ensure_dataset(args.data, args.distal_flex, args.bimanual)
+    if args.fine_tune:
+        fine_tune(args, runs)
+        print(f"pipeline done in {time.time() - t0:.0f} s", flush=True)
+        return
     # Two waves: vision-only and IMU-only do not depend on each other; the fused model starts from
     # both, the control from vision-only.
     run_wave([Stage("vision", args, runs), Stage("imu", args, runs)], args.threads, args.jobs)
@@ -239,6 +265,37 @@ def main(argv=None):
         run([sys.executable, "-m", "avi_ht.train_detector", "--data", args.detector_data, "--out", MODELS,
              "--threads", args.threads], cwd=MODELS)
     print(f"pipeline done in {time.time() - t0:.0f} s", flush=True)
+
+
+def fine_tune_stages(args, runs: Path):
+    """The --fine-tune stages: each committed model rebuilt into runs/onnx/<name>.pt, trained on."""
+    epochs = args.epochs or FINE_TUNE_EPOCHS
+    lr = args.lr if args.lr is not None else FINE_TUNE_LR
+    stages = []
+    for run_name, name in FINE_TUNED.items():
+        if run_name == "vision_control" and args.skip_control:
+            continue
+        kind = "fused" if run_name == "fused" else "vision"
+        stages.append((Stage(kind, args, runs, run_name=run_name, init_from=runs / "onnx" / f"{name}.pt",
+                             epochs=epochs, lr=lr), name))
+    return stages
+
+
+def fine_tune(args, runs: Path):
+    stages = fine_tune_stages(args, runs)
+    for stage, name in stages:
+        rebuilt = runs / "onnx" / f"{name}.pt"
+        if not rebuilt.exists():
+            run([sys.executable, "-m", "avi_ht.from_onnx", "--onnx", MODELS / f"{name}.onnx", "--data", args.data,
+                 "--out", rebuilt], cwd=MODELS)
+    run_wave([s for s, _ in stages], args.threads, args.jobs)
+    from .export import export
+    for stage, name in stages:
+        export(stage.run_dir / "best.pt", name, args.data, MODELS)
+    if not args.skip_eval:
+        from . import evaluate
+        evaluate.main(["--data", str(args.data), "--runs", str(runs),
+                       *(["--no-control"] if args.skip_control else [])])
 
 
 if __name__ == "__main__":

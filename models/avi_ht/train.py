@@ -104,6 +104,8 @@ def parse_args(argv=None):
     p.add_argument("--aligned-weight", type=float, default=0.1,
                    help="weight of the wrist-aligned landmark error in the loss (losses.training_loss); "
                         "the articulation's share of the gradient in models that also predict the wrist")
+    p.add_argument("--lr", type=float, default=LR,
+                   help=f"learning rate (default {LR}, the paper's); lower to fine-tune a trained model")
     p.add_argument("--imu-lr-scale", type=float, default=1.0,
                    help="learning rate of the IMU encoder (`imu.*`) relative to the rest: the fused stage "
                         "starts it from the IMU-only model and can keep it close to it")
@@ -129,16 +131,26 @@ def make_model(kind, widths, init_from=None):
     if isinstance(init_from, (str, Path)):
         init_from = [init_from]
     kinds = []
+    model.fine_tuned_from = None  # the training config of a rebuilt committed model this run continues
     for path in init_from or []:
         state = torch.load(path, map_location="cpu", weights_only=False)
         kinds.append(state["config"]["kind"])
+        if state["config"]["kind"] == kind and "rebuilt_from" in state["config"]:
+            model.fine_tuned_from = state["config"]
         own = model.state_dict()
         shared = {k: v for k, v in state["model"].items() if k in own and own[k].shape == v.shape}
         if model.finger_base is not None and state["config"]["kind"] == "imu":
             shared.update(finger_base_from_imu_only(state["model"], own))
+        if state["config"]["kind"] == kind and len(shared) != len(own):
+            # Fine-tuning (a checkpoint of the same kind, e.g. from `avi_ht.from_onnx`) must start from
+            # all of it: a tensor skipped for its shape means the widths or options differ.
+            skipped = sorted(k for k in own if k not in shared)
+            raise ValueError(f"{path}: a {kind} checkpoint whose tensors do not all fit this model "
+                             f"(widths or --head-gravity/--imu-finger-base differ): {skipped[:8]}")
         model.load_state_dict(shared, strict=False)
         print(f"initialised {len(shared)}/{len(own)} tensors from {path}", flush=True)
-    if model.finger_base is not None and init_from:
+    # A fused checkpoint already holds its finger base and the head's correction to it.
+    if model.finger_base is not None and init_from and kind not in kinds:
         if "imu" not in kinds:
             raise ValueError("--imu-finger-base copies the IMU-only model's finger path, but none of --init-from "
                              f"({', '.join(str(p) for p in init_from)}) is an IMU-only checkpoint")
@@ -284,7 +296,8 @@ def main(argv=None):
         if args.kind != "fused":
             raise SystemExit("--head-gravity is for the fused model (--kind fused)")
         widths = dataclasses.replace(widths, head_gravity=True)
-    for name, value in (("--aligned-weight", args.aligned_weight), ("--imu-lr-scale", args.imu_lr_scale)):
+    for name, value in (("--aligned-weight", args.aligned_weight), ("--imu-lr-scale", args.imu_lr_scale),
+                        ("--lr", args.lr)):
         if not value >= 0.0:
             raise SystemExit(f"{name} {value}: must be zero or positive")
     if args.wrist_from_fusion:
@@ -312,8 +325,8 @@ def main(argv=None):
     other_params = [p for n, p in model.named_parameters() if not n.startswith(slow)]
     groups = [{"params": other_params}]
     if imu_params:
-        groups.append({"params": imu_params, "lr": LR * args.imu_lr_scale})
-    opt = torch.optim.Adam(groups, lr=LR, betas=BETAS, eps=EPS, weight_decay=WEIGHT_DECAY)
+        groups.append({"params": imu_params, "lr": args.lr * args.imu_lr_scale})
+    opt = torch.optim.Adam(groups, lr=args.lr, betas=BETAS, eps=EPS, weight_decay=WEIGHT_DECAY)
     decay_epoch = max(1, round(0.75 * args.epochs))  # x0.1 step decay at 75% of the epochs
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=decay_epoch, gamma=0.1)
 
@@ -335,9 +348,10 @@ def main(argv=None):
 
     config = {"kind": args.kind, "epochs": args.epochs, "profile": args.profile, "widths": widths.to_dict(),
               "clip_len": clip_len, "crop_recipe": args.crop_recipe, "clips_per_batch": cpb, "world_size": world, "train_frames": len(train),
-              "val_frames": len(val), "lr": LR, "weight_decay": WEIGHT_DECAY, "betas": BETAS, "eps": EPS,
+              "val_frames": len(val), "lr": args.lr, "weight_decay": WEIGHT_DECAY, "betas": BETAS, "eps": EPS,
               "decay_epoch": decay_epoch, "aligned_weight": args.aligned_weight, "imu_lr_scale": args.imu_lr_scale,
               "init_from": [str(p) for p in args.init_from] if args.init_from else None,
+              "fine_tuned_from": core.fine_tuned_from,
               "parameters": sum(p.numel() for p in core.parameters())}
     if rank == 0:
         (run / "config.json").write_text(json.dumps(config, indent=2))

@@ -28,3 +28,22 @@ def test_the_control_card_says_when_it_did_not_start_where_the_fused_model_did()
     assert cards.control_provenance({"init_from": [fused["init_from"][-1]]}) == [], "the pipeline's own control"
     other = cards.control_provenance({"init_from": ["../out/elsewhere/runs/vision/best.pt"]})
     assert len(other) == 1 and "in distribution, not pairwise" in other[0] and "../out/elsewhere" in other[0]
+
+
+def test_a_fine_tuned_models_card_says_how_it_was_first_trained_and_then_fine_tuned(tmp_path, monkeypatch):
+    shutil.copytree(cards.MODELS_DIR / "reference", tmp_path / "reference")
+    info = json.loads((tmp_path / "reference" / "avi_ht_ume.json").read_text())
+    first = info["training"]["config"]
+    while first.get("fine_tuned_from"):
+        first = first["fine_tuned_from"]
+    info["training"]["config"] = dict(first, epochs=5, lr=2e-4, decay_epoch=4, crop_recipe="loop",
+                                      init_from=["runs/onnx/avi_ht_ume.pt"], fine_tuned_from=first)
+    (tmp_path / "reference" / "avi_ht_ume.json").write_text(json.dumps(info))
+    monkeypatch.setattr(cards, "MODELS_DIR", tmp_path)
+    cards.write_cards(tmp_path / "no-runs", None)
+    card = (tmp_path / "avi_ht_ume.md").read_text()
+    assert f"| epochs | {first['epochs']} (Adam lr {first['lr']}" in card
+    assert "| fine-tuned | `models/train --fine-tune --crop-recipe loop`" in card and "trained 5 more epochs (lr 0.0002" in card
+    assert f"recipe `{first.get('crop_recipe', 'shard')}`, then `loop`" in card
+    # Where it first started from, not the rebuilt checkpoint.
+    assert "onnx/avi_ht_ume.pt" not in card.split("| initialised from |")[1].splitlines()[0]

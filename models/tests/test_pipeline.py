@@ -126,3 +126,32 @@ def test_a_failed_stage_is_named_with_its_log_and_stops_the_other(tmp_path):
     assert time.time() - t0 < 20, "the other stage was waited for instead of stopped"
     assert "loss is nan" in (fails.run_dir / "train.log").read_text()
     assert not slow.done
+
+
+def test_fine_tuning_trains_the_committed_fused_model_and_control_from_their_onnx_files(tmp_path):
+    from avi_ht.pipeline import FINE_TUNE_EPOCHS, FINE_TUNE_LR, fine_tune_stages
+    stages = dict((name, s.cmd) for s, name in fine_tune_stages(parse_args(["--fine-tune", "--crop-recipe", "loop"]), tmp_path))
+    assert sorted(stages) == ["avi_ht_ume", "umetrack_vision", "umetrack_vision_control"]
+    fused = stages["avi_ht_ume"]
+    # Only the rebuilt model: not the vision-only and IMU-only checkpoints a from-scratch fused stage reads.
+    start = fused.index("--init-from") + 1
+    assert fused[start:start + 2] == [str(tmp_path / "onnx" / "avi_ht_ume.pt"), "--head-gravity"]
+    # The committed model's options, so that every tensor fits (train.make_model refuses otherwise).
+    for flag in ("--head-gravity", "--imu-finger-base"):
+        assert flag in fused
+    for cmd in stages.values():
+        assert cmd[cmd.index("--lr") + 1] == str(FINE_TUNE_LR)
+        assert cmd[cmd.index("--epochs") + 1] == str(FINE_TUNE_EPOCHS)
+        assert cmd[cmd.index("--crop-recipe") + 1] == "loop"
+    control = stages["umetrack_vision_control"]
+    assert control[control.index("--kind") + 1] == "vision"
+    assert control[control.index("--init-from") + 1] == str(tmp_path / "onnx" / "umetrack_vision_control.pt")
+    assert [n for _, n in fine_tune_stages(parse_args(["--fine-tune", "--skip-control"]), tmp_path)] == \
+        ["avi_ht_ume", "umetrack_vision"]
+    again = dict((n, s.cmd) for s, n in fine_tune_stages(parse_args(["--fine-tune", "--epochs", "2", "--lr", "1e-4"]), tmp_path))
+    assert again["avi_ht_ume"][again["avi_ht_ume"].index("--lr") + 1] == "0.0001"
+
+
+def test_a_learning_rate_without_fine_tuning_is_refused():
+    with pytest.raises(SystemExit):
+        parse_args(["--lr", "1e-4"])
