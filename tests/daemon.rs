@@ -38,9 +38,10 @@ fn ground_truth(path: &Path) -> Vec<GroundTruthMessage> {
         .collect()
 }
 
-/// The one-camera test's bound on the median wrist error, mm. Measured on its recording
-/// (2026-12-21): 16.9 mm with the detector's one-view depth, 140.5 mm with it off
-/// (`detector.one_view_depth_gain` 0).
+/// The one-camera test's bound on the median wrist error, mm. Measured on its recording: 19.5 mm
+/// with the fine-tuned models at the default `detector.one_view_depth_gain` 0.1 (2026-12-24); with
+/// the models trained on two views only, 16.9 mm with the detector's depth (gain 1) and 140.5 mm
+/// without it (2026-12-21).
 const ONE_VIEW_WRIST_MM: f64 = 60.0;
 
 /// Median wrist position error (mm) and median mean-landmark error (mm) of the poses that
@@ -348,9 +349,9 @@ fn a_missing_camera_tracks_on_one_view_and_says_so() {
     for p in &poses {
         assert!(p.landmarks_mm.iter().flatten().chain(&p.joint_angles_rad).all(|v| v.is_finite()), "no NaN published");
     }
-    // The wrist's depth comes from the detector's keypoints in the one view
-    // (`detector.one_view_depth_gain`); the pose models' own one-view depth is off by 150-190 mm
-    // (BENCHMARKS.md, issue 24's one-camera runs).
+    // The wrist's depth is the fused model's own one-view depth (trained with one view dropped),
+    // pulled a little towards the detector's (`detector.one_view_depth_gain`; BENCHMARKS.md,
+    // issue 24, "the committed models fine-tuned on the loop recipe").
     let (wrist, _, n) = accuracy_of(&poses, &ground_truth(&rec), status::FINGERS_VALID);
     eprintln!("one camera: {n} tracked poses, median wrist error {wrist:.1} mm");
     assert!(wrist < ONE_VIEW_WRIST_MM, "one-view wrist p50 {wrist:.1} mm over {n} poses");

@@ -83,7 +83,8 @@ def write_cards(runs: Path, results: dict | None):
         if name == "umetrack_vision_control":
             lines += control_provenance(first)
         if summary:
-            lines.append(f"| training wall time | {summary['wall_s'] / 60:.1f} min on 2 CPU cores (profile `{cfg['profile']}`) |")
+            alone = ", the fine-tuning alone" if first is not cfg else ""
+            lines.append(f"| training wall time | {summary['wall_s'] / 60:.1f} min on 2 CPU cores (profile `{cfg['profile']}`{alone}) |")
             best = min(summary["history"], key=lambda h: h["val_mkpe"] if h["val_mkpe"] is not None else h["val_mkpe_t"])
             v = f"MKPE {best['val_mkpe']:.2f} mm, " if best["val_mkpe"] is not None else ""
             lines.append(f"| best validation | epoch {best['epoch']}: {v}MKPE.T {best['val_mkpe_t']:.2f} mm |")

@@ -23,6 +23,8 @@ def test_cards_regenerate_unchanged_without_the_runs(tmp_path, monkeypatch):
 
 def test_the_control_card_says_when_it_did_not_start_where_the_fused_model_did():
     fused = json.loads((cards.MODELS_DIR / "reference" / "avi_ht_ume.json").read_text())["training"]["config"]
+    while fused.get("fine_tuned_from"):  # a fine-tuned model: where its first training started
+        fused = fused["fine_tuned_from"]
     # The pipeline's own control starts where the fused model's vision weights came from (models/train
     # records the resolved runs directory).
     assert cards.control_provenance({"init_from": [fused["init_from"][-1]]}) == [], "the pipeline's own control"
