@@ -29,7 +29,7 @@ import torch
 from onnx import numpy_helper
 
 from . import data as D
-from .export import frame_inputs, widths_of
+from .export import widths_of
 from .nets import INPUT_NAMES, OUTPUT_NAMES, TrackerModel
 
 TOLERANCE = 1e-4
@@ -224,8 +224,8 @@ def main(argv=None):
         worst = check_against_reference(model, reference)
     except RebuildError as e:
         raise SystemExit(f"{a.onnx}: {e}")
-    info = json.loads((a.onnx.parent / "reference" / (a.onnx.stem + ".json")).read_text()) \
-        if (a.onnx.parent / "reference" / (a.onnx.stem + ".json")).exists() else {}
+    record = a.onnx.parent / "reference" / (a.onnx.stem + ".json")  # export.py's: the first training's config
+    info = json.loads(record.read_text()) if record.exists() else {}
     config = dict(info.get("training", {}).get("config", {}), kind=meta["avi_ht_kind"],
                   widths=json.loads(meta["avi_ht_widths"]), rebuilt_from=str(a.onnx))
     a.out.parent.mkdir(parents=True, exist_ok=True)
