@@ -8,7 +8,7 @@ resumes an interrupted one from its checkpoint.
     models/train --no-imu-finger-base # the fused model without the IMU finger base (nets.FingerBase)
     models/train --profile gpu --gpus 8
     models/train --skip-detector      # keep the committed hand detector (trained on its own shards)
-    models/train --fine-tune --crop-recipe loop   # the committed camera models trained on (~35 min)
+    models/train --fine-tune --crop-recipe loop   # the committed camera models trained on (~40 min here, estimated)
 """
 
 import argparse
@@ -285,7 +285,7 @@ def fine_tune(args, runs: Path):
     stages = fine_tune_stages(args, runs)
     for stage, name in stages:
         rebuilt = runs / "onnx" / f"{name}.pt"
-        if not rebuilt.exists():
+        if not stage.done:  # always from the file committed now (a resumed stage reads its checkpoint instead)
             run([sys.executable, "-m", "avi_ht.from_onnx", "--onnx", MODELS / f"{name}.onnx", "--data", args.data,
                  "--out", rebuilt], cwd=MODELS)
     run_wave([s for s, _ in stages], args.threads, args.jobs)
