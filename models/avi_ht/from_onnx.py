@@ -120,14 +120,15 @@ def rebuild(onnx_path: Path, reference_npz: Path | None = None):
             filled.add(names_of[id(layer.weight)])
 
         # What is left are parameters stored broadcast: each must match exactly one initializer by
-        # its element count after the size-1 axes are dropped.
+        # its shape once the size-1 axes are dropped. One that matches none is not in the graph
+        # (check_against_reference then shows the outputs do not read it).
         rest = [k for k in unnamed if not k.startswith(("onnx::Conv_", "onnx::MatMul_"))]
         for name, p in params.items():
             if name in filled:
                 continue
             fits = [k for k in rest if np.squeeze(inits[k]).shape == tuple(p.shape)]
             if not fits:
-                unused.append(name)  # not in the graph; the reference check shows it is not read
+                unused.append(name)
                 continue
             if len(fits) != 1:
                 raise RebuildError(f"{name} {tuple(p.shape)}: {len(fits)} candidate initializers {fits}")

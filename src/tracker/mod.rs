@@ -122,8 +122,8 @@ pub const RECENTRE_PX: f64 = 10.0;
 /// `DetectionSettings::recentre_min_speed_mm_s`'s default (BENCHMARKS.md, issue 24).
 pub const RECENTRE_MIN_SPEED_MM_S: f64 = 300.0;
 
-/// `DetectionSettings::one_view_depth_gain`'s default: a light pull, since the fused model is
-/// trained with one view dropped and keeps its own one-view depth (BENCHMARKS.md, issue 24, "the
+/// `DetectionSettings::one_view_depth_gain`'s default: a light pull, since the committed camera
+/// models are trained with one view dropped and keep their own one-view depth (BENCHMARKS.md, issue 24, "the
 /// committed models fine-tuned on the loop recipe"; 1.0 suited the models trained on two views only).
 pub const ONE_VIEW_DEPTH_GAIN: f64 = 0.1;
 
