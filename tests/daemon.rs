@@ -102,6 +102,8 @@ fn a_replayed_session_reaches_a_subscriber_in_another_process_every_frame_in_ord
     let published = report["fusion"]["published"].as_u64().unwrap();
     let recorded_frames = report["camera_frames"][0].as_u64().unwrap();
     assert!(recorded_frames >= 170, "{report}");
+    // No camera preview unless asked for (`publish.camera_preview_hz`).
+    assert_eq!(report["camera_previews"], 0, "{report}");
     // Real time: the first frame's re-acquisition search takes a few frame periods, so the camera
     // frames that arrive meanwhile are dropped as stale (never queued). On a loaded machine one
     // camera's frame can go stale while its partner is tracked alone (a single-view frame). Every
@@ -782,4 +784,82 @@ fn the_hand_back_gyro_filters_the_wrist_rotation() {
         filtered_deg <= model_deg * 1.1,
         "median rotation error {filtered_deg:.2} deg filtered, {model_deg:.2} not"
     );
+}
+
+#[test]
+fn the_camera_preview_carries_the_tracked_frames_at_its_rate() {
+    use avi_ht_client::{PREVIEW_LAYOUT_VERSION, create_node, open_preview_service};
+    use avi_ht_core::recording::ImageHeader;
+
+    let _serial = one_daemon_at_a_time();
+    let dir = scratch("preview");
+    let rec = recording("plain", Default::default());
+    let mut config = Config::load(&config(&dir, &rec, "realtime", "[publish]\ncamera_preview_hz = 10.0\n")).unwrap();
+    let prefix = format!("t{}pv", std::process::id());
+    config.publish.service_prefix = prefix.clone();
+    let poses = PoseSubscriber::open(&prefix, Hand::Right).unwrap();
+    let node = create_node("preview-test").unwrap();
+    let previews: Vec<_> = (0..2)
+        .map(|camera| open_preview_service(&node, &prefix, camera).unwrap().subscriber_builder().create().unwrap())
+        .collect();
+    let stop = Arc::new(AtomicBool::new(false));
+    let daemon = std::thread::spawn(move || avi_htd::daemon::run_replay(&config, Default::default(), stop, || {}));
+    let (mut received, mut published) = (Vec::new(), Vec::new());
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let finished = daemon.is_finished();
+        for (camera, subscriber) in previews.iter().enumerate() {
+            while let Some(sample) = subscriber.receive().unwrap() {
+                received.push((camera, *sample.user_header(), sample.payload().to_vec()));
+            }
+        }
+        while let Some(p) = poses.try_receive().unwrap() {
+            published.push(p);
+        }
+        if finished || Instant::now() > deadline {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let report = serde_json::to_value(daemon.join().unwrap().unwrap()).unwrap();
+    assert_eq!(report["camera_preview_errors"], 0, "{report}");
+    let sent = report["camera_previews"].as_u64().unwrap();
+    // 3 s of frames at 60 Hz previewed at 10 Hz per camera: about 30 each, never more than the
+    // rate allows.
+    for camera in 0..2 {
+        let n = received.iter().filter(|(c, ..)| *c == camera).count();
+        assert!((20..=32).contains(&n), "camera {camera}: {n} previews of {sent} sent: {report}");
+    }
+    assert_eq!(received.len() as u64, sent, "every preview reached a subscriber that kept up");
+    // Each is a frame the tracker used (a pose has its capture time), with the recorded pixels.
+    let shift = report["replay"]["shift_ns"].as_i64().unwrap();
+    let recording = Recording::open(&rec).unwrap();
+    let mut recorded = std::collections::HashMap::new();
+    for m in recording.messages().unwrap() {
+        let m = m.unwrap();
+        if let Some(name) = m.channel.topic.strip_prefix("/camera/").and_then(|t| t.strip_suffix("/image")) {
+            let (header, pixels) = ImageHeader::decode(&m.data).unwrap();
+            let camera = if name == recording_camera_names(&recording)[0] { 0 } else { 1 };
+            recorded.insert((camera, header.exposure_mid_ns), pixels.to_vec());
+        }
+    }
+    for (camera, header, pixels) in &received {
+        assert_eq!((header.layout_version, header.camera_index as usize), (PREVIEW_LAYOUT_VERSION, *camera));
+        assert!(published.iter().any(|p| p.capture_time_ns == header.capture_time_ns), "{header:?}: no pose of it");
+        let exposure = (header.capture_time_ns as i64 - shift) as u64;
+        let original = recorded.get(&(*camera, exposure)).unwrap_or_else(|| panic!("{header:?}: not a recorded frame"));
+        assert_eq!((header.width * header.height) as usize, pixels.len());
+        assert!(original == pixels, "{header:?}: other pixels than recorded");
+    }
+    for pair in received.iter().filter(|(c, ..)| *c == 0).collect::<Vec<_>>().windows(2) {
+        let (a, b) = (&pair[0].1, &pair[1].1);
+        assert_eq!(b.sequence, a.sequence + 1);
+        assert!(b.capture_time_ns - a.capture_time_ns >= 95_000_000, "{a:?} then {b:?}: faster than 10 Hz");
+    }
+}
+
+/// The recording's camera names, index order (its calibration's).
+fn recording_camera_names(recording: &Recording) -> Vec<String> {
+    let calibration = avi_htd::sources::replay::recorded_calibration(recording).unwrap().unwrap();
+    calibration.camera_rig.cameras.iter().map(|c| c.name.clone()).collect()
 }

@@ -17,12 +17,17 @@ mod names;
 pub mod openxr;
 mod payload;
 pub mod predict;
+mod preview;
 mod service;
 mod subscriber;
 
 pub use names::{dof, landmark, xr_joint};
 pub use payload::{
     FusionMode, Hand, HandPose, LAYOUT_VERSION, NUM_DOFS, NUM_LANDMARKS, NUM_SENSORS, NUM_XR_JOINTS, PoseSource, status,
+};
+pub use preview::{
+    CameraPreviewHeader, PREVIEW_LAYOUT_VERSION, PreviewService, open_preview_service, preview_service_name,
+    preview_settings,
 };
 pub use service::{
     DEFAULT_PREFIX, EventService, HandServices, POSE_EVENT, PoseService, ServiceError, create_node, open_event_service,

@@ -57,6 +57,12 @@ pub enum ServiceError {
         std::mem::size_of::<HandPose>()
     )]
     OtherLayout { name: String },
+    #[error(
+        "{name} carries another camera preview layout than this client's (version {}): is the daemon \
+         of another release? (docs/ipc.md, \"Camera preview\")",
+        crate::PREVIEW_LAYOUT_VERSION
+    )]
+    OtherPreviewLayout { name: String },
     #[error(transparent)]
     Domain(#[from] crate::domain::DomainError),
     #[error("cannot create the iceoryx2 node: {0}")]

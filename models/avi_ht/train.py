@@ -89,6 +89,9 @@ def parse_args(argv=None):
                         "adds the tracker's own crop errors, view dropout and a graded hand_present; "
                         "'loop' keeps shard's pose training and adds view dropout and a graded hand_present that also sees crops "
                         "far off the hand; 'shard-half' and 'plain' augment half of the crops and none (diagnosis)")
+    p.add_argument("--view-dropout", type=float,
+                   help="share of the frames that lose one of their two views (D.view_dropout), instead of "
+                        "the crop recipe's: the one-camera wrist's training")
     p.add_argument("--validate-turned", action="store_true",
                    help="also validate on crops turned as the fast-motion augmentation turns them "
                         "(val_turned_mkpe; logged, not used to pick best.pt): the check that a recipe "
@@ -291,6 +294,11 @@ def main(argv=None):
     run = args.run_dir
     run.mkdir(parents=True, exist_ok=True)
     clip_len = args.clip_len or (1 if args.kind == "imu" else 3)
+    recipe = dict(CROP_RECIPES[args.crop_recipe])
+    if args.view_dropout is not None:
+        if not 0.0 <= args.view_dropout <= 1.0:
+            raise SystemExit(f"--view-dropout {args.view_dropout}: a share of the frames, from 0 to 1")
+        recipe["view_dropout"] = args.view_dropout
     widths = profile["widths"]
     if args.head_gravity:
         if args.kind != "fused":
@@ -350,6 +358,7 @@ def main(argv=None):
               "clip_len": clip_len, "crop_recipe": args.crop_recipe, "clips_per_batch": cpb, "world_size": world, "train_frames": len(train),
               "val_frames": len(val), "lr": args.lr, "weight_decay": WEIGHT_DECAY, "betas": BETAS, "eps": EPS,
               "decay_epoch": decay_epoch, "aligned_weight": args.aligned_weight, "imu_lr_scale": args.imu_lr_scale,
+              "view_dropout": recipe["view_dropout"],
               "init_from": [str(p) for p in args.init_from] if args.init_from else None,
               "fine_tuned_from": core.fine_tuned_from,
               "parameters": sum(p.numel() for p in core.parameters())}
@@ -377,7 +386,7 @@ def main(argv=None):
         while step < steps_per_epoch:
             batch_starts = order[step * cpb:(step + 1) * cpb]
             loss, stats = run_clip(model, train, batch_starts, clip_len, device, gen, args.aligned_weight, train=True,
-                                   kind=args.kind, recipe=CROP_RECIPES[args.crop_recipe])
+                                   kind=args.kind, recipe=recipe)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)

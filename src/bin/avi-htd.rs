@@ -45,6 +45,10 @@ struct Args {
     /// `--record still.mcap --duration 10` for the gyro-bias step (deploy/README.md).
     #[arg(long, value_name = "SECONDS", value_parser = positive_seconds)]
     duration: Option<f64>,
+    /// Publish the tracked camera frames this many times a second for a live view (`avi-ht
+    /// viewer`; docs/foxglove.md, "Live view").
+    #[arg(long, value_name = "HZ")]
+    camera_preview_hz: Option<f64>,
     /// Check the config and the models, then exit.
     #[arg(long)]
     check: bool,
@@ -111,6 +115,10 @@ fn main() -> Result<()> {
     }
     if let Some(m) = args.record_max_mib {
         config.record.max_mib = m;
+        overridden = true;
+    }
+    if let Some(hz) = args.camera_preview_hz {
+        config.publish.camera_preview_hz = hz;
         overridden = true;
     }
     if overridden {

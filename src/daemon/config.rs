@@ -500,6 +500,9 @@ pub struct PublishConfig {
     /// With glove-rate poses, live: go on publishing them while a camera frame is tracked (the
     /// trackers on threads of their own); off, they wait for the frame's pose.
     pub glove_poses_while_tracking: bool,
+    /// Publish the frames the tracker used, at most this many a second per camera, for a live
+    /// view (`avi-ht viewer`; `docs/foxglove.md`, "Live view"); 0: off.
+    pub camera_preview_hz: f64,
 }
 
 impl Default for PublishConfig {
@@ -508,6 +511,7 @@ impl Default for PublishConfig {
             service_prefix: avi_ht_client::DEFAULT_PREFIX.into(),
             glove_rate_poses: false,
             glove_poses_while_tracking: true,
+            camera_preview_hz: 0.0,
         }
     }
 }
@@ -643,6 +647,11 @@ impl Config {
         // to at most 240 (the rig's highest frame rate) whatever the rig.
         if !(i.state_rate_hz.is_finite() && (1.0..=1000.0).contains(&i.state_rate_hz)) {
             return Err(bad("inference.state_rate_hz", i.state_rate_hz.to_string(), "must be in [1, 1000]"));
+        }
+        // 0 is off; above the cameras' highest rate every frame goes, so more says nothing.
+        let preview = self.publish.camera_preview_hz;
+        if !(preview.is_finite() && (preview == 0.0 || (0.1..=240.0).contains(&preview))) {
+            return Err(bad("publish.camera_preview_hz", preview.to_string(), "must be 0 (off) or in [0.1, 240]"));
         }
         let t = &self.tracking;
         if !(t.presence_threshold > 0.0 && t.presence_threshold < 1.0) {
@@ -808,6 +817,9 @@ mod tests {
             ("hand = \"left\"\n[tracking]\nmin_wrist_distance_mm = -5.0", "`tracking.min_wrist_distance_mm`", "-5"),
             ("hand = \"left\"\n[tracking]\nmin_wrist_distance_mm = 950.0", "`tracking.min_wrist_distance_mm`", "950"),
             ("hand = \"left\"\n[record]\nmax_mib = 0", "`record.max_mib`", "0"),
+            ("hand = \"left\"\n[publish]\ncamera_preview_hz = -1.0", "`publish.camera_preview_hz`", "-1"),
+            ("hand = \"left\"\n[publish]\ncamera_preview_hz = 0.001", "`publish.camera_preview_hz`", "0.001"),
+            ("hand = \"left\"\n[publish]\ncamera_preview_hz = nan", "`publish.camera_preview_hz`", "NaN"),
             ("hand = \"both\"\n[glove]\nserial = \"AVI-0042\"", "`glove.serial`", "\"AVI-0042\""),
             (
                 "hand = \"left\"\n[source]\nkind = \"replay\"\nrecording = \"r.mcap\"\n[record]\npath = \"out.mcap\"",

@@ -540,6 +540,8 @@ pub struct FusionLoop {
     /// at start: the copy allocates nothing.
     shared_grid: Vec<f32>,
     shared_views: [bool; VIEWS],
+    /// `publish.camera_preview_hz`: the tracked frames for a live view.
+    preview: Option<super::preview::CameraPreview>,
 }
 
 impl FusionLoop {
@@ -584,6 +586,7 @@ impl FusionLoop {
             last_tracked_ns: None,
             shared_grid: Vec::with_capacity(DETECTOR_OUTPUT_LEN),
             shared_views: [false; VIEWS],
+            preview: None,
         }
     }
 
@@ -943,9 +946,23 @@ impl FusionLoop {
         }
         for v in 0..VIEWS {
             if use_view[v] {
+                // After the frame's poses are out: the preview adds nothing to their latency.
+                if let (Some(preview), Some(frame)) = (self.preview.as_mut(), self.cameras[v].front()) {
+                    preview.offer(v, frame);
+                }
                 self.cameras[v].pop();
             }
         }
+    }
+
+    /// Preview the tracked frames from now on (`publish.camera_preview_hz`).
+    pub fn preview_cameras(&mut self, preview: super::preview::CameraPreview) {
+        self.preview = Some(preview);
+    }
+
+    /// Previews sent and those that could not be (loan or send failed).
+    pub fn preview_counts(&self) -> (u64, u64) {
+        self.preview.as_ref().map_or((0, 0), |p| (p.sent, p.errors))
     }
 
     /// Record every pose published from now on (`avi-htd --record`).

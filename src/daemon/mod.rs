@@ -7,6 +7,7 @@ pub mod config;
 pub mod fusion;
 pub mod glove_poses;
 pub mod live;
+pub mod preview;
 pub mod publish;
 pub mod same_hand;
 pub mod systemd;
@@ -93,6 +94,9 @@ pub struct RunReport {
     pub camera_frames: Vec<u64>,
     pub camera_dropped_frames: Vec<u64>,
     pub camera_malformed_frames: Vec<u64>,
+    /// Camera previews sent (`publish.camera_preview_hz`) and those that could not be.
+    pub camera_previews: u64,
+    pub camera_preview_errors: u64,
     /// Per-stage latencies of the fusion thread (microseconds).
     pub timings: timings::StageSummaries,
     /// What `--record` wrote (None: not recording).
@@ -231,6 +235,16 @@ fn load_calibration(config: &Config, recording: Option<&Recording>) -> Result<Tr
     }
     // The first configured hand's; each hand's tracker takes its own side (`Pipeline::build`).
     Ok(TrackerCalibration { rig, glove, hand, side: side_of(config.hands()[0]) })
+}
+
+/// The camera rig the daemon tracks with under `config`: the config's file, or a replay's
+/// recorded one (what `avi-ht viewer` names and places the cameras by).
+pub fn configured_rig(config: &Config) -> Result<CameraRig, DaemonError> {
+    let recording = match (config.source.kind, &config.source.recording, &config.calibration.camera_rig) {
+        (SourceKind::Replay, Some(p), None) => Some(Recording::open(&config.resolve(p))?),
+        _ => None,
+    };
+    Ok(load_calibration(config, recording.as_ref())?.rig)
 }
 
 /// The calibration for live devices: the files named in the config.
@@ -604,6 +618,8 @@ pub(crate) fn report(
         camera_frames: cameras.iter().map(|c| c.status.frames.load(Relaxed)).collect(),
         camera_dropped_frames: cameras.iter().map(|c| c.status.dropped_frames.load(Relaxed)).collect(),
         camera_malformed_frames: cameras.iter().map(|c| c.status.malformed_frames.load(Relaxed)).collect(),
+        camera_previews: fusion.preview_counts().0,
+        camera_preview_errors: fusion.preview_counts().1,
         timings: fusion.timings().summaries(),
         record: None,
         other_hand,
@@ -683,7 +699,19 @@ impl Pipeline {
             glove_poses_while_tracking: config.publish.glove_poses_while_tracking,
         };
         let (head_tx, head_rx) = ring(HEAD_POSE_RING, ReceivedHeadPose::empty);
-        let fusion = FusionLoop::with_lanes(lanes, consumers, head_rx, settings);
+        let mut fusion = FusionLoop::with_lanes(lanes, consumers, head_rx, settings);
+        if config.publish.camera_preview_hz > 0.0 {
+            let sizes: Vec<(u32, u32)> =
+                calibration.rig.cameras.iter().take(VIEWS).map(|c| (c.width, c.height)).collect();
+            let preview =
+                preview::CameraPreview::new(&config.publish.service_prefix, &sizes, config.publish.camera_preview_hz)?;
+            tracing::info!(
+                "camera preview on {} ({} Hz): `avi-ht viewer` shows it",
+                avi_ht_client::preview_service_name(&config.publish.service_prefix, 0).replace("/0/", "/<index>/"),
+                config.publish.camera_preview_hz
+            );
+            fusion.preview_cameras(preview);
+        }
         Ok(Pipeline { fusion, gloves, cameras, head_poses: head_tx })
     }
 }

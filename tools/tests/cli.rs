@@ -61,11 +61,13 @@ fn a_users_own_hand_model_drives_the_simulation() {
     model["hand_scale"] = serde_json::json!(1.2);
     let hand = dir.join("hand.json");
     std::fs::write(&hand, model.to_string()).unwrap();
-    let mcap = dir.join("s.mcap");
+    // Into a folder that does not exist yet (made, as on a fresh checkout's `out/demo/`).
+    let mcap = dir.join("new").join("s.mcap");
     let (ok, out, err) =
         avi_ht(&["sim", "--duration", "0.5", "--hand-model", hand.to_str().unwrap(), "-o", mcap.to_str().unwrap()]);
     assert!(ok, "{err}");
     assert!(out.contains("hand scale 1.200"), "{out}");
+    assert!(mcap.is_file());
 }
 
 #[test]

@@ -12,6 +12,7 @@ mod gyro_bias;
 mod inspect;
 mod render;
 mod sim;
+mod viewer;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -56,6 +57,9 @@ enum Command {
     /// Write a recording as Foxglove shows it: images, transforms, the truth's and the
     /// tracker's hand skeletons in 3D, IMU readings and pose fields to plot (docs/foxglove.md).
     Foxglove(foxglove::FoxgloveArgs),
+    /// The live view: serve the daemon's poses and camera preview to Foxglove over a loopback
+    /// WebSocket (docs/foxglove.md, "Live view").
+    Viewer(viewer::ViewerArgs),
 }
 
 fn main() -> Result<()> {
@@ -78,5 +82,6 @@ fn main() -> Result<()> {
         Command::Eval(args) => eval::run(args),
         Command::Inspect(args) => inspect::run(args),
         Command::Foxglove(args) => foxglove::run(args),
+        Command::Viewer(args) => viewer::run(args),
     }
 }

@@ -185,6 +185,10 @@ pub fn run(args: SimArgs) -> Result<()> {
     let rig = load_rig(rig)?;
     let started = Instant::now();
     let writing = || format!("writing {}", output.display());
+    // `-o out/demo/session.mcap` on a fresh checkout: the folder is made, as `eval -o` makes its.
+    if let Some(folder) = output.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(folder).with_context(|| format!("creating {}", folder.display()))?;
+    }
     let (summary, what, subject_id, hand_scale, hands): (ExportSummary, &str, u32, f64, String) = match bimanual {
         Some(index) => {
             let config = BimanualConfig {
