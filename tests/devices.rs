@@ -790,3 +790,124 @@ fn collect_poses(prefix: &str, hands: &[Hand]) -> (Arc<AtomicBool>, std::thread:
     subscribed.recv().unwrap();
     (done, collector)
 }
+
+/// `avi-htd --record FILE --no-tracking` (`avi-ht record`): the devices through the same
+/// drivers and threads, no model loaded, nothing published. Every report (corrupt ones too) and
+/// frame is in the file, which replays through the daemon and exports for Foxglove with every
+/// image, the glove's IMU readings and the rig decoded in the official schemas.
+#[test]
+fn a_recording_without_tracking_holds_what_the_devices_delivered_replays_and_opens_in_foxglove() {
+    use foxglove::Decode;
+    use foxglove::schemas::{FrameTransforms, RawImage};
+
+    let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("devices.mcap");
+    let s = session();
+    // No models in the config: recording loads none.
+    let text = format!("hand = \"right\"\n[record]\npath = {path:?}\n");
+    let config = Config::from_toml(&text, "test", &root()).unwrap();
+    let clock = Clock { start_ns: monotonic_ns() + 200_000_000, t0: s.t0 };
+    let mut script = GloveScript::idle(clock, s.info_report.clone(), s.reports.clone());
+    script.corrupt_every = 31;
+    let glove = Arc::new(Mutex::new(script));
+    let end_ns = clock.host(s.reports.last().unwrap().0);
+    let recorded_frames: Vec<usize> = s.frames.iter().map(Vec::len).collect();
+    let cameras: Vec<Box<dyn CameraConnector>> = s
+        .frames
+        .into_iter()
+        .zip(["/dev/video0", "/dev/video1"])
+        .map(|(f, name)| {
+            Box::new(FakeCameraConnector { clock, frames: Some(Arc::new(f)), name, end_ns }) as Box<dyn CameraConnector>
+        })
+        .collect();
+    let report = avi_htd::daemon::live::record_links(
+        &config,
+        s.calibration,
+        vec![Box::new(FakeGloveConnector(glove.clone()))],
+        cameras,
+        Arc::new(HotplugCounters::default()),
+        Arc::new(AtomicBool::new(false)),
+        || {},
+    )
+    .unwrap();
+    let r = &report.record;
+    assert_eq!((r.dropped, &r.error, r.size_limit_reached), (0, &None, false), "{report:?}");
+    let glove = glove.lock().unwrap();
+    assert_eq!(report.camera_frames, recorded_frames.iter().map(|&n| n as u64).collect::<Vec<_>>());
+    assert_eq!(report.glove_reports, vec![glove.next as u64]);
+    assert!(report.glove_malformed_reports[0] >= glove.corrupted, "{report:?}");
+    let rec = Recording::open(&path).unwrap();
+    let mut count = std::collections::BTreeMap::<String, u64>::new();
+    for m in rec.messages().unwrap() {
+        *count.entry(m.unwrap().channel.topic.clone()).or_default() += 1;
+    }
+    assert_eq!(count[topics::CALIBRATION], 1);
+    assert_eq!(count[topics::GLOVE_INFO], glove.connects);
+    assert_eq!(count[topics::GLOVE_HID], glove.next as u64, "every report read, the corrupt ones too");
+    assert_eq!(count["/camera/left/image"], recorded_frames[0] as u64);
+    assert_eq!(count["/camera/right/image"], recorded_frames[1] as u64);
+    assert!(!count.keys().any(|t| t.starts_with("/tracker/")), "nothing tracked: {count:?}");
+    assert!(count[topics::DAEMON_STATUS] >= 1, "{count:?}");
+
+    // It replays: every frame and report reaches the pipeline, which tracks them.
+    let stop = Arc::new(AtomicBool::new(false));
+    let replayed =
+        avi_htd::daemon::run_replay(&replay_config(&path, "right", "norec"), Default::default(), stop, || {}).unwrap();
+    assert_eq!(replayed.camera_frames, report.camera_frames);
+    assert_eq!(replayed.glove_malformed_reports, report.glove_malformed_reports[0]);
+    assert!(replayed.fusion.published as usize >= recorded_frames[0] * 9 / 10, "{:?}", replayed.fusion);
+
+    // And it opens in Foxglove: every frame an image, each whole sample 12 IMU readings.
+    let out = dir.path().join("devices.foxglove.mcap");
+    let summary = avi_ht_tools::foxglove::export(&path, &out, Default::default()).unwrap();
+    assert_eq!(summary.messages["/foxglove/camera/left/image"], recorded_frames[0] as u64);
+    assert!(summary.messages["/foxglove/glove/imu/hand_back"] * 3 + 3 >= glove.next as u64 - glove.corrupted * 3);
+    let exported = Recording::open(&out).unwrap();
+    let (mut images, mut transforms) = (0, 0);
+    for m in exported.messages().unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic == "/foxglove/camera/right/image" {
+            let image = RawImage::decode(&m.data[..]).unwrap();
+            assert_eq!((image.encoding.as_str(), image.data.len()), ("mono8", (image.width * image.height) as usize));
+            images += 1;
+        }
+        if m.channel.topic == "/foxglove/rig/transforms" {
+            assert_eq!(FrameTransforms::decode(&m.data[..]).unwrap().transforms.len(), 2);
+            transforms += 1;
+        }
+    }
+    assert_eq!(images, recorded_frames[1]);
+    assert!(transforms >= 1);
+}
+
+/// Recording without tracking needs a file to record into.
+#[test]
+fn recording_without_tracking_and_without_a_file_is_refused() {
+    let s = session();
+    let config = Config::from_toml("hand = \"right\"\n", "test", &root()).unwrap();
+    let idle = GloveScript::idle(Clock { start_ns: 0, t0: 0 }, Vec::new(), Vec::new());
+    let err = avi_htd::daemon::live::record_links(
+        &config,
+        s.calibration,
+        vec![Box::new(FakeGloveConnector(Arc::new(Mutex::new(idle))))],
+        (0..2)
+            .map(|_| {
+                let c = FakeCameraConnector {
+                    clock: Clock { start_ns: 0, t0: 0 },
+                    frames: None,
+                    name: "/dev/video9",
+                    end_ns: 0,
+                };
+                Box::new(c) as Box<dyn CameraConnector>
+            })
+            .collect(),
+        Arc::new(HotplugCounters::default()),
+        Arc::new(AtomicBool::new(false)),
+        || {},
+    )
+    .map(|_| ())
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("--record FILE"), "{err}");
+}

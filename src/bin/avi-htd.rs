@@ -49,6 +49,10 @@ struct Args {
     /// viewer`; docs/foxglove.md, "Live view").
     #[arg(long, value_name = "HZ")]
     camera_preview_hz: Option<f64>,
+    /// With --record: record the devices only, without tracking (no model is loaded, nothing is
+    /// published): the gyro-bias step, a recording for a bug report. `avi-ht record` runs this.
+    #[arg(long, requires = "record")]
+    no_tracking: bool,
     /// Check the config and the models, then exit.
     #[arg(long)]
     check: bool,
@@ -168,7 +172,7 @@ fn main() -> Result<()> {
     // that a recording holds that much data.
     let duration = args.duration.map(std::time::Duration::from_secs_f64);
     let started = std::cell::Cell::new(None::<std::time::Instant>);
-    let report = daemon::run(&config, stop.clone(), || {
+    let tick = || {
         if !ready.get() {
             ready.set(true);
             started.set(Some(std::time::Instant::now()));
@@ -182,7 +186,23 @@ fn main() -> Result<()> {
         {
             tracing::info!("--duration {:.1} s reached: stopping", d.as_secs_f64());
         }
-    });
+    };
+    if args.no_tracking {
+        let report = daemon::record(&config, stop.clone(), tick);
+        notify.stopping();
+        stop.store(true, Ordering::Relaxed);
+        let report = report.context("avi-htd --no-tracking stopped")?;
+        let json = serde_json::to_string_pretty(&report)?;
+        eprintln!("{json}");
+        if let Some(path) = &args.report {
+            std::fs::write(path, &json).with_context(|| format!("writing {}", path.display()))?;
+        }
+        if let Some(e) = &report.record.error {
+            anyhow::bail!("the recording {} is cut short: {e}", report.record.path.display());
+        }
+        return Ok(());
+    }
+    let report = daemon::run(&config, stop.clone(), tick);
     notify.stopping();
     stop.store(true, Ordering::Relaxed);
     // A replay cut short still reports what it tracked before the error, then fails.

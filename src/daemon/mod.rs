@@ -40,7 +40,7 @@ use avi_ht_core::features::{ImuFeatureBuilder, ImuSample};
 use avi_ht_core::glove::GloveCalibration;
 use avi_ht_core::hand::{HandModel, HandSide};
 use avi_ht_core::recording::{Recording, topics};
-use avi_ht_core::ring::{Producer, ring};
+use avi_ht_core::ring::{Consumer, Producer, ring};
 
 /// IMU samples in flight (2.5 s at 200 Hz): the glove never waits on the fusion thread.
 const IMU_RING: usize = 512;
@@ -521,6 +521,26 @@ pub fn run(config: &Config, stop: Arc<AtomicBool>, tick: impl FnMut()) -> Result
     }
 }
 
+/// Records the config's devices without tracking until `stop` (`avi-htd --record FILE
+/// --no-tracking`): no model is loaded, nothing is published.
+pub fn record(
+    config: &Config,
+    stop: Arc<AtomicBool>,
+    tick: impl FnMut(),
+) -> Result<live::RecordOnlyReport, DaemonError> {
+    match config.source.kind {
+        #[cfg(feature = "devices")]
+        SourceKind::Devices => live::record_devices(config, stop, tick),
+        #[cfg(not(feature = "devices"))]
+        SourceKind::Devices => {
+            Err(DaemonError::Source("this build has no device drivers (feature `devices`): nothing to record".into()))
+        }
+        SourceKind::Replay => Err(DaemonError::Source(
+            "--no-tracking records live devices; the source is a replay (a recording already)".into(),
+        )),
+    }
+}
+
 /// Replays the config's recording through the daemon, with `extras`.
 pub fn run_replay(
     config: &Config,
@@ -626,6 +646,25 @@ pub(crate) fn report(
     }
 }
 
+/// One ingest per rig camera (at most `VIEWS`) and the ring each fills.
+pub(crate) fn camera_ingests(
+    config: &Config,
+    calibration: &TrackerCalibration,
+    lossless: bool,
+) -> (Vec<CameraIngest>, Vec<Consumer<CameraFrame>>) {
+    let mut cameras = Vec::new();
+    let mut consumers = Vec::new();
+    for camera in calibration.rig.cameras.iter().take(VIEWS) {
+        let (w, h) = (camera.width, camera.height);
+        let (tx, rx) = ring(config.cameras.ring_frames, || CameraFrame::with_capacity(w, h));
+        let mut ingest = CameraIngest::new(w, h, config.cameras.readout_delay_us as u64 * 1000, tx, lossless);
+        ingest.set_exposure_us(calibration.rig.exposure_us);
+        cameras.push(ingest);
+        consumers.push(rx);
+    }
+    (cameras, consumers)
+}
+
 /// The parts every source shares: rings, ingests, trackers, publishers, fusion loop.
 pub(crate) struct Pipeline {
     pub fusion: FusionLoop,
@@ -677,16 +716,7 @@ impl Pipeline {
             ));
             gloves.push(glove);
         }
-        let mut cameras = Vec::new();
-        let mut consumers = Vec::new();
-        for camera in calibration.rig.cameras.iter().take(VIEWS) {
-            let (w, h) = (camera.width, camera.height);
-            let (tx, rx) = ring(config.cameras.ring_frames, || CameraFrame::with_capacity(w, h));
-            let mut ingest = CameraIngest::new(w, h, config.cameras.readout_delay_us as u64 * 1000, tx, lossless);
-            ingest.set_exposure_us(calibration.rig.exposure_us);
-            cameras.push(ingest);
-            consumers.push(rx);
-        }
+        let (cameras, consumers) = camera_ingests(config, &calibration, lossless);
         let frame_rate = calibration.rig.frame_rate_hz.max(1.0);
         let settings = FusionSettings {
             lossless,

@@ -278,3 +278,23 @@ fn two_hands_simulate_with_per_hand_faults_and_bad_hand_choices_are_named() {
         (Some("left"), Some("/glove/hid_report"))
     );
 }
+
+/// `avi-ht record` runs the daemon beside it with `--record FILE --no-tracking` (the tools have
+/// no device drivers): its errors come through, and a replay config is refused by the daemon as
+/// nothing to record.
+#[test]
+fn record_runs_the_daemon_without_tracking_and_passes_its_errors_on() {
+    let exe = std::path::PathBuf::from(env!("CARGO_BIN_EXE_avi-ht"));
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("r.mcap");
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/replay-demo.toml");
+    let (ok, _, err) = avi_ht(&["record", "-c", config, "-o", out.to_str().unwrap(), "--duration", "1"]);
+    assert!(!ok);
+    if exe.with_file_name("avi-htd").is_file() {
+        assert!(err.contains("`record.path`") && err.contains("records live devices"), "{err}");
+        assert!(err.contains("--no-tracking failed"), "{err}");
+    } else {
+        assert!(err.contains("avi-htd not found next to"), "{err}");
+    }
+    assert!(!out.exists(), "nothing recorded");
+}

@@ -10,6 +10,7 @@ mod eval;
 mod foxglove;
 mod gyro_bias;
 mod inspect;
+mod record;
 mod render;
 mod sim;
 mod viewer;
@@ -57,6 +58,9 @@ enum Command {
     /// Write a recording as Foxglove shows it: images, transforms, the truth's and the
     /// tracker's hand skeletons in 3D, IMU readings and pose fields to plot (docs/foxglove.md).
     Foxglove(foxglove::FoxgloveArgs),
+    /// Record the config's glove and cameras (through `avi-htd --no-tracking`, the same drivers):
+    /// the gyro-bias step, a recording for a bug report (docs/recording.md).
+    Record(record::RecordArgs),
     /// The live view: serve the daemon's poses and camera preview to Foxglove over a loopback
     /// WebSocket (docs/foxglove.md, "Live view").
     Viewer(viewer::ViewerArgs),
@@ -83,5 +87,6 @@ fn main() -> Result<()> {
         Command::Inspect(args) => inspect::run(args),
         Command::Foxglove(args) => foxglove::run(args),
         Command::Viewer(args) => viewer::run(args),
+        Command::Record(args) => record::run(args),
     }
 }
