@@ -131,6 +131,32 @@ fn f32s(bytes: &[u8]) -> Vec<f32> {
     bytes.chunks(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()
 }
 
+/// For every valid crop of a shard: how far (px) the centroid of the frame's true landmarks
+/// projects from the crop's middle (47.5, 47.5), through the shard's `rig_from_crop` and
+/// `crop_intrinsics` (`docs/dataset.md`).
+fn centroid_offsets_px(shard: &BTreeMap<String, (String, Vec<usize>, Vec<u8>)>) -> Vec<f32> {
+    let (rig_from_crop, intrinsics) = (f32s(&shard["rig_from_crop"].2), f32s(&shard["crop_intrinsics"].2));
+    let (landmarks, valid) = (f32s(&shard["landmarks_rig"].2), &shard["crop_valid"].2);
+    let mut offsets = Vec::new();
+    for frame in 0..valid.len() / 2 {
+        let l = &landmarks[frame * 63..(frame + 1) * 63];
+        let c: [f32; 3] = std::array::from_fn(|k| (0..21).map(|j| l[3 * j + k]).sum::<f32>() / 21.0);
+        for view in 0..2 {
+            if valid[2 * frame + view] == 0 {
+                continue;
+            }
+            let m = &rig_from_crop[(2 * frame + view) * 16..(2 * frame + view + 1) * 16];
+            let d = [c[0] - m[3], c[1] - m[7], c[2] - m[11]];
+            // crop_from_rig = R^T (p - t): column k of R dotted with d.
+            let p: [f32; 3] = std::array::from_fn(|k| m[k] * d[0] + m[4 + k] * d[1] + m[8 + k] * d[2]);
+            let k = &intrinsics[(2 * frame + view) * 3..(2 * frame + view + 1) * 3];
+            let (u, v) = (p[0] / p[2] * k[0] + k[1], p[1] / p[2] * k[0] + k[2]);
+            offsets.push(((u - 47.5).powi(2) + (v - 47.5).powi(2)).sqrt());
+        }
+    }
+    offsets
+}
+
 /// `avi-ht dataset --bimanual`: a bimanual session gives a shard per hand, each with its own
 /// side, truth, crops and glove, named by the bimanual activity's id.
 #[test]
@@ -155,7 +181,13 @@ fn a_bimanual_session_gives_a_shard_per_hand_with_its_own_truth_and_glove() {
     let (lw, rw) = (f32s(&l["rig_from_wrist"].2), f32s(&r["rig_from_wrist"].2));
     let apart = ((lw[3] - rw[3]).powi(2) + (lw[7] - rw[7]).powi(2) + (lw[11] - rw[11]).powi(2)).sqrt();
     assert!(apart > 100.0, "wrists {apart} mm apart");
-    // Each hand's crops are its own (centred on its own hand), and each glove its own.
+    // Each hand's crops are its own: centred on its own hand (the centroid of its true landmarks
+    // lands near the crop's middle, as in a one-hand shard: ~8 px median, under 20 px), whichever
+    // hand's session carries the cameras' head motion. And each glove its own.
+    for (side, shard) in [("left", &l), ("right", &r)] {
+        let off = centroid_offsets_px(shard);
+        assert!(off.len() > 12 && off.iter().all(|d| *d < 30.0), "{side}: centroid {off:?} px from the crops' middle");
+    }
     assert_ne!(l["crops"].2, r["crops"].2);
     assert_ne!(l["imu_window"].2, r["imu_window"].2);
     assert!(l["crop_valid"].2.iter().chain(&r["crop_valid"].2).filter(|v| **v == 1).count() > 24);

@@ -82,15 +82,20 @@ struct FrameRecord {
 }
 
 /// Both crops of `hand` in the frame's `images`, made from the hand's pose at the previous frame
-/// (what a tracker has), with the hand's truth of the frame.
+/// (what a tracker has), with the hand's truth of the frame. `head` is the session whose head
+/// the images were rendered from: the hand's own, or in a two-hand scene the one
+/// `BimanualSession::head` names (each hand's session has a head motion of its own, and only
+/// that one is the cameras').
 fn frame_record(
     hand: &SimSession,
+    head: &SimSession,
     images: &[Vec<u8>],
     truth: avi_ht_sim::session::FrameTruth,
     previous: &FrameTiming,
 ) -> FrameRecord {
     let prior = hand.motion.state_at(previous.exposure_s);
-    let rig_from_wrist = prior.world_from_rig.inverse() * prior.world_from_wrist;
+    let world_from_rig = head.motion.state_at(previous.exposure_s).world_from_rig;
+    let rig_from_wrist = world_from_rig.inverse() * prior.world_from_wrist;
     let points_in_rig = hand_points(&hand.model, &prior.angles, rig_from_wrist, hand.config.side);
     let mut record = FrameRecord {
         crops: vec![0; 2 * CROP_PIXELS],
@@ -176,7 +181,7 @@ pub fn export_session(
         .par_iter()
         .map(|&i| {
             let frame = session.render_frame(&timings[i]);
-            frame_record(&session, &frame.images, frame.truth, &timings[i - 1])
+            frame_record(&session, &session, &frame.images, frame.truth, &timings[i - 1])
         })
         .collect();
     let c = &session.config;
@@ -208,7 +213,7 @@ pub fn export_bimanual_session(
             let frame = session.render_frame(&timings[i]);
             let [left, right] = HandSide::BOTH.map(|side| {
                 let truth = frame.hands[of_side(side)].clone();
-                frame_record(session.hand(side), &frame.images, truth, &timings[i - 1])
+                frame_record(session.hand(side), session.head(), &frame.images, truth, &timings[i - 1])
             });
             (left, right)
         })
