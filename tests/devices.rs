@@ -560,24 +560,12 @@ fn a_recording_into_a_missing_folder_is_refused_and_one_at_its_limit_stops_whole
     let s = session();
     let text = "hand = \"right\"\n[record]\npath = \"/nonexistent-folder/live.mcap\"\n";
     let config = Config::from_toml(text, "test", &root()).unwrap();
+    let (gloves, cameras) = absent_devices();
     let err = avi_htd::daemon::live::run_links(
         &config,
         s.calibration,
-        vec![Box::new(FakeGloveConnector(Arc::new(Mutex::new(GloveScript::idle(
-            Clock { start_ns: 0, t0: 0 },
-            Vec::new(),
-            Vec::new(),
-        )))))],
-        (0..2)
-            .map(|_| {
-                Box::new(FakeCameraConnector {
-                    clock: Clock { start_ns: 0, t0: 0 },
-                    frames: None,
-                    name: "/dev/video9",
-                    end_ns: 0,
-                }) as Box<dyn CameraConnector>
-            })
-            .collect(),
+        gloves,
+        cameras,
         Arc::new(HotplugCounters::default()),
         Arc::new(AtomicBool::new(false)),
         || {},
@@ -886,22 +874,12 @@ fn a_recording_without_tracking_holds_what_the_devices_delivered_replays_and_ope
 fn recording_without_tracking_and_without_a_file_is_refused() {
     let s = session();
     let config = Config::from_toml("hand = \"right\"\n", "test", &root()).unwrap();
-    let idle = GloveScript::idle(Clock { start_ns: 0, t0: 0 }, Vec::new(), Vec::new());
+    let (gloves, cameras) = absent_devices();
     let err = avi_htd::daemon::live::record_links(
         &config,
         s.calibration,
-        vec![Box::new(FakeGloveConnector(Arc::new(Mutex::new(idle))))],
-        (0..2)
-            .map(|_| {
-                let c = FakeCameraConnector {
-                    clock: Clock { start_ns: 0, t0: 0 },
-                    frames: None,
-                    name: "/dev/video9",
-                    end_ns: 0,
-                };
-                Box::new(c) as Box<dyn CameraConnector>
-            })
-            .collect(),
+        gloves,
+        cameras,
         Arc::new(HotplugCounters::default()),
         Arc::new(AtomicBool::new(false)),
         || {},
@@ -910,4 +888,18 @@ fn recording_without_tracking_and_without_a_file_is_refused() {
     .unwrap_err()
     .to_string();
     assert!(err.contains("--record FILE"), "{err}");
+}
+
+/// A glove with nothing to send and two cameras that are not there: for the refusals that come
+/// before any device opens.
+fn absent_devices() -> (Vec<Box<dyn GloveConnector>>, Vec<Box<dyn CameraConnector>>) {
+    let clock = Clock { start_ns: 0, t0: 0 };
+    let glove = GloveScript::idle(clock, Vec::new(), Vec::new());
+    let cameras = (0..2)
+        .map(|_| {
+            Box::new(FakeCameraConnector { clock, frames: None, name: "/dev/video9", end_ns: 0 })
+                as Box<dyn CameraConnector>
+        })
+        .collect();
+    (vec![Box::new(FakeGloveConnector(Arc::new(Mutex::new(glove))))], cameras)
 }

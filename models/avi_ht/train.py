@@ -358,7 +358,7 @@ def main(argv=None):
               "clip_len": clip_len, "crop_recipe": args.crop_recipe, "clips_per_batch": cpb, "world_size": world, "train_frames": len(train),
               "val_frames": len(val), "lr": args.lr, "weight_decay": WEIGHT_DECAY, "betas": BETAS, "eps": EPS,
               "decay_epoch": decay_epoch, "aligned_weight": args.aligned_weight, "imu_lr_scale": args.imu_lr_scale,
-              "view_dropout": recipe["view_dropout"],
+              "view_dropout": recipe["view_dropout"], "data": [str(d) for d in args.data],
               "init_from": [str(p) for p in args.init_from] if args.init_from else None,
               "fine_tuned_from": core.fine_tuned_from,
               "parameters": sum(p.numel() for p in core.parameters())}

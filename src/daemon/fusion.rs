@@ -946,7 +946,8 @@ impl FusionLoop {
         }
         for v in 0..VIEWS {
             if use_view[v] {
-                // After the frame's poses are out: the preview adds nothing to their latency.
+                // After the frame's poses are out: nothing added to their latency (a frame queued
+                // behind waits for the copy; BENCHMARKS.md, "Live view").
                 if let (Some(preview), Some(frame)) = (self.preview.as_mut(), self.cameras[v].front()) {
                     preview.offer(v, frame);
                 }

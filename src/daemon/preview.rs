@@ -4,8 +4,9 @@
 //! no viewer: `avi-ht viewer`, another process, subscribes and serves Foxglove.
 //!
 //! It runs on the fusion thread after a frame's poses are out, so it adds nothing to their
-//! latency. Its cost there is one copy of each previewed frame into a sample loaned from shared
-//! memory (allocated once, at start; ~0.3 MB per frame at 640 x 512).
+//! latency (a frame already queued behind waits for it). Its cost there is one copy of each
+//! previewed frame into a sample loaned from shared memory (allocated once, at start; 0.3 MB
+//! per frame at 640 x 512).
 
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
