@@ -75,6 +75,7 @@ pub struct Viewer {
     names: Vec<String>,
     poses: Vec<(Hand, PoseSubscriber)>,
     previews: Vec<PreviewSubscriber>,
+    prefix: String,
     /// CLOCK_REALTIME minus CLOCK_MONOTONIC (ns) at start: our times are monotonic, Foxglove's
     /// are since the Unix epoch.
     unix_offset_ns: u64,
@@ -125,6 +126,7 @@ impl Viewer {
             names,
             poses,
             previews,
+            prefix: settings.prefix.clone(),
             unix_offset_ns,
             counts: ViewerCounts::default(),
             _node: node,
@@ -169,7 +171,7 @@ impl Viewer {
                     Ok(Some(sample)) => newest = Some(sample),
                     Ok(None) => break,
                     Err(e) => {
-                        let name = avi_ht_client::preview_service_name("", index);
+                        let name = avi_ht_client::preview_service_name(&self.prefix, index);
                         return Err(ServiceError::Receive { name, reason: format!("{e:?}") }.into());
                     }
                 }
