@@ -786,7 +786,7 @@ fn collect_poses(prefix: &str, hands: &[Hand]) -> (Arc<AtomicBool>, std::thread:
 #[test]
 fn a_recording_without_tracking_holds_what_the_devices_delivered_replays_and_opens_in_foxglove() {
     use foxglove::Decode;
-    use foxglove::schemas::{FrameTransforms, RawImage};
+    use foxglove::schemas::{CameraCalibration, FrameTransforms, RawImage};
 
     let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
@@ -851,22 +851,46 @@ fn a_recording_without_tracking_holds_what_the_devices_delivered_replays_and_ope
     let summary = avi_ht_tools::foxglove::export(&path, &out, Default::default()).unwrap();
     assert_eq!(summary.messages["/foxglove/camera/left/image"], recorded_frames[0] as u64);
     assert!(summary.messages["/foxglove/glove/imu/hand_back"] * 3 + 3 >= glove.next as u64 - glove.corrupted * 3);
+    // Every channel of ours in Foxglove's schemas decodes: protobuf ones with the official
+    // definitions, JSON ones as JSON.
     let exported = Recording::open(&out).unwrap();
-    let (mut images, mut transforms) = (0, 0);
+    let (mut images, mut transforms, mut decoded) = (0, 0, std::collections::BTreeMap::<String, u64>::new());
     for m in exported.messages().unwrap() {
         let m = m.unwrap();
-        if m.channel.topic == "/foxglove/camera/right/image" {
-            let image = RawImage::decode(&m.data[..]).unwrap();
-            assert_eq!((image.encoding.as_str(), image.data.len()), ("mono8", (image.width * image.height) as usize));
-            images += 1;
+        let topic = m.channel.topic.as_str();
+        if !topic.starts_with("/foxglove/") {
+            continue;
         }
-        if m.channel.topic == "/foxglove/rig/transforms" {
-            assert_eq!(FrameTransforms::decode(&m.data[..]).unwrap().transforms.len(), 2);
-            transforms += 1;
+        let schema = m.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or_default();
+        match schema {
+            "foxglove.RawImage" => {
+                let image = RawImage::decode(&m.data[..]).unwrap();
+                assert_eq!(
+                    (image.encoding.as_str(), image.data.len()),
+                    ("mono8", (image.width * image.height) as usize)
+                );
+                images += u64::from(topic == "/foxglove/camera/right/image");
+            }
+            "foxglove.FrameTransforms" => {
+                assert_eq!(FrameTransforms::decode(&m.data[..]).unwrap().transforms.len(), 2);
+                transforms += 1;
+            }
+            "foxglove.CameraCalibration" => {
+                let c = CameraCalibration::decode(&m.data[..]).unwrap();
+                assert_eq!((c.distortion_model.as_str(), c.k.len()), ("kannala_brandt", 9));
+            }
+            _ => {
+                assert_eq!(m.channel.message_encoding, "json", "{topic}: schema {schema}");
+                let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                assert!(v["accel_mps2"]["z"].is_f64() && v["gyro_radps"]["x"].is_f64(), "{topic}: {v}");
+            }
         }
+        *decoded.entry(topic.to_string()).or_default() += 1;
     }
-    assert_eq!(images, recorded_frames[1]);
+    assert_eq!(images, recorded_frames[1] as u64);
     assert!(transforms >= 1);
+    assert_eq!(decoded.keys().filter(|t| t.contains("/imu/")).count(), 12, "a channel per sensor: {decoded:?}");
+    assert!(decoded.contains_key("/foxglove/camera/left/calibration"), "{decoded:?}");
 }
 
 /// Recording without tracking needs a file to record into.
