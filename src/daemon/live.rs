@@ -198,10 +198,10 @@ pub fn record_links(
     let camera_status: Vec<_> = cameras.iter().map(|c| c.status.clone()).collect();
     let devices =
         Devices::start(config, glove_connectors, gloves, camera_connectors, cameras, tap.as_ref(), &hotplug, &stop)?;
-    let counts = |glove: &[Arc<crate::sources::glove_ingest::GloveStatus>],
-                  camera: &[Arc<crate::sources::camera_ingest::CameraStatus>]| {
-        let reports: Vec<u64> = glove.iter().map(|g| g.reports.load(Ordering::Relaxed)).collect();
-        let frames: Vec<u64> = camera.iter().map(|c| c.frames.load(Ordering::Relaxed)).collect();
+    // Reports read and frames received so far, per device.
+    let counts = || {
+        let reports: Vec<u64> = glove_status.iter().map(|g| g.reports.load(Ordering::Relaxed)).collect();
+        let frames: Vec<u64> = camera_status.iter().map(|c| c.frames.load(Ordering::Relaxed)).collect();
         (reports, frames)
     };
     let mut last_status = std::time::Instant::now();
@@ -220,7 +220,7 @@ pub fn record_links(
         tick();
         if last_status.elapsed() >= Duration::from_secs(5) {
             last_status = std::time::Instant::now();
-            let (reports, frames) = counts(&glove_status, &camera_status);
+            let (reports, frames) = counts();
             tracing::info!(?reports, ?frames, "recording");
             if let Some(tap) = &tap {
                 tap.status(&RecordOnlyStatus { glove_reports: &reports, camera_frames: &frames });
@@ -230,7 +230,7 @@ pub fn record_links(
     }
     stop.store(true, Ordering::Relaxed);
     let (gloves, cameras) = devices.join()?;
-    let (reports, frames) = counts(&glove_status, &camera_status);
+    let (reports, frames) = counts();
     if let Some(tap) = tap {
         tap.status(&RecordOnlyStatus { glove_reports: &reports, camera_frames: &frames });
     }
