@@ -150,7 +150,7 @@ fn foxglove_receives_the_published_poses_and_camera_frames_decoded_with_the_offi
         seen.read(&mut client, &wanted);
     }
     let published = published.unwrap();
-    assert!(viewer.counts.poses > 0 && viewer.counts.previews > 0, "{:?}", viewer.counts);
+    assert!(viewer.counts().poses > 0 && viewer.counts().previews > 0, "{:?}", viewer.counts());
 
     // The pose's fields, as the JSON schema says.
     let (log_time, data) = &seen.last["/foxglove/tracker/left/pose"];
@@ -227,7 +227,7 @@ fn a_preview_of_another_layout_is_counted_and_not_shown() {
         CameraPreviewHeader { layout_version: 99, camera_index: 0, width: 4, height: 4, ..Default::default() };
     sample.write_from_slice(&[7u8; 16]).send().unwrap();
     viewer.poll().unwrap();
-    assert_eq!((viewer.counts.previews, viewer.counts.other_layout_previews), (0, 1), "{:?}", viewer.counts);
-    assert!(!viewer.counts.messages.keys().any(|t| t.contains("/camera/")), "{:?}", viewer.counts.messages);
+    assert_eq!((viewer.counts().previews, viewer.counts().other_layout_previews), (0, 1), "{:?}", viewer.counts());
+    assert!(!viewer.counts().messages.keys().any(|t| t.contains("/camera/")), "{:?}", viewer.counts().messages);
     viewer.stop();
 }

@@ -79,7 +79,7 @@ pub struct Viewer {
     /// CLOCK_REALTIME minus CLOCK_MONOTONIC (ns) at start: our times are monotonic, Foxglove's
     /// are since the Unix epoch.
     unix_offset_ns: u64,
-    pub counts: ViewerCounts,
+    counts: ViewerCounts,
     // Declared last: ports must drop before their node.
     _node: Node<ipc::Service>,
 }
@@ -143,6 +143,16 @@ impl Viewer {
         self.server.as_ref().map_or(0, WebSocketServerHandle::port)
     }
 
+    /// Poses and camera previews forwarded so far (cheap: for a loop's checks).
+    pub fn forwarded(&self) -> (u64, u64) {
+        (self.counts.poses, self.counts.previews)
+    }
+
+    /// What the viewer has forwarded so far, with the messages sent by topic.
+    pub fn counts(&self) -> ViewerCounts {
+        ViewerCounts { messages: self.sink.sent(), ..self.counts.clone() }
+    }
+
     /// Foxglove clients connected now.
     pub fn clients(&self) -> usize {
         self.server.as_ref().map_or(0, WebSocketServerHandle::client_count)
@@ -198,7 +208,6 @@ impl Viewer {
             self.counts.previews += 1;
             forwarded += 1;
         }
-        self.counts.messages.clone_from(&self.sink.sent);
         Ok(forwarded)
     }
 
@@ -214,54 +223,58 @@ fn unix_now_ns() -> u64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
 }
 
-/// The WebSocket server's side of [`Sink`]: a channel per topic in the server's context.
+/// The WebSocket server's side of [`Sink`]: a channel per topic in the server's context, made
+/// (with its schema) on the topic's first message, and the messages sent on it.
 struct LiveSink {
     context: Arc<foxglove::Context>,
-    channels: HashMap<String, Arc<RawChannel>>,
+    channels: HashMap<String, (Arc<RawChannel>, u64)>,
     buffer: Vec<u8>,
-    sent: BTreeMap<String, u64>,
 }
 
 impl LiveSink {
     fn new(context: Arc<foxglove::Context>) -> LiveSink {
-        LiveSink { context, channels: HashMap::new(), buffer: Vec::new(), sent: BTreeMap::new() }
+        LiveSink { context, channels: HashMap::new(), buffer: Vec::new() }
     }
 
-    fn channel(
+    /// Sends `self.buffer` on `topic`'s channel; `schema` is asked for only to make the channel.
+    fn send(
         &mut self,
         topic: &str,
-        schema: Option<Schema>,
-        encoding: &str,
-    ) -> Result<Arc<RawChannel>, FoxgloveError> {
-        if let Some(c) = self.channels.get(topic) {
-            return Ok(c.clone());
+        schema: impl FnOnce() -> Option<Schema>,
+        encoding: impl FnOnce() -> String,
+        t: u64,
+    ) -> Result<(), FoxgloveError> {
+        let meta = PartialMetadata { log_time: Some(t) };
+        if let Some((channel, sent)) = self.channels.get_mut(topic) {
+            channel.log_with_meta(&self.buffer, meta);
+            *sent += 1;
+            return Ok(());
         }
         let channel = self
             .context
             .channel_builder(topic)
-            .schema(schema)
-            .message_encoding(encoding)
+            .schema(schema())
+            .message_encoding(encoding())
             .build_raw()
             .map_err(|e| FoxgloveError::Encode { schema: "channel", message: format!("{topic}: {e}") })?;
-        self.channels.insert(topic.to_string(), channel.clone());
-        Ok(channel)
+        channel.log_with_meta(&self.buffer, meta);
+        self.channels.insert(topic.to_string(), (channel, 1));
+        Ok(())
     }
 
-    fn send(&mut self, channel: &RawChannel, topic: &str, t: u64) {
-        channel.log_with_meta(&self.buffer, PartialMetadata { log_time: Some(t) });
-        *self.sent.entry(topic.to_string()).or_default() += 1;
+    /// Messages sent, by topic.
+    fn sent(&self) -> BTreeMap<String, u64> {
+        self.channels.iter().map(|(topic, (_, n))| (topic.clone(), *n)).collect()
     }
 }
 
 impl Sink for LiveSink {
     fn log<T: Encode>(&mut self, topic: &str, t: u64, message: &T) -> Result<(), FoxgloveError> {
-        let channel = self.channel(topic, T::get_schema(), &T::get_message_encoding())?;
         self.buffer.clear();
         message
             .encode(&mut self.buffer)
             .map_err(|e| FoxgloveError::Encode { schema: std::any::type_name::<T>(), message: e.to_string() })?;
-        self.send(&channel, topic, t);
-        Ok(())
+        self.send(topic, T::get_schema, T::get_message_encoding, t)
     }
 
     fn json(
@@ -272,12 +285,10 @@ impl Sink for LiveSink {
         t: u64,
         value: &serde_json::Value,
     ) -> Result<(), FoxgloveError> {
-        let schema = Schema::new(schema_name, topics::JSON_SCHEMA, schema.as_bytes().to_vec());
-        let channel = self.channel(topic, Some(schema), topics::JSON)?;
         self.buffer.clear();
         serde_json::to_writer(&mut self.buffer, value)
             .map_err(|e| FoxgloveError::Encode { schema: "json", message: e.to_string() })?;
-        self.send(&channel, topic, t);
-        Ok(())
+        let schema = || Some(Schema::new(schema_name, topics::JSON_SCHEMA, schema.as_bytes().to_vec()));
+        self.send(topic, schema, || topics::JSON.to_string(), t)
     }
 }

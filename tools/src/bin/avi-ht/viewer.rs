@@ -65,11 +65,12 @@ pub fn run(args: ViewerArgs) -> Result<()> {
     let mut hinted = false;
     while !STOP.load(Ordering::SeqCst) && args.duration.is_none_or(|d| start.elapsed().as_secs_f64() < d) {
         let forwarded = viewer.poll()?;
+        let (poses, previews) = viewer.forwarded();
         // Poses but no images for a while: the daemon was started without the preview.
-        if viewer.counts.poses > 0 && first_pose.is_none() {
+        if poses > 0 && first_pose.is_none() {
             first_pose = Some(Instant::now());
         }
-        if !hinted && viewer.counts.previews == 0 && first_pose.is_some_and(|t| t.elapsed() > Duration::from_secs(3)) {
+        if !hinted && previews == 0 && first_pose.is_some_and(|t| t.elapsed() > Duration::from_secs(3)) {
             hinted = true;
             println!("  poses but no images: start avi-htd with --camera-preview-hz 15 (publish.camera_preview_hz)");
         }
@@ -79,11 +80,10 @@ pub fn run(args: ViewerArgs) -> Result<()> {
         }
         if last_line.elapsed() >= Duration::from_secs(10) {
             last_line = Instant::now();
-            let c = &viewer.counts;
-            eprintln!("viewer: {} clients, {} poses, {} camera previews so far", viewer.clients(), c.poses, c.previews);
+            eprintln!("viewer: {} clients, {poses} poses, {previews} camera previews so far", viewer.clients());
         }
     }
-    println!("{}", serde_json::to_string_pretty(&viewer.counts)?);
+    println!("{}", serde_json::to_string_pretty(&viewer.counts())?);
     viewer.stop();
     Ok(())
 }
