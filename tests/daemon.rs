@@ -834,12 +834,13 @@ fn the_camera_preview_carries_the_tracked_frames_at_its_rate() {
     // Each is a frame the tracker used (a pose has its capture time), with the recorded pixels.
     let shift = report["replay"]["shift_ns"].as_i64().unwrap();
     let recording = Recording::open(&rec).unwrap();
+    let first_camera = recording_camera_names(&recording).swap_remove(0);
     let mut recorded = std::collections::HashMap::new();
     for m in recording.messages().unwrap() {
         let m = m.unwrap();
         if let Some(name) = m.channel.topic.strip_prefix("/camera/").and_then(|t| t.strip_suffix("/image")) {
             let (header, pixels) = ImageHeader::decode(&m.data).unwrap();
-            let camera = if name == recording_camera_names(&recording)[0] { 0 } else { 1 };
+            let camera = if name == first_camera { 0 } else { 1 };
             recorded.insert((camera, header.exposure_mid_ns), pixels.to_vec());
         }
     }

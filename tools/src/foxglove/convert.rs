@@ -136,11 +136,6 @@ impl Converter {
         Ok(())
     }
 
-    /// The rig's camera names, index order (none before [`Converter::rig`]).
-    pub fn camera_names(&self) -> Vec<String> {
-        self.rig.as_ref().map(|r| r.cameras.iter().map(|c| c.name.clone()).collect()).unwrap_or_default()
-    }
-
     /// One camera image: `height` rows of `width` pixels, `stride` bytes apart.
     #[allow(clippy::too_many_arguments)]
     pub fn image(
